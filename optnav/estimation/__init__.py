@@ -1,0 +1,1 @@
+"""State estimation: EKF fusion (local and global) and the GPS (navsat) transform."""

@@ -1,0 +1,92 @@
+"""Ackermann vehicle parameters: geometry, actuator limits and servo lag.
+
+Angles are configured in degrees (the edge) and exposed in radians (the inside).
+"""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import Field, model_validator
+
+from optnav.config import Section
+
+
+class VehicleParams(Section):
+    """Geometry and limits of a 4-wheel, front-steered Ackermann rover.
+
+    Reference point: rear-axle midpoint. Defaults are a rover sized to drive in the path
+    between cotton rows spaced 0.97 m (38 in); the paper does not list its dimensions.
+    """
+
+    wheelbase: float = Field(0.75, gt=0.0, le=10.0, description="L, rear to front axle [m]")
+    track_width: float = Field(0.55, gt=0.0, le=5.0, description="W, between wheel centres [m]")
+    length: float = Field(1.0, gt=0.0, le=12.0, description="chassis length [m]")
+    width: float = Field(0.6, gt=0.0, le=5.0, description="chassis width [m]")
+    rear_overhang: float = Field(0.125, ge=0.0, le=5.0, description="rear axle to rear bumper [m]")
+    wheel_radius: float = Field(0.17, gt=0.0, le=2.0, description="wheel radius [m]")
+    wheel_width: float = Field(0.08, gt=0.0, le=1.0, description="tyre width [m]")
+    mass: float = Field(90.0, gt=0.0, le=20000.0, description="total mass [kg]")
+    max_steer_deg: float = Field(40.0, gt=0.0, lt=80.0, description="max ideal (bicycle) steering angle [deg]")
+    max_steer_rate_deg: float = Field(90.0, gt=0.0, le=2000.0, description="servo rate limit [deg/s]")
+    steer_time_constant: float = Field(0.12, ge=0.0, le=5.0, description="servo first-order lag [s]")
+    max_speed: float = Field(1.2, gt=0.0, le=30.0, description="max forward speed [m/s]")
+    min_speed: float = Field(0.0, ge=0.0, le=30.0, description="min commanded forward speed [m/s]")
+    max_accel: float = Field(1.0, gt=0.0, le=20.0, description="max acceleration [m/s^2]")
+    max_decel: float = Field(2.0, gt=0.0, le=20.0, description="max braking deceleration [m/s^2]")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "VehicleParams":
+        if self.min_speed >= self.max_speed:
+            raise ValueError(
+                f"vehicle.min_speed = {self.min_speed} must be below vehicle.max_speed = {self.max_speed}"
+            )
+        if self.wheelbase + self.rear_overhang > self.length:
+            raise ValueError(
+                f"vehicle.length = {self.length} must cover wheelbase + rear_overhang = "
+                f"{self.wheelbase + self.rear_overhang}"
+            )
+        if self.track_width > self.width + 2 * self.wheel_width:
+            raise ValueError(f"vehicle.track_width = {self.track_width} is wider than the chassis plus tyres")
+        return self
+
+    @property
+    def max_steer(self) -> float:
+        """Max ideal steering angle δ_max [rad]."""
+        return math.radians(self.max_steer_deg)
+
+    @property
+    def max_steer_rate(self) -> float:
+        """Max steering rate [rad/s]."""
+        return math.radians(self.max_steer_rate_deg)
+
+    @property
+    def min_turn_radius(self) -> float:
+        """Smallest turning radius of the rear-axle midpoint, R = L / tan δ_max [m]."""
+        return turning_radius(self.wheelbase, self.max_steer)
+
+    @property
+    def max_curvature(self) -> float:
+        """Largest path curvature κ = tan δ_max / L [1/m]."""
+        return math.tan(self.max_steer) / self.wheelbase
+
+
+def turning_radius(wheelbase: float, steer: float) -> float:
+    """R = L / tan δ of the rear-axle midpoint [m]; ``inf`` for δ = 0."""
+    t = math.tan(steer)
+    return math.inf if t == 0.0 else wheelbase / abs(t)
+
+
+def ackermann_wheel_angles(wheelbase: float, track_width: float, steer: float) -> tuple[float, float]:
+    """Inner and outer front-wheel angles for ideal bicycle angle δ [rad].
+
+    δ_i = atan(L / (R − W/2)), δ_o = atan(L / (R + W/2)), with R = L / tan|δ|. Signs follow δ
+    (positive = left turn). Returns (inner, outer); (0, 0) for δ = 0.
+    """
+    if steer == 0.0:
+        return 0.0, 0.0
+    r = turning_radius(wheelbase, steer)
+    sign = math.copysign(1.0, steer)
+    inner = math.atan2(wheelbase, r - track_width / 2.0)
+    outer = math.atan2(wheelbase, r + track_width / 2.0)
+    return sign * inner, sign * outer

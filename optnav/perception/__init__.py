@@ -1,0 +1,1 @@
+"""Perception: U-Net path segmentation, bird's-eye view, boundary fitting, ground mapping."""

@@ -1,0 +1,68 @@
+"""PID speed loop with feed-forward, anti-windup and a filtered derivative (paper §2.3.3).
+
+    e = v_target − v
+    u = u_ff(v_target) + Kp e + Ki ∫e dt + Kd de/dt,   u_ff(v) = u0·sign(v) + k_ff v
+
+The motor command u is dimensionless in [u_min, u_max] (−1 … 1 = full reverse … full
+forward). Anti-windup: the integrator only grows while the output is not saturated in
+the same direction (conditional integration). The derivative acts on the measurement
+(no kick on set-point steps) through a first-order low-pass with time constant ``tau_d``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import Field
+
+from optnav.config import Section
+
+
+class PIDConfig(Section):
+    kp: float = Field(0.8, ge=0.0, le=1e3, description="proportional gain [1/(m/s)]")
+    ki: float = Field(0.6, ge=0.0, le=1e3, description="integral gain [1/m]")
+    kd: float = Field(0.02, ge=0.0, le=1e3, description="derivative gain [s/(m/s)]")
+    tau_d: float = Field(0.1, ge=0.0, le=10.0, description="derivative low-pass time constant [s]")
+    k_ff: float = Field(0.5, ge=0.0, le=100.0, description="feed-forward command per m/s [1/(m/s)]")
+    u0: float = Field(0.09, ge=0.0, le=1.0, description="feed-forward static command (rolling resistance) [-]")
+    u_min: float = Field(-1.0, ge=-1.0, le=0.0)
+    u_max: float = Field(1.0, gt=0.0, le=1.0)
+    dt: float = Field(0.05, gt=0.0, le=1.0, description="loop period [s] (paper: 50 ms)")
+
+
+class PID:
+    """Discrete PID speed controller; call :meth:`step` once per ``cfg.dt``."""
+
+    def __init__(self, cfg: PIDConfig | None = None) -> None:
+        self.cfg = cfg or PIDConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = 0.0
+        self._d_filt = 0.0
+        self._prev_meas: float | None = None
+
+    def feedforward(self, v_target: float) -> float:
+        c = self.cfg
+        if v_target == 0.0:
+            return 0.0
+        return math.copysign(c.u0, v_target) + c.k_ff * v_target
+
+    def step(self, v_target: float, v_meas: float, dt: float | None = None) -> float:
+        """Motor command for target and measured speed [m/s]."""
+        c = self.cfg
+        h = c.dt if dt is None else dt
+        e = v_target - v_meas
+        if self._prev_meas is None:
+            self._prev_meas = v_meas
+        raw_d = -(v_meas - self._prev_meas) / h
+        self._prev_meas = v_meas
+        a = h / (c.tau_d + h) if c.tau_d > 0 else 1.0
+        self._d_filt += a * (raw_d - self._d_filt)
+
+        u_unsat = self.feedforward(v_target) + c.kp * e + c.ki * self.integral + c.kd * self._d_filt
+        u = min(max(u_unsat, c.u_min), c.u_max)
+        saturated_same_way = (u_unsat > c.u_max and e > 0) or (u_unsat < c.u_min and e < 0)
+        if not saturated_same_way:
+            self.integral += e * h
+        return u

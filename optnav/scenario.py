@@ -1,0 +1,109 @@
+"""A scenario: everything one run needs, typed and validated; built-ins and TOML files.
+
+Load order: built-in defaults ← scenario TOML ← ``--set key=value`` overrides; the merged
+dict is validated once, so a bad value anywhere is refused before anything runs.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field, model_validator
+
+from optnav.config import ConfigError, Section, apply_overrides, deep_merge, load_toml, validate
+from optnav.models.vehicle import VehicleParams
+from optnav.sim2d.field_config import FieldConfig, RouteConfig
+from optnav.sim2d.physics_config import PhysicsConfig
+from optnav.sim2d.sensors_config import SensorsConfig
+from optnav.sim2d.terrain_config import TerrainConfig
+
+
+class SimConfig(Section):
+    control_hz: float = Field(20.0, gt=0.0, le=1000.0, description="control and EKF rate [Hz] (paper: 20)")
+    max_time: float | None = Field(None, gt=0.0, description="stop after this much simulated time [s] (None = route length based)")
+    progress: bool = Field(True, description="show a progress bar on long runs")
+
+
+class ControllerConfig(Section):
+    """Which controller drives. Later issues add their own sections here."""
+
+    kind: str = Field("reference", description="controller name (see `optnav scenarios --show`)")
+
+
+class ExperimentConfig(Section):
+    trials: int = Field(1, ge=1, le=1000, description="repeats with seeds seed, seed+1, …")
+
+
+class Scenario(Section):
+    name: str = "custom"
+    description: str = ""
+    seed: int = Field(0, ge=0, le=2**31 - 1)
+    vehicle: VehicleParams = VehicleParams()
+    field: FieldConfig = FieldConfig()
+    route: RouteConfig = RouteConfig()
+    terrain: TerrainConfig = TerrainConfig()
+    sensors: SensorsConfig = SensorsConfig()
+    physics: PhysicsConfig = PhysicsConfig()
+    sim: SimConfig = SimConfig()
+    controller: ControllerConfig = ControllerConfig()
+    experiment: ExperimentConfig = ExperimentConfig()
+
+    @model_validator(mode="after")
+    def _drivable(self) -> "Scenario":
+        r_min = self.vehicle.min_turn_radius
+        if self.route.turn_radius < r_min:
+            raise ValueError(
+                f"route.turn_radius = {self.route.turn_radius} m is tighter than the vehicle's minimum "
+                f"turning radius L/tan(max_steer) = {r_min:.3f} m"
+            )
+        if self.route.speed > self.vehicle.max_speed or self.route.turn_speed > self.vehicle.max_speed:
+            raise ValueError(f"route speeds must not exceed vehicle.max_speed = {self.vehicle.max_speed} m/s")
+        n_paths_total = self.field.n_plots * self.field.rows_per_plot - 1
+        if self.route.start_path >= n_paths_total:
+            raise ValueError(f"route.start_path = {self.route.start_path}: the field has paths 0..{n_paths_total - 1}")
+        return self
+
+
+SCENARIO_DIR = "scenarios"
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in scenarios (files ``optnav/scenarios/*.toml``)."""
+    files = resources.files("optnav").joinpath(SCENARIO_DIR).iterdir()
+    return sorted(f.name[:-5] for f in files if f.name.endswith(".toml"))
+
+
+def builtin_dict(name: str) -> dict[str, Any]:
+    """The raw dict of a built-in scenario (before validation)."""
+    if name not in builtin_names():
+        raise ConfigError(f"unknown scenario '{name}'; built-ins: {', '.join(builtin_names())} (or give a .toml path)")
+    with resources.as_file(resources.files("optnav").joinpath(SCENARIO_DIR, f"{name}.toml")) as p:
+        data = load_toml(p)
+    base = data.pop("base", None)
+    if base is not None:
+        data = deep_merge(builtin_dict(base), data)
+    return data
+
+
+def scenario_dict(source: str | Path, overrides: list[str] | None = None) -> dict[str, Any]:
+    """Merged raw dict for a built-in name or a TOML path, with overrides applied."""
+    src = str(source)
+    if src.endswith(".toml") or Path(src).suffix or "/" in src:
+        data = load_toml(src)
+        base = data.pop("base", None)
+        if base is not None:
+            data = deep_merge(builtin_dict(base), data)
+    else:
+        data = builtin_dict(src)
+    return apply_overrides(data, overrides or [])
+
+
+def load_scenario(source: str | Path, overrides: list[str] | None = None) -> Scenario:
+    """Validated :class:`Scenario` from a built-in name or a TOML file (+ ``key=value`` overrides)."""
+    return validate(Scenario, scenario_dict(source, overrides))
+
+
+def scenario_from_dict(data: dict[str, Any]) -> Scenario:
+    return validate(Scenario, data)

@@ -1,0 +1,1 @@
+"""The simulated world: field layout, route, pymunk physics, terrain, sensors, camera."""

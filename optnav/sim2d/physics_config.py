@@ -1,0 +1,15 @@
+"""Configuration of the pymunk physics step and the tyre/motor model."""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from optnav.config import Section
+
+
+class PhysicsConfig(Section):
+    substeps: int = Field(2, ge=1, le=50, description="physics steps per control tick")
+    motor_force: float = Field(400.0, gt=0.0, le=1e5, description="drive force at full command, at standstill [N]")
+    motor_back_emf: float = Field(200.0, ge=0.0, le=1e5, description="force lost per m/s of wheel speed at full command [N s/m]")
+    cornering_stiffness: float = Field(3000.0, gt=0.0, le=1e7, description="lateral force per rad of slip, per axle [N/rad]")
+    yaw_inertia_scale: float = Field(1.0, gt=0.0, le=10.0, description="multiplies the box inertia of the chassis")

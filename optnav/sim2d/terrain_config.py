@@ -1,0 +1,21 @@
+"""Configuration of the rough ground (seeded, spatially correlated) and gullies."""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from optnav.config import Section
+
+
+class TerrainConfig(Section):
+    """Rough ground. ``roughness`` scales everything; 0 gives flat, uniform ground."""
+
+    roughness: float = Field(1.0, ge=0.0, le=10.0, description="overall roughness scale (0 = flat)")
+    correlation_length: float = Field(1.5, gt=0.05, le=100.0, description="spatial correlation of the roughness [m]")
+    rolling_resistance: float = Field(0.04, ge=0.0, le=1.0, description="base rolling-resistance coefficient [-]")
+    rolling_resistance_sigma: float = Field(0.02, ge=0.0, le=1.0, description="std of the rolling-resistance field [-]")
+    side_slope_sigma_deg: float = Field(1.5, ge=0.0, le=30.0, description="std of the local cross slope [deg]")
+    gullies_per_100m: float = Field(4.0, ge=0.0, le=200.0, description="washed-out gullies per 100 m of row")
+    gully_width: float = Field(0.4, gt=0.0, le=10.0, description="gully width along the row [m]")
+    gully_depth: float = Field(0.06, ge=0.0, le=1.0, description="gully depth [m]")
+    friction: float = Field(0.8, gt=0.0, le=2.0, description="tyre–ground friction coefficient [-]")

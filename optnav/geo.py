@@ -1,0 +1,46 @@
+"""Geodesy: WGS-84 latitude/longitude ↔ the local field frame, through pyproj.
+
+The world frame is local ENU (x east, y north) anchored at the field origin. It is realised
+as a transverse Mercator projection centred on the origin with unit scale, which equals
+ENU to well under a millimetre over a field-sized area.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pyproj import Transformer
+
+
+@dataclass(frozen=True)
+class GeoReference:
+    """Converts between lat/lon [deg] and the local world frame [m] at (lat0, lon0)."""
+
+    lat0: float
+    lon0: float
+    _fwd: Transformer = field(init=False, repr=False, compare=False)
+    _inv: Transformer = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        crs = (
+            f"+proj=tmerc +lat_0={self.lat0!r} +lon_0={self.lon0!r} +k=1 "
+            "+x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
+        )
+        object.__setattr__(self, "_fwd", Transformer.from_crs("EPSG:4326", crs, always_xy=True))
+        object.__setattr__(self, "_inv", Transformer.from_crs(crs, "EPSG:4326", always_xy=True))
+
+    def to_local(self, lat, lon):
+        """lat/lon [deg] → (x east, y north) [m]. Scalars or arrays."""
+        x, y = self._fwd.transform(lon, lat)
+        return x, y
+
+    def to_latlon(self, x, y):
+        """(x east, y north) [m] → (lat, lon) [deg]. Scalars or arrays."""
+        lon, lat = self._inv.transform(x, y)
+        return lat, lon
+
+    def to_local_array(self, latlon: np.ndarray) -> np.ndarray:
+        """(N, 2) [lat, lon] → (N, 2) [x, y]."""
+        x, y = self.to_local(latlon[:, 0], latlon[:, 1])
+        return np.column_stack([x, y])

@@ -1,0 +1,110 @@
+"""Messages between simulator, estimators and planners (like ROS message types).
+
+Plain frozen dataclasses so planners and estimators depend on these, not on the simulator.
+Frames: world = local ENU at the field origin; body = x forward, y left; yaw CCW from x.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+# NMEA GGA fix-quality codes
+FIX_NONE, FIX_SINGLE, FIX_RTK, FIX_FLOAT = 0, 1, 4, 5
+
+
+@dataclass(frozen=True)
+class TrueState:
+    """Ground truth of the robot at time t (rear-axle midpoint)."""
+
+    t: float  # [s]
+    x: float  # world [m]
+    y: float  # world [m]
+    yaw: float  # [rad]
+    vx: float  # body forward speed [m/s]
+    vy: float  # body lateral speed (skid) [m/s]
+    yaw_rate: float  # [rad/s]
+    steer: float  # actual ideal steering angle δ [rad]
+    ax: float = 0.0  # body forward acceleration [m/s^2]
+    ay: float = 0.0  # body lateral acceleration [m/s^2]
+    wheel_angle_left: float = 0.0  # rear-left wheel rotation, accumulated [rad]
+    wheel_angle_right: float = 0.0  # rear-right wheel rotation, accumulated [rad]
+    roll: float = 0.0  # chassis roll from the ground [rad]
+    pitch: float = 0.0  # chassis pitch from the ground [rad]
+
+    @property
+    def pose(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.yaw])
+
+
+@dataclass(frozen=True)
+class GPSFix:
+    t: float
+    lat: float  # [deg]
+    lon: float  # [deg]
+    quality: int  # FIX_* code
+    sigma: float  # reported horizontal std [m]
+
+
+@dataclass(frozen=True)
+class IMUReading:
+    t: float
+    gyro_z: float  # yaw rate [rad/s]
+    accel_x: float  # body forward [m/s^2]
+    accel_y: float  # body left [m/s^2]
+    heading: float  # compass yaw, CCW from east [rad]
+
+
+@dataclass(frozen=True)
+class EncoderReading:
+    t: float
+    ticks_left: int  # accumulated quadrature counts, rear-left
+    ticks_right: int  # accumulated quadrature counts, rear-right
+
+
+@dataclass(frozen=True)
+class CameraFrame:
+    t: float
+    image: np.ndarray  # (H, W, 3) uint8 RGB
+    mask: np.ndarray | None = None  # (H, W) bool ground-truth path mask
+    pose: np.ndarray | None = None  # camera-carrier pose used to render (x, y, yaw), truth
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a controller sees at a control tick. ``truth`` is for reference/oracle use only."""
+
+    t: float
+    truth: TrueState
+    gps: GPSFix | None = None
+    imu1: IMUReading | None = None
+    imu2: IMUReading | None = None
+    encoders: EncoderReading | None = None
+    camera: CameraFrame | None = None
+
+
+@dataclass(frozen=True)
+class Action:
+    """Actuator command for one control tick, plus what to log."""
+
+    motor: float  # drive command in [-1, 1]
+    steer: float  # steering servo set-point δ_ref [rad]
+    info: dict[str, float] = field(default_factory=dict)  # logged per tick (fixed keys per controller)
+    events: tuple[str, ...] = ()  # e.g. "mode gps->dwa: path detected"
+    done: bool = False  # controller asks to stop (route finished or safe stop)
+    stop_reason: str = ""
+
+
+@dataclass
+class EpisodeContext:
+    """Handed to ``Controller.reset``: what is known before the run starts."""
+
+    scenario: Any  # optnav.scenario.Scenario
+    field: Any  # optnav.sim2d.field.Field
+    route: Any  # optnav.sim2d.route.Route (the ground-truth desired path)
+    geo: Any  # optnav.geo.GeoReference
+    dt: float  # control period [s]
+    seed: int
+    waypoints: Any = None  # recorded waypoint table (lat, lon, ...) for GPS navigators

@@ -1,0 +1,199 @@
+"""Trajectory metrics of the paper (§2.5): lateral distance from the desired to the driven path.
+
+The desired path is sampled every ``spacing`` = 0.05 m of arc length; at each sample the
+lateral error is the Euclidean distance to the driven path taken as a polyline (distance to
+the nearest segment, not the nearest logged vertex). Samples inherit the route's row/turn
+label so the paper's rows-vs-turns split falls out of the same array.
+
+All inputs and outputs here are SI (metres); :func:`trajectory_metrics` reports centimetres
+in keys ending ``_cm`` (the edge). Functions take plain arrays so studies can reuse them
+on recorded (real) trajectories.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+SAMPLE_SPACING = 0.05  # [m] the paper's sampling of the desired path
+COVERAGE_TOLERANCE = 0.40  # [m] a desired sample counts as driven when within this distance
+END_TOLERANCE = 0.50  # [m] the route end counts as reached when the driven path comes this close
+COMPLETION_FRACTION = 0.98  # coverage needed (with the end reached) for route_completed
+
+
+def path_length(xy: np.ndarray) -> float:
+    """Length of a polyline (N, 2) [m]."""
+    xy = np.asarray(xy, dtype=float)
+    if len(xy) < 2:
+        return 0.0
+    return float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+
+
+def arc_length(xy: np.ndarray) -> np.ndarray:
+    """Cumulative arc length (N,) of a polyline (N, 2) [m], starting at 0."""
+    xy = np.asarray(xy, dtype=float)
+    s = np.zeros(len(xy))
+    if len(xy) > 1:
+        s[1:] = np.cumsum(np.hypot(*np.diff(xy, axis=0).T))
+    return s
+
+
+def resample_path(xy: np.ndarray, spacing: float = SAMPLE_SPACING) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points every ``spacing`` metres of arc length along polyline ``xy`` (N, 2).
+
+    Returns ``(samples (K, 2), s (K,), src (K,))`` where ``src`` is the index of the input
+    vertex that starts the segment holding each sample (for carrying labels over). The
+    last vertex is always included.
+    """
+    xy = np.asarray(xy, dtype=float)
+    if xy.ndim != 2 or xy.shape[1] != 2 or len(xy) == 0:
+        raise ValueError(f"path must be an (N, 2) array with N >= 1, got shape {xy.shape}")
+    if not spacing > 0:
+        raise ValueError(f"spacing must be > 0 m, got {spacing}")
+    s_in = arc_length(xy)
+    total = s_in[-1]
+    s = np.arange(0.0, total, spacing)
+    if len(s) == 0 or total - s[-1] > 1e-9:
+        s = np.append(s, total)
+    samples = np.column_stack([np.interp(s, s_in, xy[:, 0]), np.interp(s, s_in, xy[:, 1])])
+    src = np.clip(np.searchsorted(s_in, s, side="right") - 1, 0, len(xy) - 1)
+    return samples, s, src
+
+
+def _segment_distance(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points q (..., 2) to segments a→b (..., 2), broadcast."""
+    ab = b - a
+    denom = np.einsum("...i,...i->...", ab, ab)
+    t = np.einsum("...i,...i->...", q - a, ab) / np.where(denom > 0.0, denom, 1.0)
+    t = np.clip(t, 0.0, 1.0)
+    p = a + t[..., None] * ab
+    return np.hypot(q[..., 0] - p[..., 0], q[..., 1] - p[..., 1])
+
+
+def polyline_distance(points: np.ndarray, polyline: np.ndarray, k: int = 8) -> np.ndarray:
+    """Distance [m] from each of ``points`` (K, 2) to the polyline (N, 2).
+
+    A cKDTree on the polyline's vertices gives the ``k`` nearest vertices; the segments
+    on either side of each are projected onto exactly. A query is provably exact when the
+    k-th neighbour is further than (best distance + half the longest segment); the few
+    that are not (sparse or jumping polylines) are redone with a ball query.
+    """
+    q = np.asarray(points, dtype=float).reshape(-1, 2)
+    line = np.asarray(polyline, dtype=float)
+    if line.ndim != 2 or line.shape[1] != 2 or len(line) == 0:
+        raise ValueError(f"polyline must be an (N, 2) array with N >= 1, got shape {line.shape}")
+    if not np.all(np.isfinite(line)):
+        raise ValueError("polyline contains NaN or inf")
+    n = len(line)
+    if len(q) == 0:
+        return np.zeros(0)
+    if n == 1:
+        return np.hypot(*(q - line[0]).T)
+    tree = cKDTree(line)
+    kk = min(k, n)
+    dk, idx = tree.query(q, k=kk)
+    if kk == 1:
+        dk, idx = dk[:, None], idx[:, None]
+    # segment j joins vertices j and j+1; vertex i touches segments i-1 and i
+    seg = np.concatenate([idx - 1, idx], axis=1)
+    seg = np.clip(seg, 0, n - 2)
+    d = _segment_distance(q[:, None, :], line[seg], line[seg + 1]).min(axis=1)
+
+    half_max_seg = 0.5 * float(np.max(np.hypot(*np.diff(line, axis=0).T)))
+    unsure = np.flatnonzero((dk[:, -1] <= d + half_max_seg) & (kk < n))
+    for i in unsure:
+        verts = np.asarray(tree.query_ball_point(q[i], d[i] + half_max_seg + 1e-12), dtype=int)
+        if len(verts) == 0:
+            continue
+        s2 = np.clip(np.concatenate([verts - 1, verts]), 0, n - 2)
+        d[i] = min(d[i], float(_segment_distance(q[i][None, :], line[s2], line[s2 + 1]).min()))
+    return d
+
+
+@dataclass(frozen=True)
+class LateralErrors:
+    """Lateral error of the driven path at each sample of the desired path."""
+
+    xy: np.ndarray  # (K, 2) desired-path samples [m]
+    s: np.ndarray  # (K,) arc length along the desired path [m]
+    error: np.ndarray  # (K,) distance to the driven path [m]
+    is_turn: np.ndarray  # (K,) bool, label of the desired path at the sample
+    path_index: np.ndarray  # (K,) int, row path of the sample (-1 in turns)
+
+
+def lateral_errors(
+    desired_xy: np.ndarray,
+    driven_xy: np.ndarray,
+    is_turn: np.ndarray | None = None,
+    path_index: np.ndarray | None = None,
+    spacing: float = SAMPLE_SPACING,
+) -> LateralErrors:
+    """Sample ``desired_xy`` (N, 2) every ``spacing`` m and measure the distance to ``driven_xy``.
+
+    ``is_turn`` / ``path_index`` (N,) are per-vertex labels of the desired path (the route's);
+    each sample takes the label of the desired-path segment it lies on.
+    """
+    desired_xy = np.asarray(desired_xy, dtype=float)
+    samples, s, src = resample_path(desired_xy, spacing)
+    err = polyline_distance(samples, driven_xy)
+    turn = np.zeros(len(s), bool) if is_turn is None else np.asarray(is_turn, bool)[src]
+    pidx = np.full(len(s), -1, int) if path_index is None else np.asarray(path_index, int)[src]
+    return LateralErrors(xy=samples, s=s, error=err, is_turn=turn, path_index=pidx)
+
+
+def _stats_cm(e: np.ndarray) -> tuple[float | None, float | None]:
+    if len(e) == 0:
+        return None, None
+    return float(np.mean(e) * 100.0), float(np.max(e) * 100.0)
+
+
+def trajectory_metrics(
+    desired_xy: np.ndarray,
+    driven_xy: np.ndarray,
+    is_turn: np.ndarray | None = None,
+    path_index: np.ndarray | None = None,
+    spacing: float = SAMPLE_SPACING,
+    coverage_tolerance: float = COVERAGE_TOLERANCE,
+    end_tolerance: float = END_TOLERANCE,
+    crop_contacts: int | None = None,
+) -> dict:
+    """The paper's trajectory metrics as a flat dict (JSON-ready; ``None`` where undefined).
+
+    Keys: ``lateral_error_{mean,max,rms,p95}_cm`` overall, ``lateral_error_rows_{mean,max}_cm``,
+    ``lateral_error_turns_{mean,max}_cm``, ``route_coverage`` (fraction of desired samples
+    within ``coverage_tolerance`` m of the driven path), ``route_end_reached`` (driven path
+    within ``end_tolerance`` m of the desired end), ``route_completed`` (end reached and
+    coverage ≥ 98 %), ``distance_m`` (driven), ``desired_length_m``, ``crop_contacts``.
+    """
+    driven_xy = np.asarray(driven_xy, dtype=float)
+    desired_xy = np.asarray(desired_xy, dtype=float)
+    le = lateral_errors(desired_xy, driven_xy, is_turn, path_index, spacing)
+    e = le.error
+    mean, mx = _stats_cm(e)
+    rows_mean, rows_max = _stats_cm(e[~le.is_turn])
+    turns_mean, turns_max = _stats_cm(e[le.is_turn])
+    coverage = float(np.mean(e <= coverage_tolerance))
+    end_dist = float(polyline_distance(desired_xy[-1:], driven_xy)[0])
+    end_reached = end_dist <= end_tolerance
+    out = {
+        "lateral_error_mean_cm": mean,
+        "lateral_error_rows_mean_cm": rows_mean,
+        "lateral_error_turns_mean_cm": turns_mean,
+        "lateral_error_max_cm": mx,
+        "lateral_error_rows_max_cm": rows_max,
+        "lateral_error_turns_max_cm": turns_max,
+        "lateral_error_rms_cm": float(math.sqrt(np.mean(e**2)) * 100.0),
+        "lateral_error_p95_cm": float(np.percentile(e, 95) * 100.0),
+        "route_coverage": coverage,
+        "route_end_reached": bool(end_reached),
+        "route_completed": bool(end_reached and coverage >= COMPLETION_FRACTION),
+        "distance_m": path_length(driven_xy),
+        "desired_length_m": path_length(desired_xy),
+        "samples": int(len(e)),
+    }
+    if crop_contacts is not None:
+        out["crop_contacts"] = int(crop_contacts)
+    return out

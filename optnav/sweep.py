@@ -1,0 +1,426 @@
+"""The sweep engine: run every design point × seed of a :class:`SweepConfig` on Dask.
+
+Runs go through ``dask.distributed``: an embedded ``LocalCluster`` (worker processes, one
+thread each) by default, or an existing cluster given by its scheduler address — the same
+code path (a ``Client``). Each finished run is written by the client to its own Parquet part
+``DIR/runs/<run_id>.parquet`` (temp file + rename, so a part is whole or absent); the parts
+are consolidated into ``DIR/results.parquet`` at the end and on every start. A sweep that
+is killed and started again skips the runs whose part exists, so every run is in the table
+exactly once. A run that raises is recorded with ``status = "failed"`` and its error.
+
+Workers stay alive across runs and execute :func:`execute_run`, whose experiment lookup and
+scenario build are cached per worker process (``functools.lru_cache``), so imported models
+and compiled JAX functions are reused by every later run on that worker. The engine itself
+imports neither torch nor JAX.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import json
+import logging
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+import traceback
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping
+
+import pandas as pd
+
+from optnav.config import ConfigError
+from optnav.sweep_config import RunSpec, SweepConfig, base_dict_for, load_sweep, validate_points
+
+RunFn = Callable[[Any, Path], Mapping[str, Any]]
+"""A run function: ``(scenario: Scenario, out_dir: Path) -> metrics dict``."""
+
+RUNS_DIR = "runs"
+ARTIFACTS_DIR = "artifacts"
+RESULTS_FILE = "results.parquet"
+SUMMARY_FILE = "sweep.json"
+META_COLUMNS = ["run_id", "index", "variant", "seed", "status", "error", "wall_s", "worker", "finished_at"]
+METRIC_PREFIX = "metric."
+
+
+# ---- what a worker runs ---------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=None)
+def _experiment_fn(kind: str) -> Callable[..., Mapping[str, Any]]:
+    """The experiment callable for ``kind`` from ``optnav.experiments.EXPERIMENTS`` (imported once)."""
+    from optnav.experiments import EXPERIMENTS
+
+    if kind not in EXPERIMENTS:
+        raise ConfigError(f"unknown experiment kind '{kind}'; known: {', '.join(sorted(EXPERIMENTS))}")
+    module, attr = EXPERIMENTS[kind].split(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+@functools.lru_cache(maxsize=256)
+def _scenario(scenario_json: str) -> Any:
+    """Validated Scenario for a JSON dict (cached: repeated points build it once per worker)."""
+    from optnav.scenario import scenario_from_dict
+
+    return scenario_from_dict(json.loads(scenario_json))
+
+
+def run_experiment(scenario: Any, out_dir: Path) -> Mapping[str, Any]:
+    """The default run function: the scenario's experiment for its seed, without a progress bar."""
+    kind = getattr(scenario.experiment, "kind", "single")
+    return _experiment_fn(kind)(scenario, out_dir, False)
+
+
+def flatten_metrics(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Scalar metrics as flat ``a.b`` keys; lists (e.g. per-trial entries) are left out."""
+    out: dict[str, Any] = {}
+    for k, v in metrics.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(v, Mapping):
+            out.update(flatten_metrics(v, key))
+        elif isinstance(v, bool) or v is None or isinstance(v, str):
+            out[key] = v
+        elif isinstance(v, (int, float)):
+            out[key] = float(v) if isinstance(v, float) else int(v)
+        elif hasattr(v, "item") and getattr(v, "ndim", 1) == 0:  # numpy scalar
+            out[key] = v.item()
+    return out
+
+
+def execute_run(spec: RunSpec, run_fn: RunFn | None, artifacts_root: str | None) -> dict[str, Any]:
+    """Run one design point on a worker and return its table row (never raises)."""
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {"run_id": spec.run_id, "status": "ok", "error": None}
+    tmp: str | None = None
+    try:
+        scenario = _scenario(json.dumps(spec.scenario, sort_keys=True))
+        if artifacts_root is not None:
+            out_dir = Path(artifacts_root) / spec.run_id
+            if out_dir.exists():
+                shutil.rmtree(out_dir)
+            out_dir.mkdir(parents=True)
+        else:
+            tmp = tempfile.mkdtemp(prefix=f"optnav-run-{spec.run_id}-")
+            out_dir = Path(tmp)
+        metrics = (run_fn or run_experiment)(scenario, out_dir)
+        if not isinstance(metrics, Mapping):
+            raise TypeError(f"run function returned {type(metrics).__name__}, expected a metrics dict")
+        row.update({METRIC_PREFIX + k: v for k, v in flatten_metrics(metrics).items()})
+    except (Exception, SystemExit) as exc:  # a run's failure is data, not the sweep's end
+        last = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
+        where = f" (at {Path(last[0].filename).name}:{last[0].lineno})" if last else ""
+        row.update(status="failed", error=f"{type(exc).__name__}: {exc}{where}".strip())
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    row["wall_s"] = time.perf_counter() - t0
+    row["worker"] = f"{os.uname().nodename}:{os.getpid()}"
+    return row
+
+
+# ---- the table ------------------------------------------------------------------------------
+
+
+def _cell(v: Any) -> Any:
+    """A value Parquet can hold in a column (lists and dicts as JSON text)."""
+    if isinstance(v, (list, tuple, dict)):
+        return json.dumps(v, sort_keys=True, default=str)
+    return v
+
+
+def row_for(spec: RunSpec, result: Mapping[str, Any]) -> dict[str, Any]:
+    """The full table row: meta columns, swept values (by dotted key), seed, metrics."""
+    row = {
+        "run_id": spec.run_id,
+        "index": spec.index,
+        "variant": spec.variant,
+        "seed": spec.seed,
+        "status": result.get("status", "failed"),
+        "error": result.get("error"),
+        "wall_s": float(result.get("wall_s", math.nan)),
+        "worker": result.get("worker"),
+        "finished_at": time.time(),
+    }
+    row.update({k: _cell(v) for k, v in spec.values.items()})
+    row.update({k: _cell(v) for k, v in result.items() if k.startswith(METRIC_PREFIX)})
+    return row
+
+
+def write_part(runs_dir: Path, row: Mapping[str, Any]) -> Path:
+    """Write one run's row to ``runs_dir/<run_id>.parquet`` atomically (temp file + rename)."""
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    final = runs_dir / f"{row['run_id']}.parquet"
+    fd, tmp = tempfile.mkstemp(dir=runs_dir, prefix=f".{row['run_id']}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        pd.DataFrame([dict(row)]).to_parquet(tmp, index=False)
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, final)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return final
+
+
+def _clean_column(col: pd.Series) -> pd.Series:
+    """Object columns of mixed types: numbers become float, anything else text (Parquet needs one type)."""
+    if col.dtype != object:
+        return col
+    kinds = {type(v) for v in col.dropna()}
+    if len(kinds) <= 1:
+        return col
+    if kinds <= {int, float}:
+        return col.astype(float)
+    return col.map(lambda v: None if v is None or (isinstance(v, float) and math.isnan(v)) else str(v))
+
+
+def read_parts(runs_dir: Path) -> pd.DataFrame:
+    """All finished runs in ``runs_dir`` (one row per run_id; a rerun's newer part wins)."""
+    files = sorted(runs_dir.glob("*.parquet")) if runs_dir.is_dir() else []
+    frames = []
+    for f in files:
+        try:
+            frames.append(pd.read_parquet(f))
+        except Exception:  # a part damaged outside the engine: treat the run as not done
+            f.unlink(missing_ok=True)
+    if not frames:
+        return pd.DataFrame(columns=META_COLUMNS)
+    with warnings.catch_warnings():  # all-NA columns (e.g. error of an ok run) are fine to concat
+        warnings.simplefilter("ignore", FutureWarning)
+        df = pd.concat(frames, ignore_index=True, sort=False)
+    df = df.sort_values("finished_at").drop_duplicates("run_id", keep="last")
+    return df
+
+
+def consolidate(out_dir: Path, specs: Iterable[RunSpec] | None = None) -> pd.DataFrame:
+    """Rebuild ``out_dir/results.parquet`` from the part files (atomically); returns the table.
+
+    Rows are in design order; columns: meta, swept keys, metrics (``metric.*``, sorted).
+    """
+    out_dir = Path(out_dir)
+    df = read_parts(out_dir / RUNS_DIR)
+    if specs is not None and len(df):
+        order = {s.run_id: s.index for s in specs}
+        df["index"] = df["run_id"].map(order).fillna(df["index"]).astype(int)
+    df = df.sort_values(["index", "run_id"]).reset_index(drop=True) if len(df) else df
+    metrics = sorted(c for c in df.columns if c.startswith(METRIC_PREFIX))
+    others = [c for c in df.columns if c not in META_COLUMNS and c not in metrics]
+    df = df[[c for c in META_COLUMNS if c in df.columns] + others + metrics]
+    df = df.apply(_clean_column)
+    fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=".results.", suffix=".tmp")
+    os.close(fd)
+    try:
+        df.to_parquet(tmp, index=False)
+        os.replace(tmp, out_dir / RESULTS_FILE)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return df
+
+
+def load_results(out_dir: str | Path) -> pd.DataFrame:
+    """The consolidated table of a sweep folder (rebuilt from the parts if they are newer)."""
+    out_dir = Path(out_dir)
+    res = out_dir / RESULTS_FILE
+    runs = out_dir / RUNS_DIR
+    parts = list(runs.glob("*.parquet")) if runs.is_dir() else []
+    if not res.exists() or any(p.stat().st_mtime > res.stat().st_mtime for p in parts):
+        if not parts and not res.exists():
+            raise FileNotFoundError(f"'{out_dir}' holds no sweep results ({RESULTS_FILE} or {RUNS_DIR}/)")
+        return consolidate(out_dir)
+    return pd.read_parquet(res)
+
+
+# ---- the cluster ----------------------------------------------------------------------------
+
+
+class _Cluster:
+    """A ``Client`` to an existing scheduler, or to an embedded ``LocalCluster`` we own."""
+
+    def __init__(self, scheduler: str | None, workers: int):
+        from distributed import Client, LocalCluster
+
+        self.cluster = None
+        if scheduler:
+            self.client = Client(scheduler, timeout="30s")
+        else:
+            self.cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+            self.client = Client(self.cluster)
+        self.address = self.client.scheduler.address
+
+    def close(self) -> None:
+        try:
+            self.client.close()
+        finally:
+            if self.cluster is not None:
+                self.cluster.close()
+
+
+# ---- the sweep ------------------------------------------------------------------------------
+
+
+@dataclass
+class SweepSummary:
+    name: str
+    out_dir: str
+    n_total: int
+    n_skipped: int
+    n_run: int
+    n_ok: int
+    n_failed: int
+    wall_s: float
+    runs_per_min: float
+    scheduler: str
+    workers: int
+    fingerprint: str
+    started_at: float
+    swept_keys: list[str] = field(default_factory=list)
+    variants: list[str] = field(default_factory=list)
+    seeds: list[int] = field(default_factory=list)
+    base: str = ""
+
+    def line(self) -> str:
+        return (
+            f"sweep '{self.name}': {self.n_run} runs ({self.n_ok} ok, {self.n_failed} failed; "
+            f"{self.n_skipped} already done) in {self.wall_s:.1f} s wall — {self.runs_per_min:.1f} runs/min; "
+            f"table: {Path(self.out_dir) / RESULTS_FILE}"
+        )
+
+
+def _check_folder(out_dir: Path, cfg: SweepConfig, force: bool) -> None:
+    prev = out_dir / SUMMARY_FILE
+    if not prev.exists() or force:
+        return
+    try:
+        old = json.loads(prev.read_text()).get("fingerprint")
+    except (OSError, json.JSONDecodeError):
+        return
+    if old and old != cfg.fingerprint():
+        raise ConfigError(
+            f"'{out_dir}' holds results of a sweep with a different base or [set] "
+            f"(fingerprint {old} ≠ {cfg.fingerprint()}); use another --out, or --force to mix them"
+        )
+
+
+def run_sweep(
+    sweep: SweepConfig | str | Path,
+    out_dir: str | Path,
+    *,
+    scheduler: str | None = None,
+    workers: int = 2,
+    run_fn: RunFn | None = None,
+    retry_failed: bool = False,
+    force: bool = False,
+    progress: bool = True,
+    root: Path | None = None,
+    max_runs: int | None = None,
+) -> tuple[pd.DataFrame, SweepSummary]:
+    """Run a sweep into ``out_dir``; returns the consolidated table and a summary.
+
+    ``sweep`` is a :class:`SweepConfig` or a path to its TOML. ``run_fn(scenario, out_dir)``
+    replaces the real experiment (tests, custom studies); it must be importable by workers.
+    Runs already in ``out_dir`` are skipped (failed ones too, unless ``retry_failed``).
+    ``max_runs`` stops submitting after that many new runs (for staged sweeps).
+    """
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    if not isinstance(sweep, SweepConfig):
+        sweep, root = load_sweep(sweep)
+    if workers < 1:
+        raise ConfigError(f"--workers = {workers}: need at least 1")
+    out = Path(out_dir)
+    specs = sweep.runs(base_dict_for(sweep, root))
+    validate_points(sweep, specs)  # every point's scenario, before any run
+    out.mkdir(parents=True, exist_ok=True)
+    _check_folder(out, sweep, force)
+    runs_dir = out / RUNS_DIR
+    runs_dir.mkdir(exist_ok=True)
+    for stale in runs_dir.glob(".*.tmp"):  # left by a kill mid-write
+        stale.unlink(missing_ok=True)
+
+    done = consolidate(out, specs)
+    done_ok = set(done.loc[done["status"] == "ok", "run_id"]) if len(done) else set()
+    done_all = set(done["run_id"]) if len(done) else set()
+    skip = done_ok if retry_failed else done_all
+    todo = [s for s in specs if s.run_id not in skip]
+    if max_runs is not None:
+        todo = todo[:max_runs]
+    n_skipped = sum(1 for s in specs if s.run_id in skip)
+
+    artifacts = str((out / ARTIFACTS_DIR).resolve()) if sweep.keep_artifacts else None
+    started = time.time()
+    t0 = time.perf_counter()
+    n_ok = n_failed = 0
+    address = scheduler or "embedded LocalCluster"
+    n_workers = workers
+    if todo:
+        cluster = _Cluster(scheduler, workers)
+        address = scheduler or f"LocalCluster {cluster.address}"
+        n_workers = len(cluster.client.scheduler_info().get("workers", {})) or workers
+        try:
+            by_key = {}
+            futures = []
+            for spec in todo:
+                fut = cluster.client.submit(execute_run, spec, run_fn, artifacts, key=f"run-{spec.run_id}", pure=False)
+                by_key[fut.key] = spec
+                futures.append(fut)
+            bar = tqdm(total=len(todo), desc=sweep.name, unit="run", disable=not progress, dynamic_ncols=True, file=sys.stderr)
+            with bar:
+                for fut in as_completed(futures):
+                    spec = by_key[fut.key]
+                    try:
+                        result = fut.result()
+                    except Exception as exc:  # the worker died (KilledWorker, ...)
+                        result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "wall_s": math.nan}
+                    write_part(runs_dir, row_for(spec, result))
+                    if result.get("status") == "ok":
+                        n_ok += 1
+                    else:
+                        n_failed += 1
+                    bar.set_postfix(done=n_ok + n_failed, failed=n_failed, refresh=False)
+                    bar.update(1)
+                    fut.release()
+        finally:
+            cluster.close()
+    wall = time.perf_counter() - t0
+    table = consolidate(out, specs)
+    n_run = n_ok + n_failed
+    summary = SweepSummary(
+        name=sweep.name,
+        out_dir=str(out),
+        n_total=len(specs),
+        n_skipped=n_skipped,
+        n_run=n_run,
+        n_ok=n_ok,
+        n_failed=n_failed,
+        wall_s=wall,
+        runs_per_min=60.0 * n_run / wall if wall > 0 and n_run else 0.0,
+        scheduler=address,
+        workers=n_workers,
+        fingerprint=sweep.fingerprint(),
+        started_at=started,
+        swept_keys=sweep.swept_keys,
+        variants=[v for v in sweep.variant_names() if v is not None],
+        seeds=list(sweep.seeds),
+        base=sweep.base,
+    )
+    info = dict(summary.__dict__)
+    info["sweep"] = sweep.model_dump(mode="json")
+    info["table"] = {"rows": int(len(table)), "ok": int((table["status"] == "ok").sum()) if len(table) else 0}
+    tmp = out / f".{SUMMARY_FILE}.tmp"
+    tmp.write_text(json.dumps(info, indent=2, default=str))
+    os.replace(tmp, out / SUMMARY_FILE)
+    return table, summary

@@ -1,0 +1,326 @@
+"""A sweep: one base scenario, a design over dotted scenario keys, and seeds (validated).
+
+A sweep file (TOML) looks like::
+
+    name = "pp-gains"
+    base = "paper-gps"               # built-in scenario name or a .toml path (relative to this file)
+    seeds = [0, 1, 2]                # or seeds = 3 (meaning 0, 1, 2)
+
+    [set]                            # overrides applied to every run
+    "field.n_plots" = 1
+
+    [grid]                           # full factorial over these keys ...
+    "pure_pursuit.lookahead" = [1.0, 1.5, 2.0]
+
+    [random]                         # ... or a seeded random design (not both)
+    n = 20
+    seed = 0
+    params."dwa.alpha" = { low = 0.1, high = 1.0 }
+    params."perception.mode" = { choices = ["unet", "oracle"] }
+
+    [variants.nmpc]                  # optional named methods, crossed with the design
+    "controller.kind" = "nmpc"
+
+Every design point's scenario is built and validated before anything runs
+(:meth:`SweepConfig.validate_points`), so a misspelt key or an out-of-range value stops the
+sweep at once with a one-line :class:`~optnav.config.ConfigError`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+from pydantic import Field, field_validator, model_validator
+
+from optnav.config import ConfigError, Section, load_toml, validate
+
+MAX_SEED = 2**31 - 1
+
+
+def flatten_keys(data: Mapping[str, Any], prefix: str = "", stop_at_lists: bool = False) -> dict[str, Any]:
+    """``{"a": {"b": 1}, "c.d": 2}`` → ``{"a.b": 1, "c.d": 2}`` (TOML dotted or quoted keys alike)."""
+    out: dict[str, Any] = {}
+    for k, v in data.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(v, Mapping):
+            out.update(flatten_keys(v, key, stop_at_lists))
+        else:
+            out[key] = v
+    return out
+
+
+def set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
+    """Set ``data["a"]["b"] = value`` for ``key = "a.b"`` (creating sections as needed)."""
+    parts = key.split(".")
+    if any(not p for p in parts):
+        raise ConfigError(f"sweep key '{key}': empty part in dotted key")
+    node = data
+    for part in parts[:-1]:
+        nxt = node.setdefault(part, {})
+        if not isinstance(nxt, dict):
+            raise ConfigError(f"sweep key '{key}': '{part}' is a value, not a section")
+        node = nxt
+    node[parts[-1]] = value
+
+
+class RandomParam(Section):
+    """One randomly drawn key: uniform in [low, high] (log-uniform with ``log``), or one of ``choices``."""
+
+    low: float | None = Field(None, description="lower bound (inclusive)")
+    high: float | None = Field(None, description="upper bound (inclusive)")
+    log: bool = Field(False, description="draw uniformly in log space (low, high > 0)")
+    integer: bool = Field(False, description="round the draw to an integer")
+    choices: list[Any] | None = Field(None, min_length=1, description="draw one of these values")
+
+    @model_validator(mode="after")
+    def _range(self) -> "RandomParam":
+        if self.choices is not None:
+            if self.low is not None or self.high is not None:
+                raise ValueError("give either choices or low/high, not both")
+            return self
+        if self.low is None or self.high is None:
+            raise ValueError("needs low and high (or choices)")
+        if not (math.isfinite(self.low) and math.isfinite(self.high)) or self.high < self.low:
+            raise ValueError(f"needs finite low <= high, got low={self.low}, high={self.high}")
+        if self.log and self.low <= 0.0:
+            raise ValueError(f"log = true needs low > 0, got low={self.low}")
+        return self
+
+    def draw(self, rng: np.random.Generator, n: int) -> list[Any]:
+        if self.choices is not None:
+            return [self.choices[i] for i in rng.integers(0, len(self.choices), size=n)]
+        if self.log:
+            vals = np.exp(rng.uniform(np.log(self.low), np.log(self.high), size=n))
+        else:
+            vals = rng.uniform(self.low, self.high, size=n)
+        if self.integer:
+            return [int(round(v)) for v in vals]
+        return [float(v) for v in vals]
+
+
+class RandomDesign(Section):
+    n: int = Field(..., ge=1, le=1_000_000, description="number of design points")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="seed of the design draw (not of the runs)")
+    params: dict[str, RandomParam] = Field(..., min_length=1, description="dotted scenario key → distribution")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep: a design point (variant + swept values) and a seed."""
+
+    index: int
+    run_id: str
+    variant: str | None
+    values: dict[str, Any]
+    seed: int
+    scenario: dict[str, Any]  # raw (unvalidated) scenario dict, JSON-able
+
+
+def run_id_for(variant: str | None, values: Mapping[str, Any], seed: int) -> str:
+    """Stable 16-hex id of a design point + seed (independent of design order and Python run)."""
+    key = json.dumps({"variant": variant, "values": dict(values), "seed": int(seed)}, sort_keys=True, default=str)
+    return hashlib.sha1(key.encode()).hexdigest()[:16]
+
+
+class SweepConfig(Section):
+    """A validated sweep description; see the module docstring for the file format."""
+
+    name: str = Field("sweep", min_length=1)
+    description: str = ""
+    base: str = Field(..., min_length=1, description="base scenario: built-in name or .toml path")
+    seeds: list[int] = Field(..., min_length=1, description="run seeds (or a count n → 0..n-1)")
+    set: dict[str, Any] = Field(default_factory=dict, description="dotted key → value for every run")
+    grid: dict[str, list[Any]] = Field(default_factory=dict, description="dotted key → values (full factorial)")
+    random: RandomDesign | None = None
+    variants: dict[str, dict[str, Any]] = Field(default_factory=dict, description="named override sets (methods)")
+    keep_artifacts: bool = Field(True, description="keep each run's output folder under DIR/artifacts/")
+    one_trial_per_run: bool = Field(True, description="set experiment.trials = 1 unless the sweep sets it")
+
+    @field_validator("seeds", mode="before")
+    @classmethod
+    def _seeds(cls, v: Any) -> Any:
+        if isinstance(v, bool):
+            raise ValueError("seeds must be a count or a list of integers")
+        if isinstance(v, int):
+            if v < 1:
+                raise ValueError(f"a seed count must be >= 1, got {v}")
+            return list(range(v))
+        return v
+
+    @field_validator("seeds")
+    @classmethod
+    def _seed_range(cls, v: list[int]) -> list[int]:
+        bad = [s for s in v if not 0 <= s <= MAX_SEED]
+        if bad:
+            raise ValueError(f"seeds must lie in 0..{MAX_SEED}, got {bad[0]}")
+        if len(set(v)) != len(v):
+            raise ValueError("seeds must not repeat")
+        return v
+
+    @field_validator("set", "variants", mode="before")
+    @classmethod
+    def _flatten_set(cls, v: Any, info: Any) -> Any:
+        if not isinstance(v, Mapping):
+            return v
+        if info.field_name == "variants":
+            return {name: flatten_keys(o) if isinstance(o, Mapping) else o for name, o in v.items()}
+        return flatten_keys(v)
+
+    @field_validator("grid", mode="before")
+    @classmethod
+    def _flatten_grid(cls, v: Any) -> Any:
+        return flatten_keys(v) if isinstance(v, Mapping) else v
+
+    @field_validator("grid")
+    @classmethod
+    def _grid_nonempty(cls, v: dict[str, list[Any]]) -> dict[str, list[Any]]:
+        for k, vals in v.items():
+            if not vals:
+                raise ValueError(f"grid key '{k}' has no values")
+            if len({json.dumps(x, sort_keys=True, default=str) for x in vals}) != len(vals):
+                raise ValueError(f"grid key '{k}' repeats a value")
+        return v
+
+    @field_validator("random", mode="before")
+    @classmethod
+    def _flatten_random(cls, v: Any) -> Any:
+        if isinstance(v, Mapping) and isinstance(v.get("params"), Mapping):
+            params = {}
+            # params."a.b" = {low=..}: the leaf tables are the distributions, the path is the key
+            def walk(node: Mapping[str, Any], prefix: str) -> None:
+                for k, sub in node.items():
+                    key = f"{prefix}.{k}" if prefix else k
+                    if isinstance(sub, Mapping) and not (set(sub) & set(RandomParam.model_fields)):
+                        walk(sub, key)
+                    else:
+                        params[key] = sub
+            walk(v["params"], "")
+            return {**v, "params": params}
+        return v
+
+    @model_validator(mode="after")
+    def _design(self) -> "SweepConfig":
+        if self.grid and self.random is not None:
+            raise ValueError("give either [grid] or [random], not both")
+        swept = set(self.grid) | (set(self.random.params) if self.random else set())
+        fixed = set(self.set)
+        both = sorted(swept & fixed)
+        if both:
+            raise ValueError(f"key '{both[0]}' is both swept and fixed in [set]")
+        for name, over in self.variants.items():
+            clash = sorted(swept & set(over))
+            if clash:
+                raise ValueError(f"variant '{name}' sets swept key '{clash[0]}'")
+        return self
+
+    # ---- the design -------------------------------------------------------------------------
+
+    @property
+    def swept_keys(self) -> list[str]:
+        """Dotted keys the design varies, in file order."""
+        if self.random is not None:
+            return list(self.random.params)
+        return list(self.grid)
+
+    def points(self) -> list[dict[str, Any]]:
+        """Design points (swept key → value), without variants and seeds."""
+        if self.random is not None:
+            rng = np.random.default_rng(self.random.seed)
+            cols = {k: p.draw(rng, self.random.n) for k, p in self.random.params.items()}
+            return [{k: cols[k][i] for k in cols} for i in range(self.random.n)]
+        if not self.grid:
+            return [{}]
+        keys = list(self.grid)
+        return [dict(zip(keys, combo)) for combo in itertools.product(*(self.grid[k] for k in keys))]
+
+    def variant_names(self) -> list[str | None]:
+        return list(self.variants) if self.variants else [None]
+
+    def scenario_dict(self, base_dict: Mapping[str, Any], variant: str | None, values: Mapping[str, Any], seed: int) -> dict[str, Any]:
+        """Raw scenario dict of one run: base ← [set] ← variant ← design values ← seed."""
+        data = json.loads(json.dumps(base_dict))  # deep copy, and proves it is JSON-able
+        overrides: dict[str, Any] = dict(self.set)
+        if variant is not None:
+            overrides.update(self.variants[variant])
+        overrides.update(values)
+        if self.one_trial_per_run and "experiment.trials" not in overrides:
+            overrides["experiment.trials"] = 1
+        for key, value in overrides.items():
+            set_dotted(data, key, value)
+        data["seed"] = int(seed)
+        return data
+
+    def runs(self, base_dict: Mapping[str, Any]) -> list[RunSpec]:
+        """Every run (variant × point × seed) in design order."""
+        specs: list[RunSpec] = []
+        for variant in self.variant_names():
+            for values in self.points():
+                for seed in self.seeds:
+                    specs.append(
+                        RunSpec(
+                            index=len(specs),
+                            run_id=run_id_for(variant, values, seed),
+                            variant=variant,
+                            values=dict(values),
+                            seed=seed,
+                            scenario=self.scenario_dict(base_dict, variant, values, seed),
+                        )
+                    )
+        ids = [s.run_id for s in specs]
+        if len(set(ids)) != len(ids):
+            raise ConfigError("the design repeats a point (two runs with the same values and seed)")
+        return specs
+
+    def fingerprint(self) -> str:
+        """Hash of what every run shares (base and [set]); a results folder belongs to one fingerprint."""
+        key = json.dumps({"base": self.base, "set": self.set, "one_trial": self.one_trial_per_run}, sort_keys=True, default=str)
+        return hashlib.sha1(key.encode()).hexdigest()[:16]
+
+
+def validate_points(cfg: SweepConfig, specs: list[RunSpec]) -> None:
+    """Build and validate the scenario of every design point (each distinct variant + values).
+
+    Raises :class:`ConfigError` naming the point, before any run starts.
+    """
+    from optnav.scenario import scenario_from_dict
+
+    seen: set[tuple[str | None, str]] = set()
+    for spec in specs:
+        key = (spec.variant, json.dumps(spec.values, sort_keys=True, default=str))
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            scenario_from_dict(spec.scenario)
+        except ConfigError as exc:
+            where = ", ".join(f"{k}={v!r}" for k, v in spec.values.items())
+            if spec.variant is not None:
+                where = f"variant '{spec.variant}'" + (f", {where}" if where else "")
+            raise ConfigError(f"sweep '{cfg.name}' design point [{where or 'base'}]: {exc}") from None
+
+
+def load_sweep(path: str | Path) -> tuple[SweepConfig, Path]:
+    """Read and validate a sweep TOML; returns the config and the file's folder (for relative bases)."""
+    p = Path(path)
+    data = load_toml(p)
+    return validate(SweepConfig, data, prefix=""), p.resolve().parent
+
+
+def base_dict_for(cfg: SweepConfig, root: Path | None = None) -> dict[str, Any]:
+    """Raw dict of the base scenario (a built-in name, or a TOML path relative to ``root``)."""
+    from optnav.scenario import scenario_dict
+
+    src = cfg.base
+    if src.endswith(".toml") or "/" in src:
+        p = Path(src)
+        if not p.is_absolute() and root is not None and not p.exists():
+            p = root / p
+        src = str(p)
+    return scenario_dict(src)

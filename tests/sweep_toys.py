@@ -1,0 +1,33 @@
+"""Cheap stand-ins for a real experiment, used by the sweep tests (importable by Dask workers)."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def toy_run(scenario, out_dir: Path) -> dict:
+    """A deterministic 'experiment': a bowl over (wheelbase, row_spacing) plus seeded noise.
+
+    Fails (raises) when ``field.row_spacing > 1.5`` so the tests see a failed run.
+    Sleeps ``OPTNAV_TOY_SLEEP`` seconds (default 0) to stand in for work.
+    """
+    time.sleep(float(os.environ.get("OPTNAV_TOY_SLEEP", "0")))
+    L = scenario.vehicle.wheelbase
+    w = scenario.field.row_spacing
+    if w > 1.5:
+        raise ValueError(f"toy failure: row_spacing {w} > 1.5")
+    noise = np.random.default_rng(scenario.seed).normal(0.0, 0.01)
+    metrics = {
+        "lateral_mean_cm": 100.0 * ((L - 0.7) ** 2 + (w - 1.0) ** 2) + noise,
+        "rows": {"lateral_mean_cm": 50.0 * (L - 0.7) ** 2 + noise},
+        "crop_contacts": int(10 * abs(L - 0.7)),
+        "trials": [{"x": 1}],
+        "trials_count": scenario.experiment.trials,
+    }
+    (out_dir / "metrics.json").write_text(json.dumps(metrics))
+    return metrics

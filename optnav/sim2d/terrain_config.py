@@ -19,3 +19,7 @@ class TerrainConfig(Section):
     gully_width: float = Field(0.4, gt=0.0, le=10.0, description="gully width along the row [m]")
     gully_depth: float = Field(0.06, ge=0.0, le=1.0, description="gully depth [m]")
     friction: float = Field(0.8, gt=0.0, le=2.0, description="tyre–ground friction coefficient [-]")
+    gully_rolling_resistance: float = Field(0.08, ge=0.0, le=2.0, description="extra rolling resistance at a gully's bed [-]")
+    gully_max_angle_deg: float = Field(30.0, ge=0.0, le=80.0, description="gullies run across the rows at up to this angle from the row normal [deg]")
+    grid_resolution: float | None = Field(None, gt=0.005, le=5.0, description="terrain grid cell [m] (None = from correlation length and gully width)")
+    margin: float = Field(6.0, ge=0.0, le=200.0, description="terrain grid extends this far beyond the field bounds [m]")

@@ -1,0 +1,244 @@
+"""Rough ground: a seeded, spatially correlated field of rolling resistance and height.
+
+The ground is precomputed once on a regular grid covering the field bounds (+ margin) and
+then only looked up. Per grid node it stores four channels:
+
+* ``crr``     rolling-resistance coefficient [-] (base + correlated noise + gully beds),
+* ``slope_x``, ``slope_y``  height gradient ∂h/∂x, ∂h/∂y [-] in the world frame,
+* ``height``  ground height h [m] (correlated undulation + gullies).
+
+A robot on the ground feels gravity along the slope, F = −m g ∇h / √(1+|∇h|²), which is the
+sideways / along-track push; the chassis roll and pitch follow from the height under its wheels.
+
+Gullies are washed-out channels that cross the rows: bands of a cosine cross-section
+(``gully_width``, ``gully_depth``) at seeded positions along the row direction, at a seeded
+angle of up to ``gully_max_angle_deg`` from the row normal, with a bed that deepens and
+shallows along their length (so they also tilt the robot sideways). Their count is
+``gullies_per_100m`` per 100 m of row. Inside a gully the soil is loose:
+``gully_rolling_resistance`` is added at the bed.
+
+``roughness = 0`` gives exactly flat, uniform ground: crr = ``rolling_resistance``, zero slope,
+zero height.
+
+Queries: :meth:`Terrain.sample` is vectorized (``scipy.ndimage.map_coordinates``, bilinear);
+:meth:`Terrain.point` is the same bilinear interpolation for one point in plain Python,
+because the simulator asks for a handful of points every control tick and scipy's per-call
+overhead (~5–10 µs per channel) would dominate its time budget.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from scipy.ndimage import gaussian_filter, map_coordinates
+
+from optnav.sim2d.terrain_config import TerrainConfig
+
+GRAVITY = 9.81  # [m/s^2]
+_MAX_CELLS = 4_000_000  # grid size cap; the cell is coarsened beyond it
+_CHANNELS = ("crr", "slope_x", "slope_y", "height")
+
+
+class TerrainSample(NamedTuple):
+    """Ground properties at query points (arrays shaped like the query)."""
+
+    crr: np.ndarray  # rolling-resistance coefficient [-]
+    slope_x: np.ndarray  # ∂h/∂x [-]
+    slope_y: np.ndarray  # ∂h/∂y [-]
+    height: np.ndarray  # h [m]
+
+
+class Terrain:
+    """Seeded rough ground over ``bounds = (xmin, ymin, xmax, ymax)`` [m, world frame].
+
+    ``row_direction`` (unit vector, world frame) orients the gullies across the rows.
+    Points outside the grid take the value of the nearest edge node.
+    """
+
+    def __init__(
+        self,
+        cfg: TerrainConfig,
+        bounds: tuple[float, float, float, float],
+        seed: int,
+        row_direction: tuple[float, float] | np.ndarray = (1.0, 0.0),
+    ) -> None:
+        xmin, ymin, xmax, ymax = (float(b) for b in bounds)
+        if not (xmax > xmin and ymax > ymin):
+            raise ValueError(f"terrain bounds {bounds} must be (xmin, ymin, xmax, ymax) with xmax > xmin, ymax > ymin")
+        rd = np.asarray(row_direction, dtype=float)
+        if rd.shape != (2,) or not np.isfinite(rd).all() or np.hypot(*rd) == 0.0:
+            raise ValueError(f"terrain row_direction {row_direction!r} must be a non-zero 2-vector")
+        self.cfg = cfg
+        self.bounds = (xmin, ymin, xmax, ymax)
+        self.row_direction = rd / np.hypot(*rd)
+        self.seed = int(seed)
+
+        m = cfg.margin
+        x0, y0, x1, y1 = xmin - m, ymin - m, xmax + m, ymax + m
+        h = cfg.grid_resolution or float(np.clip(min(cfg.correlation_length / 4.0, cfg.gully_width / 6.0), 0.02, 0.5))
+        cells = ((x1 - x0) / h + 1) * ((y1 - y0) / h + 1)
+        if cells > _MAX_CELLS:
+            h *= math.sqrt(cells / _MAX_CELLS)
+        nx = int(math.ceil((x1 - x0) / h)) + 1
+        ny = int(math.ceil((y1 - y0) / h)) + 1
+        self.resolution = h
+        self.origin = (x0, y0)
+        self.shape = (ny, nx)
+        xs = x0 + h * np.arange(nx)
+        ys = y0 + h * np.arange(ny)
+
+        crr = np.full((ny, nx), cfg.rolling_resistance)
+        height = np.zeros((ny, nx))
+        gx = np.zeros((ny, nx))
+        gy = np.zeros((ny, nx))
+        self.gullies = np.zeros((0, 6))  # rows: centre x, centre y, normal angle, width, depth, wavelength
+        rough = cfg.roughness
+        if rough > 0.0:
+            ss = np.random.SeedSequence([self.seed, 0x7E22A1])
+            rng_crr, rng_h, rng_g = (np.random.default_rng(s) for s in ss.spawn(3))
+            sigma_cells = cfg.correlation_length / h
+            crr = crr + rough * cfg.rolling_resistance_sigma * _correlated(rng_crr, (ny, nx), sigma_cells)
+            if cfg.side_slope_sigma_deg > 0.0:
+                n = _correlated(rng_h, (ny, nx), sigma_cells)
+                ny_, nx_ = np.gradient(n, h)
+                scale = rough * math.tan(math.radians(cfg.side_slope_sigma_deg)) / max(
+                    float(np.sqrt(0.5 * (np.mean(nx_**2) + np.mean(ny_**2)))), 1e-12
+                )
+                height += scale * n
+                gx += scale * nx_
+                gy += scale * ny_
+            gh, ggx, ggy, gcrr = self._gullies(rng_g, xs, ys)
+            height += gh
+            gx += ggx
+            gy += ggy
+            crr = crr + gcrr
+            np.maximum(crr, 0.0, out=crr)
+
+        self.grid = np.ascontiguousarray(np.stack([crr, gx, gy, height], axis=-1))  # (ny, nx, 4)
+        self._flat = memoryview(self.grid.reshape(-1))
+        self._nx = nx
+        self._ny = ny
+        self._inv_h = 1.0 / h
+        self._xmax_idx = nx - 1.000001
+        self._ymax_idx = ny - 1.000001
+
+    # -- construction ---------------------------------------------------------------------
+
+    def _gullies(self, rng: np.random.Generator, xs: np.ndarray, ys: np.ndarray):
+        """Height, gradient and extra crr of the gullies on the grid (analytic gradient)."""
+        cfg = self.cfg
+        ny, nx = len(ys), len(xs)
+        zero = np.zeros((ny, nx))
+        xmin, ymin, xmax, ymax = self.bounds
+        rd = self.row_direction
+        corners = np.array([[xmin, ymin], [xmax, ymin], [xmin, ymax], [xmax, ymax]])
+        s = corners @ rd
+        s_lo, s_hi = float(s.min()), float(s.max())
+        expected = cfg.gullies_per_100m * (s_hi - s_lo) / 100.0
+        # integer part always, the fraction by chance: the density holds on short fields too
+        count = int(expected) + int(rng.random() < expected - int(expected))
+        if count == 0 or cfg.gully_depth == 0.0:
+            return zero, zero, zero.copy(), zero.copy()
+        centre = np.array([(xmin + xmax) / 2.0, (ymin + ymax) / 2.0])
+        c_s = float(centre @ rd)
+        X, Y = np.meshgrid(xs, ys)
+        height = np.zeros((ny, nx))
+        gx = np.zeros((ny, nx))
+        gy = np.zeros((ny, nx))
+        crr = np.zeros((ny, nx))
+        rows = []
+        max_angle = math.radians(cfg.gully_max_angle_deg)
+        for _ in range(count):
+            s_k = rng.uniform(s_lo, s_hi)
+            ang = math.atan2(rd[1], rd[0]) + rng.uniform(-max_angle, max_angle)
+            width = cfg.gully_width * rng.uniform(0.7, 1.3)
+            depth = cfg.roughness * cfg.gully_depth * rng.uniform(0.5, 1.5)
+            wavelength = rng.uniform(3.0, 8.0)
+            phase = rng.uniform(0.0, 2.0 * math.pi)
+            p = centre + (s_k - c_s) * rd
+            n = np.array([math.cos(ang), math.sin(ang)])  # across the gully
+            t = np.array([-n[1], n[0]])  # along the gully
+            dist = (X - p[0]) * n[0] + (Y - p[1]) * n[1]
+            along = (X - p[0]) * t[0] + (Y - p[1]) * t[1]
+            inside = np.abs(dist) < width / 2.0
+            k = 2.0 * math.pi / width
+            profile = np.where(inside, 0.5 * (1.0 + np.cos(k * dist)), 0.0)
+            dprofile = np.where(inside, -0.5 * k * np.sin(k * dist), 0.0)
+            w = 2.0 * math.pi / wavelength
+            bed = depth * (1.0 + 0.5 * np.sin(w * along + phase))  # bed deepens and shallows along the gully
+            dbed = depth * 0.5 * w * np.cos(w * along + phase)
+            height -= bed * profile
+            g_n = -bed * dprofile
+            g_t = -dbed * profile
+            gx += g_n * n[0] + g_t * t[0]
+            gy += g_n * n[1] + g_t * t[1]
+            crr += cfg.roughness * cfg.gully_rolling_resistance * profile
+            rows.append([p[0], p[1], ang, width, depth, wavelength])
+        self.gullies = np.array(rows)
+        return height, gx, gy, crr
+
+    # -- queries --------------------------------------------------------------------------
+
+    @property
+    def flat(self) -> bool:
+        """True when the ground is flat and uniform (``roughness = 0``)."""
+        return self.cfg.roughness == 0.0
+
+    def sample(self, x, y) -> TerrainSample:
+        """Bilinear ground properties at world points (scalars or arrays)."""
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        coords = np.stack([((y - self.origin[1]) * self._inv_h).ravel(), ((x - self.origin[0]) * self._inv_h).ravel()])
+        out = [
+            map_coordinates(self.grid[..., c], coords, order=1, mode="nearest").reshape(x.shape)
+            for c in range(len(_CHANNELS))
+        ]
+        return TerrainSample(*out)
+
+    def rolling_resistance(self, x, y) -> np.ndarray:
+        return self.sample(x, y).crr
+
+    def height(self, x, y) -> np.ndarray:
+        return self.sample(x, y).height
+
+    def point(self, x: float, y: float) -> tuple[float, float, float, float]:
+        """(crr, ∂h/∂x, ∂h/∂y, h) at one world point; plain-float bilinear (hot path)."""
+        fx = (x - self.origin[0]) * self._inv_h
+        fy = (y - self.origin[1]) * self._inv_h
+        if fx < 0.0:
+            fx = 0.0
+        elif fx > self._xmax_idx:
+            fx = self._xmax_idx
+        if fy < 0.0:
+            fy = 0.0
+        elif fy > self._ymax_idx:
+            fy = self._ymax_idx
+        i = int(fx)
+        j = int(fy)
+        tx = fx - i
+        ty = fy - j
+        g = self._flat
+        k00 = (j * self._nx + i) * 4
+        k10 = k00 + 4
+        k01 = k00 + self._nx * 4
+        k11 = k01 + 4
+        w00 = (1.0 - tx) * (1.0 - ty)
+        w10 = tx * (1.0 - ty)
+        w01 = (1.0 - tx) * ty
+        w11 = tx * ty
+        return (
+            w00 * g[k00] + w10 * g[k10] + w01 * g[k01] + w11 * g[k11],
+            w00 * g[k00 + 1] + w10 * g[k10 + 1] + w01 * g[k01 + 1] + w11 * g[k11 + 1],
+            w00 * g[k00 + 2] + w10 * g[k10 + 2] + w01 * g[k01 + 2] + w11 * g[k11 + 2],
+            w00 * g[k00 + 3] + w10 * g[k10 + 3] + w01 * g[k01 + 3] + w11 * g[k11 + 3],
+        )
+
+
+def _correlated(rng: np.random.Generator, shape: tuple[int, int], sigma_cells: float) -> np.ndarray:
+    """Gaussian-filtered white noise, rescaled to zero mean and unit std."""
+    n = gaussian_filter(rng.standard_normal(shape), sigma=sigma_cells, mode="wrap")
+    n -= n.mean()
+    std = float(n.std())
+    return n / std if std > 0.0 else n

@@ -10,10 +10,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from optnav.config import ConfigError, Section, apply_overrides, deep_merge, load_toml, validate
 from optnav.models.vehicle import VehicleParams
+from optnav.reference_driver import ReferenceDriverConfig
 from optnav.sim2d.field_config import FieldConfig, RouteConfig
 from optnav.sim2d.physics_config import PhysicsConfig
 from optnav.sim2d.sensors_config import SensorsConfig
@@ -31,9 +32,28 @@ class ControllerConfig(Section):
 
     kind: str = Field("reference", description="controller name (see `optnav scenarios --show`)")
 
+    @field_validator("kind")
+    @classmethod
+    def _known_controller(cls, v: str) -> str:
+        from optnav.controllers import CONTROLLERS
+
+        if v not in CONTROLLERS:
+            raise ValueError(f"unknown controller; valid: {', '.join(sorted(CONTROLLERS))}")
+        return v
+
 
 class ExperimentConfig(Section):
+    kind: str = Field("single", description="what `optnav run` does (optnav.experiments.EXPERIMENTS)")
     trials: int = Field(1, ge=1, le=1000, description="repeats with seeds seed, seed+1, …")
+
+    @field_validator("kind")
+    @classmethod
+    def _known_experiment(cls, v: str) -> str:
+        from optnav.experiments import EXPERIMENTS
+
+        if v not in EXPERIMENTS:
+            raise ValueError(f"unknown experiment; valid: {', '.join(sorted(EXPERIMENTS))}")
+        return v
 
 
 class Scenario(Section):
@@ -48,6 +68,7 @@ class Scenario(Section):
     physics: PhysicsConfig = PhysicsConfig()
     sim: SimConfig = SimConfig()
     controller: ControllerConfig = ControllerConfig()
+    reference: ReferenceDriverConfig = ReferenceDriverConfig()
     experiment: ExperimentConfig = ExperimentConfig()
 
     @model_validator(mode="after")

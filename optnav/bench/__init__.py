@@ -1,0 +1,21 @@
+"""Benchmarks run by ``optnav bench NAME``: module ``optnav.bench.NAME`` with
+``add_arguments(parser)`` and ``run(args) -> dict`` (printed as JSON with ``--json``).
+
+Benchmarks are scripts, not timed tests: they print what they measure and the target.
+"""
+
+from __future__ import annotations
+
+BENCHES: dict[str, str] = {
+    "sim": "optnav.bench.sim",
+    "dwa": "optnav.bench.dwa",
+    "mpc": "optnav.bench.mpc",
+    "perception": "optnav.bench.perception",
+}
+
+DESCRIPTIONS: dict[str, str] = {
+    "sim": "simulator real-time factor: reference driver on one 50 m row (target >= 500x)",
+    "dwa": "DWA candidate scoring throughput (JAX)",
+    "mpc": "MPC solve times (CasADi NMPC, OSQP LTV-MPC)",
+    "perception": "U-Net inference time per image and fps",
+}

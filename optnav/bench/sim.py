@@ -1,0 +1,91 @@
+"""Simulator speed: real-time factor of the reference driver on a single 50 m row.
+
+The scenario is built in code: one plot with two rows (one path), rows 50 m long, the
+default rough terrain, sensors and physics. One process, one core; the first episode warms
+up imports and caches and is not timed. Real-time factor = simulated s / wall s of the
+whole episode loop (world + sensors + controller + log), excluding field generation.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+TARGET_RTF = 500.0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--row-length", type=float, default=50.0, help="row length [m] (default 50)")
+    parser.add_argument("--repeats", type=int, default=3, help="timed episodes; the best is reported (default 3)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--profile", action="store_true", help="also print the top cProfile entries to stderr")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
+
+
+def bench_scenario(row_length: float = 50.0, seed: int = 0, overrides: list[str] | None = None):
+    from optnav.scenario import builtin_dict, scenario_from_dict
+    from optnav.config import apply_overrides, deep_merge
+
+    data = deep_merge(
+        builtin_dict("default"),
+        {
+            "name": "bench-sim",
+            "description": "one 50 m row, reference driver, default rough terrain",
+            "seed": seed,
+            "field": {"n_plots": 1, "rows_per_plot": 2, "row_length": row_length},
+            "route": {"n_paths": 1, "start_path": 0},
+            "controller": {"kind": "reference"},
+        },
+    )
+    return scenario_from_dict(apply_overrides(data, overrides or []))
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from optnav.episode import run_episode
+
+    if args.repeats < 1:
+        from optnav.config import ConfigError
+
+        raise ConfigError(f"--repeats = {args.repeats}: must be >= 1")
+    scenario = bench_scenario(args.row_length, args.seed, args.set)
+    run_episode(scenario, progress=False)  # warm-up
+    best = None
+    for _ in range(args.repeats):
+        res = run_episode(scenario, progress=False)
+        wall = res.extras["loop_wall_s"]
+        if best is None or wall < best[0]:
+            best = (wall, res)
+    wall, res = best
+    sim_t = res.metrics["sim_time_s"]
+    ticks = res.metrics["ticks"]
+    out = {
+        "real_time_factor": sim_t / wall,
+        "sim_time_s": sim_t,
+        "wall_time_s": wall,
+        "setup_wall_s": res.extras["setup_wall_s"],
+        "ticks": ticks,
+        "us_per_tick": wall / max(ticks, 1) * 1e6,
+        "substeps": scenario.physics.substeps,
+        "control_hz": scenario.sim.control_hz,
+        "row_length_m": args.row_length,
+        "lateral_error_mean_cm": res.metrics["lateral_error_mean_cm"],
+        "crop_contacts": res.metrics["crop_contacts"],
+        "route_completed": res.metrics["route_completed"],
+        "target_real_time_factor": TARGET_RTF,
+        "meets_target": sim_t / wall >= TARGET_RTF,
+        "repeats": args.repeats,
+    }
+    if args.profile:
+        import cProfile
+        import io
+        import pstats
+        import sys
+
+        prof = cProfile.Profile()
+        prof.enable()
+        run_episode(scenario, progress=False)
+        prof.disable()
+        buf = io.StringIO()
+        pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(25)
+        print(buf.getvalue(), file=sys.stderr)
+    return out

@@ -1,0 +1,273 @@
+"""The ``optnav`` console script.
+
+Sub-commands: ``run`` (one scenario → results folder), ``scenarios`` (list / show built-ins),
+``bench`` (speed benchmarks), plus those registered by later modules (``perception``,
+``sweep``, ``plot``) when present. Bad input — unknown key, wrong type, out-of-range value,
+unknown scenario, missing or malformed TOML / waypoint file — prints exactly one line
+``optnav: error: ...`` on stderr and exits with code 2, before anything is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from optnav.config import ConfigError
+
+EXIT_BAD_INPUT = 2
+
+# optional sub-command modules: each has register(subparsers) adding its own parser(s),
+# whose handler is set with parser.set_defaults(func=callable(args) -> int | None)
+PLUGINS = ("optnav.perception.cli", "optnav.sweep_cli", "optnav.plot_cli")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage dump), exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        _fail(f"{message} (see `{self.prog} --help`)")
+
+
+def _fail(message: str) -> None:
+    first = " ".join(str(message).split())  # one line, whatever the message held
+    print(f"optnav: error: {first}", file=sys.stderr)
+    raise SystemExit(EXIT_BAD_INPUT)
+
+
+# --------------------------------------------------------------------------- run
+
+
+def _load(args) -> Any:
+    from optnav.scenario import load_scenario
+
+    overrides = list(args.set or [])
+    if getattr(args, "seed", None) is not None:
+        overrides.append(f"seed={args.seed}")
+    return load_scenario(args.scenario, overrides)
+
+
+def _check_out_dir(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out '{out}' exists and is not a directory")
+    parent = out if out.exists() else next((p for p in out.parents if p.exists()), Path("."))
+    import os
+
+    if not os.access(parent, os.W_OK):
+        raise ConfigError(f"--out '{out}': '{parent}' is not writable")
+
+
+def cmd_run(args) -> int:
+    from optnav.controllers import CONTROLLERS, resolve
+    from optnav.experiments import get_experiment
+
+    scenario = _load(args)
+    experiment = get_experiment(scenario.experiment.kind)
+    resolve(CONTROLLERS, scenario.controller.kind, "controller")  # import errors before any output
+    waypoints = None
+    if args.waypoints is not None:
+        from optnav.reference_driver import read_waypoints_csv
+
+        waypoints = read_waypoints_csv(args.waypoints)
+    out = Path(args.out)
+    _check_out_dir(out)
+
+    progress = scenario.sim.progress and not args.no_progress
+    kwargs = {"waypoints": waypoints} if waypoints is not None else {}
+    metrics = experiment(scenario, out, progress, **kwargs)
+    _print_summary(scenario, out, metrics)
+    return 0
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.2f}"
+    return "n/a" if v is None else str(v)
+
+
+def _print_summary(scenario, out: Path, metrics: dict[str, Any]) -> None:
+    keys = (
+        "lateral_error_mean_cm", "lateral_error_rows_mean_cm", "lateral_error_turns_mean_cm",
+        "lateral_error_max_cm", "crop_contacts", "route_completed", "distance_m", "sim_time_s", "wall_time_s",
+    )
+    print(f"scenario '{scenario.name}' (seed {scenario.seed}, controller {scenario.controller.kind})")
+    for k in keys:
+        if k in metrics:
+            print(f"  {k:30s} {_fmt(metrics[k])}")
+    files = sorted(p.name for p in out.iterdir() if p.is_file() and not p.name.startswith("."))
+    print(f"results written to {out.resolve()}/ ({', '.join(files)})")
+
+
+# --------------------------------------------------------------------------- scenarios
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)  # a JSON string is a valid TOML basic string
+    if isinstance(v, (list, tuple)):
+        if any(isinstance(x, dict) for x in v):
+            return "[" + ", ".join("{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in d.items()) + " }" for d in v) + "]"
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} as TOML")
+
+
+def scenario_toml(scenario) -> str:
+    """Every key of ``scenario`` with its value, as TOML with each key's description as a comment.
+
+    Keys whose value is unset (None) are written commented out, since TOML has no null.
+    """
+    from pydantic import BaseModel
+
+    lines: list[str] = []
+
+    def emit(model: BaseModel, prefix: str) -> None:
+        fields = type(model).model_fields
+        subs = []
+        for name, info in fields.items():
+            value = getattr(model, name)
+            if isinstance(value, BaseModel):
+                subs.append((name, value))
+                continue
+            dumped = model.model_dump(mode="json", include={name})[name]
+            comment = f"  # {info.description}" if info.description else ""
+            if dumped is None:
+                lines.append(f"# {name} = (unset){comment}")
+            else:
+                lines.append(f"{name} = {_toml_value(dumped)}{comment}")
+        for name, sub in subs:
+            key = f"{prefix}.{name}" if prefix else name
+            lines.append("")
+            lines.append(f"[{key}]")
+            emit(sub, key)
+
+    emit(scenario, "")
+    return "\n".join(lines) + "\n"
+
+
+def cmd_scenarios(args) -> int:
+    from optnav.scenario import builtin_dict, builtin_names, load_scenario
+
+    if args.show:
+        print(scenario_toml(load_scenario(args.show, list(args.set or []))), end="")
+        return 0
+    names = builtin_names()
+    width = max((len(n) for n in names), default=0)
+    for n in names:
+        desc = builtin_dict(n).get("description", "")
+        print(f"{n:{width}s}  {desc}")
+    return 0
+
+
+# --------------------------------------------------------------------------- bench
+
+
+def cmd_bench(args) -> int:
+    from optnav.bench import BENCHES, DESCRIPTIONS
+
+    if args.name not in BENCHES:
+        raise ConfigError(f"unknown benchmark '{args.name}'; valid: {', '.join(BENCHES)}")
+    if importlib.util.find_spec(BENCHES[args.name]) is None:
+        raise ConfigError(f"benchmark '{args.name}' is not available yet (module {BENCHES[args.name]} is missing)")
+    mod = importlib.import_module(BENCHES[args.name])
+    p = _Parser(prog=f"optnav bench {args.name}", description=DESCRIPTIONS.get(args.name, ""))
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    mod.add_arguments(p)
+    bargs = p.parse_args(args.bench_args)
+    result = mod.run(bargs)
+    if bargs.json:
+        from optnav.episode_log import _jsonable
+
+        print(json.dumps(_jsonable(result), sort_keys=True))
+    else:
+        for k, v in result.items():
+            print(f"{k:28s} {_fmt(v)}")
+    return 0
+
+
+# --------------------------------------------------------------------------- parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from optnav.bench import BENCHES, DESCRIPTIONS
+
+    parser = _Parser(
+        prog="optnav",
+        description="Optimization-centric navigation of Ackermann robots between crop rows "
+        "(Mwitta & Rains 2024 reproduced and extended).",
+        epilog="Bad input exits with code 2 and one line on stderr. `optnav COMMAND --help` for details.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    p = sub.add_parser(
+        "run",
+        help="run a scenario (built-in name or TOML file) and write metrics, log and plots to --out",
+        description="Run SCENARIO's experiment (scenario.experiment.kind, default 'single': one episode) and "
+        "write DIR/metrics.json, DIR/log.parquet (per tick), DIR/trajectory.png/.pdf and, for the "
+        "reference driver, DIR/waypoints.csv.",
+    )
+    p.add_argument("scenario", help="built-in scenario name (see `optnav scenarios`) or path to a .toml file")
+    p.add_argument("--out", required=True, metavar="DIR", help="results folder (created; files inside are replaced atomically)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override any key, e.g. --set field.row_length=8 (repeatable)")
+    p.add_argument("--seed", type=int, default=None, help="override the scenario seed")
+    p.add_argument("--waypoints", default=None, metavar="CSV", help="recorded waypoint file (time,lat,lon,fix_quality) for GPS navigators")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser(
+        "scenarios",
+        help="list the built-in scenarios, or --show NAME to print every key with its value",
+        description="List built-in scenarios with their descriptions. --show NAME prints the merged scenario "
+        "(defaults ← TOML ← --set) as TOML, every key with its description.",
+    )
+    p.add_argument("--show", metavar="NAME", default=None, help="built-in name or .toml path to print in full")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override before showing")
+    p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser(
+        "bench",
+        help=f"speed benchmarks ({', '.join(BENCHES)}); `optnav bench NAME --help` for options",
+        description="Benchmarks: " + "; ".join(f"{k}: {v}" for k, v in DESCRIPTIONS.items())
+        + ". Options after NAME go to the benchmark (e.g. --json).",
+    )
+    p.add_argument("name", metavar="NAME", help=f"one of: {', '.join(BENCHES)}")
+    p.add_argument("bench_args", nargs=argparse.REMAINDER, help="benchmark options, e.g. --json")
+    p.set_defaults(func=cmd_bench)
+
+    for modname in PLUGINS:
+        try:
+            present = importlib.util.find_spec(modname) is not None
+        except ModuleNotFoundError:  # a parent package is missing
+            present = False
+        if present:
+            importlib.import_module(modname).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if getattr(args, "func", None) is None:
+            parser.print_help()
+            return EXIT_BAD_INPUT
+        rc = args.func(args)
+        return int(rc or 0)
+    except ConfigError as exc:
+        _fail(str(exc))
+    except KeyboardInterrupt:
+        print("optnav: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

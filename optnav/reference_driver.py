@@ -1,0 +1,196 @@
+"""The reference driver: a ground-truth follower of the route's centrelines.
+
+It stands in for the paper's manually driven recording run: it steers with pure pursuit on
+the *true* pose against the route (look-ahead point ``l_d`` metres of arc length ahead of the
+nearest route point), holds the route's reference speed (slowing ahead of turns) with the
+PID speed loop and its feed-forward, and records every GPS fix it receives as a waypoint —
+the file the GPS navigator later follows (CSV: ``time, lat, lon, fix_quality``).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from pydantic import Field
+
+from optnav.config import ConfigError, Section
+from optnav.messages import Action, EpisodeContext, GPSFix, Observation
+from optnav.planners.pid import PID, PIDConfig
+from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig
+
+WAYPOINT_COLUMNS = ("time", "lat", "lon", "fix_quality")
+
+
+class ReferenceDriverConfig(Section):
+    """Gains of the ground-truth reference driver (scenario section ``reference``)."""
+
+    lookahead: float = Field(0.9, gt=0.05, le=20.0, description="pure-pursuit look-ahead along the route [m]")
+    lookahead_gain: float = Field(0.0, ge=0.0, le=10.0, description="extra look-ahead per m/s [s]")
+    brake_distance: float = Field(1.0, ge=0.0, le=50.0, description="look this far ahead for slower reference speeds [m]")
+    pid: PIDConfig = PIDConfig()
+    record_waypoints: bool = Field(True, description="keep every GPS fix as a waypoint")
+
+
+class ReferenceDriver:
+    """Controller: pure pursuit on true pose + PID speed loop; records GPS fixes."""
+
+    name = "reference"
+    needs_camera = False
+
+    def __init__(self, scenario, cfg: ReferenceDriverConfig | None = None) -> None:
+        self.scenario = scenario
+        self.cfg = cfg or getattr(scenario, "reference", None) or ReferenceDriverConfig()
+        self.vehicle = scenario.vehicle
+        v_max = float(self.vehicle.max_speed)
+        pp_cfg = PurePursuitConfig(
+            lookahead=self.cfg.lookahead,
+            lookahead_gain=self.cfg.lookahead_gain,
+            lookahead_max=max(5.0, self.cfg.lookahead),
+            v_min=0.0,
+            v_max=v_max,
+        )
+        self.pp = PurePursuit(pp_cfg, self.vehicle)
+        self.pid = PID(self.cfg.pid)
+        self.waypoints: list[GPSFix] = []
+
+    def reset(self, ctx: EpisodeContext) -> None:
+        route = ctx.route
+        self.dt = ctx.dt
+        self.xy = np.ascontiguousarray(route.xy, dtype=float)
+        self.n = len(self.xy)
+        self.res = float(route.s[-1] - route.s[0]) / max(self.n - 1, 1)
+        # target speed = the slowest reference speed within brake_distance ahead
+        w = max(1, int(round(self.cfg.brake_distance / max(self.res, 1e-9))) + 1)
+        speed = np.asarray(route.speed, dtype=float)
+        padded = np.concatenate([speed, np.full(w - 1, speed[-1])])
+        windows = np.lib.stride_tricks.sliding_window_view(padded, w)
+        self.v_ref = windows.min(axis=1).tolist()
+        self.xs = self.xy[:, 0].tolist()
+        self.ys = self.xy[:, 1].tolist()
+        yaw_end = float(route.yaw[-1])
+        self.end = (self.xs[-1], self.ys[-1], math.cos(yaw_end), math.sin(yaw_end))
+        self.idx = 0
+        self.pp.reset()
+        self.pid = PID(self.cfg.pid.model_copy(update={"dt": ctx.dt}))
+        self.waypoints = []
+
+    def _nearest(self, x: float, y: float) -> int:
+        """Forward hill-climb on the route index (the robot never drives backwards)."""
+        xs, ys, i, n = self.xs, self.ys, self.idx, self.n
+        di = (xs[i] - x) ** 2 + (ys[i] - y) ** 2
+        while i + 1 < n:
+            dn = (xs[i + 1] - x) ** 2 + (ys[i + 1] - y) ** 2
+            if dn > di:
+                break
+            i, di = i + 1, dn
+        self.idx = i
+        return i
+
+    def step(self, obs: Observation) -> Action:
+        tr = obs.truth
+        if obs.gps is not None and self.cfg.record_waypoints:
+            self.waypoints.append(obs.gps)
+        i = self._nearest(tr.x, tr.y)
+        ld = self.pp.lookahead_distance(tr.vx)
+        j = i + int(round(ld / self.res))
+        if j < self.n:
+            goal = (self.xs[j], self.ys[j])
+        else:  # beyond the end: keep going straight along the final heading
+            ex, ey, tx, ty = self.end
+            extra = (j - self.n + 1) * self.res
+            goal = (ex + tx * extra, ey + ty * extra)
+        out = self.pp.command((tr.x, tr.y, tr.yaw), goal, self.dt)
+        v_target = self.v_ref[i]
+        motor = self.pid.step(v_target, tr.vx, self.dt)
+        return Action(
+            motor=motor,
+            steer=out.steer,
+            info={"v_target": v_target, "route_index": float(i), "alpha": out.alpha},
+        )
+
+
+# --------------------------------------------------------------------------- waypoint files
+
+
+def write_waypoints_csv(path: str | Path, fixes) -> Path:
+    """Write GPS fixes as a waypoint CSV (``time, lat, lon, fix_quality``), atomically.
+
+    ``fixes``: an iterable of :class:`GPSFix` or a DataFrame with those columns (``time`` or
+    ``t``). Lat/lon are written with 10 decimals (≈ 0.01 mm).
+    """
+    import pandas as pd
+
+    path = Path(path)
+    if isinstance(fixes, pd.DataFrame):
+        tcol = "time" if "time" in fixes.columns else "t"
+        rows = zip(fixes[tcol], fixes["lat"], fixes["lon"], fixes["fix_quality"])
+    else:
+        rows = ((f.t, f.lat, f.lon, f.quality) for f in fixes)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(WAYPOINT_COLUMNS)
+            for t, lat, lon, q in rows:
+                w.writerow([f"{float(t):.3f}", f"{float(lat):.10f}", f"{float(lon):.10f}", int(q)])
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_waypoints_csv(path: str | Path) -> "pd.DataFrame":
+    """Read a waypoint CSV into a DataFrame (time [s], lat, lon [deg], fix_quality [int]).
+
+    A missing, empty or malformed file (missing column, non-numeric or NaN value, lat/lon out
+    of range) raises :class:`ConfigError` with one line naming the file and the problem.
+    """
+    import pandas as pd
+
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"waypoint file '{p}' does not exist")
+    try:
+        df = pd.read_csv(p, skipinitialspace=True)
+    except pd.errors.EmptyDataError:
+        raise ConfigError(f"waypoint file '{p}' is empty") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ConfigError(f"waypoint file '{p}' is not valid CSV: {first}") from None
+    df.columns = [str(c).strip().lower() for c in df.columns]
+    missing = [c for c in WAYPOINT_COLUMNS if c not in df.columns]
+    if missing:
+        raise ConfigError(
+            f"waypoint file '{p}' lacks column(s) {', '.join(missing)}; expected header: {','.join(WAYPOINT_COLUMNS)}"
+        )
+    if len(df) == 0:
+        raise ConfigError(f"waypoint file '{p}' has a header but no waypoints")
+    out = {}
+    for c in WAYPOINT_COLUMNS:
+        col = pd.to_numeric(df[c], errors="coerce")
+        bad = np.flatnonzero(~np.isfinite(col.to_numpy(dtype=float)))
+        if len(bad):
+            r = int(bad[0])
+            raise ConfigError(
+                f"waypoint file '{p}' line {r + 2}: column '{c}' = {df[c].iloc[r]!r} is not a finite number"
+            )
+        out[c] = col.to_numpy(dtype=float)
+    for c, lim in (("lat", 90.0), ("lon", 180.0)):
+        bad = np.flatnonzero(np.abs(out[c]) > lim)
+        if len(bad):
+            r = int(bad[0])
+            raise ConfigError(f"waypoint file '{p}' line {r + 2}: {c} = {out[c][r]} is outside ±{lim:g} degrees")
+    q = out["fix_quality"]
+    if np.any(q != np.round(q)) or np.any(q < 0):
+        r = int(np.flatnonzero((q != np.round(q)) | (q < 0))[0])
+        raise ConfigError(f"waypoint file '{p}' line {r + 2}: fix_quality = {q[r]} is not a non-negative integer")
+    return pd.DataFrame(
+        {"time": out["time"], "lat": out["lat"], "lon": out["lon"], "fix_quality": q.astype(int)}
+    )

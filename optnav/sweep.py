@@ -53,13 +53,10 @@ METRIC_PREFIX = "metric."
 
 @functools.lru_cache(maxsize=None)
 def _experiment_fn(kind: str) -> Callable[..., Mapping[str, Any]]:
-    """The experiment callable for ``kind`` from ``optnav.experiments.EXPERIMENTS`` (imported once)."""
-    from optnav.experiments import EXPERIMENTS
+    """The experiment callable for ``kind`` (``optnav.experiments.EXPERIMENTS``), imported once per worker."""
+    from optnav.experiments import get_experiment
 
-    if kind not in EXPERIMENTS:
-        raise ConfigError(f"unknown experiment kind '{kind}'; known: {', '.join(sorted(EXPERIMENTS))}")
-    module, attr = EXPERIMENTS[kind].split(":")
-    return getattr(importlib.import_module(module), attr)
+    return get_experiment(kind)
 
 
 @functools.lru_cache(maxsize=256)

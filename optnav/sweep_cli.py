@@ -1,0 +1,71 @@
+"""``optnav sweep SWEEP.toml --out DIR``: run a parameter sweep on Dask (see :mod:`optnav.sweep`)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("sweep", help="sweep file (TOML): base scenario, [set], [grid] or [random], [variants], seeds")
+    p.add_argument("--out", required=True, help="results folder (restart into the same folder to resume)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address of an existing cluster (default: embedded LocalCluster)")
+    p.add_argument("--workers", type=int, default=2, metavar="N", help="worker processes of the embedded LocalCluster (default 2)")
+    p.add_argument("--retry-failed", action="store_true", help="run again the runs recorded as failed")
+    p.add_argument("--force", action="store_true", help="allow a results folder of a sweep with another base/[set]")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--plot", action="store_true", help="make the standard figures afterwards (as `optnav plot DIR`)")
+
+
+def main(args: argparse.Namespace) -> int:
+    from optnav.config import ConfigError
+    from optnav.sweep import run_sweep
+
+    try:
+        table, summary = run_sweep(
+            args.sweep,
+            args.out,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            retry_failed=args.retry_failed,
+            force=args.force,
+            progress=not args.no_progress,
+        )
+    except ConfigError as exc:
+        print(f"optnav sweep: {exc}", file=sys.stderr)
+        return 2
+    print(summary.line())
+    print(f"wall time {summary.wall_s:.1f} s, {summary.runs_per_min:.1f} runs/min ({summary.workers} workers, {summary.scheduler})")
+    failed = table[table["status"] != "ok"] if len(table) else table
+    if len(failed):
+        first = failed.iloc[0]
+        print(f"{len(failed)} failed run(s); first: {first['run_id']}: {first['error']}", file=sys.stderr)
+    if args.plot:
+        from optnav.plot_cli import plot_dir
+
+        for path in plot_dir(args.out):
+            print(path)
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the ``sweep`` sub-command; its handler is ``args.func``."""
+    p = subparsers.add_parser(
+        "sweep",
+        help="run a parameter sweep / ablation on Dask into a Parquet table",
+        description=(
+            "Run every design point x seed of a sweep file through Dask (embedded LocalCluster, or "
+            "--scheduler for an existing cluster). One row per run streams into DIR/runs/; "
+            "DIR/results.parquet is the consolidated table. A killed sweep restarted with the same "
+            "--out skips what is done."
+        ),
+    )
+    add_arguments(p)
+    p.set_defaults(func=main)
+    return p
+
+
+if __name__ == "__main__":  # python -m optnav.sweep_cli SWEEP.toml --out DIR
+    parser = argparse.ArgumentParser(prog="optnav sweep")
+    add_arguments(parser)
+    sys.exit(main(parser.parse_args()))

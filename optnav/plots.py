@@ -46,21 +46,24 @@ def plot_run(result, path: str | Path | None = None, title: str | None = None):
     With ``path`` (``.png``), also writes ``.pdf`` beside it (atomically) and returns the paths;
     otherwise returns the Figure.
     """
-    fld, route, log = result.field, result.route, result.log
-    xmin, ymin, xmax, ymax = fld.bounds
+    fld, route = result.field, result.route
+    driven = result.driven_xy
+    pts = np.vstack([np.asarray(fld.row_lines).reshape(-1, 2), np.asarray(route.xy), driven[np.isfinite(driven).all(axis=1)]])
+    (xmin, ymin), (xmax, ymax) = pts.min(axis=0) - 0.5, pts.max(axis=0) + 0.5
     aspect = (ymax - ymin) / max(xmax - xmin, 1e-9)
     width = 10.0
-    fig = _figure((width, float(np.clip(width * aspect + 1.2, 3.0, 14.0))))
+    fig = _figure((width, float(np.clip(width * aspect * 0.8 + 1.0, 2.5, 14.0))))
     ax = fig.add_subplot()
     draw_field(ax, fld, plants=len(fld.plants) < 200_000)
     draw_route(ax, route)
-    driven = result.driven_xy
     ax.plot(driven[:, 0], driven[:, 1], color="#c62828", lw=0.9, label="driven")
     contacted = getattr(result, "extras", {}).get("contacted_plants")
     if contacted is not None and len(contacted):
         pts = np.asarray(fld.plants)[np.asarray(contacted, int)]
         ax.scatter(pts[:, 0], pts[:, 1], s=18, marker="x", color="k", lw=0.8, label="crop contacts")
     ax.set_aspect("equal")
+    ax.set_xlim(xmin, xmax)
+    ax.set_ylim(ymin, ymax)
     ax.set_xlabel("x east [m]")
     ax.set_ylabel("y north [m]")
     m = result.metrics
@@ -83,6 +86,6 @@ def save_figure(fig, path: str | Path, formats: tuple[str, ...] = ("png", "pdf")
     for fmt in formats:
         target = base.with_suffix(f".{fmt}")
         with atomic_path(target) as tmp:
-            fig.savefig(tmp, format=fmt, dpi=150)
+            fig.savefig(tmp, format=fmt, dpi=150, bbox_inches="tight")
         out.append(target)
     return out

@@ -29,7 +29,9 @@ WAYPOINT_COLUMNS = ("time", "lat", "lon", "fix_quality")
 class ReferenceDriverConfig(Section):
     """Gains of the ground-truth reference driver (scenario section ``reference``)."""
 
-    lookahead: float = Field(0.9, gt=0.05, le=20.0, description="pure-pursuit look-ahead along the route [m]")
+    lookahead: float = Field(0.9, gt=0.05, le=20.0, description="pure-pursuit look-ahead along the route in rows [m]")
+    lookahead_turn: float = Field(0.45, gt=0.05, le=20.0, description="look-ahead where the route ahead curves [m]")
+    turn_curvature: float = Field(0.2, gt=0.0, le=100.0, description="|curvature| ahead above which lookahead_turn is used [1/m]")
     lookahead_gain: float = Field(0.0, ge=0.0, le=10.0, description="extra look-ahead per m/s [s]")
     brake_distance: float = Field(1.0, ge=0.0, le=50.0, description="look this far ahead for slower reference speeds [m]")
     pid: PIDConfig = PIDConfig()
@@ -70,6 +72,14 @@ class ReferenceDriver:
         padded = np.concatenate([speed, np.full(w - 1, speed[-1])])
         windows = np.lib.stride_tricks.sliding_window_view(padded, w)
         self.v_ref = windows.min(axis=1).tolist()
+        # look-ahead: short where the route within the row look-ahead bends (turns), so the
+        # chord the pursuit cuts across a turn stays small; long and smooth in rows
+        wl = max(1, int(round(self.cfg.lookahead / max(self.res, 1e-9))) + 1)
+        kappa = np.abs(np.asarray(route.curvature, dtype=float))
+        kpad = np.concatenate([kappa, np.zeros(wl - 1)])
+        k_ahead = np.lib.stride_tricks.sliding_window_view(kpad, wl).max(axis=1)
+        ld = np.where(k_ahead >= self.cfg.turn_curvature, self.cfg.lookahead_turn, self.cfg.lookahead)
+        self.ld_steps = np.maximum(1, np.round(ld / self.res)).astype(int).tolist()
         self.xs = self.xy[:, 0].tolist()
         self.ys = self.xy[:, 1].tolist()
         yaw_end = float(route.yaw[-1])
@@ -96,8 +106,9 @@ class ReferenceDriver:
         if obs.gps is not None and self.cfg.record_waypoints:
             self.waypoints.append(obs.gps)
         i = self._nearest(tr.x, tr.y)
-        ld = self.pp.lookahead_distance(tr.vx)
-        j = i + int(round(ld / self.res))
+        j = i + self.ld_steps[i]
+        if self.cfg.lookahead_gain > 0.0:
+            j += int(round(self.cfg.lookahead_gain * max(tr.vx, 0.0) / self.res))
         if j < self.n:
             goal = (self.xs[j], self.ys[j])
         else:  # beyond the end: keep going straight along the final heading

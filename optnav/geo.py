@@ -10,7 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from pyproj import Transformer
+from pyproj import CRS, Transformer
+from pyproj.aoi import AreaOfInterest
+from pyproj.database import query_utm_crs_info
 
 
 @dataclass(frozen=True)
@@ -44,3 +46,16 @@ class GeoReference:
         """(N, 2) [lat, lon] → (N, 2) [x, y]."""
         x, y = self.to_local(latlon[:, 0], latlon[:, 1])
         return np.column_stack([x, y])
+
+
+def utm_crs_for(lat: float, lon: float) -> CRS:
+    """The WGS 84 UTM CRS whose zone contains (lat, lon) [deg] (handles Norway/Svalbard)."""
+    eps = 1e-6
+    infos = query_utm_crs_info(
+        datum_name="WGS 84",
+        area_of_interest=AreaOfInterest(lon - eps, lat - eps, lon + eps, lat + eps),
+    )
+    if infos:
+        return CRS.from_epsg(int(infos[0].code))
+    zone = int((lon + 180.0) // 6.0) % 60 + 1  # only reached where the database has no answer
+    return CRS.from_epsg((32600 if lat >= 0 else 32700) + zone)

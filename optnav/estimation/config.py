@@ -1,0 +1,79 @@
+"""EKF configuration, per sensor and per state variable (in the spirit of robot_localization).
+
+Scenario key: ``[ekf]`` with sub-sections ``process_noise``, ``odometry``, ``imu1``, ``imu2``
+and ``gps``. Standard deviations are given (not variances); angles in degrees at the edge.
+Gates are Mahalanobis distances (robot_localization's ``*_rejection_threshold``): a
+measurement whose innovation lies more than ``gate`` standard deviations away is rejected.
+"""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import Field
+
+from optnav.config import Section
+
+
+class ProcessNoiseConfig(Section):
+    """Random-walk strength of each state: std added per √s of prediction."""
+
+    x: float = Field(0.02, ge=0.0, le=100.0, description="[m/√s]")
+    y: float = Field(0.02, ge=0.0, le=100.0, description="[m/√s]")
+    yaw_deg: float = Field(0.5, ge=0.0, le=360.0, description="[deg/√s]")
+    v: float = Field(0.5, ge=0.0, le=100.0, description="forward speed [m/s/√s]")
+    yaw_rate: float = Field(0.5, ge=0.0, le=100.0, description="[rad/s/√s]")
+    accel: float = Field(1.0, ge=0.0, le=100.0, description="forward acceleration [m/s²/√s]")
+
+
+class OdometryFusion(Section):
+    """Wheel odometry (rear encoders → v, ω): which variables are fused and how much trusted."""
+
+    enabled: bool = True
+    fuse_speed: bool = True
+    fuse_yaw_rate: bool = True
+    speed_sigma: float = Field(0.03, gt=0.0, le=10.0, description="[m/s]")
+    yaw_rate_sigma: float = Field(0.06, gt=0.0, le=10.0, description="[rad/s]")
+    gate: float = Field(math.inf, gt=0.0, description="Mahalanobis rejection threshold [σ]")
+
+
+class IMUFusion(Section):
+    enabled: bool = True
+    fuse_yaw_rate: bool = True
+    fuse_heading: bool = True
+    fuse_accel: bool = False
+    yaw_rate_sigma: float = Field(0.01, gt=0.0, le=10.0, description="gyro z [rad/s]")
+    heading_sigma_deg: float = Field(3.0, gt=0.0, le=180.0, description="compass heading [deg]")
+    accel_sigma: float = Field(0.3, gt=0.0, le=100.0, description="forward accelerometer [m/s²]")
+    gate: float = Field(6.0, gt=0.0, description="Mahalanobis rejection threshold [σ]")
+
+    @property
+    def heading_sigma(self) -> float:
+        return math.radians(self.heading_sigma_deg)
+
+
+class GPSFusion(Section):
+    enabled: bool = True
+    use_reported_sigma: bool = Field(True, description="use each fix's reported std (RTK fix vs float)")
+    sigma: float = Field(0.02, gt=0.0, le=100.0, description="position std when not using the reported one [m]")
+    sigma_floor: float = Field(0.01, gt=0.0, le=100.0, description="lower bound on the position std [m]")
+    sigma_scale: float = Field(1.0, gt=0.0, le=100.0, description="multiplies the std")
+    gate: float = Field(5.0, gt=0.0, description="Mahalanobis rejection threshold [σ] (a 2 m jump on RTK is ~80 σ)")
+    gate_reset_after: float = Field(
+        3.0, gt=0.0, le=600.0, description="after this long of consecutive rejected fixes, accept the next one and re-anchor [s]"
+    )
+    min_quality: int = Field(1, ge=0, le=9, description="lowest NMEA fix quality used (0 = no fix is never used)")
+
+
+class EKFConfig(Section):
+    """Two-stage EKF: local (odometry + IMUs) and global (+ GPS), robot_localization style."""
+
+    process_noise: ProcessNoiseConfig = ProcessNoiseConfig()
+    odometry: OdometryFusion = OdometryFusion()
+    imu1: IMUFusion = IMUFusion(yaw_rate_sigma=0.01, heading_sigma_deg=3.0)
+    imu2: IMUFusion = IMUFusion(yaw_rate_sigma=0.015, heading_sigma_deg=4.0)
+    gps: GPSFusion = GPSFusion()
+    init_time: float = Field(1.0, ge=0.0, le=60.0, description="standstill at start to average the compass heading [s]")
+    initial_sigma_xy: float = Field(0.05, gt=0.0, le=1e4, description="[m]")
+    initial_sigma_yaw_deg: float = Field(3.0, gt=0.0, le=180.0, description="[deg]")
+    initial_sigma_v: float = Field(0.05, gt=0.0, le=100.0, description="[m/s]")

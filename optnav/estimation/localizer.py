@@ -1,0 +1,179 @@
+"""Two-stage localisation as in the paper's robot_localization set-up (its Figure 2).
+
+* local EKF — wheel odometry (/enc_odom) + IMU 1 + IMU 2 → /odometry/filtered/local:
+  smooth, continuous, drifts;
+* navsat transform — GPS fix + IMU heading + the local estimate at the first fix → the
+  transform from UTM to the world frame; every later fix → /odometry/gps;
+* global EKF — the same odometry and IMU inputs plus the GPS positions → /odometry/filtered/global.
+
+The world frame is the odometry frame: origin where the robot stood at start-up, x axis
+along the averaged compass heading's east, i.e. local ENU translated (the navsat
+transform absorbs the UTM meridian convergence). Both filters start at (0, 0, ψ₀), ψ₀
+the circular mean of both compasses over ``init_time`` of standstill.
+
+A GPS fix with NaN (or no-fix quality) is dropped and counted, never fused. A fix whose
+innovation fails the Mahalanobis gate is rejected and counted; if fixes keep failing for
+``gps.gate_reset_after`` seconds the next one re-anchors the position (so a filter that
+became overconfident cannot lock itself out forever).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from optnav.estimation.config import EKFConfig, IMUFusion
+from optnav.estimation.ekf import EKF, A, V, W, YAW
+from optnav.estimation.navsat import NavSatTransform
+from optnav.estimation.odometry import OdometryReading, WheelOdometry
+from optnav.messages import EncoderReading, GPSFix, IMUReading
+
+
+@dataclass
+class LocalizerCounters:
+    gps_fused: int = 0
+    gps_rejected: int = 0  # Mahalanobis gate
+    gps_dropped_nan: int = 0
+    gps_dropped_quality: int = 0
+    gps_reanchored: int = 0
+    imu_rejected: int = 0
+
+
+class Localizer:
+    """Feeds sensor messages into the local and global EKFs; call :meth:`step` every tick."""
+
+    def __init__(self, cfg: EKFConfig, odometry: WheelOdometry, antenna_x: float = 0.0) -> None:
+        self.cfg = cfg
+        self.odometry = odometry
+        self.antenna_x = float(antenna_x)
+        self.navsat = NavSatTransform()
+        self.counters = LocalizerCounters()
+        self.local: EKF | None = None
+        self.global_: EKF | None = None
+        self._t0: float | None = None
+        self._heading_sum = np.zeros(2)  # Σ w·(cos, sin) of compass readings before init
+        self._yaw0: float | None = None
+        self._reject_since: float | None = None  # first fix of the current run of gated-out fixes
+        self.last_odom: OdometryReading | None = None
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def initialized(self) -> bool:
+        return self.global_ is not None
+
+    @property
+    def ready(self) -> bool:
+        """Initialised and the navsat datum is set (the world frame is tied to the earth)."""
+        return self.initialized and self.navsat.ready
+
+    @property
+    def pose(self) -> np.ndarray:
+        """Global estimate (x, y, yaw) in the world frame."""
+        assert self.global_ is not None, "localizer not initialised yet"
+        return self.global_.pose
+
+    @property
+    def speed(self) -> float:
+        assert self.global_ is not None
+        return float(self.global_.x[V])
+
+    # ------------------------------------------------------------------ the tick
+
+    def step(
+        self,
+        t: float,
+        gps: GPSFix | None = None,
+        imu1: IMUReading | None = None,
+        imu2: IMUReading | None = None,
+        encoders: EncoderReading | None = None,
+    ) -> None:
+        """Fuse whatever readings arrived at time ``t`` [s]."""
+        odo = self.odometry.update(encoders) if encoders is not None else None
+        if odo is not None:
+            self.last_odom = odo
+        if self._t0 is None:
+            self._t0 = t
+        if not self.initialized:
+            for imu, fus in ((imu1, self.cfg.imu1), (imu2, self.cfg.imu2)):
+                if imu is not None and fus.enabled and fus.fuse_heading and math.isfinite(imu.heading):
+                    w = 1.0 / fus.heading_sigma**2
+                    self._heading_sum += w * np.array([math.cos(imu.heading), math.sin(imu.heading)])
+            if t - self._t0 + 1e-9 >= self.cfg.init_time and np.any(self._heading_sum != 0.0):
+                self._initialize(t)
+            else:
+                return
+        for f in (self.local, self.global_):
+            f.predict(t)
+            self._fuse_odometry(f, odo)
+            for imu, fus in ((imu1, self.cfg.imu1), (imu2, self.cfg.imu2)):
+                self._fuse_imu(f, imu, fus)
+        if gps is not None:
+            self._fuse_gps(t, gps, imu2 if imu2 is not None else imu1)
+
+    def _initialize(self, t: float) -> None:
+        c = self.cfg
+        self._yaw0 = math.atan2(self._heading_sum[1], self._heading_sum[0])
+        x0 = [0.0, 0.0, self._yaw0, 0.0, 0.0, 0.0]
+        sig = [c.initial_sigma_xy, c.initial_sigma_xy, math.radians(c.initial_sigma_yaw_deg), c.initial_sigma_v, 0.05, 0.2]
+        self.local = EKF(c.process_noise, x0, sig, t0=t)
+        self.global_ = EKF(c.process_noise, x0, sig, t0=t)
+
+    def _fuse_odometry(self, f: EKF, odo: OdometryReading | None) -> None:
+        o = self.cfg.odometry
+        if odo is None or not o.enabled:
+            return
+        idx, z, sg = [], [], []
+        if o.fuse_speed:
+            idx.append(V), z.append(odo.speed), sg.append(o.speed_sigma)
+        if o.fuse_yaw_rate:
+            idx.append(W), z.append(odo.yaw_rate), sg.append(o.yaw_rate_sigma)
+        if idx:
+            f.update_state(idx, z, sg, gate=o.gate)
+
+    def _fuse_imu(self, f: EKF, imu: IMUReading | None, fus: IMUFusion) -> None:
+        if imu is None or not fus.enabled:
+            return
+        if fus.fuse_yaw_rate and math.isfinite(imu.gyro_z):
+            ok, _ = f.update_state([W], [imu.gyro_z], [fus.yaw_rate_sigma], gate=fus.gate)
+            self.counters.imu_rejected += not ok
+        if fus.fuse_heading and math.isfinite(imu.heading):
+            ok, _ = f.update_state([YAW], [imu.heading], [fus.heading_sigma], gate=fus.gate)
+            self.counters.imu_rejected += not ok
+        if fus.fuse_accel and math.isfinite(imu.accel_x):
+            ok, _ = f.update_state([A], [imu.accel_x], [fus.accel_sigma], gate=fus.gate)
+            self.counters.imu_rejected += not ok
+
+    def _fuse_gps(self, t: float, fix: GPSFix, imu: IMUReading | None) -> None:
+        g = self.cfg.gps
+        if not (math.isfinite(fix.lat) and math.isfinite(fix.lon)):
+            self.counters.gps_dropped_nan += 1
+            return
+        if fix.quality < max(g.min_quality, 1):
+            self.counters.gps_dropped_quality += 1
+            return
+        if not g.enabled:
+            return
+        if not self.navsat.ready:
+            # datum: heading from the averaged compass (the robot is standing still at start)
+            heading = self._yaw0 if self._yaw0 is not None else (imu.heading if imu is not None else None)
+            if heading is None:
+                return
+            self.navsat.set_datum(fix.lat, fix.lon, heading, self.local.pose, self.antenna_x)
+        x, y = self.navsat.to_world(fix.lat, fix.lon)
+        sigma = fix.sigma if (g.use_reported_sigma and math.isfinite(fix.sigma) and fix.sigma > 0) else g.sigma
+        sigma = max(sigma * g.sigma_scale, g.sigma_floor)
+        ok, _ = self.global_.update_position((x, y), sigma, self.antenna_x, gate=g.gate)
+        if ok:
+            self.counters.gps_fused += 1
+            self._reject_since = None
+            return
+        self.counters.gps_rejected += 1
+        if self._reject_since is None:
+            self._reject_since = t
+        elif t - self._reject_since >= g.gate_reset_after:
+            self.global_.reset_position((x, y), sigma, self.antenna_x)
+            self.counters.gps_reanchored += 1
+            self._reject_since = None

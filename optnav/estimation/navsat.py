@@ -1,0 +1,102 @@
+"""GPS (navsat) transform: lat/lon ↔ the EKF's world frame, as robot_localization's navsat_transform.
+
+At the first fix (the *datum*) the transform between the UTM grid and the world (odometry)
+frame is fixed from three things at that instant: the fix's UTM position, the robot's
+absolute heading from the IMU compass, and the robot's pose in the world frame (from the
+local EKF). With ψ_w the world yaw and ψ_g the grid yaw of the robot at the datum,
+
+    θ = ψ_w − ψ_g,        p_w = R(θ) (p_utm − p_utm,0) + p_w,0
+
+where ψ_g = ψ_true + γ (γ: meridian convergence from pyproj, grid yaw of true north minus
+90°) and p_w,0 is the antenna's world position at the datum. The UTM zone is the one
+containing the datum fix and is kept for the whole run. Any later fix maps into the world
+frame by the same rigid transform (:meth:`to_world`); :meth:`to_local` is an alias so a
+:class:`~optnav.planners.global_path.GlobalPath` can be built directly in this frame.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from pyproj import Proj, Transformer
+
+from optnav.geo import utm_crs_for
+
+
+class NavSatTransform:
+    """Rigid UTM ↔ world transform anchored at the datum fix (see module doc)."""
+
+    def __init__(self) -> None:
+        self.crs = None
+        self.theta = 0.0  # world yaw − grid yaw [rad]
+        self.convergence = 0.0  # γ at the datum [rad]
+        self._utm0 = np.zeros(2)
+        self._world0 = np.zeros(2)
+        self._fwd: Transformer | None = None
+        self._inv: Transformer | None = None
+
+    @property
+    def ready(self) -> bool:
+        return self._fwd is not None
+
+    def set_datum(self, lat: float, lon: float, heading_true: float, world_pose: Any, antenna_x: float = 0.0) -> None:
+        """Anchor the transform: fix at (lat, lon) [deg], IMU heading (CCW from east, true) [rad],
+        robot world pose (x, y, yaw) from the local estimate, GPS antenna ``antenna_x`` ahead [m]."""
+        if not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(heading_true)):
+            raise ValueError(f"navsat datum needs finite lat/lon/heading, got {lat}, {lon}, {heading_true}")
+        self.crs = utm_crs_for(lat, lon)
+        self._fwd = Transformer.from_crs("EPSG:4326", self.crs, always_xy=True)
+        self._inv = Transformer.from_crs(self.crs, "EPSG:4326", always_xy=True)
+        self.convergence = math.radians(Proj(self.crs).get_factors(lon, lat).meridian_convergence)
+        e, n = self._fwd.transform(lon, lat)
+        self._utm0 = np.array([e, n], dtype=float)
+        xw, yw, yaw_w = (float(v) for v in np.asarray(world_pose, dtype=float)[:3])
+        grid_yaw = heading_true + self.convergence
+        self.theta = math.atan2(math.sin(yaw_w - grid_yaw), math.cos(yaw_w - grid_yaw))
+        self._world0 = np.array([xw + antenna_x * math.cos(yaw_w), yw + antenna_x * math.sin(yaw_w)])
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        self._R = np.array([[c, -s], [s, c]])
+
+    def _need(self) -> None:
+        if not self.ready:
+            raise RuntimeError("navsat transform has no datum yet (call set_datum with the first fix)")
+
+    def to_world(self, lat: Any, lon: Any) -> tuple[Any, Any]:
+        """lat/lon [deg] → world (x, y) [m]; scalars or arrays."""
+        self._need()
+        e, n = self._fwd.transform(lon, lat)
+        d = np.stack([np.asarray(e, dtype=float) - self._utm0[0], np.asarray(n, dtype=float) - self._utm0[1]], axis=0)
+        w = np.tensordot(self._R, d, axes=1)
+        x, y = w[0] + self._world0[0], w[1] + self._world0[1]
+        if np.ndim(x) == 0:
+            return float(x), float(y)
+        return x, y
+
+    to_local = to_world  # the LocalFrame protocol used by GlobalPath
+
+    def to_latlon(self, x: Any, y: Any) -> tuple[Any, Any]:
+        """world (x, y) [m] → lat/lon [deg]."""
+        self._need()
+        d = np.stack([np.asarray(x, dtype=float) - self._world0[0], np.asarray(y, dtype=float) - self._world0[1]], axis=0)
+        u = np.tensordot(self._R.T, d, axes=1)
+        lon, lat = self._inv.transform(u[0] + self._utm0[0], u[1] + self._utm0[1])
+        if np.ndim(lat) == 0:
+            return float(lat), float(lon)
+        return lat, lon
+
+    def world_yaw_to_true(self, yaw_world: float) -> float:
+        """World-frame yaw → true (ENU) yaw at the datum [rad]."""
+        a = yaw_world - self.theta - self.convergence
+        return math.atan2(math.sin(a), math.cos(a))
+
+    def pose_to(self, frame: Any, pose: Any) -> np.ndarray:
+        """World pose (x, y, yaw) → the same pose in another lat/lon-anchored ``frame``
+        (anything with ``to_local(lat, lon)``, e.g. the field's GeoReference). The yaw is
+        carried by a second point 1 m ahead, so frame rotations need no special case."""
+        x, y, yaw = (float(v) for v in np.asarray(pose, dtype=float)[:3])
+        lat, lon = self.to_latlon(np.array([x, x + math.cos(yaw)]), np.array([y, y + math.sin(yaw)]))
+        fx, fy = frame.to_local(np.asarray(lat), np.asarray(lon))
+        fx, fy = np.asarray(fx, dtype=float), np.asarray(fy, dtype=float)
+        return np.array([fx[0], fy[0], math.atan2(fy[1] - fy[0], fx[1] - fx[0])])

@@ -1,0 +1,446 @@
+"""The global path: recorded GPS fixes → UTM → cubic spline resampled every 3 cm (paper §2.3.2).
+
+Pipeline (:meth:`GlobalPath.from_latlon`; the file readers end there too):
+
+1. validate: lat/lon finite and in range (UTM covers 80 °S … 84 °N); rows whose NMEA fix
+   quality is 0 ("no fix") are dropped;
+2. lat/lon → UTM with pyproj. One zone is chosen for the whole recording, from the mean
+   position of the fixes (``pyproj.database.query_utm_crs_info``), so a field that straddles a
+   zone boundary is still one continuous metric frame (points just outside the zone are
+   projected with that zone's central meridian, which is accurate to millimetres there);
+3. drop duplicate and stationary fixes: a fix is kept only when it lies at least
+   ``min_spacing`` metres (in UTM) from the last kept one;
+4. UTM → the local frame the planners work in. UTM grid north is not true north: at the
+   Tifton field the meridian convergence is −1.32°, and the UTM scale factor is 1.0003, so a
+   bare translation of UTM coordinates would rotate the rows by 1.3° (0.7 m over 30 m).
+   Each fix is therefore transformed UTM → geographic → local frame by pyproj (exact), where
+   the local frame is any object with ``to_local(lat, lon) -> (x, y)``: the field's
+   :class:`optnav.geo.GeoReference` (world = local ENU at the field origin) or an
+   :class:`optnav.estimation.navsat.NavSatTransform` (the EKF's world frame);
+5. a cubic spline over cumulative chord length (scipy ``CubicSpline``; with ``smoothing`` > 0
+   a penalised smoothing spline, ``make_smoothing_spline``), re-parametrised by arc length and
+   resampled every ``resolution`` metres (paper: 3 cm).
+
+Queries (world frame, metres, radians; left of the path is positive lateral error):
+nearest point (KD-tree, or a window around the previous index so the match cannot jump to
+a parallel row), projection with arc length and signed lateral error, heading error,
+curvature, and the look-ahead point l_d further along the path.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from pydantic import Field
+from pyproj import CRS, Transformer
+from scipy.interpolate import CubicSpline, make_smoothing_spline
+from scipy.spatial import cKDTree
+
+from optnav.config import ConfigError, Section
+from optnav.geo import utm_crs_for
+
+
+class GlobalPathConfig(Section):
+    resolution: float = Field(0.03, gt=0.001, le=1.0, description="spacing of the resampled path [m] (paper: 3 cm)")
+    min_spacing: float = Field(0.05, ge=0.0, le=10.0, description="fixes closer than this to the last kept one are dropped (stationary/duplicate) [m]")
+    smoothing: float = Field(0.0, ge=0.0, le=10.0, description="smoothing-spline bandwidth [m] (0 = interpolating cubic spline, as the paper)")
+    window_back: float = Field(1.0, ge=0.0, le=100.0, description="nearest-point search window behind the previous match [m]")
+    window_ahead: float = Field(3.0, gt=0.0, le=100.0, description="nearest-point search window ahead of the previous match [m]")
+    drop_nan: bool = Field(False, description="drop NaN fixes instead of refusing the file")
+
+
+class LocalFrame(Protocol):
+    def to_local(self, lat: Any, lon: Any) -> tuple[Any, Any]: ...
+
+
+@dataclass(frozen=True)
+class Projection:
+    """Where a point lies relative to the path."""
+
+    index: int  # nearest resampled point
+    s: float  # arc length of the foot point [m]
+    point: np.ndarray  # foot point (2,) [m]
+    lateral: float  # signed lateral error, + = point is left of the path [m]
+    heading: float  # path heading at the foot point [rad]
+
+
+def wrap_angle(a: Any) -> Any:
+    """Wrap to (−π, π]."""
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+# ----------------------------------------------------------------------------- file readers
+
+
+def read_waypoints_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """Read the reference driver's waypoint CSV (header ``time,lat,lon,fix_quality``).
+
+    Returns ``{'time', 'lat', 'lon', 'fix_quality'}`` arrays (time and fix_quality optional in
+    the file). Missing file, missing columns or non-numbers → :class:`ConfigError`.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"waypoint file '{p}' does not exist")
+    try:
+        with p.open(newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise ConfigError(f"waypoint file '{p}' cannot be read as CSV: {exc}") from None
+    if not rows:
+        raise ConfigError(f"waypoint file '{p}' has no rows (expected header time,lat,lon,fix_quality)")
+    cols = {k.strip().lower(): k for k in rows[0].keys() if k is not None}
+    for need in ("lat", "lon"):
+        if need not in cols:
+            raise ConfigError(f"waypoint file '{p}' has no '{need}' column (columns: {', '.join(cols)})")
+    out: dict[str, np.ndarray] = {}
+    for name in ("time", "lat", "lon", "fix_quality"):
+        if name not in cols:
+            continue
+        vals = []
+        for i, r in enumerate(rows):
+            raw = (r.get(cols[name]) or "").strip()
+            try:
+                vals.append(float(raw) if raw else math.nan)
+            except ValueError:
+                raise ConfigError(f"waypoint file '{p}' row {i + 2}: {name} = {raw!r} is not a number") from None
+        out[name] = np.asarray(vals, dtype=float)
+    return out
+
+
+def read_gpx(path: str | Path) -> np.ndarray:
+    """(N, 2) [lat, lon] of the track points of a GPX file (``trkpt``, else ``rtept``, else ``wpt``)."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"GPX file '{p}' does not exist")
+    try:
+        root = ET.parse(p).getroot()
+    except ET.ParseError as exc:
+        raise ConfigError(f"GPX file '{p}' is not valid XML: {exc}") from None
+    by_tag: dict[str, list[tuple[float, float]]] = {"trkpt": [], "rtept": [], "wpt": []}
+    for el in root.iter():
+        tag = el.tag.rsplit("}", 1)[-1]  # namespace-agnostic (GPX 1.0 and 1.1)
+        if tag in by_tag:
+            try:
+                by_tag[tag].append((float(el.attrib["lat"]), float(el.attrib["lon"])))
+            except (KeyError, ValueError):
+                raise ConfigError(f"GPX file '{p}': a <{tag}> has a missing or non-numeric lat/lon") from None
+    for tag in ("trkpt", "rtept", "wpt"):
+        if by_tag[tag]:
+            return np.asarray(by_tag[tag], dtype=float)
+    raise ConfigError(f"GPX file '{p}' has no trkpt, rtept or wpt points")
+
+
+# ----------------------------------------------------------------------------- UTM
+
+
+def _check_latlon(latlon: np.ndarray, what: str) -> None:
+    bad_lat = np.flatnonzero(np.abs(latlon[:, 0]) > 90.0)
+    if bad_lat.size:
+        i = int(bad_lat[0])
+        raise ConfigError(f"{what}: point {i}: latitude {latlon[i, 0]!r} is outside [-90, 90] deg")
+    bad_lon = np.flatnonzero(np.abs(latlon[:, 1]) > 180.0)
+    if bad_lon.size:
+        i = int(bad_lon[0])
+        raise ConfigError(f"{what}: point {i}: longitude {latlon[i, 1]!r} is outside [-180, 180] deg")
+    bad_utm = np.flatnonzero((latlon[:, 0] < -80.0) | (latlon[:, 0] > 84.0))
+    if bad_utm.size:
+        i = int(bad_utm[0])
+        raise ConfigError(f"{what}: point {i}: latitude {latlon[i, 0]!r} is outside the UTM range [-80, 84] deg")
+
+
+def _thin(xy: np.ndarray, min_spacing: float) -> np.ndarray:
+    """Indices of the points kept when each must be ≥ min_spacing from the last kept one."""
+    keep = [0]
+    last = xy[0]
+    for i in range(1, len(xy)):  # sequential by nature; runs once per recording
+        if math.hypot(xy[i, 0] - last[0], xy[i, 1] - last[1]) >= max(min_spacing, 1e-9):
+            keep.append(i)
+            last = xy[i]
+    return np.asarray(keep)
+
+
+# ----------------------------------------------------------------------------- the path
+
+
+class GlobalPath:
+    """A smooth path resampled at uniform arc length; build with a ``from_*`` constructor.
+
+    Attributes: ``xy (N, 2)`` [m] in the local frame, ``s (N,)`` arc length [m], ``yaw (N,)``
+    tangent heading [rad], ``curvature (N,)`` [1/m], ``length`` [m], ``latlon`` the cleaned
+    fixes (M, 2) [deg] it was fitted to (None when built from x/y), ``utm_crs``.
+    """
+
+    def __init__(
+        self,
+        xy: np.ndarray,
+        s: np.ndarray,
+        yaw: np.ndarray,
+        curvature: np.ndarray,
+        cfg: GlobalPathConfig,
+        latlon: np.ndarray | None = None,
+        utm_crs: CRS | None = None,
+        fixes_xy: np.ndarray | None = None,
+    ) -> None:
+        self.xy = xy
+        self.s = s
+        self.yaw = yaw
+        self.curvature = curvature
+        self.cfg = cfg
+        self.latlon = latlon
+        self.utm_crs = utm_crs
+        self.fixes_xy = fixes_xy  # cleaned fixes in the local frame [m]
+        self.length = float(s[-1])
+        self._tree = cKDTree(xy)
+        self._tangent = np.column_stack([np.cos(yaw), np.sin(yaw)])
+
+    # ------------------------------------------------------------------ constructors
+
+    @classmethod
+    def from_xy(cls, xy: Any, cfg: GlobalPathConfig | None = None, *, what: str = "path points") -> "GlobalPath":
+        """Spline through (N, 2) points [m] in the local frame (duplicates/stationary dropped)."""
+        cfg = cfg or GlobalPathConfig()
+        pts = np.asarray(xy, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 2:
+            raise ConfigError(f"{what}: expected an (N, 2) array of x, y, got shape {pts.shape}")
+        pts = cls._finite(pts, what, cfg.drop_nan)
+        keep = cls._usable(pts, cfg, what)
+        return cls._fit(pts[keep], cfg)
+
+    @classmethod
+    def from_latlon(
+        cls,
+        latlon: Any,
+        frame: LocalFrame | None = None,
+        cfg: GlobalPathConfig | None = None,
+        *,
+        quality: Any = None,
+        what: str = "waypoints",
+    ) -> "GlobalPath":
+        """Path from (N, 2) [lat, lon] fixes [deg], expressed in ``frame`` (see module doc).
+
+        ``frame`` defaults to a :class:`optnav.geo.GeoReference` at the first usable fix.
+        ``quality`` (N,) NMEA fix codes: rows with 0 (no fix) are dropped.
+        """
+        cfg = cfg or GlobalPathConfig()
+        ll = np.asarray(latlon, dtype=float)
+        if ll.ndim != 2 or ll.shape[1] != 2:
+            raise ConfigError(f"{what}: expected an (N, 2) array of lat, lon, got shape {ll.shape}")
+        if quality is not None:
+            q = np.asarray(quality, dtype=float)
+            if q.shape != (len(ll),):
+                raise ConfigError(f"{what}: fix_quality has {q.size} entries for {len(ll)} fixes")
+            ll = ll[~(q == 0)]  # NaN quality is not "no fix": keep, the lat/lon check decides
+        ll = cls._finite(ll, what, cfg.drop_nan)
+        _check_latlon(ll, what)
+        if len(ll) == 0:
+            raise ConfigError(f"{what}: no usable fixes")
+        mean_lat, mean_lon = float(ll[:, 0].mean()), float(ll[:, 1].mean())
+        crs = utm_crs_for(mean_lat, mean_lon)
+        to_utm = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+        e, n = to_utm.transform(ll[:, 1], ll[:, 0])
+        utm = np.column_stack([e, n])
+        keep = cls._usable(utm, cfg, what)
+        ll = ll[keep]
+        if frame is None:
+            from optnav.geo import GeoReference
+
+            frame = GeoReference(float(ll[0, 0]), float(ll[0, 1]))
+        # UTM → geographic → local frame: exact, so meridian convergence and the UTM scale
+        # factor do not leak into the local frame (see the module docstring).
+        from_utm = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+        lon_k, lat_k = from_utm.transform(utm[keep, 0], utm[keep, 1])
+        x, y = frame.to_local(np.asarray(lat_k), np.asarray(lon_k))
+        local = np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
+        path = cls._fit(local, cfg)
+        path.latlon = ll
+        path.utm_crs = crs
+        return path
+
+    @classmethod
+    def from_waypoints_csv(
+        cls, path: str | Path, frame: LocalFrame | None = None, cfg: GlobalPathConfig | None = None
+    ) -> "GlobalPath":
+        """Path from the reference driver's CSV (``time,lat,lon,fix_quality``)."""
+        t = read_waypoints_csv(path)
+        return cls.from_latlon(
+            np.column_stack([t["lat"], t["lon"]]), frame, cfg, quality=t.get("fix_quality"), what=f"waypoint file '{path}'"
+        )
+
+    @classmethod
+    def from_gpx(cls, path: str | Path, frame: LocalFrame | None = None, cfg: GlobalPathConfig | None = None) -> "GlobalPath":
+        """Path from the track (or route, or waypoints) of a GPX file."""
+        return cls.from_latlon(read_gpx(path), frame, cfg, what=f"GPX file '{path}'")
+
+    @classmethod
+    def from_waypoints(cls, table: Any, frame: LocalFrame | None = None, cfg: GlobalPathConfig | None = None) -> "GlobalPath":
+        """Path from an in-memory waypoint table: a mapping / DataFrame with ``lat``, ``lon``
+        (and optional ``fix_quality``) columns, an (N, 2) [lat, lon] array, or a CSV/GPX path."""
+        if isinstance(table, (str, Path)):
+            p = Path(table)
+            return cls.from_gpx(p, frame, cfg) if p.suffix.lower() == ".gpx" else cls.from_waypoints_csv(p, frame, cfg)
+        if hasattr(table, "keys") or hasattr(table, "columns"):
+            keys = list(table.columns) if hasattr(table, "columns") else list(table.keys())
+            if "lat" not in keys or "lon" not in keys:
+                raise ConfigError(f"waypoint table has no lat/lon columns (has: {', '.join(map(str, keys))})")
+            q = np.asarray(table["fix_quality"], dtype=float) if "fix_quality" in keys else None
+            ll = np.column_stack([np.asarray(table["lat"], dtype=float), np.asarray(table["lon"], dtype=float)])
+            return cls.from_latlon(ll, frame, cfg, quality=q)
+        return cls.from_latlon(np.asarray(table, dtype=float), frame, cfg)
+
+    def in_frame(self, frame: LocalFrame) -> "GlobalPath":
+        """The same recording re-expressed in another local frame (refit from the fixes)."""
+        if self.latlon is None:
+            raise ValueError("this path was built from x/y points; it has no lat/lon to re-project")
+        return GlobalPath.from_latlon(self.latlon, frame, self.cfg, what="waypoints")
+
+    # ------------------------------------------------------------------ building blocks
+
+    @staticmethod
+    def _finite(pts: np.ndarray, what: str, drop: bool) -> np.ndarray:
+        bad = ~np.isfinite(pts).all(axis=1)
+        if bad.any():
+            if not drop:
+                i = int(np.flatnonzero(bad)[0])
+                raise ConfigError(
+                    f"{what}: {int(bad.sum())} point(s) contain NaN/inf (first: point {i}); "
+                    "remove them or set navigation.path.drop_nan = true"
+                )
+            pts = pts[~bad]
+        return pts
+
+    @staticmethod
+    def _usable(pts: np.ndarray, cfg: GlobalPathConfig, what: str) -> np.ndarray:
+        if len(pts) == 0:
+            raise ConfigError(f"{what}: no usable points")
+        if len(pts) > 1 and float(np.max(np.hypot(*(pts - pts[0]).T))) < max(cfg.min_spacing, 1e-9):
+            raise ConfigError(f"{what}: all {len(pts)} points are identical (within min_spacing = {cfg.min_spacing} m)")
+        keep = _thin(pts, cfg.min_spacing)
+        if len(keep) < 4:
+            raise ConfigError(
+                f"{what}: only {len(keep)} usable point(s) after dropping duplicate/stationary fixes; need at least 4"
+            )
+        return keep
+
+    @classmethod
+    def _fit(cls, pts: np.ndarray, cfg: GlobalPathConfig) -> "GlobalPath":
+        chord = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        if cfg.smoothing > 0.0:
+            # penalised spline: bandwidth b ≈ (λ h)^(1/4) for mean fix spacing h
+            h = chord[-1] / (len(chord) - 1)
+            lam = cfg.smoothing**4 / max(h, 1e-9)
+            sx = make_smoothing_spline(chord, pts[:, 0], lam=lam)
+            sy = make_smoothing_spline(chord, pts[:, 1], lam=lam)
+
+            def ev(u: np.ndarray, nu: int = 0) -> np.ndarray:
+                return np.column_stack([sx(u, nu), sy(u, nu)])
+
+        else:
+            spline = CubicSpline(chord, pts, axis=0, bc_type="natural")
+
+            def ev(u: np.ndarray, nu: int = 0) -> np.ndarray:
+                return spline(u, nu)
+
+        # re-parametrise by arc length so the samples are exactly `resolution` apart
+        fine = np.linspace(0.0, chord[-1], max(int(chord[-1] / (cfg.resolution / 8.0)), 16) + 1)
+        fine_len = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ev(fine), axis=0).T))])
+        n = max(int(math.floor(fine_len[-1] / cfg.resolution)), 1)
+        s = np.arange(n + 1) * cfg.resolution
+        if fine_len[-1] - s[-1] > 1e-6:
+            s = np.append(s, fine_len[-1])
+        u = np.interp(s, fine_len, fine)
+        xy = ev(u)
+        d1, d2 = ev(u, 1), ev(u, 2)
+        yaw = np.arctan2(d1[:, 1], d1[:, 0])
+        speed = np.maximum(np.hypot(d1[:, 0], d1[:, 1]), 1e-12)
+        curvature = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed**3
+        return cls(xy, s, yaw, curvature, cfg, fixes_xy=pts)
+
+    # ------------------------------------------------------------------ queries
+
+    def __len__(self) -> int:
+        return len(self.s)
+
+    def nearest_index(self, point: Any, hint: int | None = None) -> int:
+        """Index of the resampled point nearest ``point`` (x, y) [m].
+
+        With ``hint`` (the previous match) only the window [s − window_back, s + window_ahead]
+        around it is searched, so the match follows the path instead of jumping to a parallel
+        row or a crossing turn; without it, the whole path (KD-tree).
+        """
+        p = np.asarray(point, dtype=float)[:2]
+        if hint is None:
+            return int(self._tree.query(p)[1])
+        res = self.cfg.resolution
+        lo = max(int(hint) - int(self.cfg.window_back / res) - 1, 0)
+        hi = min(int(hint) + int(self.cfg.window_ahead / res) + 2, len(self.s))
+        seg = self.xy[lo:hi]
+        return lo + int(np.argmin(np.sum((seg - p) ** 2, axis=1)))
+
+    def project(self, point: Any, hint: int | None = None) -> Projection:
+        """Foot point, arc length, signed lateral error (+ left) and path heading for ``point``."""
+        p = np.asarray(point, dtype=float)[:2]
+        i = self.nearest_index(p, hint)
+        best: tuple[float, float, np.ndarray, int] | None = None
+        for a in (i - 1, i):  # the two segments touching the nearest sample
+            if a < 0 or a + 1 >= len(self.s):
+                continue
+            pa, pb = self.xy[a], self.xy[a + 1]
+            d = pb - pa
+            L2 = float(d @ d)
+            t = 0.0 if L2 == 0.0 else min(max(float((p - pa) @ d) / L2, 0.0), 1.0)
+            foot = pa + t * d
+            dist2 = float(np.sum((p - foot) ** 2))
+            if best is None or dist2 < best[0]:
+                best = (dist2, self.s[a] + t * (self.s[a + 1] - self.s[a]), foot, a)
+        if best is None:  # single-point path cannot happen (≥ 2 samples), kept for safety
+            return Projection(i, float(self.s[i]), self.xy[i].copy(), 0.0, float(self.yaw[i]))
+        _, s, foot, a = best
+        heading = float(self.heading_at(s))
+        tangent = np.array([math.cos(heading), math.sin(heading)])
+        r = p - foot
+        lateral = float(tangent[0] * r[1] - tangent[1] * r[0])
+        return Projection(int(i), float(s), foot, lateral, heading)
+
+    def point_at(self, s: Any) -> np.ndarray:
+        """Point(s) at arc length ``s`` [m], clamped to [0, length]; (2,) or (K, 2)."""
+        sq = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        return np.stack([np.interp(sq, self.s, self.xy[:, 0]), np.interp(sq, self.s, self.xy[:, 1])], axis=-1)
+
+    def heading_at(self, s: Any) -> Any:
+        """Tangent heading at arc length ``s`` [rad] (interpolated without wrap jumps)."""
+        sq = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        c = np.interp(sq, self.s, self._tangent[:, 0])
+        sn = np.interp(sq, self.s, self._tangent[:, 1])
+        return np.arctan2(sn, c)
+
+    def curvature_at(self, s: Any) -> Any:
+        """Signed curvature at arc length ``s`` [1/m] (+ = turning left)."""
+        return np.interp(np.clip(np.asarray(s, dtype=float), 0.0, self.length), self.s, self.curvature)
+
+    def heading_error(self, yaw: float, s: float) -> float:
+        """yaw − path heading at s, wrapped to (−π, π] [rad]."""
+        return float(wrap_angle(yaw - self.heading_at(s)))
+
+    def lookahead_point(self, s: float, distance: float) -> np.ndarray:
+        """The path point ``distance`` [m] further along than arc length ``s`` (the end if past it)."""
+        return self.point_at(float(s) + float(distance))
+
+    def lateral_errors(self, points: Any) -> np.ndarray:
+        """Unsigned distance from each of (K, 2) points to the path polyline [m] (vectorized)."""
+        pts = np.atleast_2d(np.asarray(points, dtype=float))
+        _, idx = self._tree.query(pts)
+        out = np.full(len(pts), np.inf)
+        for off in (-1, 0):  # the two segments touching the nearest sample
+            a = np.clip(idx + off, 0, len(self.s) - 2)
+            pa, pb = self.xy[a], self.xy[a + 1]
+            d = pb - pa
+            L2 = np.maximum(np.sum(d * d, axis=1), 1e-18)
+            t = np.clip(np.sum((pts - pa) * d, axis=1) / L2, 0.0, 1.0)
+            out = np.minimum(out, np.hypot(*(pts - (pa + t[:, None] * d)).T))
+        return out

@@ -196,6 +196,7 @@ class Route:
     geo: GeoReference
     resolution: float  # actual sample spacing along s [m]
     turn_radius: float
+    knots: np.ndarray = dc_field(default_factory=lambda: np.zeros(0))  # s [m] of joints between arcs/straights/rows
     _tree: list = dc_field(default_factory=list, repr=False)  # lazily built cKDTree
 
     @property
@@ -337,7 +338,7 @@ def coverage_route(field: Field, route_cfg: RouteConfig, vehicle=None) -> Route:
     return Route(
         xy=xy, yaw=yaw, s=s, curvature=kappa, is_turn=is_turn, path_index=paths[seg], segment=seg,
         speed=np.where(is_turn, cfg.turn_speed, cfg.speed), segments=tuple(segs), order=tuple(order),
-        geo=field.geo, resolution=total_len / n_steps, turn_radius=R,
+        geo=field.geo, resolution=total_len / n_steps, turn_radius=R, knots=cum[1:-1].copy(),
     )
 
 

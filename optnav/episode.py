@@ -301,9 +301,8 @@ def run_episode(
             "gps_fixes": int(len(fixes)),
         }
     )
-    for key in ("gps_outages", "gps_nan_dropped", "outage_count", "nan_dropped"):
-        if hasattr(sensors, key):
-            metrics[f"sensors_{key}"] = int(getattr(sensors, key))
+    counters = sensors.counters() if hasattr(sensors, "counters") else {}
+    metrics.update({f"sensors_{k}": int(v) for k, v in counters.items()})
     metrics["wall_time_s"] = float(time.perf_counter() - wall0)
     return EpisodeResult(
         scenario=scenario,

@@ -103,8 +103,9 @@ class ReferenceDriver:
 
     def step(self, obs: Observation) -> Action:
         tr = obs.truth
-        if obs.gps is not None and self.cfg.record_waypoints:
-            self.waypoints.append(obs.gps)
+        gps = obs.gps
+        if gps is not None and self.cfg.record_waypoints and gps.lat == gps.lat and gps.lon == gps.lon:
+            self.waypoints.append(gps)  # a NaN fix is dropped, as a logger would
         i = self._nearest(tr.x, tr.y)
         j = i + self.ld_steps[i]
         if self.cfg.lookahead_gain > 0.0:

@@ -1,0 +1,132 @@
+"""The episode runner: rates, stop conditions, log, determinism, camera hook."""
+
+import math
+
+import numpy as np
+import pytest
+
+from optnav.episode import derive_seed, run_episode
+from optnav.messages import Action, CameraFrame
+from optnav.scenario import load_scenario
+
+SHORT = ["field.row_length=8", "route.n_paths=2"]
+
+
+@pytest.fixture(scope="module")
+def short_scenario():
+    return load_scenario("default", SHORT)
+
+
+@pytest.fixture(scope="module")
+def short_run(short_scenario):
+    return run_episode(short_scenario)
+
+
+def test_runs_to_route_end_at_control_rate(short_run, short_scenario):
+    r = short_run
+    assert r.stop_reason == "route end reached"
+    t = r.log["t"].to_numpy()
+    dt = 1.0 / short_scenario.sim.control_hz
+    np.testing.assert_allclose(np.diff(t), dt, atol=1e-12)
+    assert r.metrics["ticks"] == len(r.log)
+    assert r.metrics["sim_time_s"] == pytest.approx(len(r.log) * dt)
+    for col in ("t", "x", "y", "yaw", "v", "steer", "steer_cmd", "motor", "v_target"):
+        assert col in r.log.columns
+    assert r.metrics["route_completed"] is True
+    # the robot ends at the end of the route (the gate is the plane through the last point)
+    end = r.route.xy[-1]
+    assert np.hypot(*(r.driven_xy[-1] - end)) < 0.2
+    assert r.events[-1][1] == "stop: route end reached"
+
+
+def test_gps_fixes_logged_at_gps_rate(short_run, short_scenario):
+    rate = short_scenario.sensors.gps.rate_hz
+    n = len(short_run.gps_fixes)
+    assert n == pytest.approx(short_run.metrics["sim_time_s"] * rate, abs=2)
+    assert set(short_run.gps_fixes.columns) >= {"time", "lat", "lon", "fix_quality"}
+    # the reference driver recorded every (finite) fix as a waypoint
+    assert len(short_run.waypoints) == int(np.isfinite(short_run.gps_fixes["lat"]).sum())
+
+
+def test_same_seed_same_numbers(short_run, short_scenario):
+    again = run_episode(short_scenario)
+    a = {k: v for k, v in short_run.metrics.items() if k != "wall_time_s"}
+    b = {k: v for k, v in again.metrics.items() if k != "wall_time_s"}
+    assert a == b
+    np.testing.assert_array_equal(short_run.log.to_numpy(), again.log.to_numpy())
+
+
+def test_other_seed_other_numbers(short_run, short_scenario):
+    other = run_episode(short_scenario, seed=short_scenario.seed + 1)
+    assert other.metrics["seed"] == short_scenario.seed + 1
+    assert other.metrics["lateral_error_mean_cm"] != short_run.metrics["lateral_error_mean_cm"]
+
+
+def test_derived_seeds_are_distinct_and_stable():
+    seeds = [derive_seed(7, s) for s in ("world", "sensors", "camera", "controller")]
+    assert len(set(seeds)) == 4
+    assert seeds == [derive_seed(7, s) for s in ("world", "sensors", "camera", "controller")]
+
+
+class _Straight:
+    """Constant motor, straight steering; optional stop after n ticks; records camera frames."""
+
+    def __init__(self, n_stop=None, needs_camera=False):
+        self.n_stop = n_stop
+        self.needs_camera = needs_camera
+        self.frames = []
+        self.k = 0
+
+    def reset(self, ctx):
+        self.ctx = ctx
+
+    def step(self, obs):
+        if obs.camera is not None:
+            self.frames.append(obs.t)
+        self.k += 1
+        done = self.n_stop is not None and self.k >= self.n_stop
+        ev = ("mode: first tick",) if self.k == 1 else ()
+        return Action(motor=0.3, steer=0.0, info={"k": float(self.k)}, events=ev, done=done, stop_reason="test stop" if done else "")
+
+
+def test_controller_done_stops_the_run(short_scenario):
+    r = run_episode(short_scenario, controller=_Straight(n_stop=10))
+    assert r.stop_reason == "test stop"
+    assert len(r.log) == 10
+    assert r.log["k"].tolist() == [float(i) for i in range(1, 11)]
+    assert (0.0, "mode: first tick") in r.events
+
+
+def test_max_time_stops_the_run(short_scenario):
+    r = run_episode(short_scenario, controller=_Straight(), max_time=2.0)
+    assert r.stop_reason == "max_time"
+    assert len(r.log) == 40
+    assert r.metrics["route_completed"] is False
+
+
+class _FakeCamera:
+    rate_hz = 5.0
+
+    def __init__(self):
+        self.calls = 0
+
+    def render(self, truth):
+        self.calls += 1
+        return CameraFrame(t=truth.t, image=np.zeros((2, 2, 3), np.uint8))
+
+
+def test_camera_hook_at_camera_rate(short_scenario):
+    cam = _FakeCamera()
+    ctl = _Straight(needs_camera=True)
+    r = run_episode(short_scenario, controller=ctl, camera=cam, max_time=3.0)
+    assert cam.calls == 15  # 3 s at 5 fps
+    np.testing.assert_allclose(np.diff(ctl.frames), 0.2, atol=1e-9)
+    assert len(r.log) == 60
+
+
+def test_default_max_time_covers_slow_route(short_run):
+    from optnav.episode import default_max_time
+
+    route = short_run.route
+    assert default_max_time(route) > route.length / float(np.min(route.speed))
+    assert math.isfinite(default_max_time(route))

@@ -1,0 +1,151 @@
+"""Pinhole camera model of the ZED2 left sensor and ray–ground intersection.
+
+Frames
+- camera: OpenCV convention, x right, y down, z along the optical axis.
+- robot: x forward, y left, z up, origin at the rear-axle midpoint on the ground.
+- "ground" points are robot-frame (x, y) on the plane z = 0.
+
+Intrinsics come from the field of view (fx = (W/2)/tan(HFOV/2), fy = (H/2)/tan(VFOV/2));
+extrinsics from the mount: optical centre at (mount_x, 0, h), optical axis tilted ``tilt``
+from the downward vertical toward +x. The paper's closed-form pixel → ground mapping is the
+intersection of the pixel's ray with the ground plane, which is what :meth:`unproject` does.
+Chassis attitude (roll, pitch) rotates the whole camera about the robot origin:
+R = Ry(pitch) · Rx(roll), positive pitch = nose down, positive roll = left side up.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from optnav.perception.config import CameraConfig
+
+
+def attitude_matrix(roll: float = 0.0, pitch: float = 0.0) -> np.ndarray:
+    """Rotation body → level frame for chassis roll and pitch [rad] (R = Ry(pitch) Rx(roll))."""
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    return ry @ rx
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """Pinhole camera at ``width`` × ``height`` with the given FOV and mount (SI units, radians)."""
+
+    width: int
+    height: int
+    hfov: float
+    vfov: float
+    mount_height: float
+    tilt: float
+    mount_x: float = 0.0
+
+    @classmethod
+    def from_config(cls, cfg: CameraConfig, width: int | None = None, height: int | None = None) -> "CameraModel":
+        return cls(
+            width=int(width or cfg.width),
+            height=int(height or cfg.height),
+            hfov=cfg.hfov,
+            vfov=cfg.vfov,
+            mount_height=cfg.mount_height,
+            tilt=cfg.tilt,
+            mount_x=cfg.mount_x,
+        )
+
+    def scaled(self, width: int, height: int) -> "CameraModel":
+        """Same geometry at another resolution."""
+        return CameraModel(width, height, self.hfov, self.vfov, self.mount_height, self.tilt, self.mount_x)
+
+    # -- intrinsics / extrinsics ---------------------------------------------------------
+    @property
+    def fx(self) -> float:
+        return (self.width / 2.0) / math.tan(self.hfov / 2.0)
+
+    @property
+    def fy(self) -> float:
+        return (self.height / 2.0) / math.tan(self.vfov / 2.0)
+
+    @property
+    def cx(self) -> float:
+        return (self.width - 1) / 2.0
+
+    @property
+    def cy(self) -> float:
+        return (self.height - 1) / 2.0
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def R_robot_cam(self) -> np.ndarray:
+        """Columns: camera x (right), y (down), z (optical axis) expressed in the robot frame."""
+        st, ct = math.sin(self.tilt), math.cos(self.tilt)
+        x_c = np.array([0.0, -1.0, 0.0])
+        z_c = np.array([st, 0.0, -ct])
+        y_c = np.cross(z_c, x_c)
+        return np.stack([x_c, y_c, z_c], axis=1)
+
+    @property
+    def position(self) -> np.ndarray:
+        """Optical centre in the robot frame [m]."""
+        return np.array([self.mount_x, 0.0, self.mount_height])
+
+    def pose(self, roll: float = 0.0, pitch: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(R, t): camera → level robot frame rotation and optical centre, for a chassis attitude."""
+        a = attitude_matrix(roll, pitch)
+        return a @ self.R_robot_cam, a @ self.position
+
+    # -- rays ------------------------------------------------------------------------------
+    def pixel_rays(self, uv: np.ndarray) -> np.ndarray:
+        """Camera-frame (unnormalized, z = 1) ray directions of pixels ``uv`` (..., 2)."""
+        uv = np.asarray(uv, dtype=float)
+        x = (uv[..., 0] - self.cx) / self.fx
+        y = (uv[..., 1] - self.cy) / self.fy
+        return np.stack([x, y, np.ones_like(x)], axis=-1)
+
+    def grid_uv(self) -> np.ndarray:
+        """(H, W, 2) pixel coordinates (u = column, v = row)."""
+        u, v = np.meshgrid(np.arange(self.width, dtype=float), np.arange(self.height, dtype=float))
+        return np.stack([u, v], axis=-1)
+
+    # -- mapping -----------------------------------------------------------------------------
+    def unproject(self, uv: np.ndarray, roll: float = 0.0, pitch: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels (..., 2) → ground points (..., 2) in the robot frame by ray–ground intersection.
+
+        Returns ``(xy, valid)``; ``valid`` is False where the ray does not hit the ground
+        in front of the camera (xy is NaN there).
+        """
+        R, t = self.pose(roll, pitch)
+        d = self.pixel_rays(uv) @ R.T
+        dz = d[..., 2]
+        hits = dz < -1e-9
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(hits, -t[2] / dz, np.nan)
+        xy = t[:2] + s[..., None] * d[..., :2]
+        return xy, hits
+
+    def project(self, xy: np.ndarray, roll: float = 0.0, pitch: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Ground points (..., 2) (robot frame, z = 0) → pixels (..., 2).
+
+        Returns ``(uv, valid)``; ``valid`` is False behind the camera or outside the image.
+        """
+        xy = np.asarray(xy, dtype=float)
+        R, t = self.pose(roll, pitch)
+        p = np.concatenate([xy, np.zeros(xy.shape[:-1] + (1,))], axis=-1) - t
+        pc = p @ R  # = R^T p per point
+        z = pc[..., 2]
+        front = z > 1e-9
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = self.fx * pc[..., 0] / z + self.cx
+            v = self.fy * pc[..., 1] / z + self.cy
+        uv = np.stack([u, v], axis=-1)
+        inside = front & (u >= -0.5) & (u <= self.width - 0.5) & (v >= -0.5) & (v <= self.height - 0.5)
+        return uv, inside
+
+    def ground_grid(self, roll: float = 0.0, pitch: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(H, W, 2) robot-frame ground point of every pixel, and the (H, W) hit mask."""
+        return self.unproject(self.grid_uv(), roll, pitch)

@@ -1,0 +1,317 @@
+"""Datasets: synthetic camera frames with ground-truth path masks, and the CRDLD real images.
+
+Synthetic layout written by :func:`write_synthetic` (``optnav perception dataset``)::
+
+    DIR/images/000000.png   RGB camera frame (camera.width × camera.height)
+    DIR/masks/000000.png    path mask, 0 / 255
+    DIR/meta/000000.json    pose, field and appearance conditions of the sample
+    DIR/dataset.json        how the set was made (n, seed, conditions split, camera)
+
+Condition splits (held out by condition): ``train`` has mild shadows and sparse-to-moderate
+weeds; ``heldout`` has only the strongest shadows (plant, robot, bands) and the densest weeds.
+
+CRDLD (``../shared/data/crdld``): labels are crop-row centre lines; the path mask is derived
+here — each labelled line is traced, fitted and extended to the image bottom, and the band
+between the two lines either side of the bottom centre is filled (see :func:`path_mask_from_row_lines`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from optnav.perception.config import CameraConfig, PerceptionConfig
+
+SPLITS = ("train", "heldout", "all")
+
+
+# ----------------------------------------------------------------------------------- synthetic
+def sample_conditions(rng: np.random.Generator, split: str) -> tuple[dict, dict]:
+    """Random (field kwargs, appearance kwargs) for one sample of condition split ``split``."""
+    if split not in SPLITS:
+        raise ValueError(f"conditions split '{split}': expected one of {', '.join(SPLITS)}")
+    hard = split == "heldout" or (split == "all" and rng.random() < 0.3)
+    field = dict(
+        row_spacing=float(rng.uniform(0.9, 1.05)),
+        row_length=14.0,
+        gap_probability=float(rng.uniform(0.0, 0.2)),
+        gap_runs=int(rng.integers(0, 4)),
+        gap_run_length=float(rng.uniform(0.3, 1.5)),
+        weed_density=float(rng.uniform(8.0, 16.0) if hard else rng.uniform(0.0, 5.0)),
+        curvature_amplitude=float(rng.choice([0.0, rng.uniform(0.05, 0.4)])),
+        curvature_wavelength=float(rng.uniform(12.0, 40.0)),
+        plant_sigma=float(rng.uniform(0.005, 0.03)),
+    )
+    wb = rng.uniform(0.88, 1.12, 3)
+    look = dict(
+        growth_days=float(rng.uniform(5.0, 40.0)),
+        plant_shadow=float(rng.uniform(0.5, 0.8) if hard else rng.uniform(0.0, 0.45)),
+        robot_shadow=float(rng.uniform(0.5, 0.8) if hard else rng.choice([0.0, rng.uniform(0.0, 0.4)])),
+        band_shadow=float(rng.uniform(0.45, 0.75) if hard else rng.choice([0.0, rng.uniform(0.0, 0.3)])),
+        sun_azimuth=float(rng.uniform(0, 2 * np.pi)),
+        sun_elevation=float(rng.uniform(0.45, 1.35)),
+        brightness=float(rng.uniform(0.7, 1.3)),
+        white_balance=(float(wb[0]), float(wb[1]), float(wb[2])),
+        soil_tone=float(rng.uniform(-1.0, 1.0)),
+        weed_scale=float(rng.uniform(1.0, 1.8) if hard else rng.uniform(0.6, 1.3)),
+        noise=float(rng.uniform(1.0, 5.0)),
+    )
+    return field, look
+
+
+def sample_pose(rng: np.random.Generator, field_kw: dict, n_rows: int) -> dict:
+    """Random robot pose on a path of a :func:`row_layout` field (sometimes near a row end)."""
+    path = int(rng.integers(1, n_rows - 2))
+    sp = field_kw["row_spacing"]
+    L = field_kw["row_length"]
+    forward = bool(rng.random() < 0.5)
+    r = rng.random()
+    s = rng.uniform(L - 3.5, L - 0.5) if r < 0.15 else (rng.uniform(-1.5, 1.0) if r < 0.25 else rng.uniform(1.0, L - 3.5))
+    if not forward:
+        s = L - s
+    y = (path + 0.5) * sp + rng.uniform(-0.2, 0.2)
+    y += field_kw["curvature_amplitude"] * math.sin(2 * math.pi * s / field_kw["curvature_wavelength"])
+    yaw = (0.0 if forward else math.pi) + float(np.clip(rng.normal(0, math.radians(7)), -0.35, 0.35))
+    return dict(
+        x=float(s), y=float(y), yaw=float(yaw),
+        roll=float(rng.normal(0, math.radians(2.0))), pitch=float(rng.normal(0, math.radians(2.0))),
+    )
+
+
+def make_sample(seed: int, split: str, cam_cfg: CameraConfig) -> tuple[np.ndarray, np.ndarray, dict]:
+    """One synthetic (image RGB uint8, mask bool, metadata) from ``seed``."""
+    from optnav.perception.synthetic_field import row_layout
+    from optnav.sim2d.camera import Conditions, SyntheticCamera
+
+    rng = np.random.default_rng(seed)
+    field_kw, look = sample_conditions(rng, split)
+    n_rows = 10
+    fld = row_layout(n_rows=n_rows, seed=int(rng.integers(2**31)), **field_kw)
+    pose = sample_pose(rng, field_kw, n_rows)
+    cam = SyntheticCamera(fld, cam_cfg, seed=int(rng.integers(2**31)), conditions=Conditions(**look))
+    img, mask = cam.render(pose["x"], pose["y"], pose["yaw"], pose["roll"], pose["pitch"])
+    meta = dict(seed=int(seed), split=split, pose=pose, field=field_kw, conditions=cam.conditions.as_dict())
+    return img, mask, meta
+
+
+def write_synthetic(out: Path, n: int, seed: int = 0, split: str = "all", cam_cfg: CameraConfig | None = None,
+                    progress: bool = True) -> Path:
+    """Write ``n`` samples to ``out`` (layout in the module docstring)."""
+    from tqdm import tqdm
+
+    if n < 1:
+        raise ValueError(f"--n {n}: need at least one sample")
+    cam_cfg = cam_cfg or CameraConfig()
+    out = Path(out)
+    for sub in ("images", "masks", "meta"):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    seeds = np.random.default_rng(seed).integers(0, 2**31 - 1, n)
+    for i in tqdm(range(n), desc=f"dataset {split}", disable=not progress, unit="img"):
+        img, mask, meta = make_sample(int(seeds[i]), split, cam_cfg)
+        name = f"{i:06d}"
+        cv2.imwrite(str(out / "images" / f"{name}.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+        cv2.imwrite(str(out / "masks" / f"{name}.png"), mask.astype(np.uint8) * 255)
+        (out / "meta" / f"{name}.json").write_text(json.dumps(meta))
+    info = dict(kind="optnav-synthetic", n=n, seed=seed, split=split, camera=cam_cfg.model_dump())
+    (out / "dataset.json").write_text(json.dumps(info, indent=1))
+    return out
+
+
+@dataclass
+class ImageSet:
+    """Images (N, H, W, 3) uint8 RGB, masks (N, H, W) bool, names, and the view they are in."""
+
+    images: np.ndarray
+    masks: np.ndarray
+    names: list[str]
+    view: str  # 'birdseye' or 'image'
+    skipped: int = 0  # samples whose mask could not be derived
+
+    def __len__(self) -> int:
+        return int(self.images.shape[0])
+
+
+def load_synthetic(root: Path, view: str = "birdseye", perception: PerceptionConfig | None = None) -> ImageSet:
+    """Load a synthetic set; ``view='birdseye'`` warps image and mask with the camera model."""
+    from optnav.perception.birdseye import BirdsEyeView
+    from optnav.perception.camera_model import CameraModel
+
+    root = Path(root)
+    info_p = root / "dataset.json"
+    if not info_p.is_file():
+        raise ValueError(f"'{root}' is not a synthetic dataset (no dataset.json); make one with `optnav perception dataset`")
+    info = json.loads(info_p.read_text())
+    cam_cfg = CameraConfig(**info["camera"])
+    names = sorted(p.stem for p in (root / "images").glob("*.png"))
+    if not names:
+        raise ValueError(f"'{root}/images' holds no .png images")
+    bev = BirdsEyeView.from_config(CameraModel.from_config(cam_cfg), perception or PerceptionConfig()) if view == "birdseye" else None
+    imgs, masks = [], []
+    for nm in names:
+        im = cv2.imread(str(root / "images" / f"{nm}.png"), cv2.IMREAD_COLOR)
+        mk = cv2.imread(str(root / "masks" / f"{nm}.png"), cv2.IMREAD_GRAYSCALE)
+        if im is None or mk is None:
+            raise ValueError(f"sample '{nm}' in '{root}' is missing or unreadable")
+        im = cv2.cvtColor(im, cv2.COLOR_BGR2RGB)
+        if bev is not None:
+            im, mk = bev.warp(im), bev.warp(mk, nearest=True)
+        imgs.append(im)
+        masks.append(mk > 127)
+    return ImageSet(np.stack(imgs), np.stack(masks), names, view)
+
+
+# ----------------------------------------------------------------------------------------- CRDLD
+def _trace_lines(label: np.ndarray, min_points: int = 12) -> list[np.ndarray]:
+    """Trace the row lines of a binary centre-line label, scanning rows bottom → top.
+
+    Returns a list of (K, 2) arrays of (x, y) run centres, one per line. A run claimed by
+    two tracks (where lines meet toward the vanishing point) ends both.
+    """
+    H, W = label.shape
+    tracks: list[list[tuple[float, float]]] = []
+    active: list[int] = []
+    padded = np.zeros((H, W + 2), np.int8)
+    padded[:, 1:-1] = label
+    dif = np.diff(padded, axis=1)
+    for y in range(H - 1, -1, -1):
+        starts = np.nonzero(dif[y] == 1)[0]
+        ends = np.nonzero(dif[y] == -1)[0]
+        if starts.size == 0:
+            active = [t for t in active if y > tracks[t][-1][1] - 12]
+            continue
+        xs = (starts + ends - 1) / 2.0
+        widths = ends - starts
+        preds = []
+        for t in active:
+            pts = tracks[t]
+            if len(pts) >= 6:
+                (x1, y1), (x0, y0) = pts[-1], pts[-6]
+                slope = (x1 - x0) / (y1 - y0) if y1 != y0 else 0.0
+            else:
+                slope = 0.0
+            preds.append(pts[-1][0] + slope * (y - pts[-1][1]))
+        claims: dict[int, list[int]] = {}
+        for k, (x, w) in enumerate(zip(xs, widths)):
+            tol = max(6.0, 0.6 * w + 3.0)
+            near = [j for j, p in enumerate(preds) if abs(p - x) < tol]
+            claims[k] = near
+        used: set[int] = set()
+        new_active = []
+        for k, near in claims.items():
+            if len(near) >= 2:  # lines meet: stop tracing both
+                used.update(near)
+                continue
+            if len(near) == 1 and near[0] not in used:
+                j = near[0]
+                used.add(j)
+                tracks[active[j]].append((float(xs[k]), float(y)))
+                new_active.append(active[j])
+            elif len(near) == 0:
+                tracks.append([(float(xs[k]), float(y))])
+                new_active.append(len(tracks) - 1)
+        # keep briefly-unmatched tracks alive across small breaks
+        for j, t in enumerate(active):
+            if j not in used and y > tracks[t][-1][1] - 12:
+                new_active.append(t)
+        active = list(dict.fromkeys(new_active))
+    return [np.array(t) for t in tracks if len(t) >= min_points]
+
+
+def _fit_line(pts: np.ndarray) -> np.poly1d:
+    """x(y) polynomial: straight, or 2nd order when the line bends over a long extent."""
+    y, x = pts[:, 1], pts[:, 0]
+    p1 = np.poly1d(np.polyfit(y, x, 1))
+    if np.ptp(y) > 150 and np.sqrt(np.mean((p1(y) - x) ** 2)) > 2.5:
+        return np.poly1d(np.polyfit(y, x, 2))
+    return p1
+
+
+def path_mask_from_row_lines(label: np.ndarray) -> tuple[np.ndarray | None, dict]:
+    """Derive the path mask between the two row lines either side of the image's bottom centre.
+
+    ``label``: (H, W) bool centre-line label. Returns (mask or None, info) where info has the
+    two fitted lines as polynomial coefficients x(y) and the y range filled.
+    """
+    H, W = label.shape
+    lines = _trace_lines(label.astype(np.int8))
+    if len(lines) < 2:
+        return None, {"reason": f"{len(lines)} row line(s) traced"}
+    fits = [_fit_line(p) for p in lines]
+    xb = np.array([f(H - 1) for f in fits])
+    left = [i for i in range(len(fits)) if xb[i] < W / 2]
+    right = [i for i in range(len(fits)) if xb[i] >= W / 2]
+    if not left or not right:
+        return None, {"reason": "no row line on one side of the bottom centre"}
+    li = max(left, key=lambda i: xb[i])
+    ri = min(right, key=lambda i: xb[i])
+    y_top = int(max(lines[li][:, 1].min(), lines[ri][:, 1].min()))
+    ys = np.arange(y_top, H)
+    xl, xr = fits[li](ys), fits[ri](ys)
+    ok = xr > xl
+    cols = np.arange(W)[None, :]
+    band = (cols >= xl[:, None]) & (cols <= xr[:, None]) & ok[:, None]
+    mask = np.zeros((H, W), bool)
+    mask[y_top:] = band
+    if mask.sum() < 0.01 * H * W:
+        return None, {"reason": "derived path is too small"}
+    return mask, {"left": fits[li].coeffs.tolist(), "right": fits[ri].coeffs.tolist(), "y_top": y_top}
+
+
+def crdld_centreline(info: dict, H: int, W: int) -> tuple[float, float]:
+    """(heading [deg], bottom offset [fraction of width]) of the mid-line between the derived lines.
+
+    Heading is the mid-line's angle from the image vertical at the bottom row (+ = leans right
+    going up); offset is its column at the bottom row minus the image centre, over the width.
+    """
+    pl, pr = np.poly1d(info["left"]), np.poly1d(info["right"])
+    mid = (pl + pr) / 2
+    y = H - 1
+    dxdy = mid.deriv()(y)
+    return math.degrees(math.atan(-dxdy)), (mid(y) - (W - 1) / 2) / W
+
+
+def load_crdld(split_dir: Path, size: tuple[int, int] = (128, 128), limit: int | None = None,
+               with_info: bool = False) -> ImageSet | tuple[ImageSet, list[dict]]:
+    """Load a CRDLD split folder (``image/`` + ``label/``) at ``size`` = (width, height).
+
+    Labels are thresholded at 127, resized (nearest) to the image, and turned into derived
+    path masks; samples whose mask cannot be derived are skipped and counted in ``skipped``.
+    """
+    split_dir = Path(split_dir)
+    img_dir, lab_dir = split_dir / "image", split_dir / "label"
+    if not img_dir.is_dir() or not lab_dir.is_dir():
+        raise ValueError(f"'{split_dir}' is not in the CRDLD layout (needs image/ and label/ folders)")
+    names = sorted((p.stem for p in img_dir.glob("*.jpg")), key=lambda s: (len(s), s))
+    if limit:
+        names = names[:limit]
+    if not names:
+        raise ValueError(f"'{img_dir}' holds no .jpg images")
+    imgs, masks, keep, infos = [], [], [], []
+    skipped = 0
+    for nm in names:
+        im = cv2.imread(str(img_dir / f"{nm}.jpg"), cv2.IMREAD_COLOR)
+        lab = cv2.imread(str(lab_dir / f"{nm}.jpg"), cv2.IMREAD_GRAYSCALE)
+        if im is None or lab is None:
+            skipped += 1
+            continue
+        h, w = im.shape[:2]
+        lab = cv2.resize(lab, (w, h), interpolation=cv2.INTER_NEAREST) > 127
+        mask, info = path_mask_from_row_lines(lab)
+        if mask is None:
+            skipped += 1
+            continue
+        im = cv2.cvtColor(im, cv2.COLOR_BGR2RGB)
+        imgs.append(cv2.resize(im, size, interpolation=cv2.INTER_AREA))
+        masks.append(cv2.resize(mask.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0)
+        info = dict(info, height=h, width=w)
+        infos.append(info)
+        keep.append(nm)
+    if not keep:
+        raise ValueError(f"no usable CRDLD samples in '{split_dir}'")
+    out = ImageSet(np.stack(imgs), np.stack(masks), keep, "image", skipped)
+    return (out, infos) if with_info else out

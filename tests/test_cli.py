@@ -1,0 +1,156 @@
+"""The optnav console script: one-line errors with exit code 2, results written, determinism."""
+
+import json
+import os
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from optnav.cli import main, scenario_toml
+from optnav.scenario import load_scenario, scenario_from_dict
+
+SHORT = ["--set", "field.row_length=8", "--set", "route.n_paths=2"]
+ENV = {**os.environ, "PYTHONWARNINGS": "ignore"}
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-m", "optnav.cli", *args], capture_output=True, text=True, cwd=cwd, env=ENV, timeout=120
+    )
+
+
+def _in_process(capsys, *args):
+    with pytest.raises(SystemExit) as exc:
+        main(list(args))
+    err = capsys.readouterr().err
+    return exc.value.code, err
+
+
+def _assert_one_line_error(code, err, needle):
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("optnav: error: ")
+    assert needle in lines[0]
+    assert "Traceback" not in err
+
+
+def test_bad_key_subprocess_exit_2_one_line(tmp_path):
+    out = tmp_path / "out"
+    p = _cli("run", "default", "--out", str(out), "--set", "vehicle.wheelbse=0.8")
+    _assert_one_line_error(p.returncode, p.stderr, "unknown key 'vehicle.wheelbse'")
+    assert not out.exists()  # nothing created before validation
+
+
+def test_malformed_toml_subprocess(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[field\nrow_length = 3\n")
+    p = _cli("run", str(bad), "--out", str(tmp_path / "o"))
+    _assert_one_line_error(p.returncode, p.stderr, "not valid TOML")
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--set", "vehicle.wheelbase=-1"], "vehicle.wheelbase"),
+        (["--set", 'vehicle.wheelbase="long"'], "vehicle.wheelbase"),
+        (["--set", "field.row_spacing=0"], "field.row_spacing"),
+        (["--set", "route.turn_radius=0.3"], "turning radius"),
+        (["--set", "controller.kind=warp"], "unknown controller"),
+        (["--set", "experiment.kind=nope"], "unknown experiment"),
+        (["--set", "field"], "expected KEY=VALUE"),
+        (["--seed", "-3"], "seed"),
+    ],
+)
+def test_bad_values_exit_2_one_line(capsys, tmp_path, args, needle):
+    code, err = _in_process(capsys, "run", "default", "--out", str(tmp_path / "o"), *args)
+    _assert_one_line_error(code, err, needle)
+    assert not (tmp_path / "o").exists()
+
+
+def test_unknown_scenario_and_missing_files(capsys, tmp_path):
+    code, err = _in_process(capsys, "run", "nosuch", "--out", str(tmp_path / "o"))
+    _assert_one_line_error(code, err, "unknown scenario 'nosuch'")
+    code, err = _in_process(capsys, "run", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o"))
+    _assert_one_line_error(code, err, "does not exist")
+    code, err = _in_process(capsys, "run", "default", "--out", str(tmp_path / "o"), "--waypoints", str(tmp_path / "wp.csv"))
+    _assert_one_line_error(code, err, "waypoint file")
+    (tmp_path / "wp.csv").write_text("time,lat,lon,fix_quality\n0,x,-83,4\n")
+    code, err = _in_process(capsys, "run", "default", "--out", str(tmp_path / "o"), "--waypoints", str(tmp_path / "wp.csv"))
+    _assert_one_line_error(code, err, "column 'lat'")
+    code, err = _in_process(capsys, "run", "default")
+    _assert_one_line_error(code, err, "--out")
+    code, err = _in_process(capsys, "bench", "nosuch")
+    _assert_one_line_error(code, err, "unknown benchmark")
+
+
+def test_bad_input_leaves_existing_results_untouched(capsys, tmp_path):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "metrics.json").write_text('{"precious": 1}\n')
+    code, err = _in_process(capsys, "run", "default", "--out", str(out), "--set", "field.row_length=-5")
+    _assert_one_line_error(code, err, "field.row_length")
+    assert (out / "metrics.json").read_text() == '{"precious": 1}\n'
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json"]
+
+
+def test_out_is_a_file(capsys, tmp_path):
+    f = tmp_path / "file"
+    f.write_text("x")
+    code, err = _in_process(capsys, "run", "default", "--out", str(f), *SHORT)
+    _assert_one_line_error(code, err, "not a directory")
+    assert f.read_text() == "x"
+
+
+def test_run_writes_results_and_is_deterministic(capsys, tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert main(["run", "default", "--out", str(a), "--no-progress", "--seed", "3", *SHORT]) == 0
+    out = capsys.readouterr().out
+    assert str(a.resolve()) in out
+    assert main(["run", "default", "--out", str(b), "--no-progress", "--seed", "3", *SHORT]) == 0
+    for name in ("metrics.json", "log.parquet", "trajectory.png", "trajectory.pdf", "waypoints.csv", "scenario.json"):
+        assert (a / name).is_file(), name
+    ma, mb = (json.loads((d / "metrics.json").read_text()) for d in (a, b))
+    required = {
+        "lateral_error_mean_cm", "lateral_error_rows_mean_cm", "lateral_error_turns_mean_cm",
+        "lateral_error_max_cm", "crop_contacts", "route_completed", "distance_m", "sim_time_s", "wall_time_s",
+    }
+    assert required <= set(ma)
+    assert ma["seed"] == 3
+    ma.pop("wall_time_s"), mb.pop("wall_time_s")
+    assert ma == mb
+    assert (a / "waypoints.csv").read_bytes() == (b / "waypoints.csv").read_bytes()
+    import pandas as pd
+
+    log = pd.read_parquet(a / "log.parquet")
+    assert len(log) == ma["ticks"]
+    assert not any(p.name.endswith(".tmp") for p in a.iterdir())
+
+
+def test_scenarios_list_and_show_roundtrip(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("default ") or "\ndefault " in out
+    assert main(["scenarios", "--show", "default"]) == 0
+    shown = capsys.readouterr().out
+    assert "wheelbase = 0.75  # L, rear to front axle [m]" in shown
+    sc = load_scenario("default")
+    assert scenario_from_dict(tomllib.loads(shown)) == sc
+
+
+def test_scenario_toml_writes_every_key():
+    sc = load_scenario("default", ["sim.max_time=30"])
+    data = tomllib.loads(scenario_toml(sc))
+    assert data["sim"]["max_time"] == 30.0
+    assert data["sensors"]["gps"]["sigma_fix"] == sc.sensors.gps.sigma_fix
+    assert "max_time" not in tomllib.loads(scenario_toml(load_scenario("default")))["sim"]  # None: commented out
+
+
+def test_help_explains_each_subcommand():
+    p = _cli("--help")
+    assert p.returncode == 0
+    for cmd in ("run", "scenarios", "bench"):
+        assert f"    {cmd}" in p.stdout

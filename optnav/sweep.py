@@ -218,7 +218,7 @@ def consolidate(out_dir: Path, specs: Iterable[RunSpec] | None = None) -> pd.Dat
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    return df
+    return pd.read_parquet(out_dir / RESULTS_FILE)  # the table exactly as a reader will see it
 
 
 def load_results(out_dir: str | Path) -> pd.DataFrame:

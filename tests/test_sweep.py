@@ -1,0 +1,258 @@
+"""Sweep engine: design, up-front validation, the Parquet table, failures, SIGKILL + restart."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from optnav.config import ConfigError, validate
+from optnav.sweep import RESULTS_FILE, RUNS_DIR, consolidate, flatten_metrics, load_results, run_sweep
+from optnav.sweep_config import SweepConfig, base_dict_for, run_id_for, validate_points
+
+TESTS = Path(__file__).resolve().parent
+sys.path.insert(0, str(TESTS))  # workers and this module import the toy run function by name
+import sweep_toys  # noqa: E402
+
+TOY = {
+    "name": "toy",
+    "base": "default",
+    "seeds": 3,
+    "set": {"route.n_paths": 2},
+    "grid": {"vehicle": {"wheelbase": [0.6, 0.7, 0.8]}, "field.row_spacing": [0.9, 1.0, 2.0]},
+}
+
+
+def toy_cfg(**changes) -> SweepConfig:
+    return validate(SweepConfig, {**TOY, **changes})
+
+
+@pytest.fixture(autouse=True)
+def _worker_path(monkeypatch):
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]))
+
+
+# ---- the design -----------------------------------------------------------------------------
+
+
+def test_grid_design_is_the_full_factorial_times_seeds():
+    cfg = toy_cfg()
+    assert cfg.swept_keys == ["vehicle.wheelbase", "field.row_spacing"]  # TOML dotted keys flattened
+    specs = cfg.runs(base_dict_for(cfg))
+    assert len(specs) == 3 * 3 * 3
+    assert [s.index for s in specs] == list(range(27))
+    assert len({s.run_id for s in specs}) == 27
+    s = specs[4]  # wheelbase 0.6, row_spacing 1.0, seed 1
+    assert s.values == {"vehicle.wheelbase": 0.6, "field.row_spacing": 1.0} and s.seed == 1
+    assert s.scenario["vehicle"]["wheelbase"] == 0.6 and s.scenario["field"]["row_spacing"] == 1.0
+    assert s.scenario["seed"] == 1 and s.scenario["route"]["n_paths"] == 2
+    assert s.scenario["experiment"]["trials"] == 1  # one trial per run unless the sweep says so
+
+
+def test_run_id_is_stable_and_order_independent():
+    a = run_id_for(None, {"a.b": 1.5, "c": "x"}, 3)
+    assert a == run_id_for(None, {"c": "x", "a.b": 1.5}, 3)
+    assert a != run_id_for(None, {"a.b": 1.5, "c": "x"}, 4)
+    assert a != run_id_for("nmpc", {"a.b": 1.5, "c": "x"}, 3)
+    assert a == "2cf8e3f0ac970877"  # a hash of the content, not of Python's hash seed
+    # the same value in another process gives the same id
+    out = subprocess.run(
+        [sys.executable, "-c", "from optnav.sweep_config import run_id_for; print(run_id_for(None, {'c': 'x', 'a.b': 1.5}, 3))"],
+        capture_output=True, text=True, check=True, env={**os.environ, "PYTHONHASHSEED": "123"},
+    )
+    assert out.stdout.strip() == a
+
+
+def test_random_design_is_seeded_and_in_range():
+    cfg = validate(
+        SweepConfig,
+        {
+            "base": "default",
+            "seeds": [5, 6],
+            "random": {
+                "n": 50,
+                "seed": 7,
+                "params": {
+                    "vehicle.wheelbase": {"low": 0.6, "high": 0.9},
+                    "field": {"row_spacing": {"low": 0.8, "high": 1.2, "log": True}},
+                    "field.n_plots": {"low": 1, "high": 3, "integer": True},
+                    "controller.kind": {"choices": ["reference"]},
+                },
+            },
+        },
+    )
+    pts = cfg.points()
+    assert len(pts) == 50 and pts == cfg.points()  # same seed → same design
+    wb = np.array([p["vehicle.wheelbase"] for p in pts])
+    rs = np.array([p["field.row_spacing"] for p in pts])
+    assert wb.min() >= 0.6 and wb.max() <= 0.9 and rs.min() >= 0.8 and rs.max() <= 1.2
+    assert {p["field.n_plots"] for p in pts} <= {1, 2, 3} and all(isinstance(p["field.n_plots"], int) for p in pts)
+    assert len(cfg.runs(base_dict_for(cfg))) == 100
+    other = validate(SweepConfig, {**cfg.model_dump(), "random": {**cfg.random.model_dump(), "seed": 8}})
+    assert other.points() != pts
+
+
+@pytest.mark.parametrize(
+    "changes, needle",
+    [
+        ({"seeds": 0}, "seeds"),
+        ({"seeds": [1, 1]}, "repeat"),
+        ({"grid": {"vehicle.wheelbase": []}}, "no values"),
+        ({"random": {"n": 3, "params": {"vehicle.wheelbase": {"low": 2, "high": 1}}}}, "low <= high"),
+        ({"set": {"vehicle.wheelbase": 0.7}}, "both swept and fixed"),
+        ({"bogus": 1}, "unknown key 'bogus'"),
+    ],
+)
+def test_bad_sweep_files_are_refused(changes, needle):
+    with pytest.raises(ConfigError, match=needle):
+        toy_cfg(**changes)
+
+
+@pytest.mark.parametrize(
+    "grid, needle",
+    [
+        ({"vehicle.wheelbase": [0.7, -1.0]}, r"design point \[vehicle.wheelbase=-1.0\]: key 'vehicle.wheelbase'"),
+        ({"vehicle.wheelbse": [0.7]}, "unknown key 'vehicle.wheelbse'"),
+        ({"route.turn_radius": [1.0, 0.2]}, "turn_radius"),
+    ],
+)
+def test_bad_design_points_stop_the_sweep_before_any_run(tmp_path, grid, needle):
+    cfg = toy_cfg(grid=grid)
+    with pytest.raises(ConfigError, match=needle):
+        validate_points(cfg, cfg.runs(base_dict_for(cfg)))
+    with pytest.raises(ConfigError, match=needle):
+        run_sweep(cfg, tmp_path / "out", run_fn=sweep_toys.toy_run, progress=False)
+    assert not (tmp_path / "out").exists()  # nothing started, nothing written
+
+
+def test_flatten_metrics_keeps_scalars_and_drops_lists():
+    m = {"a": 1.5, "b": {"c": 2, "d": None}, "trials": [{"a": 1}], "ok": True, "name": "x", "n": np.float64(3.0)}
+    assert flatten_metrics(m) == {"a": 1.5, "b.c": 2, "b.d": None, "ok": True, "name": "x", "n": 3.0}
+
+
+# ---- running it -----------------------------------------------------------------------------
+
+
+def test_sweep_table_has_one_row_per_run_with_values_seed_metrics_and_failures(tmp_path):
+    out = tmp_path / "sweep"
+    table, summary = run_sweep(toy_cfg(), out, run_fn=sweep_toys.toy_run, workers=2, progress=False)
+    assert summary.n_total == summary.n_run == 27 and summary.n_failed == 9 and summary.n_ok == 18
+    assert summary.runs_per_min > 0 and summary.wall_s > 0
+    disk = pd.read_parquet(out / RESULTS_FILE)
+    pd.testing.assert_frame_equal(disk, table)
+    assert len(table) == 27 and table["run_id"].is_unique
+    assert list(table["index"]) == list(range(27))
+    for col in ["run_id", "seed", "status", "error", "wall_s", "vehicle.wheelbase", "field.row_spacing", "metric.lateral_mean_cm", "metric.rows.lateral_mean_cm"]:
+        assert col in table.columns, col
+    assert "metric.trials" not in table.columns  # per-trial lists stay in the run's own metrics.json
+    ok = table[table["status"] == "ok"]
+    expected = [
+        100 * ((r["vehicle.wheelbase"] - 0.7) ** 2 + (r["field.row_spacing"] - 1.0) ** 2) + np.random.default_rng(int(r["seed"])).normal(0, 0.01)
+        for _, r in ok.iterrows()
+    ]
+    np.testing.assert_allclose(ok["metric.lateral_mean_cm"], expected, rtol=1e-12)
+    assert (ok["metric.trials_count"] == 1).all()
+    failed = table[table["status"] == "failed"]
+    assert (failed["field.row_spacing"] == 2.0).all() and len(failed) == 9
+    assert failed["error"].str.contains("ValueError: toy failure: row_spacing 2.0 > 1.5").all()
+    assert failed["metric.lateral_mean_cm"].isna().all()
+    info = json.loads((out / "sweep.json").read_text())
+    assert info["n_run"] == 27 and info["runs_per_min"] == pytest.approx(summary.runs_per_min)
+    assert (out / "artifacts" / ok["run_id"].iloc[0] / "metrics.json").exists()
+
+    # started again: nothing to do, the table is unchanged
+    again, s2 = run_sweep(toy_cfg(), out, run_fn=sweep_toys.toy_run, progress=False)
+    assert s2.n_run == 0 and s2.n_skipped == 27
+    pd.testing.assert_frame_equal(again.drop(columns="finished_at"), table.drop(columns="finished_at"))
+
+    # failed runs are run again only when asked; each run is still in the table once
+    retried, s3 = run_sweep(toy_cfg(), out, run_fn=sweep_toys.toy_run, retry_failed=True, progress=False)
+    assert s3.n_run == 9 and s3.n_failed == 9 and len(retried) == 27 and retried["run_id"].is_unique
+
+    # a grown grid reuses the runs it shares with the old one
+    bigger = toy_cfg(grid={"vehicle.wheelbase": [0.6, 0.65, 0.7, 0.8], "field.row_spacing": [0.9, 1.0, 2.0]})
+    grown, s4 = run_sweep(bigger, out, run_fn=sweep_toys.toy_run, progress=False)
+    assert s4.n_skipped == 27 and s4.n_run == 9 and len(grown) == 36 and grown["run_id"].is_unique
+
+    # a folder of another base sweep is refused
+    with pytest.raises(ConfigError, match="different base"):
+        run_sweep(toy_cfg(set={"route.n_paths": 3}), out, run_fn=sweep_toys.toy_run, progress=False)
+
+
+def test_consolidate_ignores_partial_temp_files_and_keeps_the_newest_part(tmp_path):
+    runs = tmp_path / RUNS_DIR
+    runs.mkdir()
+    base = {"index": 0, "variant": None, "seed": 0, "error": None, "wall_s": 1.0, "worker": "w"}
+    pd.DataFrame([{**base, "run_id": "a", "status": "failed", "finished_at": 1.0}]).to_parquet(runs / "a.parquet")
+    pd.DataFrame([{**base, "run_id": "b", "status": "ok", "finished_at": 2.0, "metric.x": 3.0}]).to_parquet(runs / "b.parquet")
+    (runs / ".c.123.tmp").write_bytes(b"PAR1 half a file")
+    (runs / "d.parquet").write_bytes(b"not parquet")  # damaged outside the engine: dropped, to be rerun
+    df = consolidate(tmp_path)
+    assert sorted(df["run_id"]) == ["a", "b"]
+    assert not (runs / "d.parquet").exists()
+    assert load_results(tmp_path)["metric.x"].dropna().tolist() == [3.0]
+
+
+KILL_SWEEP = """
+import sys
+sys.path.insert(0, {tests!r})
+import sweep_toys
+from optnav.sweep import run_sweep
+from optnav.config import validate
+from optnav.sweep_config import SweepConfig
+cfg = validate(SweepConfig, {cfg!r})
+run_sweep(cfg, {out!r}, run_fn=sweep_toys.toy_run, workers=2, progress=False)
+"""
+
+
+def test_sigkill_halfway_then_restart_has_each_run_exactly_once(tmp_path):
+    out = tmp_path / "killed"
+    cfg = {**TOY, "grid": {"vehicle.wheelbase": [0.55, 0.6, 0.65, 0.7, 0.75, 0.8], "field.row_spacing": [0.9, 1.0]}, "seeds": [0, 1]}
+    n_total = 24
+    env = {**os.environ, "OPTNAV_TOY_SLEEP": "0.25", "PYTHONPATH": str(TESTS)}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", KILL_SWEEP.format(tests=str(TESTS), cfg=cfg, out=str(out))],
+        env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            done = list((out / RUNS_DIR).glob("*.parquet")) if (out / RUNS_DIR).is_dir() else []
+            if len(done) >= 6 or proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, f"sweep ended before the kill: {proc.stderr.read().decode()[-2000:]}"
+        os.killpg(proc.pid, signal.SIGKILL)  # the client, the scheduler and the workers at once
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.stderr.close()
+    n_done = len(list((out / RUNS_DIR).glob("*.parquet")))
+    assert 6 <= n_done < n_total, n_done  # killed halfway
+
+    table, summary = run_sweep(validate(SweepConfig, cfg), out, run_fn=sweep_toys.toy_run, workers=2, progress=False)
+    assert summary.n_skipped >= n_done and summary.n_skipped + summary.n_run == n_total
+    assert len(table) == n_total and table["run_id"].is_unique
+    specs = validate(SweepConfig, cfg).runs(base_dict_for(validate(SweepConfig, cfg)))
+    assert set(table["run_id"]) == {s.run_id for s in specs}
+    assert len(list((out / RUNS_DIR).glob("*.parquet"))) == n_total
+    assert not list((out / RUNS_DIR).glob(".*.tmp"))
+    assert (table["status"] == "ok").all()
+
+
+def test_cli_prints_wall_time_and_runs_per_minute(tmp_path):
+    sweep = tmp_path / "toy.toml"
+    sweep.write_text('name = "cli"\nbase = "default"\nseeds = 1\n[grid]\n"vehicle.wheelbase" = [0.7]\n')
+    bad = tmp_path / "bad.toml"
+    bad.write_text('base = "default"\nseeds = 1\n[grid]\n"vehicle.wheelbase" = [-0.7]\n')
+    r = subprocess.run([sys.executable, "-m", "optnav.sweep_cli", str(bad), "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "vehicle.wheelbase" in r.stderr and len(r.stderr.strip().splitlines()) == 1

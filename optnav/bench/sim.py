@@ -3,7 +3,9 @@
 The scenario is built in code: one plot with two rows (one path), rows 50 m long, the
 default rough terrain, sensors and physics. One process, one core; the first episode warms
 up imports and caches and is not timed. Real-time factor = simulated s / wall s of the
-whole episode loop (world + sensors + controller + log), excluding field generation.
+whole episode loop (world + sensors + controller + log), excluding the one-off set-up
+(field generation, terrain, pymunk space), which is reported separately as ``setup_wall_s``
+and folded into ``real_time_factor_incl_setup``.
 """
 
 from __future__ import annotations
@@ -63,6 +65,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "sim_time_s": sim_t,
         "wall_time_s": wall,
         "setup_wall_s": res.extras["setup_wall_s"],
+        "real_time_factor_incl_setup": sim_t / (wall + res.extras["setup_wall_s"]),
         "ticks": ticks,
         "us_per_tick": wall / max(ticks, 1) * 1e6,
         "substeps": scenario.physics.substeps,

@@ -12,7 +12,7 @@ from optnav.config import ConfigError
 from optnav.models.vehicle import VehicleParams
 from optnav.sim2d.field import generate_field
 from optnav.sim2d.field_config import FieldConfig, RouteConfig
-from optnav.sim2d.route import coverage_order, coverage_route, turn_depth
+from optnav.sim2d.route import check_layout, coverage_order, coverage_route, turn_depth
 
 VEH = VehicleParams()  # min turning radius 0.894 m
 
@@ -204,3 +204,16 @@ def test_route_deterministic_and_paper_field_route():
     assert abs(r.resolution - 0.03) < 1e-4
     r2 = coverage_route(f, RouteConfig(), VEH)
     np.testing.assert_array_equal(r.xy, r2.xy)
+
+
+def test_check_layout_refuses_from_config_alone():
+    fc = FieldConfig(n_plots=3, rows_per_plot=3, row_length=10.0, headland_width=1.5)
+    with pytest.raises(ConfigError, match="field.headland_width"):
+        check_layout(fc, RouteConfig(), VEH)
+    with pytest.raises(ConfigError, match="route.start_path"):
+        check_layout(fc.model_copy(update={"headland_width": 5.0}), RouteConfig(start_path=8), VEH)
+    # rows bending tighter than the turn radius
+    fc2 = FieldConfig(n_plots=1, rows_per_plot=3, row_length=10.0, curvature_amplitude=0.05, curvature_wavelength=5.0)
+    with pytest.raises(ConfigError, match="field.curvature_amplitude.*tighter than route.turn_radius = 15"):
+        check_layout(fc2, RouteConfig(turn_radius=15.0), VEH)
+    assert check_layout(fc.model_copy(update={"headland_width": 5.0}), RouteConfig(), VEH) == [0, 2, 4, 6, 1, 3, 5, 7]

@@ -241,11 +241,11 @@ def _row_offsets(cfg: FieldConfig) -> np.ndarray:
     return r * cfg.row_spacing + (r // cfg.rows_per_plot) * cfg.plot_gap
 
 
-def generate_field(cfg: FieldConfig, seed: int) -> Field:
-    """Build the field for ``cfg``; every random draw comes from ``seed``.
+def field_geometry(cfg: FieldConfig) -> Field:
+    """The rows, paths, headlands and georeference of ``cfg`` — no plants or weeds (no randomness).
 
-    Independent random streams (plants, gaps, weeds) are spawned from the seed, so e.g.
-    changing the weed density does not move the plants.
+    Cheap (milliseconds); use it to validate a layout at load time. Raises ConfigError when
+    the bend is too strong for the rows to stay parallel across the field's width.
     """
     offsets = _row_offsets(cfg)
     n_rows = offsets.size
@@ -268,7 +268,7 @@ def generate_field(cfg: FieldConfig, seed: int) -> Field:
 
     # Template object so the analytic helpers can be reused while building.
     proto = Field(
-        cfg=cfg, seed=seed, geo=geo, row_lines=np.zeros((n_rows, 2, 2)), row_offsets=offsets,
+        cfg=cfg, seed=0, geo=geo, row_lines=np.zeros((n_rows, 2, 2)), row_offsets=offsets,
         path_offsets=0.5 * (offsets[1:] + offsets[:-1]), plants=np.zeros((0, 2)),
         plant_row=np.zeros(0, int), plant_s=np.zeros(0), plant_radius=cfg.plant_radius,
         weeds=np.zeros((0, 2)), weed_radius=np.zeros(0), bounds=(0.0, 0.0, 0.0, 0.0),
@@ -283,6 +283,33 @@ def generate_field(cfg: FieldConfig, seed: int) -> Field:
     x_line = np.linspace(0.0, cfg.row_length, m)
     row_lines = proto.curve_point(x_line[None, :], offsets[:, None])[0]
 
+    # --- outline: field plus headlands on all four sides
+    hw = cfg.headland_width
+    side_lo = proto.curve_point(x_line, -hw)
+    side_hi = proto.curve_point(x_line, width + hw)
+    p0_lo, t0, _ = proto.curve_point(0.0, -hw)
+    p0_hi = proto.curve_point(0.0, width + hw)[0]
+    pe_lo, te, _ = proto.curve_point(cfg.row_length, -hw)
+    pe_hi = proto.curve_point(cfg.row_length, width + hw)[0]
+    outline = np.vstack([
+        [p0_lo - hw * t0], side_lo[0], [pe_lo + hw * te], [pe_hi + hw * te],
+        side_hi[0][::-1], [p0_hi - hw * t0],
+    ])
+    bounds = (float(outline[:, 0].min()), float(outline[:, 1].min()),
+              float(outline[:, 0].max()), float(outline[:, 1].max()))
+
+    return dataclasses.replace(proto, row_lines=row_lines, outline=outline, bounds=bounds)
+
+
+def generate_field(cfg: FieldConfig, seed: int) -> Field:
+    """Build the field for ``cfg``; every random draw comes from ``seed``.
+
+    Independent random streams (plants, gaps, weeds) are spawned from the seed, so e.g.
+    changing the weed density does not move the plants.
+    """
+    proto = field_geometry(cfg)
+    offsets = proto.row_offsets
+    n_rows = offsets.size
     ss = np.random.SeedSequence(int(seed))
     rng_plants, rng_gaps, rng_weeds = (np.random.default_rng(s) for s in ss.spawn(3))
 
@@ -333,26 +360,7 @@ def generate_field(cfg: FieldConfig, seed: int) -> Field:
     else:
         weeds, weed_radius = np.zeros((0, 2)), np.zeros(0)
 
-    # --- outline: field plus headlands on all four sides
-    hw = cfg.headland_width
-    side_lo = proto.curve_point(x_line, -hw)
-    side_hi = proto.curve_point(x_line, width + hw)
-    p0_lo, t0, _ = proto.curve_point(0.0, -hw)
-    p0_hi = proto.curve_point(0.0, width + hw)[0]
-    pe_lo, te, _ = proto.curve_point(cfg.row_length, -hw)
-    pe_hi = proto.curve_point(cfg.row_length, width + hw)[0]
-    outline = np.vstack([
-        [p0_lo - hw * t0], side_lo[0], [pe_lo + hw * te], [pe_hi + hw * te],
-        side_hi[0][::-1], [p0_hi - hw * t0],
-    ])
-    bounds = (float(outline[:, 0].min()), float(outline[:, 1].min()),
-              float(outline[:, 0].max()), float(outline[:, 1].max()))
-
-    return Field(
-        cfg=cfg, seed=int(seed), geo=geo, row_lines=row_lines, row_offsets=offsets,
-        path_offsets=proto.path_offsets, plants=plants, plant_row=rows_idx[keep].copy(),
-        plant_s=s_nom[keep], plant_radius=float(cfg.plant_radius), weeds=weeds,
-        weed_radius=weed_radius, bounds=bounds, outline=outline, row_direction=proto.row_direction,
-        heading=heading, row_length=float(cfg.row_length), headland_width=float(hw),
-        _base_offset=c, _amp=amp, _wavenumber=k, _shift=shift,
+    return dataclasses.replace(
+        proto, seed=int(seed), plants=plants, plant_row=rows_idx[keep].copy(), plant_s=s_nom[keep],
+        weeds=weeds, weed_radius=weed_radius,
     )

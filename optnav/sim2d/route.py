@@ -53,8 +53,8 @@ from scipy.spatial import cKDTree
 
 from optnav.config import ConfigError
 from optnav.geo import GeoReference
-from optnav.sim2d.field import Field
-from optnav.sim2d.field_config import RouteConfig
+from optnav.sim2d.field import Field, field_geometry
+from optnav.sim2d.field_config import FieldConfig, RouteConfig
 
 
 # ------------------------------------------------------------------------------ order
@@ -231,13 +231,16 @@ class Route:
         return self.path_index == path
 
 
-def coverage_route(field: Field, route_cfg: RouteConfig, vehicle=None) -> Route:
-    """The coverage route over ``field`` (see module doc). ``vehicle``: VehicleParams or None.
+def check_layout(field_cfg: FieldConfig, route_cfg: RouteConfig, vehicle=None) -> list[int]:
+    """Refuse (ConfigError) a field + route that cannot be driven, without generating plants.
 
-    Raises ConfigError when the route cannot be driven: the turn radius is below the
-    vehicle's, the paths do not exist, the rows bend tighter than the turn radius, or the
-    headland is too narrow for the turns.
+    The same checks :func:`coverage_route` makes, from the configuration alone (milliseconds),
+    so a scenario can be refused at load time. Returns the visiting order.
     """
+    return _checked_order(field_geometry(field_cfg), route_cfg, vehicle)
+
+
+def _checked_order(field: Field, route_cfg: RouteConfig, vehicle) -> list[int]:
     cfg = route_cfg
     R = float(cfg.turn_radius)
     if vehicle is not None and R < vehicle.min_turn_radius - 1e-12:
@@ -247,7 +250,9 @@ def coverage_route(field: Field, route_cfg: RouteConfig, vehicle=None) -> Route:
         )
     total = field.n_paths
     n = cfg.n_paths if cfg.n_paths is not None else total - cfg.start_path
-    if cfg.start_path >= total or cfg.start_path + n > total:
+    if cfg.start_path >= total:
+        raise ConfigError(f"key 'route.start_path' = {cfg.start_path}: the field has paths 0..{total - 1}")
+    if cfg.start_path + n > total:
         raise ConfigError(
             f"key 'route.n_paths' = {cfg.n_paths}: with route.start_path = {cfg.start_path} it needs paths up to "
             f"{cfg.start_path + n - 1}, the field has paths 0..{total - 1}"
@@ -273,6 +278,19 @@ def coverage_route(field: Field, route_cfg: RouteConfig, vehicle=None) -> Route:
             f"key 'field.headland_width' = {field.headland_width}: the headland turns with route.turn_radius = {R} m "
             f"and route.row_entry = {cfg.row_entry} m need field.headland_width ≥ {need:.3f} m"
         )
+    return order
+
+
+def coverage_route(field: Field, route_cfg: RouteConfig, vehicle=None) -> Route:
+    """The coverage route over ``field`` (see module doc). ``vehicle``: VehicleParams or None.
+
+    Raises ConfigError when the route cannot be driven: the turn radius is below the
+    vehicle's, the paths do not exist, the rows bend tighter than the turn radius, or the
+    headland is too narrow for the turns.
+    """
+    cfg = route_cfg
+    R = float(cfg.turn_radius)
+    order = _checked_order(field, cfg, vehicle)
 
     prims: list = []
     prim_seg: list[int] = []
@@ -347,4 +365,4 @@ def route_from_scenario(scenario, field: Field) -> Route:
     return coverage_route(field, scenario.route, scenario.vehicle)
 
 
-__all__: Sequence[str] = ["Route", "RouteSegment", "coverage_route", "coverage_order", "turn_depth", "route_from_scenario"]
+__all__: Sequence[str] = ["Route", "RouteSegment", "coverage_route", "coverage_order", "check_layout", "turn_depth", "route_from_scenario"]

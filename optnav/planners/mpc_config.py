@@ -1,0 +1,55 @@
+"""Configuration of the MPC trackers (NMPC on CasADi, LTV-MPC on OSQP) — scenario section ``mpc``.
+
+Weights are on squared errors in SI units: lateral error [m], heading error [rad], speed
+error [m/s], inputs a [m/s²] and δ̇ [rad/s], input rates Δa/Δt [m/s³] and Δδ̇/Δt [rad/s²].
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from optnav.config import Section
+
+SOLVERS = ("ipopt", "fatrop", "rti")
+
+
+class MPCConfig(Section):
+    solver: Literal["ipopt", "fatrop", "rti"] = Field("fatrop", description="NMPC solver: ipopt | fatrop | rti (sqpmethod + OSQP, one iteration)")
+    horizon: int = Field(30, ge=2, le=400, description="prediction steps N")
+    dt: float = Field(0.1, gt=0.005, le=2.0, description="prediction step [s]")
+    # cost
+    w_lateral: float = Field(40.0, ge=0.0, le=1e6, description="weight on lateral error² [1/m²]")
+    w_heading: float = Field(4.0, ge=0.0, le=1e6, description="weight on heading error² [1/rad²]")
+    w_speed: float = Field(2.0, ge=0.0, le=1e6, description="weight on speed error² [s²/m²]")
+    w_steer: float = Field(0.0, ge=0.0, le=1e6, description="weight on (δ − δ_ref)², δ_ref = atan(κ L) [1/rad²]")
+    w_accel: float = Field(0.5, ge=0.0, le=1e6, description="input effort on a² [s⁴/m²]")
+    w_steer_rate: float = Field(0.2, ge=0.0, le=1e6, description="input effort on δ̇² [s²/rad²]")
+    w_accel_rate: float = Field(0.1, ge=0.0, le=1e6, description="input rate on (Δa/dt)²")
+    w_steer_rate_rate: float = Field(0.01, ge=0.0, le=1e6, description="input rate on (Δδ̇/dt)²")
+    terminal_scale: float = Field(5.0, ge=0.0, le=1e4, description="terminal state cost = this × stage state cost")
+    # limits (intersected with the vehicle's)
+    v_max: float = Field(0.8, gt=0.0, le=30.0, description="speed upper bound [m/s] (≤ vehicle.max_speed)")
+    v_min: float = Field(0.0, ge=0.0, le=30.0, description="speed lower bound [m/s]")
+    # corridor: footprint between the row boundaries (linearized half-planes from the reference)
+    corridor: bool = Field(False, description="add the corridor constraint where the reference has one (rows)")
+    corridor_margin: float = Field(0.02, ge=0.0, le=1.0, description="extra clearance inside the corridor [m]")
+    # real time
+    time_budget: float = Field(0.05, gt=0.0, le=10.0, description="a solve slower than this counts as late [s]")
+    max_iter: int = Field(30, ge=0, le=10000, description="NLP iteration cap (ipopt/fatrop); rti always does 1")
+    tol: float = Field(1e-3, gt=0.0, le=1.0, description="NLP tolerance")
+    jit: bool = Field(False, description="compile the NLP functions with the C compiler (faster solves, seconds to build)")
+    fallback_steps: int = Field(10, ge=0, le=400, description="ticks the shifted previous plan may be replayed before pure pursuit")
+    # LTV-MPC (OSQP) options
+    osqp_eps: float = Field(1e-3, gt=0.0, le=1.0, description="OSQP eps_abs = eps_rel")
+    osqp_max_iter: int = Field(200, ge=1, le=100000, description="OSQP iteration cap")
+    # tracker → actuators
+    output: Literal["pid", "motor"] = Field("pid", description="speed plan feeds the PID set-point ('pid') or the motor command directly ('motor')")
+    accel_gain: float = Field(0.3, ge=0.0, le=100.0, description="'motor' output: command per m/s² of planned acceleration, added to the feed-forward")
+
+    @model_validator(mode="after")
+    def _order(self) -> "MPCConfig":
+        if self.v_min >= self.v_max:
+            raise ValueError(f"mpc.v_min = {self.v_min} must be below mpc.v_max = {self.v_max}")
+        return self

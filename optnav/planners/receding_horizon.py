@@ -1,0 +1,377 @@
+"""The receding-horizon loop shared by the MPC trackers: reference sampling, warm start, fallback.
+
+A tracker here takes a plain reference (arrays of x, y, yaw, s, curvature, speed in the world
+frame), so it does not depend on how the global path was made. Each control tick:
+
+1. project the robot onto the reference (windowed nearest point, so it never jumps rows);
+2. sample reference states at the arc lengths the previous plan predicts (s_k = s₀ + Σ v_k dt);
+3. warm-start the solver from the previous plan shifted by the control period;
+4. solve; a failed or late solve (``cfg.time_budget``) replays the shifted previous plan for
+   up to ``cfg.fallback_steps`` ticks, then hands over to pure pursuit. Every switch is logged
+   (``logging`` and :attr:`RecedingHorizonTracker.events`) — nothing raises in the loop.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from optnav.models.vehicle import VehicleParams
+from optnav.planners.mpc_config import MPCConfig
+from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig
+
+log = logging.getLogger("optnav.mpc")
+
+NX, NU = 5, 2  # state [x, y, θ, v, δ], input [a, δ̇]
+
+
+@dataclass(frozen=True)
+class PathReference:
+    """A reference path sampled densely: world-frame x, y [m], yaw [rad], arc length s [m],
+    curvature κ [1/m], speed [m/s]; optional signed corridor limits (left > 0) of the lateral
+    offset [m] (±inf where there is no corridor, e.g. in headland turns)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray  # unwrapped
+    s: np.ndarray
+    curvature: np.ndarray
+    speed: np.ndarray
+    corridor_left: np.ndarray | None = None
+    corridor_right: np.ndarray | None = None
+    is_turn: np.ndarray | None = None
+
+    @classmethod
+    def from_arrays(
+        cls,
+        xy: np.ndarray,
+        yaw: np.ndarray,
+        s: np.ndarray,
+        curvature: np.ndarray,
+        speed: np.ndarray,
+        corridor_left: np.ndarray | None = None,
+        corridor_right: np.ndarray | None = None,
+        is_turn: np.ndarray | None = None,
+    ) -> "PathReference":
+        xy = np.asarray(xy, dtype=float)
+        n = len(xy)
+        if xy.ndim != 2 or xy.shape[1] != 2 or n < 2:
+            raise ValueError(f"reference xy must have shape (M≥2, 2), got {xy.shape}")
+        arrs = [np.asarray(a, dtype=float).reshape(-1) for a in (yaw, s, curvature, speed)]
+        for name, a in zip(("yaw", "s", "curvature", "speed"), arrs):
+            if len(a) != n:
+                raise ValueError(f"reference {name} has {len(a)} samples, xy has {n}")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"reference {name} contains NaN/inf")
+        if np.any(np.diff(arrs[1]) <= 0):
+            raise ValueError("reference arc length s must be strictly increasing")
+        cl = None if corridor_left is None else np.asarray(corridor_left, dtype=float).reshape(-1)
+        cr = None if corridor_right is None else np.asarray(corridor_right, dtype=float).reshape(-1)
+        it = None if is_turn is None else np.asarray(is_turn, dtype=bool).reshape(-1)
+        return cls(xy[:, 0].copy(), xy[:, 1].copy(), np.unwrap(arrs[0]), arrs[1], arrs[2], arrs[3], cl, cr, it)
+
+    @classmethod
+    def from_route(cls, route: Any, corridor_half_width: float | None = None) -> "PathReference":
+        """From anything with ``xy, yaw, s, curvature, speed`` (and optional ``is_turn``) arrays,
+        e.g. ``optnav.sim2d.route.Route``. ``corridor_half_width`` [m]: symmetric corridor in
+        rows (where ``is_turn`` is False)."""
+        is_turn = getattr(route, "is_turn", None)
+        cl = cr = None
+        if corridor_half_width is not None:
+            turn = np.zeros(len(route.s), bool) if is_turn is None else np.asarray(is_turn, bool)
+            cl = np.where(turn, np.inf, corridor_half_width)
+            cr = np.where(turn, -np.inf, -corridor_half_width)
+        return cls.from_arrays(route.xy, route.yaw, route.s, route.curvature, route.speed, cl, cr, is_turn)
+
+    @property
+    def length(self) -> float:
+        return float(self.s[-1] - self.s[0])
+
+    def project(self, xy: np.ndarray, hint: int | None = None, window: int = 200) -> tuple[int, float, float]:
+        """Nearest reference segment to point ``xy`` → (segment index, arc length s, signed
+        lateral offset [m], left positive). Searches ±``window`` samples around ``hint``."""
+        n = len(self.s)
+        lo, hi = (0, n - 1) if hint is None else (max(0, hint - window), min(n - 1, hint + window))
+        if hi <= lo:
+            lo, hi = max(0, hi - 1), max(1, hi)
+        px, py = self.x[lo : hi + 1], self.y[lo : hi + 1]
+        ax, ay = px[:-1], py[:-1]
+        dx, dy = px[1:] - ax, py[1:] - ay
+        seg2 = np.maximum(dx * dx + dy * dy, 1e-12)
+        t = np.clip(((xy[0] - ax) * dx + (xy[1] - ay) * dy) / seg2, 0.0, 1.0)
+        cx, cy = ax + t * dx, ay + t * dy
+        d2 = (xy[0] - cx) ** 2 + (xy[1] - cy) ** 2
+        j = int(np.argmin(d2))
+        i = lo + j
+        s = float(self.s[i] + t[j] * (self.s[i + 1] - self.s[i]))
+        seg = math.sqrt(seg2[j])
+        lat = (dx[j] * (xy[1] - ay[j]) - dy[j] * (xy[0] - ax[j])) / seg
+        return i, s, float(lat)
+
+    def sample(self, s: np.ndarray) -> np.ndarray:
+        """Reference states at arc lengths ``s`` (clamped to the path) → (K, 6) columns
+        x, y, yaw, speed, curvature, δ_ref placeholder (filled by the tracker)."""
+        s = np.clip(s, self.s[0], self.s[-1])
+        out = np.empty((len(s), 6))
+        out[:, 0] = np.interp(s, self.s, self.x)
+        out[:, 1] = np.interp(s, self.s, self.y)
+        out[:, 2] = np.interp(s, self.s, self.yaw)
+        out[:, 3] = np.interp(s, self.s, self.speed)
+        out[:, 4] = np.interp(s, self.s, self.curvature)
+        out[:, 5] = 0.0
+        return out
+
+    def corridor(self, s: np.ndarray) -> np.ndarray | None:
+        """(K, 2) signed lateral limits (left, right) at arc lengths ``s``; None if no corridor."""
+        if self.corridor_left is None or self.corridor_right is None:
+            return None
+        idx = np.clip(np.searchsorted(self.s, s), 0, len(self.s) - 1)  # piecewise: inf must not be interpolated
+        return np.stack([self.corridor_left[idx], self.corridor_right[idx]], axis=1)
+
+
+@dataclass
+class MPCSolution:
+    """What a solver returns: predicted states X (N+1, 5) and inputs U (N, 2)."""
+
+    success: bool
+    X: np.ndarray
+    U: np.ndarray
+    status: str = ""
+    iterations: int = 0
+    solve_time: float = 0.0  # wall time [s]
+
+
+class MPCSolver(Protocol):
+    name: str
+    horizon: int
+    dt: float
+
+    def solve(
+        self,
+        x0: np.ndarray,
+        u_prev: np.ndarray,
+        ref: np.ndarray,
+        corridor: np.ndarray | None,
+        warm: tuple[np.ndarray, np.ndarray] | None,
+    ) -> MPCSolution: ...
+
+
+@dataclass
+class TrackerCommand:
+    """One tick of the tracker: set-points for the low level, and where they came from."""
+
+    steer: float  # steering set-point δ [rad]
+    speed: float  # speed set-point [m/s]
+    accel: float  # planned acceleration a₀ [m/s²]
+    steer_rate: float  # planned δ̇₀ [rad/s]
+    source: str  # 'mpc' | 'shifted' | 'pure_pursuit'
+    solve_time: float  # [s], 0 when no solve ran
+    s: float  # arc length of the robot's projection [m]
+    lateral: float  # signed lateral offset from the reference [m]
+    done: bool = False  # end of the reference reached
+    event: str = ""
+
+
+@dataclass
+class TrackerStats:
+    solves: int = 0
+    failed: int = 0
+    late: int = 0
+    shifted: int = 0
+    pure_pursuit: int = 0
+    solve_times: list[float] = field(default_factory=list)
+    iterations: list[int] = field(default_factory=list)
+    cpu_times: list[float] = field(default_factory=list)  # process CPU time per solve [s] (robust to a loaded machine)
+
+
+class PlanBounds:
+    """The hard bounds of the MPC plans: a ∈ [−a_brake, a_max], |δ̇| ≤ δ̇_max on every input,
+    v ∈ [v_min, v_max], |δ| ≤ δ_max on the predicted states z₁…z_N (z₀ is the measurement)."""
+
+    def __init__(self, cfg: MPCConfig, vehicle: VehicleParams) -> None:
+        self.u_lo = np.array([-vehicle.max_decel, -vehicle.max_steer_rate])
+        self.u_hi = np.array([vehicle.max_accel, vehicle.max_steer_rate])
+        self.x_lo = np.array([cfg.v_min, -vehicle.max_steer])  # on (v, δ)
+        self.x_hi = np.array([min(cfg.v_max, vehicle.max_speed), vehicle.max_steer])
+
+    def project(self, X: np.ndarray, U: np.ndarray, x0: np.ndarray, tol: float = 1e-3) -> bool:
+        """Clip the plan onto the bounds in place (removes solver-tolerance violations) and set
+        X[0] = x0; False if it is not finite, starts more than ``tol`` away from x0, or broke a
+        bound by more than ``tol``."""
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+            return False
+        if np.max(np.abs(X[0] - x0)) > tol:
+            return False
+        X[0] = x0
+        worst = 0.0
+        for arr, lo, hi in ((U, self.u_lo, self.u_hi), (X[1:, 3:5], self.x_lo, self.x_hi)):
+            worst = max(worst, float(np.max(arr - hi)), float(np.max(lo - arr)))
+            np.clip(arr, lo, hi, out=arr)
+        return worst <= tol
+
+
+def shift_plan(X: np.ndarray, U: np.ndarray, shift: float) -> tuple[np.ndarray, np.ndarray]:
+    """The plan advanced by ``shift`` prediction steps (fractional allowed): states linearly
+    interpolated in time, inputs held piecewise constant; the tail repeats the last entry."""
+    n = len(U)
+    tk = np.arange(n + 1) + shift
+    Xs = np.empty_like(X)
+    for j in range(X.shape[1]):
+        Xs[:, j] = np.interp(tk, np.arange(n + 1), X[:, j])
+    iu = np.clip(np.floor(tk[:-1] + 1e-9).astype(int), 0, n - 1)
+    return Xs, U[iu].copy()
+
+
+class RecedingHorizonTracker:
+    """Runs an :class:`MPCSolver` against a :class:`PathReference` with warm start and fallback.
+
+    ``command(state, dt_ctrl)`` with state = [x, y, θ, v, δ] (world frame, SI) returns a
+    :class:`TrackerCommand`; it never raises on a solver problem.
+    """
+
+    def __init__(
+        self,
+        solver: MPCSolver,
+        cfg: MPCConfig,
+        vehicle: VehicleParams,
+        pure_pursuit: PurePursuitConfig | None = None,
+        stop_at_end: bool = True,
+    ) -> None:
+        self.solver = solver
+        self.cfg = cfg
+        self.vehicle = vehicle
+        self.pp = PurePursuit(pure_pursuit or PurePursuitConfig(), vehicle)
+        self.stop_at_end = stop_at_end
+        self.ref: PathReference | None = None
+        self.events: list[str] = []
+        self.reset()
+
+    def reset(self, ref: PathReference | None = None) -> None:
+        if ref is not None:
+            self.ref = ref
+        self.pp.reset()
+        self._hint: int | None = None
+        self._plan: tuple[np.ndarray, np.ndarray] | None = None
+        self._plan_age = 0.0  # prediction steps since the plan was computed
+        self._u_prev = np.zeros(NU)
+        self._source = "mpc"
+        self.stats = TrackerStats()
+        self.events = []
+
+    # ------------------------------------------------------------------ helpers
+    def _event(self, msg: str) -> str:
+        self.events.append(msg)
+        log.warning("%s: %s", self.solver.name, msg)
+        return msg
+
+    def _reference_horizon(self, s0: float, yaw: float, v0: float) -> tuple[np.ndarray, np.ndarray | None]:
+        ref, cfg, n, h = self.ref, self.cfg, self.solver.horizon, self.solver.dt
+        assert ref is not None
+        v_cap = min(cfg.v_max, self.vehicle.max_speed)
+        if self._plan is not None:
+            v_pred = np.clip(self._plan[0][:, 3], 0.0, v_cap)
+        else:
+            v_ref0 = float(np.interp(s0, ref.s, ref.speed))
+            v_pred = np.minimum(v_ref0, max(v0, 0.0) + self.vehicle.max_accel * h * np.arange(n + 1))
+        s = s0 + np.concatenate([[0.0], np.cumsum(0.5 * (v_pred[:-1] + v_pred[1:]) * h)])
+        r = ref.sample(s)
+        r[:, 3] = np.minimum(r[:, 3], v_cap)
+        if self.stop_at_end:
+            # decelerate to stop at the path end: v ≤ sqrt(2 a_soft (s_end − s))
+            remaining = np.maximum(ref.s[-1] - s, 0.0)
+            r[:, 3] = np.minimum(r[:, 3], np.sqrt(2.0 * 0.5 * self.vehicle.max_decel * remaining))
+        # unwrap the reference heading next to the robot's so heading errors are small
+        r[:, 2] += 2.0 * math.pi * round((yaw - r[0, 2]) / (2.0 * math.pi))
+        r[:, 5] = np.arctan(r[:, 4] * self.vehicle.wheelbase)
+        return r, ref.corridor(s) if cfg.corridor else None
+
+    def _pure_pursuit(self, state: np.ndarray, s0: float, dt_ctrl: float) -> tuple[float, float]:
+        ref = self.ref
+        assert ref is not None
+        ld = self.pp.lookahead_distance(float(state[3]))
+        goal_s = min(s0 + ld, ref.s[-1])
+        goal = np.array([np.interp(goal_s, ref.s, ref.x), np.interp(goal_s, ref.s, ref.y)])
+        out = self.pp.command(state[:3], goal, dt_ctrl)
+        return out.steer, out.speed
+
+    # ------------------------------------------------------------------ main step
+    def command(self, state: np.ndarray, dt_ctrl: float) -> TrackerCommand:
+        if self.ref is None:
+            raise ValueError("RecedingHorizonTracker.command: no reference set (call reset(ref) first)")
+        state = np.asarray(state, dtype=float)
+        ref, cfg, h = self.ref, self.cfg, self.solver.dt
+        i, s0, lat = self.ref.project(state[:2], self._hint)
+        self._hint = i
+        done = self.stop_at_end and s0 >= ref.s[-1] - 0.05 and state[3] < 0.05
+        r, corr = self._reference_horizon(s0, float(state[2]), float(state[3]))
+        warm = None
+        if self._plan is not None:
+            warm = shift_plan(*self._plan, self._plan_age + dt_ctrl / h)
+            warm[0][0] = state  # the measured state starts the horizon
+        t0, c0 = time.perf_counter(), time.process_time()
+        event = ""
+        try:
+            sol = self.solver.solve(state, self._u_prev, r, corr, warm)
+            elapsed = time.perf_counter() - t0
+            ok = bool(sol.success) and np.all(np.isfinite(sol.U)) and np.all(np.isfinite(sol.X))
+            why = "" if ok else f"solver failed ({sol.status})"
+            self.stats.iterations.append(int(sol.iterations))
+        except Exception as exc:  # never let a solver problem reach the control loop
+            elapsed = time.perf_counter() - t0
+            sol, ok, why = None, False, f"solver raised {type(exc).__name__}: {exc}"
+        self.stats.cpu_times.append(time.process_time() - c0)
+        self.stats.solves += 1
+        self.stats.solve_times.append(elapsed)
+        if ok and elapsed > cfg.time_budget:
+            ok, why = False, f"solve late ({elapsed * 1e3:.1f} ms > budget {cfg.time_budget * 1e3:.0f} ms)"
+            self.stats.late += 1
+        elif not ok:
+            self.stats.failed += 1
+
+        if ok:
+            assert sol is not None
+            self._plan, self._plan_age = (sol.X, sol.U), 0.0
+            if self._source != "mpc":
+                event = self._event(f"t-step {self.stats.solves}: back to mpc")
+            self._source = "mpc"
+            X, U, age = sol.X, sol.U, 0.0
+        else:
+            self._plan_age += dt_ctrl / h
+            if self._plan is not None and self._plan_age / (dt_ctrl / h) <= cfg.fallback_steps:
+                X, U, age = self._plan[0], self._plan[1], self._plan_age
+                if self._source != "shifted":
+                    event = self._event(f"{why}; replaying shifted previous plan")
+                self._source = "shifted"
+                self.stats.shifted += 1
+            else:
+                steer, speed = self._pure_pursuit(state, s0, dt_ctrl)
+                if self._source != "pure_pursuit":
+                    event = self._event(f"{why}; no usable plan, falling back to pure pursuit")
+                self._source = "pure_pursuit"
+                self.stats.pure_pursuit += 1
+                self._plan = None
+                rate = (steer - state[4]) / dt_ctrl
+                self._u_prev = np.array([(speed - state[3]) / max(dt_ctrl, 1e-3), rate])
+                self._u_prev = np.clip(self._u_prev, [-self.vehicle.max_decel, -self.vehicle.max_steer_rate],
+                                       [self.vehicle.max_accel, self.vehicle.max_steer_rate])
+                if done:
+                    speed = 0.0
+                return TrackerCommand(steer, speed, float(self._u_prev[0]), float(self._u_prev[1]), "pure_pursuit",
+                                      elapsed, s0, lat, done, event)
+
+        k = min(int(math.floor(age + 1e-9)), len(U) - 1)
+        u0 = U[k]
+        # set-points one control period ahead along the plan
+        tq = age + dt_ctrl / h
+        grid = np.arange(len(X))
+        steer = float(np.interp(tq, grid, X[:, 4]))
+        speed = float(np.interp(tq, grid, X[:, 3]))
+        self._u_prev = np.asarray(u0, dtype=float).copy()
+        if done:
+            speed = 0.0
+        return TrackerCommand(steer, speed, float(u0[0]), float(u0[1]), self._source, elapsed, s0, lat, done, event)

@@ -25,6 +25,7 @@ class GPSConfig(Section):
     multipath_duration: float = Field(1.0, ge=0.0, le=60.0, description="jump length [s]")
     outages: tuple[Outage, ...] = Field((), description="scheduled outages")
     antenna_x: float = Field(0.0, ge=-5.0, le=5.0, description="antenna ahead of the rear axle [m]")
+    nan_probability: float = Field(0.0, ge=0.0, le=1.0, description="chance that a fix is reported as NaN (receiver glitch; consumers must drop it)")
 
 
 class IMUConfig(Section):
@@ -35,6 +36,7 @@ class IMUConfig(Section):
     heading_sigma_deg: float = Field(2.0, ge=0.0, le=180.0, description="compass heading noise std [deg]")
     heading_bias_deg: float = Field(0.0, ge=-180.0, le=180.0, description="compass heading offset [deg]")
     rate_hz: float = Field(20.0, gt=0.0, le=1000.0, description="output rate [Hz]")
+    tilt_gravity: bool = Field(False, description="accelerometer also feels gravity through chassis roll/pitch")
 
 
 class EncoderConfig(Section):

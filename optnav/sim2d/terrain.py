@@ -118,6 +118,7 @@ class Terrain:
 
         self.grid = np.ascontiguousarray(np.stack([crr, gx, gy, height], axis=-1))  # (ny, nx, 4)
         self._flat = memoryview(self.grid.reshape(-1))
+        self._flat_value = (float(cfg.rolling_resistance), 0.0, 0.0, 0.0) if rough == 0.0 else None
         self._nx = nx
         self._ny = ny
         self._inv_h = 1.0 / h
@@ -188,8 +189,10 @@ class Terrain:
 
     def sample(self, x, y) -> TerrainSample:
         """Bilinear ground properties at world points (scalars or arrays)."""
-        x = np.asarray(x, dtype=float)
-        y = np.asarray(y, dtype=float)
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        if self.flat:  # exact constants (interpolation weights would round)
+            zero = np.zeros(x.shape)
+            return TerrainSample(zero + self.cfg.rolling_resistance, zero.copy(), zero.copy(), zero.copy())
         coords = np.stack([((y - self.origin[1]) * self._inv_h).ravel(), ((x - self.origin[0]) * self._inv_h).ravel()])
         out = [
             map_coordinates(self.grid[..., c], coords, order=1, mode="nearest").reshape(x.shape)
@@ -205,6 +208,8 @@ class Terrain:
 
     def point(self, x: float, y: float) -> tuple[float, float, float, float]:
         """(crr, ∂h/∂x, ∂h/∂y, h) at one world point; plain-float bilinear (hot path)."""
+        if self._flat_value is not None:
+            return self._flat_value
         fx = (x - self.origin[0]) * self._inv_h
         fy = (y - self.origin[1]) * self._inv_h
         if fx < 0.0:

@@ -200,28 +200,18 @@ class World:
     def _make_state(self, ax: float, ay: float) -> TrueState:
         body = self.body
         yaw = body.angle
-        c, s = math.cos(yaw), math.sin(yaw)
         px, py = body.position
         vx_w, vy_w = body.velocity
-        r = body.angular_velocity
+        return self._state_from(yaw, math.cos(yaw), math.sin(yaw), px, py, vx_w, vy_w, body.angular_velocity, ax, ay)
+
+    def _state_from(self, yaw, c, s, px, py, vx_w, vy_w, r, ax, ay) -> TrueState:
+        """TrueState of the rear-axle midpoint from the CoM body state (world frame)."""
+        a = self._a
         u = c * vx_w + s * vy_w
         v = -s * vx_w + c * vy_w
-        a = self._a
         return TrueState(
-            t=self.t,
-            x=px - a * c,
-            y=py - a * s,
-            yaw=yaw,
-            vx=u,
-            vy=v - a * r,
-            yaw_rate=r,
-            steer=self.steer,
-            ax=ax,
-            ay=ay,
-            wheel_angle_left=self.wheel_angle_left,
-            wheel_angle_right=self.wheel_angle_right,
-            roll=self._roll,
-            pitch=self._pitch,
+            self.t, px - a * c, py - a * s, yaw, u, v - a * r, r, self.steer, ax, ay,
+            self.wheel_angle_left, self.wheel_angle_right, self._roll, self._pitch,
         )
 
     # -- stepping -------------------------------------------------------------------------
@@ -400,7 +390,9 @@ class World:
         self._sample_ground(px - a * c1, py - a * s1, c1, s1)
         axw = (vx1 + r1_ * a * s1 - pvx0) / dt
         ayw = (vy1 - r1_ * a * c1 - pvy0) / dt
-        self.state = self._make_state(c1 * axw + s1 * ayw, -s1 * axw + c1 * ayw)
+        self.state = self._state_from(
+            yaw1, c1, s1, px, py, vx1, vy1, r1_, c1 * axw + s1 * ayw, -s1 * axw + c1 * ayw
+        )
         return self.state
 
     # -- helpers --------------------------------------------------------------------------

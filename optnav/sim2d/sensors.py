@@ -1,0 +1,205 @@
+"""Simulated sensors of the paper's rover: RTK-GPS, two IMUs and rear-wheel encoders.
+
+Every sensor draws from its own ``np.random.Generator`` (children of one
+``SeedSequence(seed)``, in a fixed order), so enabling or re-configuring one sensor never
+changes another's noise.
+
+* **RTK-GPS** (``cfg.gps``): antenna ``antenna_x`` ahead of the rear-axle midpoint, reported
+  as latitude/longitude through :meth:`optnav.geo.GeoReference.to_latlon` (pyproj). Noise is
+  per axis (east, north): σ = ``sigma_fix`` with an RTK fix (quality 4). RTK float (quality 5)
+  comes in Markov episodes (entered with ``float_probability`` per second, mean length
+  ``float_duration``); while floating the error is a per-episode offset plus white noise,
+  together of std ``sigma_float`` per axis. Multipath: jumps of ``multipath_magnitude`` in a
+  random direction lasting ``multipath_duration``, at ``multipath_rate`` per minute, that the
+  receiver does not flag. Scheduled ``outages`` give no fix (None). With ``nan_probability``
+  a fix carries NaN lat/lon (a receiver glitch that consumers must drop).
+* **IMU** (``cfg.imu1``, ``cfg.imu2`` when ``imu2_enabled``): gyro z = yaw rate + constant
+  bias (drawn once, std ``gyro_bias_sigma``) + white noise; body accelerations x/y the same
+  way; compass heading = yaw + ``heading_bias_deg`` + white noise, wrapped to (−π, π].
+* **Encoders** (``cfg.encoders``): accumulated quadrature counts of the rear wheels,
+  floor(angle / 2π · ticks_per_rev), from the world's wheel rotation angles — which include
+  tyre slip, so wheel spin shows up as extra ticks.
+
+Each sensor emits at its own rate: :meth:`SensorSuite.read` returns a reading for a sensor
+when its next sample time has been reached, else None for that key.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from optnav.messages import FIX_FLOAT, FIX_RTK, EncoderReading, GPSFix, IMUReading, TrueState
+from optnav.sim2d.sensors_config import IMUConfig, SensorsConfig
+from optnav.sim2d.terrain import GRAVITY
+
+_EPS_T = 1e-9  # [s] tolerance in the sample schedule
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap(a: float) -> float:
+    """Angle to (−π, π]."""
+    return a - _TWO_PI * math.floor((a + math.pi) / _TWO_PI)
+
+
+class _Schedule:
+    """Sample times k / rate; due once per call when the next sample time has passed."""
+
+    __slots__ = ("period", "next")
+
+    def __init__(self, rate_hz: float) -> None:
+        self.period = 1.0 / rate_hz
+        self.next = 0.0
+
+    def due(self, t: float) -> bool:
+        if t + _EPS_T < self.next:
+            return False
+        self.next += self.period
+        if self.next <= t + _EPS_T:  # caller slower than the sensor: skip to the next slot
+            self.next = self.period * (math.floor((t + _EPS_T) / self.period) + 1.0)
+        return True
+
+
+class _IMU:
+    def __init__(self, cfg: IMUConfig, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self.rng = rng
+        self.schedule = _Schedule(cfg.rate_hz)
+        self.gyro_bias = float(rng.normal(0.0, cfg.gyro_bias_sigma))
+        self.accel_bias = (float(rng.normal(0.0, cfg.accel_bias_sigma)), float(rng.normal(0.0, cfg.accel_bias_sigma)))
+        self.heading_offset = math.radians(cfg.heading_bias_deg)
+        self._gs = cfg.gyro_sigma
+        self._as = cfg.accel_sigma
+        self._hs = math.radians(cfg.heading_sigma_deg)
+
+    def read(self, s: TrueState) -> IMUReading:
+        n = self.rng.standard_normal(4)
+        ax, ay = s.ax, s.ay
+        if self.cfg.tilt_gravity:  # specific force: gravity leaks in through the chassis tilt
+            ax -= GRAVITY * math.sin(s.pitch)
+            ay += GRAVITY * math.sin(s.roll)
+        return IMUReading(
+            t=s.t,
+            gyro_z=s.yaw_rate + self.gyro_bias + self._gs * float(n[0]),
+            accel_x=ax + self.accel_bias[0] + self._as * float(n[1]),
+            accel_y=ay + self.accel_bias[1] + self._as * float(n[2]),
+            heading=_wrap(s.yaw + self.heading_offset + self._hs * float(n[3])),
+        )
+
+
+class SensorSuite:
+    """All sensors of one rover. ``read(truth)`` at every control tick.
+
+    Counters (ints): ``gps_fixes`` (fixes emitted, NaN ones included), ``gps_outage_ticks``
+    (GPS samples lost to outages), ``gps_float_fixes``, ``gps_nan_fixes``,
+    ``multipath_events``; :meth:`counters` returns them as a dict.
+    """
+
+    def __init__(self, cfg: SensorsConfig, vehicle: Any, geo: Any, seed: int) -> None:
+        self.cfg = cfg
+        self.vehicle = vehicle
+        self.geo = geo
+        rng_gps, rng_imu1, rng_imu2, rng_enc = (
+            np.random.default_rng(s) for s in np.random.SeedSequence([int(seed), 0x5E4505]).spawn(4)
+        )
+        g = cfg.gps
+        self._gps_rng = rng_gps
+        self._gps_sched = _Schedule(g.rate_hz)
+        period = self._gps_sched.period
+        self._p_float_enter = 1.0 - (1.0 - g.float_probability) ** period if g.float_duration > 0.0 else 0.0
+        self._p_float_exit = 1.0 - math.exp(-period / g.float_duration) if g.float_duration > 0.0 else 1.0
+        self._p_multipath = 1.0 - math.exp(-g.multipath_rate / 60.0 * period)
+        self._outages = tuple((o.start, o.start + o.duration) for o in g.outages)
+        self._floating = False
+        self._float_offset = (0.0, 0.0)
+        self._multipath_until = -math.inf
+        self._multipath_jump = (0.0, 0.0)
+        self.imu1 = _IMU(cfg.imu1, rng_imu1)
+        self.imu2 = _IMU(cfg.imu2, rng_imu2) if cfg.imu2_enabled else None
+        self._enc_sched = _Schedule(cfg.encoders.rate_hz)
+        self._ticks_per_rad = cfg.encoders.ticks_per_rev / _TWO_PI
+        del rng_enc  # encoders are noise-free counters; the stream is reserved so others stay put
+        self.gps_fixes = 0
+        self.gps_outage_ticks = 0
+        self.gps_float_fixes = 0
+        self.gps_nan_fixes = 0
+        self.multipath_events = 0
+
+    # -- readings -------------------------------------------------------------------------
+
+    def read(self, truth: TrueState) -> dict[str, Any]:
+        """Readings due at ``truth.t``: {'gps', 'imu1', 'imu2', 'encoders'}, None when not due
+        (or, for 'gps', during an outage)."""
+        t = truth.t
+        out: dict[str, Any] = {"gps": None, "imu1": None, "imu2": None, "encoders": None}
+        if self._gps_sched.due(t):
+            out["gps"] = self._gps(truth)
+        if self.imu1.schedule.due(t):
+            out["imu1"] = self.imu1.read(truth)
+        if self.imu2 is not None and self.imu2.schedule.due(t):
+            out["imu2"] = self.imu2.read(truth)
+        if self._enc_sched.due(t):
+            k = self._ticks_per_rad
+            out["encoders"] = EncoderReading(
+                t=t,
+                ticks_left=math.floor(truth.wheel_angle_left * k),
+                ticks_right=math.floor(truth.wheel_angle_right * k),
+            )
+        return out
+
+    def _gps(self, s: TrueState) -> GPSFix | None:
+        g = self.cfg.gps
+        t = s.t
+        rng = self._gps_rng
+        # the receiver's state evolves through outages too; draws are fixed per sample
+        u = rng.random(4)
+        n = rng.standard_normal(4)
+        if self._floating:
+            if u[0] < self._p_float_exit:
+                self._floating = False
+        elif u[0] < self._p_float_enter:
+            self._floating = True
+            self._float_offset = (0.8 * g.sigma_float * float(n[2]), 0.8 * g.sigma_float * float(n[3]))
+        if u[1] < self._p_multipath and t >= self._multipath_until:
+            self.multipath_events += 1
+            ang = _TWO_PI * float(u[2])
+            self._multipath_jump = (g.multipath_magnitude * math.cos(ang), g.multipath_magnitude * math.sin(ang))
+            self._multipath_until = t + g.multipath_duration
+        for start, end in self._outages:
+            if start <= t < end:
+                self.gps_outage_ticks += 1
+                return None
+        c, sn = math.cos(s.yaw), math.sin(s.yaw)
+        x = s.x + g.antenna_x * c
+        y = s.y + g.antenna_x * sn
+        if self._floating:
+            sigma = g.sigma_float
+            x += self._float_offset[0] + 0.6 * sigma * float(n[0])
+            y += self._float_offset[1] + 0.6 * sigma * float(n[1])
+            quality = FIX_FLOAT
+            self.gps_float_fixes += 1
+        else:
+            sigma = g.sigma_fix
+            x += sigma * float(n[0])
+            y += sigma * float(n[1])
+            quality = FIX_RTK
+        if t < self._multipath_until:
+            x += self._multipath_jump[0]
+            y += self._multipath_jump[1]
+        self.gps_fixes += 1
+        if u[3] < g.nan_probability:
+            self.gps_nan_fixes += 1
+            return GPSFix(t=t, lat=math.nan, lon=math.nan, quality=quality, sigma=sigma)
+        lat, lon = self.geo.to_latlon(x, y)
+        return GPSFix(t=t, lat=float(lat), lon=float(lon), quality=quality, sigma=sigma)
+
+    def counters(self) -> dict[str, int]:
+        return {
+            "gps_fixes": self.gps_fixes,
+            "gps_outage_ticks": self.gps_outage_ticks,
+            "gps_float_fixes": self.gps_float_fixes,
+            "gps_nan_fixes": self.gps_nan_fixes,
+            "multipath_events": self.multipath_events,
+        }

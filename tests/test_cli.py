@@ -154,3 +154,14 @@ def test_help_explains_each_subcommand():
     assert p.returncode == 0
     for cmd in ("run", "scenarios", "bench"):
         assert f"    {cmd}" in p.stdout
+
+
+def test_trials_write_per_trial_folders_and_means(capsys, tmp_path):
+    out = tmp_path / "t"
+    args = ["run", "default", "--out", str(out), "--no-progress", *SHORT, "--set", "experiment.trials=2"]
+    assert main(args) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["n_trials"] == 2 and [t["seed"] for t in m["trials"]] == [0, 1]
+    per = [t["lateral_error_mean_cm"] for t in m["trials"]]
+    assert m["lateral_error_mean_cm"] == pytest.approx(sum(per) / 2)
+    assert (out / "trial_1" / "log.parquet").is_file()

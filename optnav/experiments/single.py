@@ -8,6 +8,11 @@ Writes into ``out_dir``:
 - ``trajectory.png`` / ``trajectory.pdf``  field, desired route and driven path;
 - ``waypoints.csv`` the GPS fixes the controller recorded (reference driver);
 - ``scenario.json`` the fully resolved scenario, ``events.json`` the run's events.
+
+With ``experiment.trials`` = n > 1, trial i runs with seed ``seed + i`` into ``trial_i/``
+(the files above each); the top-level ``metrics.json`` holds the mean of every numeric
+metric over the trials (booleans: true only if true in all), with ``trials`` listing each
+trial's metrics.
 """
 
 from __future__ import annotations
@@ -42,7 +47,38 @@ def write_episode(result, out_dir: Path) -> dict[str, Any]:
     return result.metrics
 
 
+def aggregate_trials(trials: list[dict[str, Any]]) -> dict[str, Any]:
+    """Mean of numeric keys, all() of booleans, the first value of the rest; ``trials`` appended."""
+    out: dict[str, Any] = {}
+    for key in trials[0]:
+        vals = [t.get(key) for t in trials]
+        if all(isinstance(v, bool) for v in vals):
+            out[key] = all(vals)
+        elif all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+            out[key] = float(sum(vals) / len(vals))
+        elif all(v is None or isinstance(v, (int, float)) for v in vals) and any(v is not None for v in vals):
+            present = [v for v in vals if v is not None]
+            out[key] = float(sum(present) / len(present))
+        else:
+            out[key] = vals[0]
+    out["seed"] = trials[0].get("seed")
+    out["n_trials"] = len(trials)
+    out["trials"] = trials
+    return out
+
+
 def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict[str, Any]:
-    """Run one episode of ``scenario`` and write its artefacts; returns the metrics dict."""
-    result = run_episode(scenario, progress=progress, waypoints=waypoints)
-    return write_episode(result, out_dir)
+    """Run ``scenario`` (``experiment.trials`` episodes) and write its artefacts; returns the metrics."""
+    out_dir = Path(out_dir)
+    n = scenario.experiment.trials
+    if n == 1:
+        return write_episode(run_episode(scenario, progress=progress, waypoints=waypoints), out_dir)
+    from optnav.episode_log import write_json
+
+    trials = []
+    for i in range(n):
+        res = run_episode(scenario, seed=scenario.seed + i, progress=progress, waypoints=waypoints)
+        trials.append(write_episode(res, out_dir / f"trial_{i}"))
+    metrics = aggregate_trials(trials)
+    write_json(out_dir / "metrics.json", metrics)
+    return metrics

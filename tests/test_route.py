@@ -217,3 +217,13 @@ def test_check_layout_refuses_from_config_alone():
     with pytest.raises(ConfigError, match="field.curvature_amplitude.*tighter than route.turn_radius = 15"):
         check_layout(fc2, RouteConfig(turn_radius=15.0), VEH)
     assert check_layout(fc.model_copy(update={"headland_width": 5.0}), RouteConfig(), VEH) == [0, 2, 4, 6, 1, 3, 5, 7]
+
+
+def test_route_keeps_clear_of_the_plants():
+    f = generate_field(FieldConfig(n_plots=2, row_length=15.0, plant_position_sigma=0.01), 2)
+    r = coverage_route(f, RouteConfig(row_entry=0.0), VEH)
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(f.plants).query(r.xy)
+    assert d[~r.is_turn].min() > 0.97 / 2 - 5 * 0.01
+    assert d[r.is_turn].min() > 0.04  # turns start right at the row ends, beyond the last seed

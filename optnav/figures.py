@@ -111,7 +111,9 @@ def label(name: str) -> str:
         if n.endswith(suffix):
             n, unit = n[: -len(suffix)], u
             break
-    n = re.sub(r"[_]+", " ", n).replace(".", ": ", 1) if "." in n else n.replace("_", " ")
+    section, dot, rest = n.partition(".")
+    n = f"{section}: {rest}" if dot else section  # "pure_pursuit.lookahead" → "pure_pursuit: lookahead"
+    n = re.sub(r"[_.]+", " ", n)
     return f"{n} [{unit}]" if unit else n
 
 
@@ -229,7 +231,7 @@ def box_per_method(table: pd.DataFrame, method: str, metric: str, ax=None, order
     data = [df.loc[df[method] == n, m].dropna().to_numpy(dtype=float) for n in names]
     fig, ax = (ax.figure, ax) if ax is not None else new_figure()
     with paper_style():
-        bp = ax.boxplot(data, widths=0.55, patch_artist=True, showfliers=True, medianprops={"color": "black", "lw": 1.0})
+        bp = ax.boxplot(data, widths=0.55, patch_artist=True, showfliers=True, medianprops={"color": "black", "lw": 1.0, "gid": "median"})
         for i, patch in enumerate(bp["boxes"]):
             patch.set_facecolor(PALETTE[i % len(PALETTE)])
             patch.set_alpha(0.55)

@@ -1,0 +1,138 @@
+"""Figures: each plot shows the numbers of the table it is given, in the paper style, as PDF + PNG."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from optnav import figures
+
+matplotlib = pytest.importorskip("matplotlib")
+
+
+def sweep_table() -> pd.DataFrame:
+    """A fake sweep: 3 look-aheads × 2 gains × 3 seeds × 2 methods, one failed run."""
+    rows = []
+    rng = np.random.default_rng(0)
+    for method in ("pure_pursuit", "nmpc"):
+        for la in (1.0, 1.5, 2.0):
+            for k in (0.1, 0.2):
+                for seed in range(3):
+                    rows.append({
+                        "run_id": f"{method}-{la}-{k}-{seed}", "variant": method, "seed": seed, "status": "ok", "error": None,
+                        "pure_pursuit.lookahead": la, "pure_pursuit.speed_gain": k,
+                        "metric.lateral_error_mean_cm": 10 * la + 5 * k + (2 if method == "nmpc" else 0) + rng.normal(0, 0.5),
+                    })
+    rows.append({**rows[0], "run_id": "bad", "status": "failed", "error": "boom", "metric.lateral_error_mean_cm": 1e6})
+    return pd.DataFrame(rows)
+
+
+def _check_saved(paths, width_in=figures.COLUMN_WIDTH):
+    from PIL import Image
+
+    assert [p.suffix for p in paths] == [".pdf", ".png"]
+    assert paths[0].read_bytes()[:5] == b"%PDF-"
+    w, h = Image.open(paths[1]).size
+    # tight bounding box: within a few percent of the nominal width at 300 dpi
+    assert 0.85 * width_in * figures.PNG_DPI <= w <= 1.05 * width_in * figures.PNG_DPI, w
+
+
+def test_metric_vs_param_plots_seed_means_and_spread(tmp_path):
+    t = sweep_table()
+    fig = figures.metric_vs_param(t, "pure_pursuit.lookahead", "lateral_error_mean_cm", hue="variant")
+    ax = fig.axes[0]
+    ok = t[t["status"] == "ok"]
+    lines = {l.get_label(): l for l in ax.get_lines()}
+    nmpc = lines["variant = nmpc"]
+    expect = ok[ok["variant"] == "nmpc"].groupby("pure_pursuit.lookahead")["metric.lateral_error_mean_cm"].mean()
+    np.testing.assert_allclose(nmpc.get_xdata(), expect.index)
+    np.testing.assert_allclose(nmpc.get_ydata(), expect.to_numpy())
+    assert max(max(l.get_ydata()) for l in ax.get_lines()) < 1e3  # the failed run is not plotted
+    assert ax.get_xlabel() == "pure pursuit: lookahead" and ax.get_ylabel() == "lateral error mean [cm]"
+    assert len(ax.collections) == 4  # a spread band and the seed dots per method
+    # band = mean ± std over the seeds (6 runs per look-ahead and method: 2 gains × 3 seeds)
+    band = ax.collections[0].get_paths()[0].vertices  # methods in sorted order: nmpc first
+    sd = ok[ok["variant"] == "nmpc"].groupby("pure_pursuit.lookahead")["metric.lateral_error_mean_cm"].std()
+    assert band[:, 1].max() == pytest.approx((expect + sd).max(), rel=1e-9)
+    _check_saved(figures.save(fig, tmp_path / "mvp"))
+
+
+def test_heatmap_cells_are_the_means_over_seeds(tmp_path):
+    t = sweep_table()
+    t = t[t["variant"] == "pure_pursuit"]
+    fig = figures.heatmap(t, "pure_pursuit.lookahead", "pure_pursuit.speed_gain", "metric.lateral_error_mean_cm")
+    img = fig.axes[0].get_images()[0].get_array()
+    ok = t[t["status"] == "ok"]
+    pivot = ok.pivot_table(index="pure_pursuit.speed_gain", columns="pure_pursuit.lookahead", values="metric.lateral_error_mean_cm")
+    np.testing.assert_allclose(np.asarray(img), pivot.to_numpy())
+    texts = [tx.get_text() for tx in fig.axes[0].texts]
+    assert f"{pivot.iloc[0, 0]:.3g}" in texts and len(texts) == 6
+    _check_saved(figures.save(fig, tmp_path / "heat"))
+
+
+def test_box_per_method_medians(tmp_path):
+    t = sweep_table()
+    fig = figures.box_per_method(t, "variant", "lateral_error_mean_cm", order=["pure_pursuit", "nmpc"])
+    ax = fig.axes[0]
+    medians = [l.get_ydata()[0] for l in ax.get_lines() if l.get_gid() == "median"]
+    ok = t[t["status"] == "ok"]
+    want = [ok.loc[ok["variant"] == m, "metric.lateral_error_mean_cm"].median() for m in ("pure_pursuit", "nmpc")]
+    np.testing.assert_allclose(medians, want)
+    assert [tl.get_text() for tl in ax.get_xticklabels()] == ["pure_pursuit", "nmpc"]
+    _check_saved(figures.save(fig, tmp_path / "box"))
+
+
+def test_lateral_error_along_path_and_trajectories(tmp_path):
+    from optnav.metrics import lateral_errors
+
+    s = np.linspace(0, 20, 401)
+    desired = np.c_[s, np.zeros_like(s)]
+    turn = s > 15
+    driven = {"pure_pursuit": np.c_[s, 0.05 + 0 * s], "nmpc": np.c_[s, 0.02 * np.sin(s)]}
+    curves = {k: lateral_errors(desired, v, turn) for k, v in driven.items()}
+    fig = figures.lateral_error_along_path(curves)
+    ax = fig.axes[0]
+    pp = ax.get_lines()[0]
+    np.testing.assert_allclose(pp.get_ydata(), 5.0, atol=1e-9)  # cm
+    assert "mean 5.0 cm" in pp.get_label()
+    assert ax.patches or ax.collections  # the turn is shaded
+    _check_saved(figures.save(fig, tmp_path / "lat"), figures.PAGE_WIDTH)
+
+    field = SimpleNamespace(row_lines=np.stack([np.c_[s, s * 0 + y] for y in (-0.5, 0.5)]), plants=np.zeros((0, 2)), bounds=(0, -1, 20, 1))
+    fig = figures.trajectories(field, driven, route=SimpleNamespace(xy=desired))
+    labels = [l.get_label() for l in fig.axes[0].get_lines()]
+    assert labels[-2:] == ["pure_pursuit", "nmpc"] and "desired" in labels
+    _check_saved(figures.save(fig, tmp_path / "traj"))
+
+
+def test_bad_names_are_clear():
+    t = sweep_table()
+    with pytest.raises(ValueError, match="no metric 'lateral_eror'.*lateral_error_mean_cm"):
+        figures.metric_vs_param(t, "pure_pursuit.lookahead", "lateral_eror")
+    with pytest.raises(ValueError, match="no column 'pure_pursuit.look'"):
+        figures.heatmap(t, "pure_pursuit.look", "pure_pursuit.speed_gain", "lateral_error_mean_cm")
+    with pytest.raises(ValueError, match="spread"):
+        figures.metric_vs_param(t, "pure_pursuit.lookahead", "lateral_error_mean_cm", spread="iqr")
+
+
+def test_label_units():
+    assert figures.label("metric.lateral_error_turns_mean_cm") == "lateral error turns mean [cm]"
+    assert figures.label("sensors.gps.sigma_m") == "sensors: gps sigma [m]"
+
+
+def test_plot_dir_makes_the_standard_figures(tmp_path):
+    from optnav.plot_cli import plot_dir
+    from optnav.sweep import RUNS_DIR, write_part
+
+    t = sweep_table()
+    for _, row in t.assign(index=range(len(t)), wall_s=1.0, worker="w", finished_at=0.0).iterrows():
+        write_part(tmp_path / RUNS_DIR, row.to_dict())
+    paths = plot_dir(tmp_path, runs=False)
+    names = {p.name for p in paths}
+    assert "lateral_error_mean_cm_vs_pure_pursuit-lookahead.pdf" in names
+    assert "lateral_error_mean_cm_heatmap_pure_pursuit-lookahead_pure_pursuit-speed_gain_nmpc.png" in names
+    assert "lateral_error_mean_cm_box_variant.pdf" in names
+    assert all(p.exists() and p.stat().st_size > 1000 for p in paths)

@@ -15,6 +15,11 @@ from pydantic import Field, field_validator, model_validator
 from optnav.config import ConfigError, Section, apply_overrides, deep_merge, load_toml, validate
 from optnav.models.vehicle import VehicleParams
 from optnav.reference_driver import ReferenceDriverConfig
+from optnav.estimation.config import EKFConfig
+from optnav.planners.gps_navigator import NavigationConfig
+from optnav.planners.mpc_config import MPCConfig
+from optnav.planners.pid import PIDConfig
+from optnav.planners.pure_pursuit import PurePursuitConfig
 from optnav.sim2d.field_config import FieldConfig, RouteConfig
 from optnav.sim2d.physics_config import PhysicsConfig
 from optnav.sim2d.sensors_config import SensorsConfig
@@ -69,6 +74,11 @@ class Scenario(Section):
     sim: SimConfig = SimConfig()
     controller: ControllerConfig = ControllerConfig()
     reference: ReferenceDriverConfig = ReferenceDriverConfig()
+    pure_pursuit: PurePursuitConfig = PurePursuitConfig()
+    pid: PIDConfig = PIDConfig()
+    ekf: EKFConfig = EKFConfig()
+    navigation: NavigationConfig = NavigationConfig()
+    mpc: MPCConfig = MPCConfig()
     experiment: ExperimentConfig = ExperimentConfig()
 
     @model_validator(mode="after")
@@ -81,9 +91,11 @@ class Scenario(Section):
             )
         if self.route.speed > self.vehicle.max_speed or self.route.turn_speed > self.vehicle.max_speed:
             raise ValueError(f"route speeds must not exceed vehicle.max_speed = {self.vehicle.max_speed} m/s")
-        n_paths_total = self.field.n_plots * self.field.rows_per_plot - 1
-        if self.route.start_path >= n_paths_total:
-            raise ValueError(f"route.start_path = {self.route.start_path}: the field has paths 0..{n_paths_total - 1}")
+        # The route's own checks (paths exist, rows bend no tighter than the turns, turns
+        # fit the headland) run from the configuration alone, in milliseconds.
+        from optnav.sim2d.route import check_layout
+
+        check_layout(self.field, self.route, self.vehicle)
         return self
 
 

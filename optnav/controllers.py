@@ -15,6 +15,8 @@ from optnav.config import ConfigError
 
 CONTROLLERS: dict[str, str] = {
     "reference": "optnav.reference_driver:ReferenceDriver",
+    "nmpc": "optnav.planners.mpc_tracker:NMPCNavigator",
+    "ltv_mpc": "optnav.planners.mpc_tracker:LTVMPCNavigator",
 }
 
 

@@ -14,6 +14,7 @@ from pydantic import Field, field_validator, model_validator
 
 from optnav.config import ConfigError, Section, apply_overrides, deep_merge, load_toml, validate
 from optnav.models.vehicle import VehicleParams
+from optnav.planners.mpc_config import MPCConfig
 from optnav.reference_driver import ReferenceDriverConfig
 from optnav.estimation.config import EKFConfig
 from optnav.planners.gps_navigator import NavigationConfig
@@ -78,6 +79,7 @@ class Scenario(Section):
     pid: PIDConfig = PIDConfig()
     ekf: EKFConfig = EKFConfig()
     navigation: NavigationConfig = NavigationConfig()
+    mpc: MPCConfig = MPCConfig()
     mpc: MPCConfig = MPCConfig()
     experiment: ExperimentConfig = ExperimentConfig()
 

@@ -130,7 +130,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--row-length", type=float, default=20.0, help="row length [m]")
     parser.add_argument("--corridor", action="store_true", help="add the row-corridor constraint")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override an mpc.* key, e.g. --set w_lateral=80")
-    parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -193,6 +192,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="optnav bench mpc", description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
     add_arguments(parser)
     args = parser.parse_args(argv)
     out = run(args)

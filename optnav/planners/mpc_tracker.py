@@ -1,0 +1,210 @@
+"""MPC tracking controllers for the episode runner: NMPC or LTV-MPC instead of pure pursuit.
+
+Controllers ``"nmpc"`` (:class:`NMPCNavigator`) and ``"ltv_mpc"`` (:class:`LTVMPCNavigator`)
+follow the protocol of :mod:`optnav.episode` (``reset(ctx)``, ``step(obs) -> Action``).
+Per control tick:
+
+1. the pose and speed come from the GPS navigator's two-stage EKF and the recorded path
+   (``mpc.localization = "ekf"``, the default: the same estimator and global path as the
+   pure-pursuit navigator), or from the ground truth and the desired route
+   (``"truth"``: an oracle for planning studies);
+2. the steering angle δ, not measured, is estimated from the commands through the servo
+   model (first-order lag + rate limit of :class:`~optnav.models.vehicle.VehicleParams`);
+3. :class:`~optnav.planners.receding_horizon.RecedingHorizonTracker` solves the MPC (with
+   its fallbacks: shifted plan, then pure pursuit);
+4. the steering set-point is the plan's δ one control period ahead; the speed plan drives
+   the PID speed loop's set-point (``mpc.output = "pid"``) or the motor command directly
+   (``"motor"``: feed-forward of the planned speed + ``accel_gain`` × planned acceleration).
+
+The reference speed along a recorded path is the paper's speed law applied to the path's
+curvature (v = k/|atan(κL)|, clipped to [v_min, v_max]), limited forward and backward by the
+vehicle's acceleration and braking so the plan slows down before a turn.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from optnav.config import ConfigError
+from optnav.messages import Action, EpisodeContext, Observation
+from optnav.planners.mpc_config import MPCConfig
+from optnav.planners.pid import PID, PIDConfig
+from optnav.planners.pure_pursuit import PurePursuitConfig
+from optnav.planners.receding_horizon import PathReference, RecedingHorizonTracker
+
+INFO_KEYS = (
+    "est_x", "est_y", "est_yaw", "est_err_m", "v_est", "steer_est", "v_target", "steer_target",
+    "accel_plan", "path_s", "path_lateral", "mpc_solve_ms", "mpc_source",
+)
+SOURCE_CODE = {"mpc": 0.0, "shifted": 1.0, "pure_pursuit": 2.0}
+TURN_CURVATURE = 0.1  # [1/m] path samples above this (dilated by 0.5 m) count as turns: no corridor
+
+
+def speed_profile(s: np.ndarray, curvature: np.ndarray, wheelbase: float, pp: PurePursuitConfig,
+                  v_cap: float, accel: float, decel: float) -> np.ndarray:
+    """Reference speed [m/s] along a path: the speed law on atan(κL), then forward/backward
+    passes so |dv/dt| stays within ``accel`` / ``decel`` (v dv/ds = a)."""
+    steer = np.abs(np.arctan(curvature * wheelbase))
+    v_max = min(pp.v_max, v_cap)
+    v = np.where(steer < 1e-9, v_max, np.clip(pp.speed_gain / np.maximum(steer, 1e-9), pp.v_min, v_max))
+    ds = np.diff(s)
+    v2 = v**2
+    for i in range(len(v) - 2, -1, -1):  # braking before slow sections (one pass at reset only)
+        v2[i] = min(v2[i], v2[i + 1] + 2.0 * decel * ds[i])
+    for i in range(1, len(v)):
+        v2[i] = min(v2[i], v2[i - 1] + 2.0 * accel * ds[i - 1])
+    return np.sqrt(v2)
+
+
+def turn_mask_from_curvature(s: np.ndarray, curvature: np.ndarray, dilate: float = 0.5) -> np.ndarray:
+    """Samples within ``dilate`` [m] of a sample with |κ| > TURN_CURVATURE."""
+    hot = np.abs(curvature) > TURN_CURVATURE
+    if not np.any(hot):
+        return hot
+    idx = np.flatnonzero(hot)
+    near = np.searchsorted(s[idx], s)
+    lo = np.abs(s - s[idx[np.clip(near - 1, 0, len(idx) - 1)]])
+    hi = np.abs(s - s[idx[np.clip(near, 0, len(idx) - 1)]])
+    return np.minimum(lo, hi) <= dilate
+
+
+class MPCNavigator:
+    """An MPC tracker as a controller. Factory: ``MPCNavigator(scenario, method)``, method
+    'nmpc' (solver from ``mpc.solver``) or 'ltv_mpc'."""
+
+    needs_camera = False
+
+    def __init__(self, scenario: Any, method: str = "nmpc") -> None:
+        self.scenario = scenario
+        self.vehicle = scenario.vehicle
+        self.cfg: MPCConfig = getattr(scenario, "mpc", None) or MPCConfig()
+        self.pp_cfg: PurePursuitConfig = getattr(scenario, "pure_pursuit", None) or PurePursuitConfig()
+        self.pid_cfg: PIDConfig = getattr(scenario, "pid", None) or PIDConfig()
+        self.method = method
+        if method == "nmpc":
+            from optnav.planners.nmpc import NMPC
+
+            self.solver: Any = NMPC(self.cfg, self.vehicle)
+            self.name = f"nmpc-{self.cfg.solver}"
+        elif method == "ltv_mpc":
+            from optnav.planners.ltv_mpc import LTVMPC
+
+            self.solver = LTVMPC(self.cfg, self.vehicle)
+            self.name = "ltv_mpc"
+        else:
+            raise ConfigError(f"MPC method '{method}': choose 'nmpc' or 'ltv_mpc'")
+        self.tracker = RecedingHorizonTracker(self.solver, self.cfg, self.vehicle, self.pp_cfg)
+
+    # ------------------------------------------------------------------ reference
+    def _reference(self, xy: np.ndarray, yaw: np.ndarray, s: np.ndarray, curvature: np.ndarray,
+                   speed: np.ndarray | None, is_turn: np.ndarray | None, row_spacing: float | None) -> PathReference:
+        v = self.vehicle
+        if speed is None:
+            speed = speed_profile(s, curvature, v.wheelbase, self.pp_cfg, min(self.cfg.v_max, v.max_speed),
+                                  0.5 * v.max_accel, 0.5 * v.max_decel)
+        if is_turn is None:
+            is_turn = turn_mask_from_curvature(s, curvature)
+        cl = cr = None
+        if self.cfg.corridor and row_spacing is not None:
+            half = 0.5 * row_spacing
+            cl, cr = np.where(is_turn, np.inf, half), np.where(is_turn, -np.inf, -half)
+        return PathReference.from_arrays(xy, yaw, s, curvature, speed, cl, cr, is_turn)
+
+    # ------------------------------------------------------------------ protocol
+    def reset(self, ctx: EpisodeContext) -> None:
+        self.ctx = ctx
+        self.dt = ctx.dt
+        self.geo = ctx.geo
+        self.pid = PID(self.pid_cfg.model_copy(update={"dt": ctx.dt}))
+        self.steer_est = 0.0
+        self.steer_cmd = 0.0
+        self._row_spacing = getattr(getattr(self.scenario, "field", None), "row_spacing", None)
+        self._end_tol = 0.3
+        self.gps = None
+        if self.cfg.localization == "ekf":
+            from optnav.planners.gps_navigator import GPSNavigator
+
+            self.gps = GPSNavigator(self.scenario)
+            self.gps.reset(ctx)  # builds the recorded path and the localizer; refuses missing waypoints
+            self._end_tol = self.gps.nav.end_tolerance
+            self.path = None
+        else:
+            r = ctx.route
+            self.path = r
+            self.tracker.reset(self._reference(r.xy, r.yaw, r.s, r.curvature, np.asarray(r.speed, float),
+                                               np.asarray(r.is_turn, bool), self._row_spacing))
+        if self.gps is not None:
+            self.tracker.reset()
+
+    def _servo(self, steer_cmd: float) -> None:
+        """Advance the steering estimate one tick toward the command (lag + rate limit)."""
+        v = self.vehicle
+        tau = v.steer_time_constant
+        target = min(max(steer_cmd, -v.max_steer), v.max_steer)
+        step = (target - self.steer_est) * (1.0 - math.exp(-self.dt / tau)) if tau > 0 else target - self.steer_est
+        lim = v.max_steer_rate * self.dt
+        self.steer_est += min(max(step, -lim), lim)
+
+    def step(self, obs: Observation) -> Action:
+        info = {k: math.nan for k in INFO_KEYS}
+        events: tuple[str, ...] = ()
+        tr = obs.truth
+        if self.gps is not None:
+            loc = self.gps.localizer
+            loc.step(obs.t, obs.gps, obs.imu1, obs.imu2, obs.encoders)
+            if not loc.ready:
+                self.pid.reset()
+                info["v_target"] = 0.0
+                return Action(motor=0.0, steer=0.0, info=info)
+            if self.path is None:
+                self.path = self.gps.path_field.in_frame(loc.navsat)
+                p = self.path
+                self.tracker.reset(self._reference(p.xy, p.yaw, p.s, p.curvature, None, None, self._row_spacing))
+                events = (f"navsat datum set; {self.name} tracks the path ({p.length:.1f} m) in the EKF world frame",)
+            pose = np.asarray(loc.pose, dtype=float)
+            v_meas = float(loc.speed)
+            est = loc.navsat.pose_to(self.geo, pose)
+        else:
+            pose = np.array([tr.x, tr.y, tr.yaw])
+            v_meas = float(tr.vx)
+            est = pose
+        state = np.array([pose[0], pose[1], pose[2], v_meas, self.steer_est])
+        cmd = self.tracker.command(state, self.dt)
+        if cmd.event:
+            events = events + (f"{self.name}: {cmd.event}",)
+        if self.cfg.output == "pid":
+            motor = self.pid.step(cmd.speed, v_meas, self.dt)
+        else:
+            c = self.pid.cfg
+            motor = min(max(self.pid.feedforward(cmd.speed) + self.cfg.accel_gain * cmd.accel, c.u_min), c.u_max)
+        self.steer_cmd = cmd.steer
+        self._servo(cmd.steer)
+        info.update({
+            "est_x": float(est[0]), "est_y": float(est[1]), "est_yaw": float(est[2]),
+            "est_err_m": math.hypot(est[0] - tr.x, est[1] - tr.y),
+            "v_est": v_meas, "steer_est": self.steer_est, "v_target": cmd.speed, "steer_target": cmd.steer,
+            "accel_plan": cmd.accel, "path_s": cmd.s, "path_lateral": cmd.lateral,
+            "mpc_solve_ms": 1e3 * cmd.solve_time, "mpc_source": SOURCE_CODE[cmd.source],
+        })
+        ref = self.tracker.ref
+        assert ref is not None
+        if ref.s[-1] - cmd.s <= self._end_tol:
+            return Action(motor=0.0, steer=cmd.steer, info=info, events=events, done=True, stop_reason="path end reached")
+        return Action(motor=motor, steer=cmd.steer, info=info, events=events)
+
+    @property
+    def stats(self) -> Any:
+        return self.tracker.stats
+
+
+def NMPCNavigator(scenario: Any) -> MPCNavigator:
+    """Controller factory ``"nmpc"`` (solver from ``scenario.mpc.solver``)."""
+    return MPCNavigator(scenario, "nmpc")
+
+
+def LTVMPCNavigator(scenario: Any) -> MPCNavigator:
+    """Controller factory ``"ltv_mpc"``."""
+    return MPCNavigator(scenario, "ltv_mpc")

@@ -1,0 +1,351 @@
+"""Dynamic Window Approach (Fox et al. 1997) for an Ackermann robot, vectorized in JAX.
+
+Everything is in the robot frame at planning time (x forward, y left, rear-axle midpoint
+at the origin). One planning step:
+
+1. **Dynamic window.** Speeds reachable in one control interval I under the vehicle's
+   limits, v ∈ [v₀ − a_dec I, v₀ + a_acc I] ∩ [v_min, v_max], and steering angles reachable
+   under the servo rate limit, δ ∈ [δ₀ − δ̇_max I, δ₀ + δ̇_max I] ∩ [−δ_max, δ_max]. The window
+   is sampled as a v × δ grid; each sample is the pair (v, ω = v tan δ / L), so every
+   candidate satisfies the Ackermann bound |ω| ≤ v tan δ_max / L by construction.
+2. **Rollout.** Each (v, ω) is held over the horizon: a circular arc in closed form,
+   x = s sinc(κs), y = s sin(κs/2) sinc(κs/2), θ = κs with s = v t, κ = tan δ / L
+   (unnormalised sinc), evaluated for all candidates and sample times at once.
+3. **Clearance.** Footprint-to-obstacle distance at K poses per arc (every
+   ``clearance_dt``): obstacles are transformed into each pose's frame and measured to the
+   chassis rectangle (or to a row of covering circles). Obstacles are a fixed-size padded
+   array with a mask, so ``jit`` compiles once per pad size; the 'field' mode looks the
+   distance up bilinearly in a grid built with ``scipy.ndimage.distance_transform_edt``.
+4. **Admissibility.** A candidate is kept if it can stop before the first sampled
+   collision: v ≤ √(2 · dist · a_dec), dist = arc length to the last collision-free pose.
+5. **Objective.** Critics (``dwa_critics``): heading, clearance, velocity, each
+   normalised over the admissible set, weighted by α, β, γ. The best (v, ω) is returned
+   with δ = atan(ω L / v) (the sampled δ, which stays defined at v = 0).
+
+Compute runs in float32 (JAX's default). Obstacles outside the mask are moved far away
+once per call, so the O(N·K·M) inner loop carries no mask.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from optnav.models.vehicle import VehicleParams
+from optnav.planners.dwa_config import DWAConfig
+from optnav.planners.dwa_critics import CRITICS, Rollouts, score
+
+_FAR = 1.0e4  # where masked-out obstacles are parked [m]
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """Chassis rectangle in the body frame: centre (cx, 0), half extents (hx, hy) [m]; circles cover it."""
+
+    cx: float
+    hx: float
+    hy: float
+    circle_x: tuple[float, ...]  # circle centres on the body x axis [m]
+    circle_r: float  # radius of every circle [m]
+
+    @staticmethod
+    def from_vehicle(vehicle: VehicleParams, n_circles: int = 3) -> "Footprint":
+        # tyres stick out past the chassis on narrow rovers: cover whichever is wider
+        half_w = 0.5 * max(vehicle.width, vehicle.track_width + vehicle.wheel_width)
+        hx = 0.5 * vehicle.length
+        cx = hx - vehicle.rear_overhang
+        seg = vehicle.length / n_circles
+        xs = tuple(-vehicle.rear_overhang + (j + 0.5) * seg for j in range(n_circles))
+        return Footprint(cx=cx, hx=hx, hy=half_w, circle_x=xs, circle_r=math.hypot(0.5 * seg, half_w))
+
+
+@dataclass(frozen=True)
+class DWAPlan:
+    """The chosen command. ``ok`` is False when no candidate is admissible (then: brake)."""
+
+    v: float  # target forward speed [m/s]
+    omega: float  # yaw rate [rad/s]
+    steer: float  # δ = atan(ω L / v) [rad]
+    index: int  # best candidate (-1 if none admissible)
+    score: float
+    n_admissible: int
+    clearance: float  # of the chosen arc [m]
+    ok: bool
+    reason: str = ""
+
+
+def window_bounds(cfg: DWAConfig, vehicle: VehicleParams, v0: Any, steer0: Any, xp: Any = jnp) -> tuple[Any, Any, Any, Any]:
+    """(v_lo, v_hi, δ_lo, δ_hi) of the dynamic window from speed v0 [m/s] and steering δ0 [rad]."""
+    v_max = vehicle.max_speed if cfg.v_max is None else min(cfg.v_max, vehicle.max_speed)
+    v_min = min(cfg.v_min, v_max)
+    i = cfg.interval
+    v_lo = xp.clip(v0 - vehicle.max_decel * i, v_min, v_max)
+    v_hi = xp.clip(v0 + vehicle.max_accel * i, v_min, v_max)
+    d_max, dd = vehicle.max_steer, vehicle.max_steer_rate * i
+    d_lo = xp.clip(steer0 - dd, -d_max, d_max)
+    d_hi = xp.clip(steer0 + dd, -d_max, d_max)
+    return v_lo, v_hi, d_lo, d_hi
+
+
+def grid_fractions(n: int, single: float) -> np.ndarray:
+    """n evenly spaced fractions in [0, 1] (``single`` when n = 1)."""
+    return np.array([single]) if n == 1 else np.linspace(0.0, 1.0, n)
+
+
+def clearance_times(cfg: DWAConfig) -> np.ndarray:
+    """The K sample times (0, T] at which the footprint clearance is measured [s]; last = T."""
+    k = cfg.n_clearance
+    return cfg.horizon * np.arange(1, k + 1) / k
+
+
+def arc_poses(v: Any, kappa: Any, t: Any) -> tuple[Any, Any, Any]:
+    """Closed-form pose after time t on the arc (v, κ) from the origin; broadcasts."""
+    s = v * t
+    th = kappa * s
+    x = s * jnp.sinc(th / jnp.pi)
+    y = s * jnp.sin(0.5 * th) * jnp.sinc(th / (2.0 * jnp.pi))
+    return x, y, th
+
+
+def _point_block(pts: Any, P: int) -> int:
+    for b in (32, 16, 8, 4, 2):
+        if P % b == 0:
+            return b
+    return 1
+
+
+def _min_over_points(pts: Any, per_point: Any, init: Any) -> Any:
+    """min over obstacle rows of ``per_point(px, py)`` (same shape as ``init``).
+
+    Blocks of points are unrolled into one fused kernel and a scan walks the blocks, so the
+    pose arrays stay in cache and no (poses × points) array is ever materialised.
+    """
+    P = pts.shape[0]
+    b = _point_block(pts, P)
+
+    def body(acc, blk):
+        for j in range(b):
+            acc = jnp.minimum(acc, per_point(blk[j, 0], blk[j, 1]))
+        return acc, None
+
+    acc, _ = jax.lax.scan(body, init, pts.reshape(P // b, b, 2))
+    return acc
+
+
+def rect_clearance(x: Any, y: Any, th: Any, pts: Any, fp: Footprint) -> Any:
+    """Distance [m] from the chassis rectangle at poses (x, y, θ) to the nearest point; 0 inside."""
+    c, s = jnp.cos(th), jnp.sin(th)
+    # point p in the pose frame, shifted to the rectangle centre: l = Rᵀ(p − x) − (cx, 0)
+    ox = c * x + s * y + fp.cx
+    oy = c * y - s * x
+    # materialise the per-pose terms once; otherwise XLA re-fuses sin/cos into the point loop
+    c, s, ox, oy = jax.lax.optimization_barrier((c, s, ox, oy))
+    hx, hy = fp.hx, fp.hy
+
+    def sq_dist(px: Any, py: Any) -> Any:
+        qx = jnp.maximum(jnp.abs(c * px + s * py - ox) - hx, 0.0)
+        qy = jnp.maximum(jnp.abs(c * py - s * px - oy) - hy, 0.0)
+        return qx * qx + qy * qy
+
+    return jnp.sqrt(_min_over_points(pts, sq_dist, jnp.full_like(x, jnp.inf)))
+
+
+def circle_centres(x: Any, y: Any, th: Any, fp: Footprint) -> tuple[Any, Any]:
+    """Footprint circle centres at poses (…,) → arrays (…, n_circles) [m]."""
+    a = jnp.asarray(fp.circle_x, dtype=x.dtype)
+    cx = x[..., None] + jnp.cos(th)[..., None] * a
+    cy = y[..., None] + jnp.sin(th)[..., None] * a
+    return cx, cy
+
+
+def circles_clearance_points(x: Any, y: Any, th: Any, pts: Any, fp: Footprint) -> Any:
+    """max(0, min over circles and points of |p − centre| − r) at each pose [m]."""
+    cx, cy = jax.lax.optimization_barrier(circle_centres(x, y, th, fp))
+
+    def sq_dist(px: Any, py: Any) -> Any:
+        return (cx - px) ** 2 + (cy - py) ** 2
+
+    d = jnp.sqrt(_min_over_points(pts, sq_dist, jnp.full_like(cx, jnp.inf)))
+    return jnp.maximum(jnp.min(d, axis=-1) - fp.circle_r, 0.0)
+
+
+def bilinear(grid: Any, origin: tuple[float, float], res: float, x: Any, y: Any) -> Any:
+    """Bilinear lookup of ``grid[iy, ix]`` (node (0, 0) at ``origin``) at (x, y); clamped to the box."""
+    h, w = grid.shape
+    u = jnp.clip((x - origin[0]) / res, 0.0, w - 1.0)
+    v = jnp.clip((y - origin[1]) / res, 0.0, h - 1.0)
+    i0 = jnp.clip(jnp.floor(u).astype(jnp.int32), 0, w - 2)
+    j0 = jnp.clip(jnp.floor(v).astype(jnp.int32), 0, h - 2)
+    fu, fv = u - i0, v - j0
+    g00 = grid[j0, i0]
+    g01 = grid[j0, i0 + 1]
+    g10 = grid[j0 + 1, i0]
+    g11 = grid[j0 + 1, i0 + 1]
+    return (1 - fv) * ((1 - fu) * g00 + fu * g01) + fv * ((1 - fu) * g10 + fu * g11)
+
+
+def circles_clearance_field(x: Any, y: Any, th: Any, grid: Any, cfg: DWAConfig, fp: Footprint) -> Any:
+    cx, cy = circle_centres(x, y, th, fp)
+    x0, _, y0, _ = cfg.field_extent
+    d = bilinear(grid, (x0, y0), cfg.field_resolution, cx, cy)
+    return jnp.maximum(jnp.min(d, axis=-1) - fp.circle_r, 0.0)
+
+
+def field_shape(cfg: DWAConfig) -> tuple[int, int]:
+    """(rows, cols) of the distance grid: nodes every ``field_resolution`` over ``field_extent``."""
+    x0, x1, y0, y1 = cfg.field_extent
+    r = cfg.field_resolution
+    return int(math.floor((y1 - y0) / r + 1e-9)) + 1, int(math.floor((x1 - x0) / r + 1e-9)) + 1
+
+
+def distance_field(points: np.ndarray, cfg: DWAConfig) -> np.ndarray:
+    """Grid of distances [m] from each node to the nearest obstacle (robot frame), float32.
+
+    Points snap to their nearest node; the Euclidean distance transform
+    (``scipy.ndimage.distance_transform_edt``) then gives node-to-occupied-node distances,
+    so the error is at most half a cell diagonal. Points outside the box are dropped; with
+    no point inside, every node holds the box diagonal (free).
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    h, w = field_shape(cfg)
+    x0, _, y0, _ = cfg.field_extent
+    r = cfg.field_resolution
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    ix = np.rint((pts[:, 0] - x0) / r).astype(np.int64)
+    iy = np.rint((pts[:, 1] - y0) / r).astype(np.int64)
+    inside = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
+    free = np.ones((h, w), dtype=bool)
+    free[iy[inside], ix[inside]] = False
+    if free.all():
+        return np.full((h, w), math.hypot(h, w) * r, dtype=np.float32)
+    return (distance_transform_edt(free) * r).astype(np.float32)
+
+
+class DWA:
+    """Stateless DWA planner for one (config, vehicle); jit-compiled once per obstacle pad size.
+
+    ``plan(v0, steer0, goal_xy, obstacles)`` → :class:`DWAPlan`; ``evaluate(...)`` returns every
+    candidate's terms (for plots, tests and the reference comparison). All inputs are in the
+    robot frame at planning time. ``trace_count`` counts jit traces.
+    """
+
+    def __init__(self, cfg: DWAConfig | None = None, vehicle: VehicleParams | None = None) -> None:
+        self.cfg = cfg or DWAConfig()
+        self.vehicle = vehicle or VehicleParams()
+        self.footprint = Footprint.from_vehicle(self.vehicle, self.cfg.footprint_circles)
+        self.trace_count = 0
+        self._t = clearance_times(self.cfg).astype(np.float32)
+        self._fv = grid_fractions(self.cfg.v_samples, 1.0).astype(np.float32)
+        self._fd = grid_fractions(self.cfg.steer_samples, 0.5).astype(np.float32)
+        self._core = jax.jit(self._evaluate)
+
+    # -- the traced computation -------------------------------------------------------------
+    def _candidates(self, v0: Any, steer0: Any) -> tuple[Any, Any]:
+        v_lo, v_hi, d_lo, d_hi = window_bounds(self.cfg, self.vehicle, v0, steer0)
+        v = v_lo + (v_hi - v_lo) * jnp.asarray(self._fv)
+        d = d_lo + (d_hi - d_lo) * jnp.asarray(self._fd)
+        vv, dd = jnp.meshgrid(v, d, indexing="ij")
+        return vv.reshape(-1), dd.reshape(-1)
+
+    def _evaluate(self, v0: Any, steer0: Any, goal: Any, obstacles: Any) -> dict[str, Any]:
+        self.trace_count += 1  # runs only while tracing
+        cfg, fp, L = self.cfg, self.footprint, self.vehicle.wheelbase
+        v, steer = self._candidates(v0, steer0)
+        kappa = jnp.tan(steer) / L
+        t = jnp.asarray(self._t)
+        x, y, th = arc_poses(v[:, None], kappa[:, None], t[None, :])  # (N, K)
+        if cfg.obstacle_mode == "field":
+            clear_k = circles_clearance_field(x, y, th, obstacles, cfg, fp)
+        elif cfg.footprint == "rectangle":
+            clear_k = rect_clearance(x, y, th, obstacles, fp)
+        else:
+            clear_k = circles_clearance_points(x, y, th, obstacles, fp)
+        hit = clear_k <= cfg.safety_margin
+        first = jnp.argmax(hit, axis=1)  # first colliding sample (0 if none: masked below)
+        t_free = jnp.where(first > 0, t[jnp.maximum(first - 1, 0)], 0.0)
+        free_dist = jnp.where(hit.any(axis=1), v * t_free, jnp.inf)
+        admissible = v * v <= 2.0 * self.vehicle.max_decel * free_dist
+        r = Rollouts(
+            v=v, steer=steer, omega=v * kappa, end_x=x[:, -1], end_y=y[:, -1], end_yaw=th[:, -1],
+            clearance=jnp.where(clear_k.min(axis=1) > 0.5 * _FAR, jnp.inf, clear_k.min(axis=1)), free_dist=free_dist,
+        )
+        total, terms = score(r, goal, admissible, cfg, CRITICS)
+        best = jnp.argmax(total)
+        return dict(
+            v=v, steer=steer, omega=r.omega, clearance=r.clearance, free_dist=free_dist,
+            admissible=admissible, total=total, best=best, n_admissible=admissible.sum(),
+            **{f"term_{k}": val for k, val in terms.items()},
+        )
+
+    # -- host side ------------------------------------------------------------------------
+    def pad_obstacles(self, obstacles: np.ndarray | None, mask: np.ndarray | None = None) -> np.ndarray:
+        """(M, 2) robot-frame points (+ optional (M,) bool mask) → (pad, 2) float32, unused rows far away."""
+        P = self.cfg.obstacle_pad
+        out = np.full((P, 2), _FAR, dtype=np.float32)
+        if obstacles is None:
+            return out
+        pts = np.asarray(obstacles, dtype=np.float32).reshape(-1, 2)
+        if mask is not None:
+            m = np.asarray(mask, dtype=bool).reshape(-1)
+            if m.shape[0] != pts.shape[0]:
+                raise ValueError(f"obstacle mask has {m.shape[0]} entries for {pts.shape[0]} points")
+            pts = pts[m]
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        if pts.shape[0] > P:
+            raise ValueError(
+                f"{pts.shape[0]} obstacle points exceed dwa.obstacle_pad = {P}; raise the pad or use dwa.obstacle_mode = 'field'"
+            )
+        out[: pts.shape[0]] = pts
+        return out
+
+    def _obstacle_input(self, obstacles: Any, mask: Any) -> Any:
+        if self.cfg.obstacle_mode == "field":
+            pts = np.zeros((0, 2)) if obstacles is None else np.asarray(obstacles, dtype=np.float64).reshape(-1, 2)
+            if mask is not None:
+                pts = pts[np.asarray(mask, dtype=bool)]
+            return jnp.asarray(distance_field(pts[np.isfinite(pts).all(axis=1)], self.cfg))
+        if isinstance(obstacles, jax.Array) and obstacles.shape == (self.cfg.obstacle_pad, 2) and mask is None:
+            return obstacles  # already padded on device
+        return jnp.asarray(self.pad_obstacles(obstacles, mask))
+
+    def evaluate(self, v0: float, steer0: float, goal_xy: Any, obstacles: Any = None, mask: Any = None) -> dict[str, Any]:
+        """All candidates' arrays (device arrays; ``np.asarray`` them to inspect)."""
+        g = jnp.asarray(np.asarray(goal_xy, dtype=np.float32).reshape(2))
+        return self._core(jnp.float32(v0), jnp.float32(steer0), g, self._obstacle_input(obstacles, mask))
+
+    def plan(self, v0: float, steer0: float, goal_xy: Any, obstacles: Any = None, mask: Any = None) -> DWAPlan:
+        """Best admissible (v, ω) from speed v0 [m/s], steering δ0 [rad], goal and obstacles (robot frame)."""
+        if not np.all(np.isfinite(np.asarray(goal_xy, dtype=float))):
+            raise ValueError(f"DWA goal must be finite, got {goal_xy!r}")
+        out = self.evaluate(v0, steer0, goal_xy, obstacles, mask)
+        best, n_adm = int(out["best"]), int(out["n_admissible"])
+        if n_adm == 0:
+            # nothing can stop in time: brake as hard as the window allows, keep the wheel
+            v_lo, _, d_lo, d_hi = window_bounds(self.cfg, self.vehicle, float(v0), float(steer0), xp=np)
+            d = float(np.clip(steer0, d_lo, d_hi))
+            return DWAPlan(v=float(v_lo), omega=float(v_lo) * math.tan(d) / self.vehicle.wheelbase, steer=d,
+                           index=-1, score=-math.inf, n_admissible=0, clearance=0.0, ok=False,
+                           reason="no admissible velocity: every arc collides before it can stop")
+        v, steer = float(out["v"][best]), float(out["steer"][best])
+        return DWAPlan(v=v, omega=float(out["omega"][best]), steer=steer, index=best,
+                       score=float(out["total"][best]), n_admissible=n_adm,
+                       clearance=float(out["clearance"][best]), ok=True)
+
+    def trajectory(self, v: float, steer: float, dt: float = 0.1) -> np.ndarray:
+        """(T/dt + 1, 3) poses (x, y, θ) of the arc (v, δ) over the horizon, robot frame."""
+        t = np.arange(0.0, self.cfg.horizon + 1e-9, dt)
+        x, y, th = arc_poses(jnp.float32(v), jnp.float32(math.tan(steer) / self.vehicle.wheelbase), jnp.asarray(t, jnp.float32))
+        return np.stack([np.asarray(x), np.asarray(y), np.asarray(th)], axis=1)
+
+
+def steer_from_omega(v: float, omega: float, wheelbase: float) -> float:
+    """δ = atan(ω L / v) [rad]; 0 when v = 0 (the arc is undefined at rest)."""
+    if abs(v) < 1e-9:
+        return 0.0
+    return math.atan(omega * wheelbase / v)

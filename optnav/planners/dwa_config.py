@@ -1,0 +1,79 @@
+"""Configuration of the Dynamic Window Approach planner (scenario section ``[dwa]``)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from optnav.config import Section
+
+
+class DWAConfig(Section):
+    """Window resolution, horizon, critic gains and footprint of :class:`optnav.planners.dwa.DWA`.
+
+    The candidate set is a ``v_samples × steer_samples`` grid over the dynamic window
+    (speed reachable in ``interval`` under the vehicle's accel/decel limits × steering
+    angle reachable under its rate limit); each (v, δ) is the Ackermann-feasible
+    (v, ω = v tan δ / L). Critic gains follow Fox et al. (1997): α heading, β clearance,
+    γ velocity, each term normalised to [0, 1] over the admissible candidates.
+    """
+
+    v_samples: int = Field(20, ge=1, le=4096, description="speed samples across the dynamic window")
+    steer_samples: int = Field(100, ge=1, le=65536, description="steering (curvature) samples across the window")
+    interval: float = Field(0.2, gt=0.0, le=5.0, description="control interval of the dynamic window [s] (paper: camera rate, 5 fps)")
+    horizon: float = Field(2.0, gt=0.0, le=20.0, description="rollout horizon [s]")
+    clearance_dt: float = Field(0.25, gt=0.0, le=5.0, description="time step of the footprint clearance samples along each arc [s]")
+    heading_weight: float = Field(2.0, ge=0.0, le=1e3, description="α, gain of the heading-to-goal critic")
+    clearance_weight: float = Field(0.2, ge=0.0, le=1e3, description="β, gain of the obstacle-clearance critic")
+    velocity_weight: float = Field(0.2, ge=0.0, le=1e3, description="γ, gain of the forward-velocity critic")
+    clearance_cap: float = Field(0.5, gt=0.0, le=100.0, description="clearance beyond this counts as free [m] (Fox's constant for no obstacle)")
+    safety_margin: float = Field(0.02, ge=0.0, le=5.0, description="footprint-to-obstacle distance that counts as a collision [m]")
+    footprint: Literal["rectangle", "circles"] = Field(
+        "rectangle", description="exact chassis rectangle (points mode) or a row of covering circles (needed by the field mode)"
+    )
+    footprint_circles: int = Field(3, ge=1, le=32, description="circles along the chassis length for footprint='circles'")
+    obstacle_mode: Literal["points", "field"] = Field(
+        "points", description="'points': exact distances to the padded point set; 'field': bilinear lookup in a distance grid"
+    )
+    obstacle_pad: int = Field(256, ge=1, le=65536, description="fixed obstacle array size (jit compiles once per size) [points]")
+    field_resolution: float = Field(0.04, gt=0.001, le=1.0, description="distance-field cell size [m]")
+    field_extent: tuple[float, float, float, float] = Field(
+        (-2.0, 4.5, -3.0, 3.0), description="distance-field box in the robot frame (x_min, x_max, y_min, y_max) [m]"
+    )
+    v_max: float | None = Field(None, gt=0.0, le=30.0, description="speed cap [m/s] (None: vehicle.max_speed)")
+    v_min: float = Field(0.0, ge=0.0, le=30.0, description="lowest forward speed considered [m/s]")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "DWAConfig":
+        if self.clearance_dt > self.horizon:
+            raise ValueError(f"dwa.clearance_dt = {self.clearance_dt} must not exceed dwa.horizon = {self.horizon}")
+        if self.v_max is not None and self.v_min >= self.v_max:
+            raise ValueError(f"dwa.v_min = {self.v_min} must be below dwa.v_max = {self.v_max}")
+        x0, x1, y0, y1 = self.field_extent
+        if not (x1 > x0 and y1 > y0):
+            raise ValueError(f"dwa.field_extent = {self.field_extent}: need x_max > x_min and y_max > y_min")
+        if self.obstacle_mode == "field" and self.footprint != "circles":
+            raise ValueError("dwa.obstacle_mode = 'field' needs dwa.footprint = 'circles' (a grid lookup per circle centre)")
+        return self
+
+    @property
+    def n_candidates(self) -> int:
+        return self.v_samples * self.steer_samples
+
+    @property
+    def n_clearance(self) -> int:
+        """Number of poses per arc at which the footprint clearance is evaluated."""
+        import math
+
+        return max(1, math.ceil(self.horizon / self.clearance_dt - 1e-9))
+
+    def with_samples(self, n: int) -> "DWAConfig":
+        """Copy whose grid has exactly ``n`` candidates (v_samples = the largest divisor of n ≤ √n / 2)."""
+        if n < 1:
+            raise ValueError(f"samples = {n}: need at least 1 candidate")
+        import math
+
+        target = max(1, int(math.sqrt(n) / 2))
+        nv = max(d for d in range(1, target + 1) if n % d == 0)
+        return self.model_copy(update={"v_samples": nv, "steer_samples": n // nv})

@@ -18,6 +18,7 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/optnav run default --out $(OUT)
+	@echo "demo results are in $(OUT)/ (metrics.json, log.parquet, trajectory.png/.pdf, waypoints.csv)"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n $(JOBS)

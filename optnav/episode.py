@@ -212,13 +212,15 @@ def run_episode(
     if progress and sys.stderr.isatty():
         from tqdm import tqdm
 
-        bar = tqdm(total=round(max_time), unit="sim s", desc=scenario.name, leave=False, dynamic_ncols=True)
-    bar_every = max(1, int(round(1.0 / dt)))
+        bar = tqdm(total=int(math.ceil(route.s[-1])), unit="m", desc=f"{scenario.name} (route)", leave=False, dynamic_ncols=True)
+    bar_every = max(1, int(round(1.0 / dt)))  # refresh once per simulated second
+    bar_done = 0
 
     stop_reason = "max_time"
     t = 0.0
     k = 0
     loop0 = time.perf_counter()
+    cpu0 = time.process_time()
     try:
         for k in range(max_ticks):
             t = k * dt
@@ -260,13 +262,16 @@ def run_episode(
                 t = (k + 1) * dt
                 break
             if bar is not None and k % bar_every == 0:
-                bar.update(1)
+                done_m = int(gate.s[gate.idx] - gate.s[0])
+                bar.update(done_m - bar_done)
+                bar_done = done_m
         else:
             t = max_ticks * dt
     finally:
         if bar is not None:
             bar.close()
     loop_wall = time.perf_counter() - loop0
+    loop_cpu = time.process_time() - cpu0
     events.append((t, f"stop: {stop_reason}"))
 
     log = pd.DataFrame({c: np.asarray(v, dtype=float) for c, v in cols.items()})
@@ -317,6 +322,7 @@ def run_episode(
         stop_reason=stop_reason,
         extras={
             "loop_wall_s": loop_wall,
+            "loop_cpu_s": loop_cpu,
             "setup_wall_s": loop0 - wall0,
             "contacted_plants": np.asarray(sorted(getattr(world, "contacted_plants", ()) or ()), dtype=int),
         },

@@ -42,6 +42,15 @@ def bench_scenario(row_length: float = 50.0, seed: int = 0, overrides: list[str]
     return scenario_from_dict(apply_overrides(data, overrides or []))
 
 
+def _load_average() -> float | None:
+    import os
+
+    try:
+        return os.getloadavg()[0]  # other jobs on the machine slow the wall-clock numbers
+    except OSError:
+        return None
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from optnav.episode import run_episode
 
@@ -66,6 +75,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "wall_time_s": wall,
         "setup_wall_s": res.extras["setup_wall_s"],
         "real_time_factor_incl_setup": sim_t / (wall + res.extras["setup_wall_s"]),
+        "cpu_time_s": res.extras["loop_cpu_s"],
+        "real_time_factor_cpu": sim_t / max(res.extras["loop_cpu_s"], 1e-9),
+        "load_average_1min": _load_average(),
         "ticks": ticks,
         "us_per_tick": wall / max(ticks, 1) * 1e6,
         "substeps": scenario.physics.substeps,

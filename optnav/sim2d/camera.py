@@ -23,8 +23,8 @@ from optnav.messages import CameraFrame, TrueState
 from optnav.perception.camera_model import CameraModel
 from optnav.perception.config import CameraConfig
 
-SOIL_RES = 0.01  # soil texture [m/px]
-SOIL_SIZE = 512  # periodic soil texture side [px]
+SOIL_RES = 0.012  # soil texture [m/px]
+SOIL_SIZE = 256  # periodic soil texture side [px] (3 m period)
 
 
 @dataclass(frozen=True)
@@ -56,13 +56,14 @@ def canopy_radius(growth_days: float) -> float:
 
 
 def _periodic_noise(rng: np.random.Generator, n: int, slope: float) -> np.ndarray:
-    """Periodic 1/f^slope noise (n × n), zero mean, unit std (FFT filtering)."""
-    f = np.fft.fftfreq(n)
-    r = np.sqrt(f[:, None] ** 2 + f[None, :] ** 2)
+    """Periodic 1/f^slope noise (n × n), zero mean, unit std (random spectrum, one inverse FFT)."""
+    fy = np.fft.fftfreq(n)[:, None]
+    fx = np.fft.rfftfreq(n)[None, :]
+    r = np.sqrt(fx**2 + fy**2)
     r[0, 0] = 1.0
-    spec = np.fft.fft2(rng.normal(size=(n, n))) / r**slope
+    spec = (rng.normal(size=r.shape) + 1j * rng.normal(size=r.shape)) / r**slope
     spec[0, 0] = 0.0
-    out = np.real(np.fft.ifft2(spec))
+    out = np.fft.irfft2(spec, s=(n, n))
     return (out - out.mean()) / (out.std() + 1e-12)
 
 

@@ -1,0 +1,85 @@
+"""Path boundaries from a binary path mask: Canny edges → left/right pixels → 2nd-order fits.
+
+Works in any pixel domain (bird's-eye raster or perspective image): each boundary is a
+polynomial col = p(row). Left/right split uses the sign of the mask's horizontal gradient at
+each edge pixel (left boundary: 0 → 1 going right); edge pixels whose gradient is mostly
+vertical (the path's near/far ends) are dropped. Failures are reported, not hidden.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Boundaries:
+    ok: bool
+    reason: str
+    left: np.ndarray  # (3,) polynomial coefficients col(row), highest power first
+    right: np.ndarray
+    row_range: tuple[float, float]  # rows where both boundaries are observed
+    n_left: int
+    n_right: int
+
+    def cols(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.polyval(self.left, rows), np.polyval(self.right, rows)
+
+
+def _fail(reason: str, nl: int = 0, nr: int = 0) -> Boundaries:
+    nan = np.full(3, np.nan)
+    return Boundaries(False, reason, nan, nan, (np.nan, np.nan), nl, nr)
+
+
+def path_component(mask: np.ndarray) -> np.ndarray:
+    """The connected mask component the robot stands in: most pixels in the bottom-centre region."""
+    n, lab = cv2.connectedComponents(mask.astype(np.uint8), connectivity=4)
+    if n <= 2:
+        return mask.astype(bool)
+    H, W = mask.shape
+    roi = lab[H * 2 // 3 :, W // 4 : 3 * W // 4]
+    counts = np.bincount(roi.ravel(), minlength=n)
+    counts[0] = 0
+    if counts.max() == 0:  # nothing near the bottom centre: the largest component
+        counts = np.bincount(lab.ravel(), minlength=n)
+        counts[0] = 0
+    return lab == int(np.argmax(counts))
+
+
+def fit_boundaries(mask: np.ndarray, canny_low: int = 50, canny_high: int = 150, min_edge_pixels: int = 20,
+                   min_overlap: float = 0.15) -> Boundaries:
+    """Fit left/right path boundaries to a (H, W) boolean mask (see module docstring)."""
+    m = np.asarray(mask)
+    if m.ndim != 2:
+        raise ValueError(f"mask of shape {m.shape}: expected a 2-D (H, W) array")
+    m = m > 0 if m.dtype != bool else m
+    H, W = m.shape
+    frac = m.mean()
+    if frac == 0:
+        return _fail("no path: the mask is empty")
+    if frac == 1:
+        return _fail("no path: the mask is all path (no boundaries)")
+    comp = path_component(m).astype(np.uint8) * 255
+    edges = cv2.Canny(comp, canny_low, canny_high)
+    gx = cv2.Sobel(comp, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(comp, cv2.CV_32F, 0, 1, ksize=3)
+    side = (edges > 0) & (np.abs(gx) > np.abs(gy))
+    # Canny does not fire on the raster border: drop edge pixels touching it
+    side[:, :2] = side[:, -2:] = False
+    rl, cl = np.nonzero(side & (gx > 0))
+    rr, cr = np.nonzero(side & (gx < 0))
+    if rl.size < min_edge_pixels or rr.size < min_edge_pixels:
+        return _fail(f"no path: too few edge pixels (left {rl.size}, right {rr.size}; need {min_edge_pixels})", rl.size, rr.size)
+    # OpenCV's Canny marks the pixel left of a horizontal step (outside on the left boundary,
+    # inside on the right one): the step itself is half a pixel to the right on both sides
+    pl = np.polyfit(rl.astype(float), cl + 0.5, 2)
+    pr = np.polyfit(rr.astype(float), cr + 0.5, 2)
+    r0, r1 = max(rl.min(), rr.min()), min(rl.max(), rr.max())
+    if r1 - r0 < min_overlap * H:
+        return _fail(f"no path: left and right boundaries overlap over only {max(r1 - r0, 0)} of {H} rows", rl.size, rr.size)
+    rows = np.linspace(r0, r1, 32)
+    if np.any(np.polyval(pr, rows) - np.polyval(pl, rows) <= 0):
+        return _fail("no path: boundaries cross", rl.size, rr.size)
+    return Boundaries(True, "", pl, pr, (float(r0), float(r1)), int(rl.size), int(rr.size))

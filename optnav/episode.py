@@ -100,16 +100,18 @@ def _default_camera(scenario, fld, seed: int):
 class _EndGate:
     """Detects the robot crossing the end of the route, cheaply (a few float ops per tick).
 
-    Progress along the route is tracked by a forward hill-climb on the nearest route index
-    every ``stride`` ticks, so a route that passes near its own end earlier (coverage
-    routes return past the start) cannot trigger the gate early.
+    Progress along the route is the nearest route sample within a window ahead of the last
+    one (never backwards), refreshed every ``stride`` ticks, so a route that passes near its
+    own end earlier (coverage routes come back past the start) cannot trigger the gate early.
     """
 
-    def __init__(self, route, stride: int = 5) -> None:
+    def __init__(self, route, stride: int = 5, window: float = 2.5) -> None:
         xy = np.asarray(route.xy, dtype=float)
         self.xy = xy
         self.n = len(xy)
         self.s = np.asarray(route.s, dtype=float)
+        res = (self.s[-1] - self.s[0]) / max(self.n - 1, 1)
+        self.w = max(2, int(math.ceil(window / max(res, 1e-9))))
         self.idx = 0
         self.stride = stride
         self.count = 0
@@ -119,20 +121,10 @@ class _EndGate:
         self.open = self.s[-1] - self.s[0] <= END_WINDOW
 
     def _advance(self, x: float, y: float) -> None:
-        xy, i, n = self.xy, self.idx, self.n
-        # jump ahead in blocks so a fast robot never outruns the climb, then refine
-        while i + 1 < n:
-            j = min(i + 16, n - 1)
-            dj = (xy[j, 0] - x) ** 2 + (xy[j, 1] - y) ** 2
-            di = (xy[i, 0] - x) ** 2 + (xy[i, 1] - y) ** 2
-            if dj < di:
-                i = j
-                continue
-            k = i + 1
-            if (xy[k, 0] - x) ** 2 + (xy[k, 1] - y) ** 2 <= di:
-                i = k
-                continue
-            break
+        i = self.idx
+        win = self.xy[i : i + self.w]
+        d2 = (win[:, 0] - x) ** 2 + (win[:, 1] - y) ** 2
+        i += int(np.argmin(d2))
         self.idx = i
         self.open = self.s[-1] - self.s[i] <= END_WINDOW
 

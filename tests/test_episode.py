@@ -130,3 +130,27 @@ def test_default_max_time_covers_slow_route(short_run):
     route = short_run.route
     assert default_max_time(route) > route.length / float(np.min(route.speed))
     assert math.isfinite(default_max_time(route))
+
+
+def test_end_gate_ignores_passing_near_the_end_early():
+    from types import SimpleNamespace
+
+    from optnav.episode import _EndGate
+
+    # a U route: out along y=0 to x=10, around, back along y=1 to x=0.3, ending near the start
+    s1 = np.arange(0.0, 10.0, 0.03)
+    th = np.linspace(-np.pi / 2, np.pi / 2, 53)
+    back = np.arange(10.0, 0.3, -0.03)
+    xy = np.vstack([np.column_stack([s1, 0 * s1]), np.column_stack([10 + 0.5 * np.cos(th), 0.5 + 0.5 * np.sin(th)]),
+                    np.column_stack([back, np.ones_like(back)])])
+    s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
+    yaw = np.r_[np.arctan2(*np.diff(xy, axis=0).T[::-1]), np.pi]
+    gate = _EndGate(SimpleNamespace(xy=xy, s=s, yaw=yaw))
+    # driving the outbound leg near the start: the end (x=0.3, y=1) is 1 m away, must not fire
+    hits = [gate.reached(x, 0.05) for x in np.arange(0.0, 10.0, 0.04)]
+    assert not any(hits)
+    for p in np.column_stack([10 + 0.5 * np.cos(th), 0.5 + 0.5 * np.sin(th)]):
+        assert not gate.reached(*p)
+    hits = [gate.reached(x, 1.02) for x in np.arange(10.0, 0.0, -0.04)]
+    first = int(np.argmax(hits))
+    assert any(hits) and np.arange(10.0, 0.0, -0.04)[first] <= 0.3 + 1e-9

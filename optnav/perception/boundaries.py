@@ -49,8 +49,13 @@ def path_component(mask: np.ndarray) -> np.ndarray:
 
 
 def fit_boundaries(mask: np.ndarray, canny_low: int = 50, canny_high: int = 150, min_edge_pixels: int = 20,
-                   min_overlap: float = 0.15) -> Boundaries:
-    """Fit left/right path boundaries to a (H, W) boolean mask (see module docstring)."""
+                   min_overlap: float = 0.15, min_width_ratio: float = 0.0) -> Boundaries:
+    """Fit left/right path boundaries to a (H, W) boolean mask (see module docstring).
+
+    ``min_width_ratio``: the path may not narrow below this fraction of its median width
+    anywhere (use > 0 in the bird's-eye view, where a real path keeps its width; 0 in a
+    perspective image, where it converges toward the vanishing point).
+    """
     m = np.asarray(mask)
     if m.ndim != 2:
         raise ValueError(f"mask of shape {m.shape}: expected a 2-D (H, W) array")
@@ -80,6 +85,10 @@ def fit_boundaries(mask: np.ndarray, canny_low: int = 50, canny_high: int = 150,
     if r1 - r0 < min_overlap * H:
         return _fail(f"no path: left and right boundaries overlap over only {max(r1 - r0, 0)} of {H} rows", rl.size, rr.size)
     rows = np.linspace(r0, r1, 32)
-    if np.any(np.polyval(pr, rows) - np.polyval(pl, rows) <= 0):
+    width = np.polyval(pr, rows) - np.polyval(pl, rows)
+    if np.any(width <= 0):
         return _fail("no path: boundaries cross", rl.size, rr.size)
+    if width.min() < min_width_ratio * np.median(width):
+        return _fail(f"no path: boundaries converge (narrowest {width.min():.1f} px vs median {np.median(width):.1f} px)",
+                     rl.size, rr.size)
     return Boundaries(True, "", pl, pr, (float(r0), float(r1)), int(rl.size), int(rr.size))

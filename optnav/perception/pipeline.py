@@ -67,7 +67,7 @@ class MaskToPath:
         if m.shape != (self.bev.height, self.bev.width):
             raise ValueError(f"bird's-eye mask of shape {m.shape}: expected ({self.bev.height}, {self.bev.width})")
         t0 = time.perf_counter()
-        b: Boundaries = fit_boundaries(m, cfg.canny_low, cfg.canny_high, cfg.min_edge_pixels)
+        b: Boundaries = fit_boundaries(m, cfg.canny_low, cfg.canny_high, cfg.min_edge_pixels, min_width_ratio=0.5)
         timings["edges_fit_ms"] = (time.perf_counter() - t0) * 1e3
         if not b.ok:
             return no_path(b.reason, cfg.max_obstacles, timings, m)

@@ -62,6 +62,33 @@ class _Schedule:
         return True
 
 
+class _Draws:
+    """Rows of pre-drawn numbers (4 normals, or 4 normals + 4 uniforms) from one stream.
+
+    Drawing in blocks keeps the per-reading cost to a list index; the sequence is fixed by
+    the seed alone."""
+
+    __slots__ = ("rng", "uniform", "rows", "i")
+    BLOCK = 512
+
+    def __init__(self, rng: np.random.Generator, uniform: bool = False) -> None:
+        self.rng = rng
+        self.uniform = uniform
+        self.rows: list = []
+        self.i = 0
+
+    def next(self) -> list[float]:
+        if self.i >= len(self.rows):
+            n = self.rng.standard_normal((self.BLOCK, 4))
+            if self.uniform:
+                n = np.hstack([n, self.rng.random((self.BLOCK, 4))])
+            self.rows = n.tolist()
+            self.i = 0
+        row = self.rows[self.i]
+        self.i += 1
+        return row
+
+
 class _IMU:
     def __init__(self, cfg: IMUConfig, rng: np.random.Generator) -> None:
         self.cfg = cfg
@@ -70,22 +97,23 @@ class _IMU:
         self.gyro_bias = float(rng.normal(0.0, cfg.gyro_bias_sigma))
         self.accel_bias = (float(rng.normal(0.0, cfg.accel_bias_sigma)), float(rng.normal(0.0, cfg.accel_bias_sigma)))
         self.heading_offset = math.radians(cfg.heading_bias_deg)
+        self._draws = _Draws(rng)
         self._gs = cfg.gyro_sigma
         self._as = cfg.accel_sigma
         self._hs = math.radians(cfg.heading_sigma_deg)
 
     def read(self, s: TrueState) -> IMUReading:
-        n = self.rng.standard_normal(4)
+        n0, n1, n2, n3 = self._draws.next()
         ax, ay = s.ax, s.ay
         if self.cfg.tilt_gravity:  # specific force: gravity leaks in through the chassis tilt
             ax -= GRAVITY * math.sin(s.pitch)
             ay += GRAVITY * math.sin(s.roll)
         return IMUReading(
             t=s.t,
-            gyro_z=s.yaw_rate + self.gyro_bias + self._gs * float(n[0]),
-            accel_x=ax + self.accel_bias[0] + self._as * float(n[1]),
-            accel_y=ay + self.accel_bias[1] + self._as * float(n[2]),
-            heading=_wrap(s.yaw + self.heading_offset + self._hs * float(n[3])),
+            gyro_z=s.yaw_rate + self.gyro_bias + self._gs * n0,
+            accel_x=ax + self.accel_bias[0] + self._as * n1,
+            accel_y=ay + self.accel_bias[1] + self._as * n2,
+            heading=_wrap(s.yaw + self.heading_offset + self._hs * n3),
         )
 
 
@@ -106,6 +134,7 @@ class SensorSuite:
         )
         g = cfg.gps
         self._gps_rng = rng_gps
+        self._gps_draws = _Draws(rng_gps, uniform=True)
         self._gps_sched = _Schedule(g.rate_hz)
         period = self._gps_sched.period
         self._p_float_enter = 1.0 - (1.0 - g.float_probability) ** period if g.float_duration > 0.0 else 0.0
@@ -152,19 +181,17 @@ class SensorSuite:
     def _gps(self, s: TrueState) -> GPSFix | None:
         g = self.cfg.gps
         t = s.t
-        rng = self._gps_rng
         # the receiver's state evolves through outages too; draws are fixed per sample
-        u = rng.random(4)
-        n = rng.standard_normal(4)
+        n0, n1, n2, n3, u0, u1, u2, u3 = self._gps_draws.next()
         if self._floating:
-            if u[0] < self._p_float_exit:
+            if u0 < self._p_float_exit:
                 self._floating = False
-        elif u[0] < self._p_float_enter:
+        elif u0 < self._p_float_enter:
             self._floating = True
-            self._float_offset = (0.8 * g.sigma_float * float(n[2]), 0.8 * g.sigma_float * float(n[3]))
-        if u[1] < self._p_multipath and t >= self._multipath_until:
+            self._float_offset = (0.8 * g.sigma_float * n2, 0.8 * g.sigma_float * n3)
+        if u1 < self._p_multipath and t >= self._multipath_until:
             self.multipath_events += 1
-            ang = _TWO_PI * float(u[2])
+            ang = _TWO_PI * float(u2)
             self._multipath_jump = (g.multipath_magnitude * math.cos(ang), g.multipath_magnitude * math.sin(ang))
             self._multipath_until = t + g.multipath_duration
         for start, end in self._outages:
@@ -176,20 +203,20 @@ class SensorSuite:
         y = s.y + g.antenna_x * sn
         if self._floating:
             sigma = g.sigma_float
-            x += self._float_offset[0] + 0.6 * sigma * float(n[0])
-            y += self._float_offset[1] + 0.6 * sigma * float(n[1])
+            x += self._float_offset[0] + 0.6 * sigma * n0
+            y += self._float_offset[1] + 0.6 * sigma * n1
             quality = FIX_FLOAT
             self.gps_float_fixes += 1
         else:
             sigma = g.sigma_fix
-            x += sigma * float(n[0])
-            y += sigma * float(n[1])
+            x += sigma * n0
+            y += sigma * n1
             quality = FIX_RTK
         if t < self._multipath_until:
             x += self._multipath_jump[0]
             y += self._multipath_jump[1]
         self.gps_fixes += 1
-        if u[3] < g.nan_probability:
+        if u3 < g.nan_probability:
             self.gps_nan_fixes += 1
             return GPSFix(t=t, lat=math.nan, lon=math.nan, quality=quality, sigma=sigma)
         lat, lon = self.geo.to_latlon(x, y)

@@ -32,7 +32,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy.ndimage import gaussian_filter, map_coordinates
+from scipy import fft as sfft
+from scipy.ndimage import fourier_gaussian, map_coordinates
 
 from optnav.sim2d.terrain_config import TerrainConfig
 
@@ -89,34 +90,27 @@ class Terrain:
         xs = x0 + h * np.arange(nx)
         ys = y0 + h * np.arange(ny)
 
-        crr = np.full((ny, nx), cfg.rolling_resistance)
-        height = np.zeros((ny, nx))
-        gx = np.zeros((ny, nx))
-        gy = np.zeros((ny, nx))
+        self.grid = np.zeros((ny, nx, 4))  # channels: crr, ∂h/∂x, ∂h/∂y, h
+        crr, gx, gy, height = (self.grid[..., k] for k in range(4))
+        crr[...] = cfg.rolling_resistance
         self.gullies = np.zeros((0, 6))  # rows: centre x, centre y, normal angle, width, depth, wavelength
         rough = cfg.roughness
         if rough > 0.0:
             ss = np.random.SeedSequence([self.seed, 0x7E22A1])
             rng_crr, rng_h, rng_g = (np.random.default_rng(s) for s in ss.spawn(3))
             sigma_cells = cfg.correlation_length / h
-            crr = crr + rough * cfg.rolling_resistance_sigma * _correlated(rng_crr, (ny, nx), sigma_cells)
+            crr += rough * cfg.rolling_resistance_sigma * _correlated(rng_crr, (ny, nx), sigma_cells)[0]
             if cfg.side_slope_sigma_deg > 0.0:
-                n = _correlated(rng_h, (ny, nx), sigma_cells)
-                ny_, nx_ = np.gradient(n, h)
+                n, n_x, n_y = _correlated(rng_h, (ny, nx), sigma_cells, h, gradient=True)
                 scale = rough * math.tan(math.radians(cfg.side_slope_sigma_deg)) / max(
-                    float(np.sqrt(0.5 * (np.mean(nx_**2) + np.mean(ny_**2)))), 1e-12
+                    float(np.sqrt(0.5 * (np.mean(n_x**2) + np.mean(n_y**2)))), 1e-12
                 )
                 height += scale * n
-                gx += scale * nx_
-                gy += scale * ny_
-            gh, ggx, ggy, gcrr = self._gullies(rng_g, xs, ys)
-            height += gh
-            gx += ggx
-            gy += ggy
-            crr = crr + gcrr
+                gx += scale * n_x
+                gy += scale * n_y
+            self._add_gullies(rng_g, xs, ys)
             np.maximum(crr, 0.0, out=crr)
 
-        self.grid = np.ascontiguousarray(np.stack([crr, gx, gy, height], axis=-1))  # (ny, nx, 4)
         self._flat = memoryview(self.grid.reshape(-1))
         self._flat_value = (float(cfg.rolling_resistance), 0.0, 0.0, 0.0) if rough == 0.0 else None
         self._nx = nx
@@ -127,11 +121,9 @@ class Terrain:
 
     # -- construction ---------------------------------------------------------------------
 
-    def _gullies(self, rng: np.random.Generator, xs: np.ndarray, ys: np.ndarray):
-        """Height, gradient and extra crr of the gullies on the grid (analytic gradient)."""
+    def _add_gullies(self, rng: np.random.Generator, xs: np.ndarray, ys: np.ndarray) -> None:
+        """Add the gullies' height, (analytic) gradient and extra crr to the grid."""
         cfg = self.cfg
-        ny, nx = len(ys), len(xs)
-        zero = np.zeros((ny, nx))
         xmin, ymin, xmax, ymax = self.bounds
         rd = self.row_direction
         corners = np.array([[xmin, ymin], [xmax, ymin], [xmin, ymax], [xmax, ymax]])
@@ -141,14 +133,10 @@ class Terrain:
         # integer part always, the fraction by chance: the density holds on short fields too
         count = int(expected) + int(rng.random() < expected - int(expected))
         if count == 0 or cfg.gully_depth == 0.0:
-            return zero, zero, zero.copy(), zero.copy()
+            return
+        grid = self.grid
         centre = np.array([(xmin + xmax) / 2.0, (ymin + ymax) / 2.0])
         c_s = float(centre @ rd)
-        X, Y = np.meshgrid(xs, ys)
-        height = np.zeros((ny, nx))
-        gx = np.zeros((ny, nx))
-        gy = np.zeros((ny, nx))
-        crr = np.zeros((ny, nx))
         rows = []
         max_angle = math.radians(cfg.gully_max_angle_deg)
         for _ in range(count):
@@ -159,26 +147,27 @@ class Terrain:
             wavelength = rng.uniform(3.0, 8.0)
             phase = rng.uniform(0.0, 2.0 * math.pi)
             p = centre + (s_k - c_s) * rd
-            n = np.array([math.cos(ang), math.sin(ang)])  # across the gully
-            t = np.array([-n[1], n[0]])  # along the gully
-            dist = (X - p[0]) * n[0] + (Y - p[1]) * n[1]
-            along = (X - p[0]) * t[0] + (Y - p[1]) * t[1]
-            inside = np.abs(dist) < width / 2.0
+            n = (math.cos(ang), math.sin(ang))  # across the gully
+            t = (-n[1], n[0])  # along the gully
+            # only the nodes inside the band are touched
+            dist = (xs[None, :] - p[0]) * n[0] + (ys[:, None] - p[1]) * n[1]
+            jj, ii = np.nonzero(np.abs(dist) < width / 2.0)
+            d = dist[jj, ii]
+            along = (xs[ii] - p[0]) * t[0] + (ys[jj] - p[1]) * t[1]
             k = 2.0 * math.pi / width
-            profile = np.where(inside, 0.5 * (1.0 + np.cos(k * dist)), 0.0)
-            dprofile = np.where(inside, -0.5 * k * np.sin(k * dist), 0.0)
+            profile = 0.5 * (1.0 + np.cos(k * d))
+            dprofile = -0.5 * k * np.sin(k * d)
             w = 2.0 * math.pi / wavelength
             bed = depth * (1.0 + 0.5 * np.sin(w * along + phase))  # bed deepens and shallows along the gully
             dbed = depth * 0.5 * w * np.cos(w * along + phase)
-            height -= bed * profile
             g_n = -bed * dprofile
             g_t = -dbed * profile
-            gx += g_n * n[0] + g_t * t[0]
-            gy += g_n * n[1] + g_t * t[1]
-            crr += cfg.roughness * cfg.gully_rolling_resistance * profile
+            grid[jj, ii, 0] += cfg.roughness * cfg.gully_rolling_resistance * profile
+            grid[jj, ii, 1] += g_n * n[0] + g_t * t[0]
+            grid[jj, ii, 2] += g_n * n[1] + g_t * t[1]
+            grid[jj, ii, 3] -= bed * profile
             rows.append([p[0], p[1], ang, width, depth, wavelength])
         self.gullies = np.array(rows)
-        return height, gx, gy, crr
 
     # -- queries --------------------------------------------------------------------------
 
@@ -205,6 +194,41 @@ class Terrain:
 
     def height(self, x, y) -> np.ndarray:
         return self.sample(x, y).height
+
+    def footprint(self, x: float, y: float, c: float, s: float, offsets) -> list[tuple[float, float, float, float]]:
+        """:meth:`point` at body-frame ``offsets`` [(dx, dy), ...] of a body at (x, y) with
+        heading (cos, sin) = (c, s); one call for the wheels of the rover (hot path)."""
+        if self._flat_value is not None:
+            return [self._flat_value] * len(offsets)
+        g = self._flat
+        x0, y0 = self.origin
+        inv_h = self._inv_h
+        nx = self._nx
+        row = nx * 4
+        xmax, ymax = self._xmax_idx, self._ymax_idx
+        out = []
+        for dx, dy in offsets:
+            fx = (x + dx * c - dy * s - x0) * inv_h
+            fy = (y + dx * s + dy * c - y0) * inv_h
+            fx = 0.0 if fx < 0.0 else (xmax if fx > xmax else fx)
+            fy = 0.0 if fy < 0.0 else (ymax if fy > ymax else fy)
+            i = int(fx)
+            j = int(fy)
+            tx = fx - i
+            ty = fy - j
+            k00 = (j * nx + i) * 4
+            k01 = k00 + row
+            w10 = tx * (1.0 - ty)
+            w00 = (1.0 - ty) - w10
+            w11 = tx * ty
+            w01 = ty - w11
+            out.append((
+                w00 * g[k00] + w10 * g[k00 + 4] + w01 * g[k01] + w11 * g[k01 + 4],
+                w00 * g[k00 + 1] + w10 * g[k00 + 5] + w01 * g[k01 + 1] + w11 * g[k01 + 5],
+                w00 * g[k00 + 2] + w10 * g[k00 + 6] + w01 * g[k01 + 2] + w11 * g[k01 + 6],
+                w00 * g[k00 + 3] + w10 * g[k00 + 7] + w01 * g[k01 + 3] + w11 * g[k01 + 7],
+            ))
+        return out
 
     def point(self, x: float, y: float) -> tuple[float, float, float, float]:
         """(crr, ∂h/∂x, ∂h/∂y, h) at one world point; plain-float bilinear (hot path)."""
@@ -241,9 +265,22 @@ class Terrain:
         )
 
 
-def _correlated(rng: np.random.Generator, shape: tuple[int, int], sigma_cells: float) -> np.ndarray:
-    """Gaussian-filtered white noise, rescaled to zero mean and unit std."""
-    n = gaussian_filter(rng.standard_normal(shape), sigma=sigma_cells, mode="wrap")
+def _correlated(rng: np.random.Generator, shape: tuple[int, int], sigma_cells: float, h: float = 1.0,
+                gradient: bool = False) -> tuple[np.ndarray, ...]:
+    """Gaussian-filtered white noise (filtered in the Fourier domain), zero mean and unit std; with ``gradient`` also its exact spatial derivatives ∂/∂x, ∂/∂y (cell size h)."""
+    fast = (sfft.next_fast_len(shape[0], real=True), sfft.next_fast_len(shape[1], real=True))
+    white = rng.standard_normal(fast)  # periodic on the padded grid; cropped to ``shape``
+    spec = fourier_gaussian(sfft.rfft2(white), sigma=sigma_cells, n=fast[1])
+    spec[0, 0] = 0.0
+    crop = (slice(0, shape[0]), slice(0, shape[1]))
+    n = sfft.irfft2(spec, s=fast)[crop]
     n -= n.mean()
     std = float(n.std())
-    return n / std if std > 0.0 else n
+    scale = 1.0 / std if std > 0.0 else 0.0
+    if not gradient:
+        return (n * scale,)
+    ky = 2.0 * math.pi * sfft.fftfreq(fast[0], d=h)[:, None]
+    kx = 2.0 * math.pi * sfft.rfftfreq(fast[1], d=h)[None, :]
+    n_x = sfft.irfft2(spec * (1j * kx), s=fast)[crop]
+    n_y = sfft.irfft2(spec * (1j * ky), s=fast)[crop]
+    return n * scale, n_x * scale, n_y * scale

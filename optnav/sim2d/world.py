@@ -99,6 +99,7 @@ class World:
             (self._b, half_w),
             (self._b, -half_w),
         )
+        self._wheels_from_rear = tuple((wx + self._a, wy) for wx, wy in self._wheels)
         shapes = []
         r, ww = veh.wheel_radius, veh.wheel_width
         for wx, wy in self._wheels:
@@ -138,6 +139,18 @@ class World:
         self.body = body
 
         self._servo_cache: tuple[float, float, float] = (-1.0, 0.0, 0.0)  # (h, lag factor, max step)
+        mu = self.mu
+        n_f = m * GRAVITY * self._a / L  # static axle loads [N]
+        n_r = m * GRAVITY - n_f
+        self._k = (  # per-step constants, unpacked at once in step()
+            phy.substeps, m, inertia, self._a, self._b, half_w, m / 4.0, m * GRAVITY / 4.0,
+            mu * m * GRAVITY / 4.0, phy.motor_force, phy.motor_back_emf / 4.0, phy.slip_stiffness,
+            phy.cornering_stiffness, phy.min_slip_speed, mu * n_f, mu * n_r, veh.wheel_radius,
+            veh.max_steer, veh.steer_time_constant, veh.max_steer_rate,
+        )
+        self._slopes = not self.terrain.flat
+        self._inv_2w = 0.5 / veh.track_width
+        self._inv_2l = 0.5 / L
         self.reset()
 
     # -- contacts -------------------------------------------------------------------------
@@ -168,6 +181,8 @@ class World:
         body.angular_velocity = 0.0
         self.space.reindex_shapes_for_body(body)
         self.t = 0.0
+        self._t_acc = 0.0
+        self._ticks = 0
         self.steer = max(-self.vehicle.max_steer, min(self.vehicle.max_steer, float(steer)))
         self.wheel_angle_left = 0.0
         self.wheel_angle_right = 0.0
@@ -181,21 +196,15 @@ class World:
 
     def _sample_ground(self, x: float, y: float, c: float, s: float) -> None:
         """Terrain at the four wheels of a rover with rear axle at (x, y), heading (c, s)."""
-        if self.terrain.flat:
-            crr = self.scenario.terrain.rolling_resistance
-            self._ground = ((crr, 0.0, 0.0, 0.0),) * 4
+        if not self._slopes:
+            self._ground = self.terrain.footprint(x, y, c, s, self._wheels_from_rear)
             self._roll = self._pitch = 0.0
             return
-        point = self.terrain.point
-        a = self._a
-        g = []
-        for wx, wy in self._wheels:
-            bx = wx + a  # from the rear axle
-            g.append(point(x + bx * c - wy * s, y + bx * s + wy * c))
+        g = self.terrain.footprint(x, y, c, s, self._wheels_from_rear)
         self._ground = g
-        (_, _, _, h_rl), (_, _, _, h_rr), (_, _, _, h_fl), (_, _, _, h_fr) = g
-        self._roll = math.atan((h_rl + h_fl - h_rr - h_fr) / (2.0 * self.vehicle.track_width))
-        self._pitch = -math.atan((h_fl + h_fr - h_rl - h_rr) / (2.0 * self.vehicle.wheelbase))
+        h_rl, h_rr, h_fl, h_fr = g[0][3], g[1][3], g[2][3], g[3][3]
+        self._roll = math.atan((h_rl + h_fl - h_rr - h_fr) * self._inv_2w)
+        self._pitch = -math.atan((h_fl + h_fr - h_rl - h_rr) * self._inv_2l)
 
     def _make_state(self, ax: float, ay: float) -> TrueState:
         body = self.body
@@ -219,51 +228,23 @@ class World:
     def step(self, motor: float, steer_cmd: float, dt: float) -> TrueState:
         """Advance ``dt`` [s] with motor command ``motor`` ∈ [−1, 1] (clipped) and steering
         set-point ``steer_cmd`` [rad] (clamped to ±max_steer); returns the new true state."""
-        if not dt > 0.0 or not math.isfinite(dt):
+        if not 0.0 < dt < math.inf:
             raise ValueError(f"World.step: dt = {dt!r} must be a positive number of seconds")
-        if not (math.isfinite(motor) and math.isfinite(steer_cmd)):
+        if not (-math.inf < motor < math.inf and -math.inf < steer_cmd < math.inf):
             raise ValueError(f"World.step: motor = {motor!r} and steer_cmd = {steer_cmd!r} must be finite")
-        veh = self.vehicle
-        phy = self.physics
-        n_sub = phy.substeps
+        (n_sub, m, inertia, a, b, hw, mw, nw, fmax_w, motor_force, bemf, cx, c_alpha, vmin,
+         fy_lim_f, fy_lim_r, radius, max_steer, tau, max_rate) = self._k
         h = dt / n_sub
+        inv_h = 1.0 / h
         if self._servo_cache[0] != h:
-            tau = veh.steer_time_constant
-            lag = 1.0 - math.exp(-h / tau) if tau > 0.0 else 1.0
-            self._servo_cache = (h, lag, veh.max_steer_rate * h)
+            self._servo_cache = (h, 1.0 - math.exp(-h / tau) if tau > 0.0 else 1.0, max_rate * h)
         _, lag, max_dstep = self._servo_cache
-        max_steer = veh.max_steer
-        target = max(-max_steer, min(max_steer, steer_cmd))
-        cmd = max(-1.0, min(1.0, motor))
+        target = max_steer if steer_cmd > max_steer else (-max_steer if steer_cmd < -max_steer else steer_cmd)
+        f0 = motor_force * (1.0 if motor > 1.0 else (-1.0 if motor < -1.0 else motor)) / 4.0
+        mw_h = mw * inv_h
 
         body = self.body
         space = self.space
-        m = self._m
-        inertia = self._inertia
-        a = self._a
-        b = self._b
-        half_w = veh.track_width / 2.0
-        mw = m / 4.0  # mass carried by one wheel [kg]
-        nw = mw * GRAVITY  # normal load of one wheel [N]
-        mu = self.mu
-        fmax_w = mu * nw  # friction limit of one wheel [N]
-        f0 = phy.motor_force * cmd / 4.0
-        bemf = phy.motor_back_emf / 4.0
-        cx = phy.slip_stiffness
-        c_alpha = phy.cornering_stiffness
-        vmin = phy.min_slip_speed
-        n_f = m * GRAVITY * a / (a + b)  # axle loads [N]
-        n_r = m * GRAVITY - n_f
-        fy_lim_f = mu * n_f
-        fy_lim_r = mu * n_r
-        radius = veh.wheel_radius
-        ground = self._ground
-        wheels = self._wheels
-        speeds = self.wheel_speeds
-        wl = self.wheel_angle_left
-        wr = self.wheel_angle_right
-        steer = self.steer
-
         yaw0 = body.angle
         vx0, vy0 = body.velocity
         r0 = body.angular_velocity
@@ -271,6 +252,50 @@ class World:
         pvx0 = vx0 + r0 * a * s0  # rear-axle point velocity, world
         pvy0 = vy0 - r0 * a * c0
 
+        # ground under the wheels (sampled at the end of the previous tick), body frame at yaw0
+        (crr_rl, gx_rl, gy_rl, _), (crr_rr, gx_rr, gy_rr, _), (crr_fl, gx_fl, gy_fl, _), (crr_fr, gx_fr, gy_fr, _) = self._ground
+        rr_rl, rr_rr, rr_fl, rr_fr = crr_rl * nw, crr_rr * nw, crr_fl * nw, crr_fr * nw
+        if self._slopes:
+            sx_rl = -nw * (c0 * gx_rl + s0 * gy_rl)
+            sy_rl = -nw * (-s0 * gx_rl + c0 * gy_rl)
+            sx_rr = -nw * (c0 * gx_rr + s0 * gy_rr)
+            sy_rr = -nw * (-s0 * gx_rr + c0 * gy_rr)
+            sx_fl = -nw * (c0 * gx_fl + s0 * gy_fl)
+            sy_fl = -nw * (-s0 * gx_fl + c0 * gy_fl)
+            sx_fr = -nw * (c0 * gx_fr + s0 * gy_fr)
+            sy_fr = -nw * (-s0 * gx_fr + c0 * gy_fr)
+            slope_x = sx_rl + sx_rr + sx_fl + sx_fr
+            slope_y = sy_rl + sy_rr + sy_fl + sy_fr
+            slope_m = -a * (sy_rl + sy_rr) + b * (sy_fl + sy_fr) - hw * (sx_rl - sx_rr + sx_fl - sx_fr)
+        else:
+            sx_rl = sy_rl = sx_rr = sy_rr = sx_fl = sy_fl = sx_fr = sy_fr = 0.0
+            slope_x = slope_y = slope_m = 0.0
+
+        def wheel(ul: float, g_long: float, rr: float) -> tuple[float, float, float]:
+            """DC motor + tyre slip + Coulomb rolling resistance of one wheel rolling at ``ul``
+            (contact speed along the wheel, with ``g_long`` gravity along it): returns
+            (total longitudinal force, tyre traction force, rim speed)."""
+            kx = cx / (ul if ul > vmin else (-ul if -ul > vmin else vmin))
+            if bemf > 0.0:
+                w = (f0 + kx * ul) / (bemf + kx)  # motor force = tyre force
+                fx = kx * (w - ul)
+                if fx > fmax_w:
+                    fx = fmax_w
+                    w = (f0 - fx) / bemf
+                elif fx < -fmax_w:
+                    fx = -fmax_w
+                    w = (f0 - fx) / bemf
+            else:
+                fx = f0 if -fmax_w <= f0 <= fmax_w else (fmax_w if f0 > 0.0 else -fmax_w)
+                w = ul + fx / kx
+            need = -(fx + g_long + mw_h * ul)  # force that would stop the wheel this substep
+            frr = need if -rr <= need <= rr else (rr if need > 0.0 else -rr)
+            return fx + frr, fx, w
+
+        steer = self.steer
+        wl = self.wheel_angle_left
+        wr = self.wheel_angle_right
+        w_rl = w_rr = w_fl = w_fr = 0.0
         for _ in range(n_sub):
             d = (target - steer) * lag
             if d > max_dstep:
@@ -286,82 +311,48 @@ class World:
             r = body.angular_velocity
             c = math.cos(yaw)
             s = math.sin(yaw)
-            u = c * vxw + s * vyw
+            u = c * vxw + s * vyw  # CoM velocity, body frame
             v = -s * vxw + c * vyw
 
-            fx_b = 0.0  # body-frame force and yaw moment, all but the lateral tyre forces
-            fy_b = 0.0
-            mz = 0.0
-            fx_front = 0.0  # longitudinal tyre force per axle (for the friction circle)
-            fx_rear = 0.0
-            for i in range(4):
-                wx, wy = wheels[i]
-                crr, gx, gy, _ = ground[i]
-                # gravity along the slope, world → body frame
-                gsx = -nw * (c * gx + s * gy)
-                gsy = -nw * (-s * gx + c * gy)
-                cvx = u - r * wy  # contact point velocity, body frame
-                cvy = v + r * wx
-                if i < 2:
-                    cw, sw = 1.0, 0.0
-                else:
-                    cw, sw = cd, sd
-                ul = cw * cvx + sw * cvy  # rolling speed along the wheel
-                kx = cx / (ul if ul > vmin else (-ul if -ul > vmin else vmin))
-                if bemf > 0.0:
-                    w = (f0 + kx * ul) / (bemf + kx)
-                    fx = kx * (w - ul)
-                    if fx > fmax_w:
-                        fx = fmax_w
-                        w = (f0 - fx) / bemf
-                    elif fx < -fmax_w:
-                        fx = -fmax_w
-                        w = (f0 - fx) / bemf
-                else:
-                    fx = f0 if -fmax_w <= f0 <= fmax_w else math.copysign(fmax_w, f0)
-                    w = ul + fx / kx
-                speeds[i] = w
-                # rolling resistance: Coulomb, holds the wheel below breakaway
-                g_long = cw * gsx + sw * gsy
-                need = -(fx + g_long + mw * ul / h)
-                rr = crr * nw
-                frr = need if -rr <= need <= rr else (rr if need > 0.0 else -rr)
-                fl = fx + frr
-                fbx = cw * fl + gsx
-                fby = sw * fl + gsy
-                fx_b += fbx
-                fy_b += fby
-                mz += wx * fby - wy * fbx
-                if i < 2:
-                    fx_rear += fx
-                else:
-                    fx_front += fx
+            # longitudinal: wheels at (-a, ±hw) and (b, ±hw); front ones along the steer angle
+            ul_left = u - r * hw
+            ul_right = u + r * hw
+            v_front = v + r * b
+            fl_rl, fx_rl, w_rl = wheel(ul_left, sx_rl, rr_rl)
+            fl_rr, fx_rr, w_rr = wheel(ul_right, sx_rr, rr_rr)
+            fl_fl, fx_fl, w_fl = wheel(cd * ul_left + sd * v_front, cd * sx_fl + sd * sy_fl, rr_fl)
+            fl_fr, fx_fr, w_fr = wheel(cd * ul_right + sd * v_front, cd * sx_fr + sd * sy_fr, rr_fr)
+            fl_f = fl_fl + fl_fr
+            fx_b = fl_rl + fl_rr + cd * fl_f + slope_x
+            fy_b = sd * fl_f + slope_y
+            mz = hw * (fl_rr - fl_rl + cd * (fl_fr - fl_fl)) + b * sd * fl_f + slope_m
 
             # lateral slip of the axles, implicit in (v, r) over the substep
-            uf = cd * u + sd * (v + b * r)
-            au = u if u > vmin else (-u if -u > vmin else vmin)
-            auf = uf if uf > vmin else (-uf if -uf > vmin else vmin)
-            kr = c_alpha / au
-            kf = c_alpha / auf
+            uf = cd * u + sd * v_front
+            kr = c_alpha / (u if u > vmin else (-u if -u > vmin else vmin))
+            kf = c_alpha / (uf if uf > vmin else (-uf if -uf > vmin else vmin))
             kfc = kf * cd * cd
             a11 = m + h * (kfc + kr)
             a12 = h * (m * u + kfc * b - kr * a)
             a21 = h * (kfc * b - kr * a)
             a22 = inertia + h * (kfc * b * b + kr * a * a)
-            r1 = m * v + h * (kf * cd * sd * u + fy_b)
-            r2 = inertia * r + h * (kf * b * cd * sd * u + mz)
+            q1 = m * v + h * (kf * cd * sd * u + fy_b)
+            q2 = inertia * r + h * (kf * b * cd * sd * u + mz)
             det = a11 * a22 - a12 * a21
-            v1 = (r1 * a22 - a12 * r2) / det
-            rr1 = (a11 * r2 - a21 * r1) / det
-            fyf = -kf * (-sd * u + cd * (v1 + b * rr1))
-            fyr = -kr * (v1 - a * rr1)
-            lim = fy_lim_f * fy_lim_f - fx_front * fx_front
+            v1 = (q1 * a22 - a12 * q2) / det
+            r1 = (a11 * q2 - a21 * q1) / det
+            fyf = -kf * (cd * (v1 + b * r1) - sd * u)
+            fyr = -kr * (v1 - a * r1)
+            # friction circle: what traction leaves of μN
+            fxa = fx_fl + fx_fr
+            lim = fy_lim_f * fy_lim_f - fxa * fxa
             lim = math.sqrt(lim) if lim > 0.0 else 0.0
             if fyf > lim:
                 fyf = lim
             elif fyf < -lim:
                 fyf = -lim
-            lim = fy_lim_r * fy_lim_r - fx_rear * fx_rear
+            fxa = fx_rl + fx_rr
+            lim = fy_lim_r * fy_lim_r - fxa * fxa
             lim = math.sqrt(lim) if lim > 0.0 else 0.0
             if fyr > lim:
                 fyr = lim
@@ -374,13 +365,16 @@ class World:
             body.force = (c * fx_b - s * fy_b, s * fx_b + c * fy_b)
             body.torque = mz
             space.step(h)
-            wl += speeds[0] * h / radius
-            wr += speeds[1] * h / radius
+            wl += w_rl * h / radius
+            wr += w_rr * h / radius
 
         self.steer = steer
         self.wheel_angle_left = wl
         self.wheel_angle_right = wr
-        self.t += dt
+        self.wheel_speeds = [w_rl, w_rr, w_fl, w_fr]
+        self._ticks += 1
+        self._t_acc += dt
+        self.t = self._t_acc
 
         yaw1 = body.angle
         vx1, vy1 = body.velocity

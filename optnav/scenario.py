@@ -14,13 +14,13 @@ from pydantic import Field, field_validator, model_validator
 
 from optnav.config import ConfigError, Section, apply_overrides, deep_merge, load_toml, validate
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.mpc_config import MPCConfig
 from optnav.reference_driver import ReferenceDriverConfig
 from optnav.estimation.config import EKFConfig
 from optnav.planners.gps_navigator import NavigationConfig
 from optnav.planners.mpc_config import MPCConfig
 from optnav.planners.pid import PIDConfig
 from optnav.planners.pure_pursuit import PurePursuitConfig
+from optnav.perception.config import CameraConfig, PerceptionConfig
 from optnav.sim2d.field_config import FieldConfig, RouteConfig
 from optnav.sim2d.physics_config import PhysicsConfig
 from optnav.sim2d.sensors_config import SensorsConfig
@@ -80,7 +80,8 @@ class Scenario(Section):
     ekf: EKFConfig = EKFConfig()
     navigation: NavigationConfig = NavigationConfig()
     mpc: MPCConfig = MPCConfig()
-    mpc: MPCConfig = MPCConfig()
+    camera: CameraConfig = CameraConfig()
+    perception: PerceptionConfig = PerceptionConfig()
     experiment: ExperimentConfig = ExperimentConfig()
 
     @model_validator(mode="after")

@@ -15,6 +15,7 @@ from optnav.models.bicycle import rollout
 from optnav.models.vehicle import VehicleParams
 from optnav.planners.dwa import DWA, arc_poses, distance_field, field_shape, steer_from_omega
 from optnav.planners.dwa_config import DWAConfig
+from optnav.planners.dwa_reference import arc_pose as reference_arc
 from optnav.planners.dwa_reference import reference_evaluate
 
 VEH = VehicleParams()
@@ -98,6 +99,7 @@ def test_closed_form_arc_matches_bicycle_rollout(v, d, t):
     n = 200
     traj = rollout(np.zeros(3), np.tile([v, d], (n, 1)), t / n, VEH.wheelbase)
     x, y, th = (float(a) for a in arc_poses(jnp.float32(v), jnp.float32(math.tan(d) / VEH.wheelbase), jnp.float32(t)))
+    np.testing.assert_allclose(reference_arc(v * t, math.tan(d) / VEH.wheelbase), traj[-1], atol=1e-6)
     np.testing.assert_allclose([x, y, th], traj[-1], atol=1e-5)
 
 
@@ -119,17 +121,18 @@ def test_heading_critic_prefers_goal_direction(gy, sign):
 
 def test_wall_ahead_makes_fast_candidates_inadmissible():
     dwa = DWA(DWAConfig(v_samples=13, steer_samples=9, obstacle_pad=64), VEH)
-    wall = np.stack([np.full(61, 1.3), np.linspace(-1.5, 1.5, 61)], axis=1)
+    # front bumper at 0.875 m, wall at 1.15 m: ~0.2 m of free arc, so only v ≤ √(2·2·0.2) ≈ 0.89 m/s can stop
+    wall = np.stack([np.full(61, 1.15), np.linspace(-1.5, 1.5, 61)], axis=1)
     v0 = 1.0
     free = {k: np.asarray(v) for k, v in dwa.evaluate(v0, 0.0, (3.0, 0.0), None).items()}
     assert free["admissible"].all()
     out = {k: np.asarray(v) for k, v in dwa.evaluate(v0, 0.0, (3.0, 0.0), wall).items()}
     v, adm, dist = out["v"], out["admissible"], out["free_dist"]
     assert np.all(v[adm] ** 2 <= 2 * VEH.max_decel * dist[adm] + 1e-6)  # Fox: can stop in time
-    assert not adm[v > 1.15].any()  # front at 0.875 m: a 1.2 m/s arc hits the wall within 0.5 s
+    assert (v > 0.9).sum() > 20 and not adm[v > 0.9].any()
     assert adm[v < 0.85].any()
     plan = dwa.plan(v0, 0.0, (3.0, 0.0), wall)
-    assert plan.ok and plan.v < 1.15
+    assert plan.ok and plan.v < 0.9
 
 
 def test_obstacle_in_footprint_stops_safely():
@@ -165,7 +168,10 @@ def test_jit_compiles_once_for_any_obstacle_count_up_to_pad():
     for m in (0, 1, 17, 40, 64):
         dwa.plan(0.5, 0.0, (2.0, 0.0), rng.uniform(-1, 3, size=(m, 2)))
     dwa.plan(0.7, 0.1, (2.0, 0.5), rng.uniform(-1, 3, size=(10, 2)), mask=rng.random(10) > 0.5)
-    assert dwa.trace_count == 1
+    assert dwa.trace_count == {"evaluate": 0, "plan": 1}
+    dwa.evaluate(0.5, 0.0, (2.0, 0.0), rng.uniform(-1, 3, size=(5, 2)))
+    dwa.evaluate(0.5, 0.0, (2.0, 0.0), rng.uniform(-1, 3, size=(50, 2)))
+    assert dwa.trace_count == {"evaluate": 1, "plan": 1}
     with pytest.raises(ValueError, match="obstacle_pad = 64"):
         dwa.plan(0.5, 0.0, (2.0, 0.0), np.zeros((65, 2)))
 

@@ -8,22 +8,26 @@ at the origin). One planning step:
    under the servo rate limit, δ ∈ [δ₀ − δ̇_max I, δ₀ + δ̇_max I] ∩ [−δ_max, δ_max]. The window
    is sampled as a v × δ grid; each sample is the pair (v, ω = v tan δ / L), so every
    candidate satisfies the Ackermann bound |ω| ≤ v tan δ_max / L by construction.
-2. **Rollout.** Each (v, ω) is held over the horizon: a circular arc in closed form,
+2. **Rollout.** Each (v, ω) is held over the horizon T: a circular arc in closed form,
    x = s sinc(κs), y = s sin(κs/2) sinc(κs/2), θ = κs with s = v t, κ = tan δ / L
-   (unnormalised sinc), evaluated for all candidates and sample times at once.
-3. **Clearance.** Footprint-to-obstacle distance at K poses per arc (every
-   ``clearance_dt``): obstacles are transformed into each pose's frame and measured to the
-   chassis rectangle (or to a row of covering circles). Obstacles are a fixed-size padded
-   array with a mask, so ``jit`` compiles once per pad size; the 'field' mode looks the
-   distance up bilinearly in a grid built with ``scipy.ndimage.distance_transform_edt``.
+   (unnormalised sinc), for all candidates at once.
+3. **Clearance.** Footprint-to-obstacle distance at arc lengths s_j = j·ds (j = 0 … J).
+   All candidates of one δ column share the curvature, hence the poses: clearance is
+   computed once per (δ, s_j) — n_δ·(J+1) poses instead of N·K — and each candidate takes
+   the prefix minimum over the samples its own arc covers (s_j < v T + ds). Obstacles are
+   transformed into each pose's frame and measured to the chassis rectangle (exact), or
+   to a row of covering circles. They come as a fixed-size padded array with a mask, so
+   ``jit`` compiles once per pad size; the 'field' mode instead looks distances up
+   bilinearly in a grid built with ``scipy.ndimage.distance_transform_edt``.
 4. **Admissibility.** A candidate is kept if it can stop before the first sampled
-   collision: v ≤ √(2 · dist · a_dec), dist = arc length to the last collision-free pose.
+   collision on its arc: v ≤ √(2 · dist · a_dec), dist = arc length to the last
+   collision-free sample (Fox's dist(v, ω), which depends on the curvature only).
 5. **Objective.** Critics (``dwa_critics``): heading, clearance, velocity, each
    normalised over the admissible set, weighted by α, β, γ. The best (v, ω) is returned
    with δ = atan(ω L / v) (the sampled δ, which stays defined at v = 0).
 
-Compute runs in float32 (JAX's default). Obstacles outside the mask are moved far away
-once per call, so the O(N·K·M) inner loop carries no mask.
+Compute runs in float32 (JAX's default). Obstacles outside the mask are parked far away
+once per call, so the O(poses × points) inner loop carries no mask.
 """
 
 from __future__ import annotations
@@ -97,10 +101,26 @@ def grid_fractions(n: int, single: float) -> np.ndarray:
     return np.array([single]) if n == 1 else np.linspace(0.0, 1.0, n)
 
 
-def clearance_times(cfg: DWAConfig) -> np.ndarray:
-    """The K sample times (0, T] at which the footprint clearance is measured [s]; last = T."""
-    k = cfg.n_clearance
-    return cfg.horizon * np.arange(1, k + 1) / k
+def arc_lengths(cfg: DWAConfig, vehicle: VehicleParams) -> np.ndarray:
+    """Clearance sample arc lengths s_j = j·ds, j = 0 … J [m] (shared by every curvature)."""
+    return cfg.clearance_ds * np.arange(cfg.n_arc_samples(vehicle.max_speed))
+
+
+def covered_samples(v: Any, cfg: DWAConfig, n_samples: int, xp: Any = jnp) -> Any:
+    """Index of the last sample an arc of speed v covers: ceil(v T / ds), clipped to J.
+
+    The 1e-3 slack keeps float32 and float64 on the same side when v T / ds is an integer.
+    """
+    n = xp.ceil(v * cfg.horizon / cfg.clearance_ds - 1e-3)
+    return xp.clip(n, 0, n_samples - 1).astype(xp.int32)
+
+
+def arc_at(s: Any, kappa: Any) -> tuple[Any, Any, Any]:
+    """Closed-form pose after arc length s on curvature κ from the origin; broadcasts."""
+    th = kappa * s
+    x = s * jnp.sinc(th / jnp.pi)
+    y = s * jnp.sin(0.5 * th) * jnp.sinc(th / (2.0 * jnp.pi))
+    return x, y, th
 
 
 def arc_poses(v: Any, kappa: Any, t: Any) -> tuple[Any, Any, Any]:
@@ -232,56 +252,81 @@ class DWA:
 
     ``plan(v0, steer0, goal_xy, obstacles)`` → :class:`DWAPlan`; ``evaluate(...)`` returns every
     candidate's terms (for plots, tests and the reference comparison). All inputs are in the
-    robot frame at planning time. ``trace_count`` counts jit traces.
+    robot frame at planning time. ``trace_count`` counts jit traces of ``evaluate`` and ``plan``.
     """
 
     def __init__(self, cfg: DWAConfig | None = None, vehicle: VehicleParams | None = None) -> None:
         self.cfg = cfg or DWAConfig()
         self.vehicle = vehicle or VehicleParams()
         self.footprint = Footprint.from_vehicle(self.vehicle, self.cfg.footprint_circles)
-        self.trace_count = 0
-        self._t = clearance_times(self.cfg).astype(np.float32)
+        self.trace_count = {"evaluate": 0, "plan": 0}
+        self._s = arc_lengths(self.cfg, self.vehicle).astype(np.float32)
         self._fv = grid_fractions(self.cfg.v_samples, 1.0).astype(np.float32)
         self._fd = grid_fractions(self.cfg.steer_samples, 0.5).astype(np.float32)
-        self._core = jax.jit(self._evaluate)
+        self._core = jax.jit(self._count("evaluate", self._evaluate))
+        self._choose = jax.jit(self._count("plan", self._evaluate_best))
+
+    def _count(self, name: str, fn: Any) -> Any:
+        def traced(*args: Any) -> Any:
+            self.trace_count[name] += 1  # Python side effect: runs only while jit traces
+            return fn(*args)
+
+        return traced
 
     # -- the traced computation -------------------------------------------------------------
-    def _candidates(self, v0: Any, steer0: Any) -> tuple[Any, Any]:
-        v_lo, v_hi, d_lo, d_hi = window_bounds(self.cfg, self.vehicle, v0, steer0)
-        v = v_lo + (v_hi - v_lo) * jnp.asarray(self._fv)
-        d = d_lo + (d_hi - d_lo) * jnp.asarray(self._fd)
-        vv, dd = jnp.meshgrid(v, d, indexing="ij")
-        return vv.reshape(-1), dd.reshape(-1)
-
     def _evaluate(self, v0: Any, steer0: Any, goal: Any, obstacles: Any) -> dict[str, Any]:
-        self.trace_count += 1  # runs only while tracing
         cfg, fp, L = self.cfg, self.footprint, self.vehicle.wheelbase
-        v, steer = self._candidates(v0, steer0)
-        kappa = jnp.tan(steer) / L
-        t = jnp.asarray(self._t)
-        x, y, th = arc_poses(v[:, None], kappa[:, None], t[None, :])  # (N, K)
+        v_lo, v_hi, d_lo, d_hi = window_bounds(cfg, self.vehicle, v0, steer0)
+        v_col = v_lo + (v_hi - v_lo) * jnp.asarray(self._fv)  # (n_v,)
+        d_row = d_lo + (d_hi - d_lo) * jnp.asarray(self._fd)  # (n_δ,)
+        k_row = jnp.tan(d_row) / L
+
+        # clearance once per (curvature, arc-length sample): (n_δ, J+1)
+        s = jnp.asarray(self._s)
+        x, y, th = arc_at(s[None, :], k_row[:, None])
         if cfg.obstacle_mode == "field":
-            clear_k = circles_clearance_field(x, y, th, obstacles, cfg, fp)
+            clear_s = circles_clearance_field(x, y, th, obstacles, cfg, fp)
         elif cfg.footprint == "rectangle":
-            clear_k = rect_clearance(x, y, th, obstacles, fp)
+            clear_s = rect_clearance(x, y, th, obstacles, fp)
         else:
-            clear_k = circles_clearance_points(x, y, th, obstacles, fp)
-        hit = clear_k <= cfg.safety_margin
-        first = jnp.argmax(hit, axis=1)  # first colliding sample (0 if none: masked below)
-        t_free = jnp.where(first > 0, t[jnp.maximum(first - 1, 0)], 0.0)
-        free_dist = jnp.where(hit.any(axis=1), v * t_free, jnp.inf)
+            clear_s = circles_clearance_points(x, y, th, obstacles, fp)
+        n_s = s.shape[0]
+        hit = clear_s <= cfg.safety_margin
+        first = jnp.where(hit.any(axis=1), jnp.argmax(hit, axis=1), n_s)  # (n_δ,), n_s: never
+        free_col = jnp.where(first > 0, s[jnp.clip(first - 1, 0, n_s - 1)], 0.0)
+        prefix_min = jax.lax.cummin(clear_s, axis=1)
+
+        # per candidate (n_v, n_δ) → flat, v-major
+        cover = covered_samples(v_col, cfg, n_s)  # (n_v,)
+        clearance = prefix_min[:, cover].T  # (n_v, n_δ)
+        collides = first[None, :] <= cover[:, None]
+        free_dist = jnp.where(collides, free_col[None, :], jnp.inf)
+        vv = jnp.broadcast_to(v_col[:, None], clearance.shape)
+        kk = jnp.broadcast_to(k_row[None, :], clearance.shape)
+        dd = jnp.broadcast_to(d_row[None, :], clearance.shape)
+        ex, ey, eth = arc_at(vv * cfg.horizon, kk)
+        flat = lambda a: a.reshape(-1)  # noqa: E731
+        v, free_dist = flat(vv), flat(free_dist)
         admissible = v * v <= 2.0 * self.vehicle.max_decel * free_dist
+        clearance = flat(clearance)
         r = Rollouts(
-            v=v, steer=steer, omega=v * kappa, end_x=x[:, -1], end_y=y[:, -1], end_yaw=th[:, -1],
-            clearance=jnp.where(clear_k.min(axis=1) > 0.5 * _FAR, jnp.inf, clear_k.min(axis=1)), free_dist=free_dist,
+            v=v, steer=flat(dd), omega=v * flat(kk), end_x=flat(ex), end_y=flat(ey), end_yaw=flat(eth),
+            clearance=jnp.where(clearance > 0.5 * _FAR, jnp.inf, clearance), free_dist=free_dist,
         )
         total, terms = score(r, goal, admissible, cfg, CRITICS)
         best = jnp.argmax(total)
         return dict(
-            v=v, steer=steer, omega=r.omega, clearance=r.clearance, free_dist=free_dist,
+            v=v, steer=r.steer, omega=r.omega, clearance=r.clearance, free_dist=free_dist,
             admissible=admissible, total=total, best=best, n_admissible=admissible.sum(),
             **{f"term_{k}": val for k, val in terms.items()},
         )
+
+    def _evaluate_best(self, v0: Any, steer0: Any, goal: Any, obstacles: Any) -> Any:
+        """The chosen candidate packed in one small array (one device → host transfer)."""
+        out = self._evaluate(v0, steer0, goal, obstacles)
+        b = out["best"]
+        return jnp.stack([b.astype(jnp.float32), out["n_admissible"].astype(jnp.float32), out["v"][b],
+                          out["omega"][b], out["steer"][b], out["total"][b], out["clearance"][b]])
 
     # -- host side ------------------------------------------------------------------------
     def pad_obstacles(self, obstacles: np.ndarray | None, mask: np.ndarray | None = None) -> np.ndarray:
@@ -323,8 +368,9 @@ class DWA:
         """Best admissible (v, ω) from speed v0 [m/s], steering δ0 [rad], goal and obstacles (robot frame)."""
         if not np.all(np.isfinite(np.asarray(goal_xy, dtype=float))):
             raise ValueError(f"DWA goal must be finite, got {goal_xy!r}")
-        out = self.evaluate(v0, steer0, goal_xy, obstacles, mask)
-        best, n_adm = int(out["best"]), int(out["n_admissible"])
+        g = jnp.asarray(np.asarray(goal_xy, dtype=np.float32).reshape(2))
+        packed = np.asarray(self._choose(jnp.float32(v0), jnp.float32(steer0), g, self._obstacle_input(obstacles, mask)))
+        best, n_adm = int(packed[0]), int(packed[1])
         if n_adm == 0:
             # nothing can stop in time: brake as hard as the window allows, keep the wheel
             v_lo, _, d_lo, d_hi = window_bounds(self.cfg, self.vehicle, float(v0), float(steer0), xp=np)
@@ -332,10 +378,9 @@ class DWA:
             return DWAPlan(v=float(v_lo), omega=float(v_lo) * math.tan(d) / self.vehicle.wheelbase, steer=d,
                            index=-1, score=-math.inf, n_admissible=0, clearance=0.0, ok=False,
                            reason="no admissible velocity: every arc collides before it can stop")
-        v, steer = float(out["v"][best]), float(out["steer"][best])
-        return DWAPlan(v=v, omega=float(out["omega"][best]), steer=steer, index=best,
-                       score=float(out["total"][best]), n_admissible=n_adm,
-                       clearance=float(out["clearance"][best]), ok=True)
+        v, omega, steer, total, clear = (float(a) for a in packed[2:])
+        return DWAPlan(v=v, omega=omega, steer=steer, index=best, score=total, n_admissible=n_adm,
+                       clearance=clear, ok=True)
 
     def trajectory(self, v: float, steer: float, dt: float = 0.1) -> np.ndarray:
         """(T/dt + 1, 3) poses (x, y, θ) of the arc (v, δ) over the horizon, robot frame."""

@@ -23,7 +23,7 @@ class DWAConfig(Section):
     steer_samples: int = Field(100, ge=1, le=65536, description="steering (curvature) samples across the window")
     interval: float = Field(0.2, gt=0.0, le=5.0, description="control interval of the dynamic window [s] (paper: camera rate, 5 fps)")
     horizon: float = Field(2.0, gt=0.0, le=20.0, description="rollout horizon [s]")
-    clearance_dt: float = Field(0.25, gt=0.0, le=5.0, description="time step of the footprint clearance samples along each arc [s]")
+    clearance_ds: float = Field(0.1, gt=0.001, le=5.0, description="arc-length step of the footprint clearance samples [m]")
     heading_weight: float = Field(2.0, ge=0.0, le=1e3, description="α, gain of the heading-to-goal critic")
     clearance_weight: float = Field(0.2, ge=0.0, le=1e3, description="β, gain of the obstacle-clearance critic")
     velocity_weight: float = Field(0.2, ge=0.0, le=1e3, description="γ, gain of the forward-velocity critic")
@@ -46,8 +46,6 @@ class DWAConfig(Section):
 
     @model_validator(mode="after")
     def _consistent(self) -> "DWAConfig":
-        if self.clearance_dt > self.horizon:
-            raise ValueError(f"dwa.clearance_dt = {self.clearance_dt} must not exceed dwa.horizon = {self.horizon}")
         if self.v_max is not None and self.v_min >= self.v_max:
             raise ValueError(f"dwa.v_min = {self.v_min} must be below dwa.v_max = {self.v_max}")
         x0, x1, y0, y1 = self.field_extent
@@ -61,12 +59,15 @@ class DWAConfig(Section):
     def n_candidates(self) -> int:
         return self.v_samples * self.steer_samples
 
-    @property
-    def n_clearance(self) -> int:
-        """Number of poses per arc at which the footprint clearance is evaluated."""
+    def speed_cap(self, vehicle_max_speed: float) -> float:
+        """Highest speed in any window [m/s]."""
+        return vehicle_max_speed if self.v_max is None else min(self.v_max, vehicle_max_speed)
+
+    def n_arc_samples(self, vehicle_max_speed: float) -> int:
+        """Clearance samples per curvature: s_j = j·ds, j = 0 … J, J·ds ≥ v_cap·T (the longest arc)."""
         import math
 
-        return max(1, math.ceil(self.horizon / self.clearance_dt - 1e-9))
+        return math.ceil(self.speed_cap(vehicle_max_speed) * self.horizon / self.clearance_ds - 1e-9) + 1
 
     def with_samples(self, n: int) -> "DWAConfig":
         """Copy whose grid has exactly ``n`` candidates (v_samples = the largest divisor of n ≤ √n / 2)."""

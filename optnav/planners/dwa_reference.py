@@ -12,13 +12,12 @@ from typing import Any
 import numpy as np
 
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.dwa import Footprint, clearance_times, distance_field, grid_fractions, window_bounds
+from optnav.planners.dwa import Footprint, distance_field, grid_fractions, window_bounds
 from optnav.planners.dwa_config import DWAConfig
 
 
-def arc_pose(v: float, kappa: float, t: float) -> tuple[float, float, float]:
-    """Pose after t seconds on the arc of speed v and curvature κ from the origin (robot frame)."""
-    s = v * t
+def arc_pose(s: float, kappa: float) -> tuple[float, float, float]:
+    """Pose after arc length s [m] on curvature κ [1/m] from the origin (robot frame)."""
     th = kappa * s
     if abs(kappa) < 1e-12:
         return s, 0.0, th
@@ -89,7 +88,8 @@ def reference_evaluate(
     grid = distance_field(pts, cfg) if cfg.obstacle_mode == "field" else None
     gx, gy = float(goal_xy[0]), float(goal_xy[1])
     v_lo, v_hi, d_lo, d_hi = (float(b) for b in window_bounds(cfg, vehicle, v0, steer0, xp=np))
-    times = clearance_times(cfg)
+    ds = cfg.clearance_ds
+    n_samples = cfg.n_arc_samples(vehicle.max_speed)
 
     rows = []
     for fv in grid_fractions(cfg.v_samples, 1.0):
@@ -97,10 +97,11 @@ def reference_evaluate(
             v = v_lo + (v_hi - v_lo) * fv
             steer = d_lo + (d_hi - d_lo) * fd
             kappa = math.tan(steer) / vehicle.wheelbase
+            # samples s_j = j·ds from the current pose to the first one at or past the arc's end v·T
+            last = min(max(math.ceil(v * cfg.horizon / ds - 1e-3), 0), n_samples - 1)
             clear, free_dist = math.inf, math.inf
-            t_prev = 0.0
-            for t in times:
-                pose = arc_pose(v, kappa, t)
+            for j in range(last + 1):
+                pose = arc_pose(j * ds, kappa)
                 if grid is not None:
                     d = circles_distance_field(pose, grid, cfg, fp)
                 elif cfg.footprint == "rectangle":
@@ -109,9 +110,8 @@ def reference_evaluate(
                     d = circles_distance_points(pose, pts, fp)
                 clear = min(clear, d)
                 if d <= cfg.safety_margin and math.isinf(free_dist):
-                    free_dist = v * t_prev  # last pose known to be free
-                t_prev = t
-            ex, ey, eth = arc_pose(v, kappa, cfg.horizon)
+                    free_dist = max(j - 1, 0) * ds  # arc length to the last sample known to be free
+            ex, ey, eth = arc_pose(v * cfg.horizon, kappa)
             err = math.atan2(gy - ey, gx - ex) - eth
             err = abs(math.atan2(math.sin(err), math.cos(err)))
             rows.append(dict(

@@ -5,6 +5,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hst
 
 from optnav.scenario import Scenario
 from optnav.sim2d.terrain import GRAVITY
@@ -253,3 +255,35 @@ def test_bad_step_inputs_are_refused():
     s2 = World(scenario(), stub_field(), seed=0)
     s2.reset()
     assert s.vx == s2.step(1.0, 0.0, DT).vx
+
+
+def test_reverse_driving_follows_the_kinematics():
+    sc = scenario()
+    w = World(sc, stub_field(), seed=0)
+    w.reset((0.0, 0.0, 0.0), 0.0)
+    states = drive(w, -0.4, 0.3, 200)
+    s = states[-1]
+    assert s.vx < -0.2
+    assert s.yaw_rate == pytest.approx(s.vx * math.tan(0.3) / sc.vehicle.wheelbase, rel=0.03)
+    assert s.wheel_angle_left < 0.0
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    substeps=hst.integers(1, 6),
+    roughness=hst.sampled_from([0.0, 1.0, 3.0]),
+    friction=hst.sampled_from([0.1, 0.8]),
+    commands=hst.lists(hst.tuples(hst.floats(-1.0, 1.0), hst.floats(-1.0, 1.0)), min_size=5, max_size=5),
+)
+def test_stays_bounded_under_any_command_sequence(substeps, roughness, friction, commands):
+    sc = with_terrain(scenario(roughness, substeps=substeps), friction=friction)
+    w = World(sc, stub_field(bounds=(-20.0, -20.0, 20.0, 20.0)), seed=1)
+    w.reset((0.0, 0.0, 0.0), 0.0)
+    v_free = sc.physics.motor_force / sc.physics.motor_back_emf  # no-load speed at full command
+    for motor, steer in commands:
+        for s in drive(w, motor, steer, 30):
+            vals = (s.x, s.y, s.yaw, s.vx, s.vy, s.yaw_rate, s.ax, s.ay, s.roll, s.pitch)
+            assert all(math.isfinite(v) for v in vals)
+            assert math.hypot(s.vx, s.vy) < 1.2 * v_free + 0.5
+            assert abs(s.yaw_rate) < 10.0
+            assert abs(s.steer) <= sc.vehicle.max_steer + 1e-12

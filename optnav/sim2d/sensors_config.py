@@ -16,8 +16,8 @@ class Outage(Section):
 
 class GPSConfig(Section):
     rate_hz: float = Field(10.0, gt=0.0, le=100.0, description="fix rate [Hz]")
-    sigma_fix: float = Field(0.015, ge=0.0, le=10.0, description="horizontal noise std with RTK fix [m]")
-    sigma_float: float = Field(0.25, ge=0.0, le=50.0, description="horizontal noise std with RTK float [m]")
+    sigma_fix: float = Field(0.015, ge=0.0, le=10.0, description="noise std per horizontal axis (east, north) with RTK fix [m]")
+    sigma_float: float = Field(0.25, ge=0.0, le=50.0, description="noise std per horizontal axis with RTK float [m]")
     float_probability: float = Field(0.02, ge=0.0, le=1.0, description="chance per second of dropping to float")
     float_duration: float = Field(3.0, ge=0.0, le=600.0, description="mean float episode length [s]")
     multipath_rate: float = Field(0.0, ge=0.0, le=10.0, description="multipath jumps per minute")

@@ -181,8 +181,6 @@ class World:
         body.angular_velocity = 0.0
         self.space.reindex_shapes_for_body(body)
         self.t = 0.0
-        self._t_acc = 0.0
-        self._ticks = 0
         self.steer = max(-self.vehicle.max_steer, min(self.vehicle.max_steer, float(steer)))
         self.wheel_angle_left = 0.0
         self.wheel_angle_right = 0.0
@@ -372,9 +370,7 @@ class World:
         self.wheel_angle_left = wl
         self.wheel_angle_right = wr
         self.wheel_speeds = [w_rl, w_rr, w_fl, w_fr]
-        self._ticks += 1
-        self._t_acc += dt
-        self.t = self._t_acc
+        self.t += dt
 
         yaw1 = body.angle
         vx1, vy1 = body.velocity

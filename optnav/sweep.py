@@ -35,7 +35,7 @@ from typing import Any, Callable, Iterable, Mapping
 import pandas as pd
 
 from optnav.config import ConfigError
-from optnav.sweep_config import RunSpec, SweepConfig, base_dict_for, load_sweep, validate_points
+from optnav.sweep_config import RunSpec, SweepConfig, load_sweep, validate_points
 
 RunFn = Callable[[Any, Path], Mapping[str, Any]]
 """A run function: ``(scenario: Scenario, out_dir: Path) -> metrics dict``."""
@@ -339,7 +339,7 @@ def run_sweep(
     if workers < 1:
         raise ConfigError(f"--workers = {workers}: need at least 1")
     out = Path(out_dir)
-    specs = sweep.runs(base_dict_for(sweep, root))
+    specs = sweep.runs(root)
     validate_points(sweep, specs)  # every point's scenario, before any run
     out.mkdir(parents=True, exist_ok=True)
     _check_folder(out, sweep, force)
@@ -412,7 +412,7 @@ def run_sweep(
         swept_keys=sweep.swept_keys,
         variants=[v for v in sweep.variant_names() if v is not None],
         seeds=list(sweep.seeds),
-        base=sweep.base,
+        base=sweep.base or "",
     )
     info = dict(summary.__dict__)
     info["sweep"] = sweep.model_dump(mode="json")

@@ -20,6 +20,8 @@ A sweep file (TOML) looks like::
 
     [variants.nmpc]                  # optional named methods, crossed with the design
     "controller.kind" = "nmpc"
+    [variants.vision]                # a variant may start from another scenario
+    base = "paper-vision"
 
 Every design point's scenario is built and validated before anything runs
 (:meth:`SweepConfig.validate_points`), so a misspelt key or an out-of-range value stops the
@@ -134,7 +136,7 @@ class SweepConfig(Section):
 
     name: str = Field("sweep", min_length=1)
     description: str = ""
-    base: str = Field(..., min_length=1, description="base scenario: built-in name or .toml path")
+    base: str | None = Field(None, min_length=1, description="base scenario: built-in name or .toml path (or one per variant)")
     seeds: list[int] = Field(..., min_length=1, description="run seeds (or a count n → 0..n-1)")
     set: dict[str, Any] = Field(default_factory=dict, description="dotted key → value for every run")
     grid: dict[str, list[Any]] = Field(default_factory=dict, description="dotted key → values (full factorial)")
@@ -218,6 +220,10 @@ class SweepConfig(Section):
             clash = sorted(swept & set(over))
             if clash:
                 raise ValueError(f"variant '{name}' sets swept key '{clash[0]}'")
+            if "base" in over and not isinstance(over["base"], str):
+                raise ValueError(f"variant '{name}': base must be a scenario name or .toml path")
+        if self.base is None and (not self.variants or any("base" not in o for o in self.variants.values())):
+            raise ValueError("needs a base scenario (top-level base, or base in every variant)")
         return self
 
     # ---- the design -------------------------------------------------------------------------
@@ -248,7 +254,7 @@ class SweepConfig(Section):
         data = json.loads(json.dumps(base_dict))  # deep copy, and proves it is JSON-able
         overrides: dict[str, Any] = dict(self.set)
         if variant is not None:
-            overrides.update(self.variants[variant])
+            overrides.update({k: v for k, v in self.variants[variant].items() if k != "base"})
         overrides.update(values)
         if self.one_trial_per_run and "experiment.trials" not in overrides:
             overrides["experiment.trials"] = 1
@@ -257,11 +263,18 @@ class SweepConfig(Section):
         data["seed"] = int(seed)
         return data
 
-    def runs(self, base_dict: Mapping[str, Any]) -> list[RunSpec]:
-        """Every run (variant × point × seed) in design order."""
+    def base_name(self, variant: str | None) -> str:
+        """The base scenario of ``variant`` (its own ``base``, else the sweep's)."""
+        own = self.variants.get(variant, {}).get("base") if variant is not None else None
+        return own or self.base  # type: ignore[return-value]
+
+    def runs(self, root: Path | None = None) -> list[RunSpec]:
+        """Every run (variant × point × seed) in design order; ``root`` resolves relative .toml bases."""
         specs: list[RunSpec] = []
+        points = self.points()
         for variant in self.variant_names():
-            for values in self.points():
+            base_dict = base_dict_for(self.base_name(variant), root)
+            for values in points:
                 for seed in self.seeds:
                     specs.append(
                         RunSpec(
@@ -280,7 +293,11 @@ class SweepConfig(Section):
 
     def fingerprint(self) -> str:
         """Hash of what every run shares (base and [set]); a results folder belongs to one fingerprint."""
-        key = json.dumps({"base": self.base, "set": self.set, "one_trial": self.one_trial_per_run}, sort_keys=True, default=str)
+        bases = {v: self.base_name(v) for v in self.variant_names() if v is not None and self.base_name(v) != self.base}
+        key = {"base": self.base, "set": self.set, "one_trial": self.one_trial_per_run}
+        if bases:
+            key["variant_bases"] = bases
+        key = json.dumps(key, sort_keys=True, default=str)
         return hashlib.sha1(key.encode()).hexdigest()[:16]
 
 
@@ -313,11 +330,11 @@ def load_sweep(path: str | Path) -> tuple[SweepConfig, Path]:
     return validate(SweepConfig, data, prefix=""), p.resolve().parent
 
 
-def base_dict_for(cfg: SweepConfig, root: Path | None = None) -> dict[str, Any]:
-    """Raw dict of the base scenario (a built-in name, or a TOML path relative to ``root``)."""
+def base_dict_for(base: str, root: Path | None = None) -> dict[str, Any]:
+    """Raw dict of a base scenario (a built-in name, or a TOML path relative to ``root``)."""
     from optnav.scenario import scenario_dict
 
-    src = cfg.base
+    src = base
     if src.endswith(".toml") or "/" in src:
         p = Path(src)
         if not p.is_absolute() and root is not None and not p.exists():

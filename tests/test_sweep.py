@@ -16,7 +16,7 @@ import pytest
 
 from optnav.config import ConfigError, validate
 from optnav.sweep import RESULTS_FILE, RUNS_DIR, consolidate, flatten_metrics, load_results, run_sweep
-from optnav.sweep_config import SweepConfig, base_dict_for, run_id_for, validate_points
+from optnav.sweep_config import SweepConfig, run_id_for, validate_points
 
 TESTS = Path(__file__).resolve().parent
 sys.path.insert(0, str(TESTS))  # workers and this module import the toy run function by name
@@ -46,7 +46,7 @@ def _worker_path(monkeypatch):
 def test_grid_design_is_the_full_factorial_times_seeds():
     cfg = toy_cfg()
     assert cfg.swept_keys == ["vehicle.wheelbase", "field.row_spacing"]  # TOML dotted keys flattened
-    specs = cfg.runs(base_dict_for(cfg))
+    specs = cfg.runs()
     assert len(specs) == 3 * 3 * 3
     assert [s.index for s in specs] == list(range(27))
     assert len({s.run_id for s in specs}) == 27
@@ -69,6 +69,30 @@ def test_run_id_is_stable_and_order_independent():
         capture_output=True, text=True, check=True, env={**os.environ, "PYTHONHASHSEED": "123"},
     )
     assert out.stdout.strip() == a
+
+
+def test_variants_cross_the_design_and_may_start_from_their_own_base(tmp_path):
+    (tmp_path / "wide.toml").write_text('base = "default"\n[field]\nrow_spacing = 1.1\n')
+    cfg = validate(
+        SweepConfig,
+        {
+            "seeds": [0, 1],
+            "grid": {"vehicle.wheelbase": [0.6, 0.7]},
+            "variants": {
+                "narrow": {"base": "default", "field": {"row_spacing": 0.9}},
+                "wide": {"base": "wide.toml"},
+            },
+        },
+    )
+    specs = cfg.runs(root=tmp_path)
+    assert len(specs) == 2 * 2 * 2
+    spacing = {(s.variant, s.values["vehicle.wheelbase"], s.seed): s.scenario["field"]["row_spacing"] for s in specs}
+    assert {v for (var, _, _), v in spacing.items() if var == "narrow"} == {0.9}
+    assert {v for (var, _, _), v in spacing.items() if var == "wide"} == {1.1}
+    assert "base" not in specs[0].scenario
+    validate_points(cfg, specs)
+    with pytest.raises(ConfigError, match="needs a base scenario"):
+        validate(SweepConfig, {"seeds": 1, "variants": {"a": {"base": "default"}, "b": {"seed": 1}}})
 
 
 def test_random_design_is_seeded_and_in_range():
@@ -95,7 +119,7 @@ def test_random_design_is_seeded_and_in_range():
     rs = np.array([p["field.row_spacing"] for p in pts])
     assert wb.min() >= 0.6 and wb.max() <= 0.9 and rs.min() >= 0.8 and rs.max() <= 1.2
     assert {p["field.n_plots"] for p in pts} <= {1, 2, 3} and all(isinstance(p["field.n_plots"], int) for p in pts)
-    assert len(cfg.runs(base_dict_for(cfg))) == 100
+    assert len(cfg.runs()) == 100
     other = validate(SweepConfig, {**cfg.model_dump(), "random": {**cfg.random.model_dump(), "seed": 8}})
     assert other.points() != pts
 
@@ -127,7 +151,7 @@ def test_bad_sweep_files_are_refused(changes, needle):
 def test_bad_design_points_stop_the_sweep_before_any_run(tmp_path, grid, needle):
     cfg = toy_cfg(grid=grid)
     with pytest.raises(ConfigError, match=needle):
-        validate_points(cfg, cfg.runs(base_dict_for(cfg)))
+        validate_points(cfg, cfg.runs())
     with pytest.raises(ConfigError, match=needle):
         run_sweep(cfg, tmp_path / "out", run_fn=sweep_toys.toy_run, progress=False)
     assert not (tmp_path / "out").exists()  # nothing started, nothing written
@@ -242,7 +266,7 @@ def test_sigkill_halfway_then_restart_has_each_run_exactly_once(tmp_path):
     table, summary = run_sweep(validate(SweepConfig, cfg), out, run_fn=sweep_toys.toy_run, workers=2, progress=False)
     assert summary.n_skipped >= n_done and summary.n_skipped + summary.n_run == n_total
     assert len(table) == n_total and table["run_id"].is_unique
-    specs = validate(SweepConfig, cfg).runs(base_dict_for(validate(SweepConfig, cfg)))
+    specs = validate(SweepConfig, cfg).runs()
     assert set(table["run_id"]) == {s.run_id for s in specs}
     assert len(list((out / RUNS_DIR).glob("*.parquet"))) == n_total
     assert not list((out / RUNS_DIR).glob(".*.tmp"))

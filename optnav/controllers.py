@@ -17,6 +17,8 @@ CONTROLLERS: dict[str, str] = {
     "reference": "optnav.reference_driver:ReferenceDriver",
     "nmpc": "optnav.planners.mpc_tracker:NMPCNavigator",
     "ltv_mpc": "optnav.planners.mpc_tracker:LTVMPCNavigator",
+    "gps": "optnav.planners.gps_navigator:GPSNavigator",
+    "pure_pursuit": "optnav.planners.gps_navigator:GPSNavigator",
 }
 
 

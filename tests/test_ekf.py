@@ -28,8 +28,12 @@ def drive(
     dt=0.05,
     gps_sigma=0.015,
     standstill=1.0,
+    wheel_scale=1.02,
 ):
-    """Yield (truth pose, sensor dict) for a kinematic run with RTK noise at 10 Hz."""
+    """Yield (truth pose, sensor dict) for a kinematic run with RTK noise at 10 Hz.
+
+    ``wheel_scale``: the encoders over-read distance by this factor (tyre radius error / slip),
+    so dead reckoning drifts as on a real robot."""
     rng = np.random.default_rng(seed)
     x, y, yaw = start[0], start[1], yaw0
     wl = wr = 0.0
@@ -43,8 +47,8 @@ def drive(
             x += v * math.cos(yaw) * dt
             y += v * math.sin(yaw) * dt
             yaw += w * dt
-            wl += (v - w * TRACK / 2) * dt / R_WHEEL
-            wr += (v + w * TRACK / 2) * dt / R_WHEEL
+            wl += wheel_scale * (v - w * TRACK / 2) * dt / R_WHEEL
+            wr += wheel_scale * (v + w * TRACK / 2) * dt / R_WHEEL
         readings = {}
         readings["encoders"] = EncoderReading(
             t, int(wl / (2 * math.pi) * TICKS), int(wr / (2 * math.pi) * TICKS)

@@ -62,7 +62,11 @@ class GPSFusion(Section):
     gate_reset_after: float = Field(
         3.0, gt=0.0, le=600.0, description="after this long of consecutive rejected fixes, accept the next one and re-anchor [s]"
     )
-    min_quality: int = Field(1, ge=0, le=9, description="lowest NMEA fix quality used (0 = no fix is never used)")
+    fix_qualities: tuple[int, ...] = Field(
+        (1, 2, 4),
+        description="NMEA fix qualities fused (1 single, 2 DGPS, 4 RTK fixed); others (0 none, 5 RTK float) are "
+        "dropped like an outage, since a float episode's offset is not white noise",
+    )
 
 
 class EKFConfig(Section):

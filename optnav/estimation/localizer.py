@@ -2,8 +2,9 @@
 
 * local EKF — wheel odometry (/enc_odom) + IMU 1 + IMU 2 → /odometry/filtered/local:
   smooth, continuous, drifts;
-* navsat transform — GPS fix + IMU heading + the local estimate at the first fix → the
-  transform from UTM to the world frame; every later fix → /odometry/gps;
+* navsat transform — GPS fix + compass heading + the local estimate at the first fix → the
+  transform from UTM to the world frame; every later fix → /odometry/gps (the heading is
+  the local EKF's compass-fused yaw at that fix);
 * global EKF — the same odometry and IMU inputs plus the GPS positions → /odometry/filtered/global.
 
 The world frame is the odometry frame: origin where the robot stood at start-up, x axis
@@ -111,7 +112,7 @@ class Localizer:
             for imu, fus in ((imu1, self.cfg.imu1), (imu2, self.cfg.imu2)):
                 self._fuse_imu(f, imu, fus)
         if gps is not None:
-            self._fuse_gps(t, gps, imu2 if imu2 is not None else imu1)
+            self._fuse_gps(t, gps)
 
     def _initialize(self, t: float) -> None:
         c = self.cfg
@@ -146,22 +147,23 @@ class Localizer:
             ok, _ = f.update_state([A], [imu.accel_x], [fus.accel_sigma], gate=fus.gate)
             self.counters.imu_rejected += not ok
 
-    def _fuse_gps(self, t: float, fix: GPSFix, imu: IMUReading | None) -> None:
+    def _fuse_gps(self, t: float, fix: GPSFix) -> None:
         g = self.cfg.gps
         if not (math.isfinite(fix.lat) and math.isfinite(fix.lon)):
             self.counters.gps_dropped_nan += 1
             return
-        if fix.quality < max(g.min_quality, 1):
+        if fix.quality not in g.fix_qualities or fix.quality == 0:
             self.counters.gps_dropped_quality += 1
             return
         if not g.enabled:
             return
         if not self.navsat.ready:
-            # datum: heading from the averaged compass (the robot is standing still at start)
-            heading = self._yaw0 if self._yaw0 is not None else (imu.heading if imu is not None else None)
-            if heading is None:
-                return
-            self.navsat.set_datum(fix.lat, fix.lon, heading, self.local.pose, self.antenna_x)
+            # datum heading: the local filter's yaw at this fix. It is an absolute (compass
+            # referenced) heading, since the local EKF fuses both compasses, and less noisy than
+            # one raw IMU reading; using the very pose the transform anchors also keeps the
+            # world frame's rotation exactly −γ (ENU), so later compass readings agree with it.
+            pose = self.local.pose
+            self.navsat.set_datum(fix.lat, fix.lon, float(pose[2]), pose, self.antenna_x)
         x, y = self.navsat.to_world(fix.lat, fix.lon)
         sigma = fix.sigma if (g.use_reported_sigma and math.isfinite(fix.sigma) and fix.sigma > 0) else g.sigma
         sigma = max(sigma * g.sigma_scale, g.sigma_floor)

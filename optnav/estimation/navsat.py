@@ -5,10 +5,11 @@ frame is fixed from three things at that instant: the fix's UTM position, the ro
 absolute heading from the IMU compass, and the robot's pose in the world frame (from the
 local EKF). With ψ_w the world yaw and ψ_g the grid yaw of the robot at the datum,
 
-    θ = ψ_w − ψ_g,        p_w = R(θ) (p_utm − p_utm,0) + p_w,0
+    θ = ψ_w − ψ_g,        p_w = R(θ) (p_utm − p_utm,0) / k + p_w,0
 
 where ψ_g = ψ_true + γ (γ: meridian convergence from pyproj, grid yaw of true north minus
-90°) and p_w,0 is the antenna's world position at the datum. The UTM zone is the one
+90°; −1.32° at Tifton), k the UTM point scale factor at the datum (1.0003 there: 3 mm per
+10 m if ignored) and p_w,0 the antenna's world position at the datum. The UTM zone is the one
 containing the datum fix and is kept for the whole run. Any later fix maps into the world
 frame by the same rigid transform (:meth:`to_world`); :meth:`to_local` is an alias so a
 :class:`~optnav.planners.global_path.GlobalPath` can be built directly in this frame.
@@ -32,6 +33,7 @@ class NavSatTransform:
         self.crs = None
         self.theta = 0.0  # world yaw − grid yaw [rad]
         self.convergence = 0.0  # γ at the datum [rad]
+        self.scale = 1.0  # UTM point scale factor k at the datum
         self._utm0 = np.zeros(2)
         self._world0 = np.zeros(2)
         self._fwd: Transformer | None = None
@@ -49,7 +51,9 @@ class NavSatTransform:
         self.crs = utm_crs_for(lat, lon)
         self._fwd = Transformer.from_crs("EPSG:4326", self.crs, always_xy=True)
         self._inv = Transformer.from_crs(self.crs, "EPSG:4326", always_xy=True)
-        self.convergence = math.radians(Proj(self.crs).get_factors(lon, lat).meridian_convergence)
+        factors = Proj(self.crs).get_factors(lon, lat)
+        self.convergence = math.radians(factors.meridian_convergence)
+        self.scale = float(factors.meridional_scale)
         e, n = self._fwd.transform(lon, lat)
         self._utm0 = np.array([e, n], dtype=float)
         xw, yw, yaw_w = (float(v) for v in np.asarray(world_pose, dtype=float)[:3])
@@ -68,7 +72,7 @@ class NavSatTransform:
         self._need()
         e, n = self._fwd.transform(lon, lat)
         d = np.stack([np.asarray(e, dtype=float) - self._utm0[0], np.asarray(n, dtype=float) - self._utm0[1]], axis=0)
-        w = np.tensordot(self._R, d, axes=1)
+        w = np.tensordot(self._R, d, axes=1) / self.scale
         x, y = w[0] + self._world0[0], w[1] + self._world0[1]
         if np.ndim(x) == 0:
             return float(x), float(y)
@@ -80,7 +84,7 @@ class NavSatTransform:
         """world (x, y) [m] → lat/lon [deg]."""
         self._need()
         d = np.stack([np.asarray(x, dtype=float) - self._world0[0], np.asarray(y, dtype=float) - self._world0[1]], axis=0)
-        u = np.tensordot(self._R.T, d, axes=1)
+        u = np.tensordot(self._R.T, d, axes=1) * self.scale
         lon, lat = self._inv.transform(u[0] + self._utm0[0], u[1] + self._utm0[1])
         if np.ndim(lat) == 0:
             return float(lat), float(lon)

@@ -12,6 +12,7 @@ from typing import Any
 
 EXPERIMENTS: dict[str, str] = {
     "single": "optnav.experiments.single:run",
+    "gps_trials": "optnav.experiments.gps_trials:run",
 }
 
 

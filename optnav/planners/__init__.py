@@ -1,6 +1,19 @@
 """Planners and trackers, importable without the simulator."""
 
+from optnav.planners.global_path import GlobalPath, GlobalPathConfig, Projection, read_gpx
 from optnav.planners.pid import PID, PIDConfig
-from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig, pure_pursuit_steer, speed_law
+from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig, PurePursuitOutput, pure_pursuit_steer, speed_law
 
-__all__ = ["PID", "PIDConfig", "PurePursuit", "PurePursuitConfig", "pure_pursuit_steer", "speed_law"]
+__all__ = [
+    "GlobalPath",
+    "GlobalPathConfig",
+    "PID",
+    "PIDConfig",
+    "Projection",
+    "PurePursuit",
+    "PurePursuitConfig",
+    "PurePursuitOutput",
+    "pure_pursuit_steer",
+    "read_gpx",
+    "speed_law",
+]

@@ -3,7 +3,10 @@
 Pipeline (:meth:`GlobalPath.from_latlon`; the file readers end there too):
 
 1. validate: lat/lon finite and in range (UTM covers 80 °S … 84 °N); rows whose NMEA fix
-   quality is 0 ("no fix") are dropped;
+   quality is not in ``fix_qualities`` are dropped (0 no fix; 5 RTK float, whose
+   per-episode offset of tens of cm would otherwise be recorded as the path — the spline
+   bridges the gap from the RTK fixes either side, except across a turn, where the float
+   fixes are kept, down-weighted);
 2. lat/lon → UTM with pyproj. One zone is chosen for the whole recording, from the mean
    position of the fixes (``pyproj.database.query_utm_crs_info``), so a field that straddles a
    zone boundary is still one continuous metric frame (points just outside the zone are
@@ -18,8 +21,9 @@ Pipeline (:meth:`GlobalPath.from_latlon`; the file readers end there too):
    :class:`optnav.geo.GeoReference` (world = local ENU at the field origin) or an
    :class:`optnav.estimation.navsat.NavSatTransform` (the EKF's world frame);
 5. a cubic spline over cumulative chord length (scipy ``CubicSpline``; with ``smoothing`` > 0
-   a penalised smoothing spline, ``make_smoothing_spline``), re-parametrised by arc length and
-   resampled every ``resolution`` metres (paper: 3 cm).
+   a penalised smoothing spline, ``make_smoothing_spline``, weighting each fix by
+   1/σ² of its fix quality so RTK-float stretches barely pull the path), re-parametrised by
+   arc length and resampled every ``resolution`` metres (paper: 3 cm).
 
 Queries (world frame, metres, radians; left of the path is positive lateral error):
 nearest point (KD-tree, or a window around the previous index so the match cannot jump to
@@ -29,7 +33,6 @@ curvature, and the look-ahead point l_d further along the path.
 
 from __future__ import annotations
 
-import csv
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -49,10 +52,23 @@ from optnav.geo import utm_crs_for
 class GlobalPathConfig(Section):
     resolution: float = Field(0.03, gt=0.001, le=1.0, description="spacing of the resampled path [m] (paper: 3 cm)")
     min_spacing: float = Field(0.05, ge=0.0, le=10.0, description="fixes closer than this to the last kept one are dropped (stationary/duplicate) [m]")
-    smoothing: float = Field(0.0, ge=0.0, le=10.0, description="smoothing-spline bandwidth [m] (0 = interpolating cubic spline, as the paper)")
+    smoothing: float = Field(
+        0.2, ge=0.0, le=10.0,
+        description="smoothing-spline bandwidth [m]; 0 = interpolating cubic spline (the paper), which also ignores fix weights",
+    )
+    sigma_rtk: float = Field(0.02, gt=0.0, le=100.0, description="std assumed for RTK-fixed waypoints (quality 4) [m]")
+    sigma_float: float = Field(0.25, gt=0.0, le=100.0, description="std assumed for RTK-float waypoints (quality 5) [m]")
+    sigma_other: float = Field(1.0, gt=0.0, le=100.0, description="std assumed for other fix qualities (1 single, 2 DGPS, ...) [m]")
     window_back: float = Field(1.0, ge=0.0, le=100.0, description="nearest-point search window behind the previous match [m]")
     window_ahead: float = Field(3.0, gt=0.0, le=100.0, description="nearest-point search window ahead of the previous match [m]")
     drop_nan: bool = Field(False, description="drop NaN fixes instead of refusing the file")
+    fix_qualities: tuple[int, ...] = Field(
+        (1, 2, 4), description="NMEA fix qualities kept (1 single, 2 DGPS, 4 RTK fixed; 5 RTK float is dropped by default)"
+    )
+    max_gap: float = Field(0.5, gt=0.0, le=1000.0, description="holes left by dropped lower-quality fixes longer than this are checked for turns [m]")
+    max_bridge_turn_deg: float = Field(
+        20.0, ge=0.0, le=180.0, description="such a hole is bridged by the spline only if the track turns less than this across it [deg]"
+    )
 
 
 class LocalFrame(Protocol):
@@ -76,41 +92,6 @@ def wrap_angle(a: Any) -> Any:
 
 
 # ----------------------------------------------------------------------------- file readers
-
-
-def read_waypoints_csv(path: str | Path) -> dict[str, np.ndarray]:
-    """Read the reference driver's waypoint CSV (header ``time,lat,lon,fix_quality``).
-
-    Returns ``{'time', 'lat', 'lon', 'fix_quality'}`` arrays (time and fix_quality optional in
-    the file). Missing file, missing columns or non-numbers → :class:`ConfigError`.
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"waypoint file '{p}' does not exist")
-    try:
-        with p.open(newline="") as fh:
-            rows = list(csv.DictReader(fh))
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise ConfigError(f"waypoint file '{p}' cannot be read as CSV: {exc}") from None
-    if not rows:
-        raise ConfigError(f"waypoint file '{p}' has no rows (expected header time,lat,lon,fix_quality)")
-    cols = {k.strip().lower(): k for k in rows[0].keys() if k is not None}
-    for need in ("lat", "lon"):
-        if need not in cols:
-            raise ConfigError(f"waypoint file '{p}' has no '{need}' column (columns: {', '.join(cols)})")
-    out: dict[str, np.ndarray] = {}
-    for name in ("time", "lat", "lon", "fix_quality"):
-        if name not in cols:
-            continue
-        vals = []
-        for i, r in enumerate(rows):
-            raw = (r.get(cols[name]) or "").strip()
-            try:
-                vals.append(float(raw) if raw else math.nan)
-            except ValueError:
-                raise ConfigError(f"waypoint file '{p}' row {i + 2}: {name} = {raw!r} is not a number") from None
-        out[name] = np.asarray(vals, dtype=float)
-    return out
 
 
 def read_gpx(path: str | Path) -> np.ndarray:
@@ -195,6 +176,7 @@ class GlobalPath:
         self.latlon = latlon
         self.utm_crs = utm_crs
         self.fixes_xy = fixes_xy  # cleaned fixes in the local frame [m]
+        self.quality: np.ndarray | None = None  # NMEA quality of each cleaned fix (None if unknown)
         self.length = float(s[-1])
         self._tree = cKDTree(xy)
         self._tangent = np.column_stack([np.cos(yaw), np.sin(yaw)])
@@ -210,7 +192,7 @@ class GlobalPath:
             raise ConfigError(f"{what}: expected an (N, 2) array of x, y, got shape {pts.shape}")
         pts = cls._finite(pts, what, cfg.drop_nan)
         keep = cls._usable(pts, cfg, what)
-        return cls._fit(pts[keep], cfg)
+        return cls._fit(pts[keep], cfg, None)
 
     @classmethod
     def from_latlon(
@@ -225,18 +207,20 @@ class GlobalPath:
         """Path from (N, 2) [lat, lon] fixes [deg], expressed in ``frame`` (see module doc).
 
         ``frame`` defaults to a :class:`optnav.geo.GeoReference` at the first usable fix.
-        ``quality`` (N,) NMEA fix codes: rows with 0 (no fix) are dropped.
+        ``quality`` (N,) NMEA fix codes: 0 (no fix) is dropped, codes outside
+        ``cfg.fix_qualities`` too unless that leaves a hole longer than ``cfg.max_gap``.
         """
         cfg = cfg or GlobalPathConfig()
         ll = np.asarray(latlon, dtype=float)
         if ll.ndim != 2 or ll.shape[1] != 2:
             raise ConfigError(f"{what}: expected an (N, 2) array of lat, lon, got shape {ll.shape}")
-        if quality is not None:
-            q = np.asarray(quality, dtype=float)
-            if q.shape != (len(ll),):
-                raise ConfigError(f"{what}: fix_quality has {q.size} entries for {len(ll)} fixes")
-            ll = ll[~(q == 0)]  # NaN quality is not "no fix": keep, the lat/lon check decides
+        q = np.full(len(ll), -1.0) if quality is None else np.asarray(quality, dtype=float)
+        if q.shape != (len(ll),):
+            raise ConfigError(f"{what}: fix_quality has {q.size} entries for {len(ll)} fixes")
+        ll, q = ll[q != 0], q[q != 0]  # quality 0 = no fix, whatever its lat/lon say
+        finite = np.isfinite(ll).all(axis=1)
         ll = cls._finite(ll, what, cfg.drop_nan)
+        q = q[finite]
         _check_latlon(ll, what)
         if len(ll) == 0:
             raise ConfigError(f"{what}: no usable fixes")
@@ -245,8 +229,30 @@ class GlobalPath:
         to_utm = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
         e, n = to_utm.transform(ll[:, 1], ll[:, 0])
         utm = np.column_stack([e, n])
+        accepted = (q < 0) | np.isin(q, [float(c) for c in cfg.fix_qualities])  # -1: quality unknown
+        if not accepted.any():
+            raise ConfigError(
+                f"{what}: none of the {len(ll)} fixes has a fix_quality in {tuple(cfg.fix_qualities)} "
+                "(set navigation.path.fix_qualities to accept others)"
+            )
+        # a hole left by dropped lower-quality fixes is bridged by the spline when the RTK track
+        # runs straight through it (a row); where the track turns across a long hole (a float
+        # episode in a headland turn) the dropped fixes are kept, down-weighted: a spline
+        # cannot guess a U-turn from its ends
+        idx = np.flatnonzero(accepted)
+        hole = np.flatnonzero(np.hypot(*(utm[idx[1:]] - utm[idx[:-1]]).T) > cfg.max_gap)
+        for k in hole:
+            i0, i1 = idx[k], idx[k + 1]
+            b = utm[i0] - utm[idx[max(k - 5, 0)]]
+            a = utm[idx[min(k + 6, len(idx) - 1)]] - utm[i1]
+            turn = abs(math.atan2(b[0] * a[1] - b[1] * a[0], b @ a)) if (b @ b > 0 and a @ a > 0) else math.pi
+            if turn > math.radians(cfg.max_bridge_turn_deg):
+                accepted[i0 + 1 : i1] = True
+        ll, q, utm = ll[accepted], q[accepted], utm[accepted]
         keep = cls._usable(utm, cfg, what)
         ll = ll[keep]
+        sigma = np.where(q[keep] == 4, cfg.sigma_rtk, np.where(q[keep] == 5, cfg.sigma_float, cfg.sigma_other))
+        weights = None if quality is None else (cfg.sigma_rtk / sigma) ** 2
         if frame is None:
             from optnav.geo import GeoReference
 
@@ -257,8 +263,9 @@ class GlobalPath:
         lon_k, lat_k = from_utm.transform(utm[keep, 0], utm[keep, 1])
         x, y = frame.to_local(np.asarray(lat_k), np.asarray(lon_k))
         local = np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
-        path = cls._fit(local, cfg)
+        path = cls._fit(local, cfg, weights)
         path.latlon = ll
+        path.quality = None if quality is None else q[keep]
         path.utm_crs = crs
         return path
 
@@ -267,9 +274,11 @@ class GlobalPath:
         cls, path: str | Path, frame: LocalFrame | None = None, cfg: GlobalPathConfig | None = None
     ) -> "GlobalPath":
         """Path from the reference driver's CSV (``time,lat,lon,fix_quality``)."""
+        from optnav.reference_driver import read_waypoints_csv  # the writer's own reader (lazy: no cycle)
+
         t = read_waypoints_csv(path)
         return cls.from_latlon(
-            np.column_stack([t["lat"], t["lon"]]), frame, cfg, quality=t.get("fix_quality"), what=f"waypoint file '{path}'"
+            np.column_stack([t["lat"], t["lon"]]), frame, cfg, quality=t["fix_quality"], what=f"waypoint file '{path}'"
         )
 
     @classmethod
@@ -279,8 +288,13 @@ class GlobalPath:
 
     @classmethod
     def from_waypoints(cls, table: Any, frame: LocalFrame | None = None, cfg: GlobalPathConfig | None = None) -> "GlobalPath":
-        """Path from an in-memory waypoint table: a mapping / DataFrame with ``lat``, ``lon``
-        (and optional ``fix_quality``) columns, an (N, 2) [lat, lon] array, or a CSV/GPX path."""
+        """Path from an in-memory waypoint table: a list of :class:`~optnav.messages.GPSFix`, a
+        mapping / DataFrame with ``lat``, ``lon`` (and optional ``fix_quality``) columns, an
+        (N, 2) [lat, lon] array, or a CSV/GPX path."""
+        if isinstance(table, (list, tuple)) and table and hasattr(table[0], "lat"):
+            ll = np.array([[f.lat, f.lon] for f in table], dtype=float)
+            q = np.array([getattr(f, "quality", -1) for f in table], dtype=float)
+            return cls.from_latlon(ll, frame, cfg, quality=q)
         if isinstance(table, (str, Path)):
             p = Path(table)
             return cls.from_gpx(p, frame, cfg) if p.suffix.lower() == ".gpx" else cls.from_waypoints_csv(p, frame, cfg)
@@ -297,7 +311,7 @@ class GlobalPath:
         """The same recording re-expressed in another local frame (refit from the fixes)."""
         if self.latlon is None:
             raise ValueError("this path was built from x/y points; it has no lat/lon to re-project")
-        return GlobalPath.from_latlon(self.latlon, frame, self.cfg, what="waypoints")
+        return GlobalPath.from_latlon(self.latlon, frame, self.cfg, quality=self.quality, what="waypoints")
 
     # ------------------------------------------------------------------ building blocks
 
@@ -328,14 +342,14 @@ class GlobalPath:
         return keep
 
     @classmethod
-    def _fit(cls, pts: np.ndarray, cfg: GlobalPathConfig) -> "GlobalPath":
+    def _fit(cls, pts: np.ndarray, cfg: GlobalPathConfig, weights: np.ndarray | None) -> "GlobalPath":
         chord = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
         if cfg.smoothing > 0.0:
             # penalised spline: bandwidth b ≈ (λ h)^(1/4) for mean fix spacing h
             h = chord[-1] / (len(chord) - 1)
             lam = cfg.smoothing**4 / max(h, 1e-9)
-            sx = make_smoothing_spline(chord, pts[:, 0], lam=lam)
-            sy = make_smoothing_spline(chord, pts[:, 1], lam=lam)
+            sx = make_smoothing_spline(chord, pts[:, 0], w=weights, lam=lam)
+            sy = make_smoothing_spline(chord, pts[:, 1], w=weights, lam=lam)
 
             def ev(u: np.ndarray, nu: int = 0) -> np.ndarray:
                 return np.column_stack([sx(u, nu), sy(u, nu)])

@@ -1,17 +1,24 @@
 """Pure pursuit with the paper's speed law (§2.3.2, Coulter 1992).
 
     α = atan2(y_g, x_g)                     look-ahead point (x_g, y_g) in the robot frame
-    δ = atan(2 L sin α / l_d)               steering, clipped to ±δ_max
+    δ = atan(2 L sin α / l_d)               steering, clipped to ±δ_max and rate-limited
     v = clip(k / |δ|, v_min, v_max)         "speed inversely proportional to steering"
 
-Look-ahead: fixed ``lookahead`` [m], or ``lookahead + lookahead_gain · v`` when the gain is
-set. The steering-rate limit is applied between successive calls.
+Look-ahead: fixed ``lookahead`` [m], or ``lookahead + lookahead_gain · v`` (capped at
+``lookahead_max``) when the gain is set. The steering-rate limit (vehicle
+``max_steer_rate``) is applied between successive calls that pass ``dt``.
+
+:meth:`PurePursuit.track` picks the goal on a path object (anything with ``project`` and
+``point_at``/``length``, e.g. :class:`~optnav.planners.global_path.GlobalPath`): the point
+l_d further along the path than the robot's foot point; past the path's end the goal
+continues straight along the final heading, so the robot drives through the end.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -40,7 +47,8 @@ class PurePursuitOutput:
     steer: float  # δ command [rad]
     speed: float  # target speed [m/s]
     alpha: float  # angle to the look-ahead point in the robot frame [rad]
-    lookahead: float  # l_d used [m]
+    lookahead: float  # distance to the goal point used in δ [m]
+    goal: tuple[float, float] = (math.nan, math.nan)  # goal point, world frame [m]
 
 
 def pure_pursuit_steer(alpha: float, lookahead: float, wheelbase: float) -> float:
@@ -58,22 +66,24 @@ def speed_law(steer: float, gain: float, v_min: float, v_max: float) -> float:
 class PurePursuit:
     """Stateful pure-pursuit tracker (keeps the last steer for the rate limit)."""
 
-    def __init__(self, cfg: PurePursuitConfig, vehicle: VehicleParams) -> None:
-        self.cfg = cfg
-        self.vehicle = vehicle
+    def __init__(self, cfg: PurePursuitConfig | None = None, vehicle: VehicleParams | None = None) -> None:
+        self.cfg = cfg or PurePursuitConfig()
+        self.vehicle = vehicle or VehicleParams()
         self._last_steer: float | None = None
 
     def reset(self) -> None:
         self._last_steer = None
 
     def lookahead_distance(self, speed: float) -> float:
+        """l_d for the current speed [m] (fixed when ``lookahead_gain`` is 0)."""
         c = self.cfg
         return min(c.lookahead + c.lookahead_gain * max(speed, 0.0), max(c.lookahead_max, c.lookahead))
 
-    def command(self, pose: np.ndarray, goal_xy: np.ndarray, dt: float | None = None) -> PurePursuitOutput:
+    def command(self, pose: Any, goal_xy: Any, dt: float | None = None) -> PurePursuitOutput:
         """Steer and speed toward ``goal_xy`` (world frame) from ``pose`` = (x, y, yaw)."""
         x, y, yaw = float(pose[0]), float(pose[1]), float(pose[2])
-        dx, dy = float(goal_xy[0]) - x, float(goal_xy[1]) - y
+        gxw, gyw = float(goal_xy[0]), float(goal_xy[1])
+        dx, dy = gxw - x, gyw - y
         # goal in the robot frame (x forward, y left)
         gx = math.cos(yaw) * dx + math.sin(yaw) * dy
         gy = -math.sin(yaw) * dx + math.cos(yaw) * dy
@@ -88,4 +98,21 @@ class PurePursuit:
         self._last_steer = steer
         c = self.cfg
         v = speed_law(steer, c.speed_gain, c.v_min, min(c.v_max, self.vehicle.max_speed))
-        return PurePursuitOutput(steer=steer, speed=v, alpha=alpha, lookahead=ld)
+        return PurePursuitOutput(steer=steer, speed=v, alpha=alpha, lookahead=ld, goal=(gxw, gyw))
+
+    def goal_on_path(self, path: Any, s: float, speed: float) -> np.ndarray:
+        """The point l_d(speed) of arc length beyond ``s`` on ``path``; straight on past its end."""
+        ld = self.lookahead_distance(speed)
+        target = float(s) + ld
+        if target <= path.length:
+            return np.asarray(path.point_at(target), dtype=float)
+        end = np.asarray(path.point_at(path.length), dtype=float)
+        h = float(path.heading_at(path.length))
+        extra = target - path.length
+        return end + extra * np.array([math.cos(h), math.sin(h)])
+
+    def track(self, pose: Any, path: Any, speed: float = 0.0, hint: int | None = None, dt: float | None = None):
+        """Pursue ``path`` from ``pose``: returns (PurePursuitOutput, the path Projection of the pose)."""
+        proj = path.project(np.asarray(pose, dtype=float)[:2], hint)
+        goal = self.goal_on_path(path, proj.s, speed)
+        return self.command(pose, goal, dt), proj

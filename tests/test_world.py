@@ -287,3 +287,24 @@ def test_stays_bounded_under_any_command_sequence(substeps, roughness, friction,
             assert math.hypot(s.vx, s.vy) < 1.2 * v_free + 0.5
             assert abs(s.yaw_rate) < 10.0
             assert abs(s.steer) <= sc.vehicle.max_steer + 1e-12
+
+
+def test_wheels_stand_still_while_rolling_resistance_holds_the_rover():
+    sc = scenario()
+    w = World(sc, stub_field(), seed=0)
+    w.reset((0.0, 0.0, 0.0), 0.0)
+    u = 0.5 * sc.terrain.rolling_resistance * sc.vehicle.mass * GRAVITY / sc.physics.motor_force
+    s = drive(w, u, 0.0, 400)[-1]
+    assert s.wheel_angle_left == 0.0 and s.wheel_angle_right == 0.0  # encoders must not creep
+
+
+@pytest.mark.parametrize("com", [0.3, 0.7])
+def test_off_centre_mass_keeps_steady_speed_and_kinematic_radius(com):
+    sc = scenario(com_ahead_of_rear_axle=com)
+    w = World(sc, stub_field(), seed=0)
+    w.reset((0.0, 0.0, 0.0), 0.0)
+    assert drive(w, 0.5, 0.0, 300)[-1].vx == pytest.approx(w.steady_speed(0.5), rel=0.02)
+    w.reset((0.0, 0.0, 0.0), 0.0)
+    drive(w, 0.3, 0.4, 60)
+    xy = np.array([[s.x, s.y] for s in drive(w, 0.3, 0.4, 200)])
+    assert circle_radius(xy) == pytest.approx(sc.vehicle.wheelbase / math.tan(0.4), rel=0.03)

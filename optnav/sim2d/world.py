@@ -14,7 +14,7 @@ Model (top-down, no gravity in the pymunk space; SI units; world = local ENU):
   stiffness ``physics.slip_stiffness``), capped by μN. The wheel is massless, so v_wheel is
   the speed at which motor force and tyre force agree: the wheels (and the encoders) run
   faster than the ground under traction, and spin when the friction limit is reached.
-* **Rolling resistance**: crr(x, y)·N per wheel from the terrain, opposing the wheel's
+* **Rolling resistance**: crr(x, y)·N per wheel from the terrain (N: half the static axle load), opposing the wheel's
   rolling; below breakaway it holds the wheel (Coulomb friction, solved per substep so it
   never reverses the motion).
 * **Lateral tyre force**: linear in slip, F_y = −C_α · v_slip / max(|v_roll|, v_min) per
@@ -142,10 +142,10 @@ class World:
         mu = self.mu
         n_f = m * GRAVITY * self._a / L  # static axle loads [N]
         n_r = m * GRAVITY - n_f
-        self._k = (  # per-step constants, unpacked at once in step()
-            phy.substeps, m, inertia, self._a, self._b, half_w, m / 4.0, m * GRAVITY / 4.0,
-            mu * m * GRAVITY / 4.0, phy.motor_force, phy.motor_back_emf / 4.0, phy.slip_stiffness,
-            phy.cornering_stiffness, phy.min_slip_speed, mu * n_f, mu * n_r, veh.wheel_radius,
+        self._k = (  # per-step constants, unpacked at once in step(); per wheel: half an axle
+            phy.substeps, m, inertia, self._a, self._b, half_w, n_r / (2.0 * GRAVITY), n_f / (2.0 * GRAVITY),
+            n_r / 2.0, n_f / 2.0, phy.motor_force, phy.motor_back_emf / 4.0, phy.slip_stiffness,
+            phy.cornering_stiffness, phy.min_slip_speed, mu, veh.wheel_radius,
             veh.max_steer, veh.steer_time_constant, veh.max_steer_rate,
         )
         self._slopes = not self.terrain.flat
@@ -230,8 +230,8 @@ class World:
             raise ValueError(f"World.step: dt = {dt!r} must be a positive number of seconds")
         if not (-math.inf < motor < math.inf and -math.inf < steer_cmd < math.inf):
             raise ValueError(f"World.step: motor = {motor!r} and steer_cmd = {steer_cmd!r} must be finite")
-        (n_sub, m, inertia, a, b, hw, mw, nw, fmax_w, motor_force, bemf, cx, c_alpha, vmin,
-         fy_lim_f, fy_lim_r, radius, max_steer, tau, max_rate) = self._k
+        (n_sub, m, inertia, a, b, hw, m_wr, m_wf, n_wr, n_wf, motor_force, bemf, cx, c_alpha, vmin,
+         mu, radius, max_steer, tau, max_rate) = self._k
         h = dt / n_sub
         inv_h = 1.0 / h
         if self._servo_cache[0] != h:
@@ -239,7 +239,12 @@ class World:
         _, lag, max_dstep = self._servo_cache
         target = max_steer if steer_cmd > max_steer else (-max_steer if steer_cmd < -max_steer else steer_cmd)
         f0 = motor_force * (1.0 if motor > 1.0 else (-1.0 if motor < -1.0 else motor)) / 4.0
-        mw_h = mw * inv_h
+        m_wr_h = m_wr * inv_h  # wheel masses over the substep [kg/s]
+        m_wf_h = m_wf * inv_h
+        fmax_wr = mu * n_wr  # friction limits of a rear / front wheel [N]
+        fmax_wf = mu * n_wf
+        fy_lim_r = 2.0 * fmax_wr  # per axle
+        fy_lim_f = 2.0 * fmax_wf
 
         body = self.body
         space = self.space
@@ -252,16 +257,16 @@ class World:
 
         # ground under the wheels (sampled at the end of the previous tick), body frame at yaw0
         (crr_rl, gx_rl, gy_rl, _), (crr_rr, gx_rr, gy_rr, _), (crr_fl, gx_fl, gy_fl, _), (crr_fr, gx_fr, gy_fr, _) = self._ground
-        rr_rl, rr_rr, rr_fl, rr_fr = crr_rl * nw, crr_rr * nw, crr_fl * nw, crr_fr * nw
-        if self._slopes:
-            sx_rl = -nw * (c0 * gx_rl + s0 * gy_rl)
-            sy_rl = -nw * (-s0 * gx_rl + c0 * gy_rl)
-            sx_rr = -nw * (c0 * gx_rr + s0 * gy_rr)
-            sy_rr = -nw * (-s0 * gx_rr + c0 * gy_rr)
-            sx_fl = -nw * (c0 * gx_fl + s0 * gy_fl)
-            sy_fl = -nw * (-s0 * gx_fl + c0 * gy_fl)
-            sx_fr = -nw * (c0 * gx_fr + s0 * gy_fr)
-            sy_fr = -nw * (-s0 * gx_fr + c0 * gy_fr)
+        rr_rl, rr_rr, rr_fl, rr_fr = crr_rl * n_wr, crr_rr * n_wr, crr_fl * n_wf, crr_fr * n_wf
+        if self._slopes:  # gravity along the slope, −N ∇h, rotated into the body frame
+            sx_rl = -n_wr * (c0 * gx_rl + s0 * gy_rl)
+            sy_rl = -n_wr * (-s0 * gx_rl + c0 * gy_rl)
+            sx_rr = -n_wr * (c0 * gx_rr + s0 * gy_rr)
+            sy_rr = -n_wr * (-s0 * gx_rr + c0 * gy_rr)
+            sx_fl = -n_wf * (c0 * gx_fl + s0 * gy_fl)
+            sy_fl = -n_wf * (-s0 * gx_fl + c0 * gy_fl)
+            sx_fr = -n_wf * (c0 * gx_fr + s0 * gy_fr)
+            sy_fr = -n_wf * (-s0 * gx_fr + c0 * gy_fr)
             slope_x = sx_rl + sx_rr + sx_fl + sx_fr
             slope_y = sy_rl + sy_rr + sy_fl + sy_fr
             slope_m = -a * (sy_rl + sy_rr) + b * (sy_fl + sy_fr) - hw * (sx_rl - sx_rr + sx_fl - sx_fr)
@@ -269,7 +274,7 @@ class World:
             sx_rl = sy_rl = sx_rr = sy_rr = sx_fl = sy_fl = sx_fr = sy_fr = 0.0
             slope_x = slope_y = slope_m = 0.0
 
-        def wheel(ul: float, g_long: float, rr: float) -> tuple[float, float, float]:
+        def wheel(ul: float, g_long: float, rr: float, fmax_w: float, mw_h: float) -> tuple[float, float, float]:
             """DC motor + tyre slip + Coulomb rolling resistance of one wheel rolling at ``ul``
             (contact speed along the wheel, with ``g_long`` gravity along it): returns
             (total longitudinal force, tyre traction force, rim speed)."""
@@ -287,8 +292,9 @@ class World:
                 fx = f0 if -fmax_w <= f0 <= fmax_w else (fmax_w if f0 > 0.0 else -fmax_w)
                 w = ul + fx / kx
             need = -(fx + g_long + mw_h * ul)  # force that would stop the wheel this substep
-            frr = need if -rr <= need <= rr else (rr if need > 0.0 else -rr)
-            return fx + frr, fx, w
+            if -rr <= need <= rr:  # rolling resistance holds the wheel: it stands still
+                return fx + need, fx, 0.0
+            return fx + (rr if need > 0.0 else -rr), fx, w
 
         steer = self.steer
         wl = self.wheel_angle_left
@@ -316,10 +322,10 @@ class World:
             ul_left = u - r * hw
             ul_right = u + r * hw
             v_front = v + r * b
-            fl_rl, fx_rl, w_rl = wheel(ul_left, sx_rl, rr_rl)
-            fl_rr, fx_rr, w_rr = wheel(ul_right, sx_rr, rr_rr)
-            fl_fl, fx_fl, w_fl = wheel(cd * ul_left + sd * v_front, cd * sx_fl + sd * sy_fl, rr_fl)
-            fl_fr, fx_fr, w_fr = wheel(cd * ul_right + sd * v_front, cd * sx_fr + sd * sy_fr, rr_fr)
+            fl_rl, fx_rl, w_rl = wheel(ul_left, sx_rl, rr_rl, fmax_wr, m_wr_h)
+            fl_rr, fx_rr, w_rr = wheel(ul_right, sx_rr, rr_rr, fmax_wr, m_wr_h)
+            fl_fl, fx_fl, w_fl = wheel(cd * ul_left + sd * v_front, cd * sx_fl + sd * sy_fl, rr_fl, fmax_wf, m_wf_h)
+            fl_fr, fx_fr, w_fr = wheel(cd * ul_right + sd * v_front, cd * sx_fr + sd * sy_fr, rr_fr, fmax_wf, m_wf_h)
             fl_f = fl_fl + fl_fr
             fx_b = fl_rl + fl_rr + cd * fl_f + slope_x
             fy_b = sd * fl_f + slope_y

@@ -19,6 +19,9 @@ CONTROLLERS: dict[str, str] = {
     "ltv_mpc": "optnav.planners.mpc_tracker:LTVMPCNavigator",
     "gps": "optnav.planners.gps_navigator:GPSNavigator",
     "pure_pursuit": "optnav.planners.gps_navigator:GPSNavigator",
+    "vision": "optnav.planners.visual_navigator:VisualNavigator",
+    "dwa": "optnav.planners.visual_navigator:VisualNavigator",
+    "hybrid": "optnav.planners.hybrid_navigator:HybridNavigator",
 }
 
 

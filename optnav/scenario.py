@@ -20,6 +20,8 @@ from optnav.planners.gps_navigator import NavigationConfig
 from optnav.planners.mpc_config import MPCConfig
 from optnav.planners.pid import PIDConfig
 from optnav.planners.pure_pursuit import PurePursuitConfig
+from optnav.planners.dwa_config import DWAConfig
+from optnav.planners.visual_navigator import VisualNavConfig
 from optnav.perception.config import CameraConfig, PerceptionConfig
 from optnav.sim2d.field_config import FieldConfig, RouteConfig
 from optnav.sim2d.physics_config import PhysicsConfig
@@ -82,6 +84,8 @@ class Scenario(Section):
     mpc: MPCConfig = MPCConfig()
     camera: CameraConfig = CameraConfig()
     perception: PerceptionConfig = PerceptionConfig()
+    dwa: DWAConfig = DWAConfig()
+    visual: VisualNavConfig = VisualNavConfig()
     experiment: ExperimentConfig = ExperimentConfig()
 
     @model_validator(mode="after")

@@ -13,7 +13,7 @@ changes another's noise.
   random direction lasting ``multipath_duration``, at ``multipath_rate`` per minute, that the
   receiver does not flag. Scheduled ``outages`` give no fix (None). With ``nan_probability``
   a fix carries NaN lat/lon (a receiver glitch that consumers must drop).
-* **IMU** (``cfg.imu1``, ``cfg.imu2`` when ``imu2_enabled``): gyro z = yaw rate + constant
+* **IMU** (``cfg.imu1``, ``cfg.imu2`` when ``imu2_enabled``; mounted over the rear axle): gyro z = yaw rate + constant
   bias (drawn once, std ``gyro_bias_sigma``) + white noise; body accelerations x/y the same
   way; compass heading = yaw + ``heading_bias_deg`` + white noise, wrapped to (−π, π].
 * **Encoders** (``cfg.encoders``): accumulated quadrature counts of the rear wheels,
@@ -133,7 +133,6 @@ class SensorSuite:
             np.random.default_rng(s) for s in np.random.SeedSequence([int(seed), 0x5E4505]).spawn(4)
         )
         g = cfg.gps
-        self._gps_rng = rng_gps
         self._gps_draws = _Draws(rng_gps, uniform=True)
         self._gps_sched = _Schedule(g.rate_hz)
         period = self._gps_sched.period
@@ -191,7 +190,7 @@ class SensorSuite:
             self._float_offset = (0.8 * g.sigma_float * n2, 0.8 * g.sigma_float * n3)
         if u1 < self._p_multipath and t >= self._multipath_until:
             self.multipath_events += 1
-            ang = _TWO_PI * float(u2)
+            ang = _TWO_PI * u2
             self._multipath_jump = (g.multipath_magnitude * math.cos(ang), g.multipath_magnitude * math.sin(ang))
             self._multipath_until = t + g.multipath_duration
         for start, end in self._outages:

@@ -13,9 +13,10 @@ changes another's noise.
   random direction lasting ``multipath_duration``, at ``multipath_rate`` per minute, that the
   receiver does not flag. Scheduled ``outages`` give no fix (None). With ``nan_probability``
   a fix carries NaN lat/lon (a receiver glitch that consumers must drop).
-* **IMU** (``cfg.imu1``, ``cfg.imu2`` when ``imu2_enabled``; mounted over the rear axle): gyro z = yaw rate + constant
-  bias (drawn once, std ``gyro_bias_sigma``) + white noise; body accelerations x/y the same
-  way; compass heading = yaw + ``heading_bias_deg`` + white noise, wrapped to (−π, π].
+* **IMU** (``cfg.imu1``, ``cfg.imu2`` when ``imu2_enabled``; mounted over the rear axle):
+  gyro z = yaw rate + constant bias (drawn once, std ``gyro_bias_sigma``) + white noise;
+  body accelerations x/y (``TrueState.ax, ay``) the same way, plus gravity through the chassis
+  tilt when ``tilt_gravity``; compass heading = yaw + ``heading_bias_deg`` + white noise, wrapped to (−π, π].
 * **Encoders** (``cfg.encoders``): accumulated quadrature counts of the rear wheels,
   floor(angle / 2π · ticks_per_rev), from the world's wheel rotation angles — which include
   tyre slip, so wheel spin shows up as extra ticks.

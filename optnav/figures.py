@@ -286,7 +286,8 @@ def lateral_error_along_path(curves: Mapping[str, Any], ax=None, shade_turns: bo
 
 def trajectories(field: Any, paths: Mapping[str, np.ndarray], route: Any = None, ax=None, plants: bool = False, width: str | float = "column"):
     """Driven paths (method → (N, 2) world xy [m]) over the field's rows and the desired route."""
-    fig, ax = (ax.figure, ax) if ax is not None else new_figure(width=width, aspect=_field_aspect(field))
+    own = ax is None
+    fig, ax = (ax.figure, ax) if ax is not None else new_figure(width=width, aspect=_field_aspect(field, paths))
     with paper_style():
         for i, line in enumerate(np.asarray(field.row_lines)):
             ax.plot(line[:, 0], line[:, 1], color="#6b8e23", lw=0.5, alpha=0.8, label="crop rows" if i == 0 else None)
@@ -298,16 +299,21 @@ def trajectories(field: Any, paths: Mapping[str, np.ndarray], route: Any = None,
         for i, (name, xy) in enumerate(paths.items()):
             xy = np.asarray(xy)
             ax.plot(xy[:, 0], xy[:, 1], color=PALETTE[i % len(PALETTE)], lw=0.8, label=name)
-        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_aspect("equal", adjustable="box")
         ax.set_xlabel("x east [m]")
         ax.set_ylabel("y north [m]")
         ax.grid(False)
-        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), ncols=min(len(paths) + 2, 4))
+        if own:  # below the axes, outside them (constrained layout makes room)
+            fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=min(len(paths) + 2, 4))
+        else:
+            ax.legend(ncols=min(len(paths) + 2, 4))
     return fig
 
 
-def _field_aspect(field: Any) -> float:
-    xmin, ymin, xmax, ymax = getattr(field, "bounds", (0, 0, 1, 1))
-    a = (ymax - ymin) / max(xmax - xmin, 1e-9)
-    return float(np.clip(a + 0.25, 0.45, 1.4))
+def _field_aspect(field: Any, paths: Mapping[str, np.ndarray]) -> float:
+    """Figure height / width that fits the field and the paths at equal axis scales (+ legend)."""
+    pts = [np.asarray(field.row_lines).reshape(-1, 2)] + [np.asarray(p).reshape(-1, 2) for p in paths.values()]
+    allp = np.vstack(pts)
+    span = np.nanmax(allp, axis=0) - np.nanmin(allp, axis=0)
+    return float(np.clip(span[1] / max(span[0], 1e-9) + 0.3, 0.45, 1.6))
 

@@ -3,7 +3,7 @@
 From the table (``DIR/results.parquet``): each metric against each swept key with the seed
 spread (lines per method or per value of a second key), a heat map over the first two
 numeric swept keys, box plots per method (variant or categorical key). From the runs' own
-artefacts (``DIR/artifacts/<run_id>/log.parquet`` + ``scenario.json``), when a sweep has
+artefacts (``DIR/artifacts/<run_id>/run_spec.json`` + its ``log.parquet``), when a sweep has
 methods: the lateral error along the path per method and the trajectories over the field,
 for the first seed.
 """
@@ -74,22 +74,21 @@ def _run_figures(out_dir: Path, table: pd.DataFrame, method: str, fig_dir: Path)
         for run_id in g["run_id"]:
             art = out_dir / "artifacts" / str(run_id)
             logs = sorted(art.rglob("log.parquet")) if art.is_dir() else []
-            if not logs:
+            spec_file = art / "run_spec.json"
+            if not logs or not spec_file.exists():
                 continue
             log = logs[0]
-            scen_file = log.parent / "scenario.json"
-            if not scen_file.exists():
-                continue
             from optnav.sim2d.field import generate_field
             from optnav.sim2d.route import coverage_route
 
-            scenario = scenario_from_dict(json.loads(scen_file.read_text()))
+            scenario = scenario_from_dict(json.loads(spec_file.read_text())["scenario"])
             fld = generate_field(scenario.field, scenario.seed)
             rte = coverage_route(fld, scenario.route, scenario.vehicle)
             xy = pd.read_parquet(log, columns=["x", "y"]).to_numpy()
             curves[str(name)] = lateral_errors(rte.xy, xy, rte.is_turn, rte.path_index)
             paths[str(name)] = xy
-            field, route = (field or fld), (route or rte)
+            if field is None:
+                field, route = fld, rte
             break
     out: list[Path] = []
     if curves:

@@ -16,6 +16,7 @@ imports neither torch nor JAX.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import importlib
 import json
@@ -44,6 +45,7 @@ RUNS_DIR = "runs"
 ARTIFACTS_DIR = "artifacts"
 RESULTS_FILE = "results.parquet"
 SUMMARY_FILE = "sweep.json"
+RUN_SPEC_FILE = "run_spec.json"
 META_COLUMNS = ["run_id", "index", "variant", "seed", "status", "error", "wall_s", "worker", "finished_at"]
 METRIC_PREFIX = "metric."
 
@@ -101,6 +103,8 @@ def execute_run(spec: RunSpec, run_fn: RunFn | None, artifacts_root: str | None)
             if out_dir.exists():
                 shutil.rmtree(out_dir)
             out_dir.mkdir(parents=True)
+            # the raw design point: rebuilds the run's scenario exactly (for `optnav plot`)
+            (out_dir / RUN_SPEC_FILE).write_text(json.dumps(dataclasses.asdict(spec), sort_keys=True, default=str))
         else:
             tmp = tempfile.mkdtemp(prefix=f"optnav-run-{spec.run_id}-")
             out_dir = Path(tmp)

@@ -1,0 +1,11 @@
+"""Sensor ablation (GPS noise / outages, single vs dual IMU, U-Net vs oracle) → table + figures.
+
+    .venv/bin/python studies/ablation_sensors.py [--out DIR] [--workers N] [--scheduler ADDR]
+"""
+
+import sys
+
+from optnav.study import study_main
+
+if __name__ == "__main__":
+    sys.exit(study_main("ablation_sensors.toml", by=["variant"]))

@@ -1,0 +1,11 @@
+"""Pure pursuit vs NMPC vs LTV-MPC on rough ground → table + figures (box plots, lateral error along the path).
+
+    .venv/bin/python studies/compare_trackers.py [--out DIR] [--workers N] [--scheduler ADDR]
+"""
+
+import sys
+
+from optnav.study import study_main
+
+if __name__ == "__main__":
+    sys.exit(study_main("compare_trackers.toml", by=["variant"]))

@@ -1,0 +1,11 @@
+"""DWA gains α, β, γ on visual row navigation (oracle perception) → table + figures.
+
+    .venv/bin/python studies/sweep_dwa_gains.py [--out DIR] [--workers N] [--scheduler ADDR]
+"""
+
+import sys
+
+from optnav.study import study_main
+
+if __name__ == "__main__":
+    sys.exit(study_main("sweep_dwa_gains.toml", by=["dwa.heading_weight", "dwa.clearance_weight", "dwa.velocity_weight"]))

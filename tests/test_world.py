@@ -308,3 +308,15 @@ def test_off_centre_mass_keeps_steady_speed_and_kinematic_radius(com):
     drive(w, 0.3, 0.4, 60)
     xy = np.array([[s.x, s.y] for s in drive(w, 0.3, 0.4, 200)])
     assert circle_radius(xy) == pytest.approx(sc.vehicle.wheelbase / math.tan(0.4), rel=0.03)
+
+
+def test_turned_front_tyre_touches_a_plant_beside_it():
+    sc = scenario()
+    plant = np.array([[0.80, 0.40]])  # beside the front-left tyre, clear of it while straight
+    w = World(sc, stub_field(plant, radius=0.02), seed=0)
+    w.reset((0.0, 0.0, 0.0), 0.0)
+    drive(w, 0.0, 0.0, 5)
+    assert w.crop_contacts == 0
+    drive(w, 0.0, sc.vehicle.max_steer, 20)  # turn the wheels on the spot
+    assert w.contacts_by_kind == {"wheel": 1, "chassis": 0}
+    assert w.contacted_plants == {0}

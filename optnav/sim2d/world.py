@@ -14,14 +14,14 @@ Model (top-down, no gravity in the pymunk space; SI units; world = local ENU):
   stiffness ``physics.slip_stiffness``), capped by μN. The wheel is massless, so v_wheel is
   the speed at which motor force and tyre force agree: the wheels (and the encoders) run
   faster than the ground under traction, and spin when the friction limit is reached.
-* **Rolling resistance**: crr(x, y)·N per wheel from the terrain (N: half the static axle load), opposing the wheel's
-  rolling; below breakaway it holds the wheel (Coulomb friction, solved per substep so it
-  never reverses the motion).
+* **Rolling resistance**: crr(x, y)·N per wheel from the terrain (N: half the static axle
+  load), opposing the wheel's rolling; below breakaway it holds the wheel (Coulomb friction,
+  solved per substep so it never reverses the motion).
 * **Lateral tyre force**: linear in slip, F_y = −C_α · v_slip / max(|v_roll|, v_min) per
   axle (``physics.cornering_stiffness``), saturated by the friction circle
   √((μN)² − F_x²), so the rover skids when asked too much. The (stiff) lateral / yaw
   dynamics of the two axles are solved implicitly per substep, then applied as forces.
-* **Terrain**: gravity along the local slope at each wheel, −(m/4) g ∇h, pushes the rover
+* **Terrain**: gravity along the local slope at each wheel, −N ∇h, pushes the rover
   along and sideways and, where it differs between wheels (gullies), in yaw. The terrain is
   sampled at the four wheels once per control tick (the rover moves ~5 cm per tick, much less
   than the roughness correlation length and the gully width).
@@ -33,8 +33,8 @@ Model (top-down, no gravity in the pymunk space; SI units; world = local ENU):
   Chassis choice: the paper's rover carries its frame and Cartesian arm low over the path and
   the crop it drives through is ≤ 40 days old, so by default a chassis overlap with a plant
   column is counted as damage (``physics.chassis_hits_plants = true``). Set it to false for a
-  high-clearance frame that passes over the plants; then only wheels count. The wheel boxes
-  do not turn with the steering (their swept area differs by < 1 cm at the paper's angles).
+  high-clearance frame that passes over the plants; then only wheels count. The front tyre
+  footprints turn to their Ackermann angles (updated whenever the steering has moved by 1°).
 
 Outputs (:class:`~optnav.messages.TrueState`) refer to the rear-axle midpoint: body-frame
 velocity (vx forward, vy left skid), body-frame acceleration of that point (finite difference
@@ -55,9 +55,11 @@ from typing import Any
 import pymunk
 
 from optnav.messages import TrueState
+from optnav.models.vehicle import ackermann_wheel_angles
 from optnav.sim2d.terrain import GRAVITY, Terrain
 
 WHEEL, CHASSIS, PLANT = 1, 2, 3
+_SHAPE_STEER_STEP = math.radians(1.0)  # re-turn the front tyre footprints after this much steering
 WHEEL_NAMES = ("rear_left", "rear_right", "front_left", "front_right")
 
 
@@ -101,14 +103,12 @@ class World:
         )
         self._wheels_from_rear = tuple((wx + self._a, wy) for wx, wy in self._wheels)
         shapes = []
-        r, ww = veh.wheel_radius, veh.wheel_width
         for wx, wy in self._wheels:
-            box = pymunk.Poly(
-                body,
-                [(wx - r, wy - ww / 2), (wx + r, wy - ww / 2), (wx + r, wy + ww / 2), (wx - r, wy + ww / 2)],
-            )
+            box = pymunk.Poly(body, self._wheel_box(wx, wy, 0.0))
             box.collision_type = WHEEL
             shapes.append(box)
+        self._front_shapes = (shapes[2], shapes[3])
+        self._shape_steer = 0.0
         x_rear = -self._a - veh.rear_overhang
         x_front = x_rear + veh.length
         hw = veh.width / 2.0
@@ -155,6 +155,22 @@ class World:
 
     # -- contacts -------------------------------------------------------------------------
 
+    def _wheel_box(self, wx: float, wy: float, angle: float) -> list[tuple[float, float]]:
+        """Tyre footprint (2r × wheel_width) at body point (wx, wy), turned by ``angle``."""
+        r, hw = self.vehicle.wheel_radius, self.vehicle.wheel_width / 2.0
+        c, s = math.cos(angle), math.sin(angle)
+        return [(wx + c * dx - s * dy, wy + s * dx + c * dy) for dx, dy in ((-r, -hw), (r, -hw), (r, hw), (-r, hw))]
+
+    def _turn_front_shapes(self, steer: float) -> None:
+        """Turn the front tyre footprints to their Ackermann angles (for plant contacts)."""
+        veh = self.vehicle
+        inner, outer = ackermann_wheel_angles(veh.wheelbase, veh.track_width, steer)
+        left, right = (inner, outer) if steer > 0.0 else (outer, inner)
+        fl, fr = self._front_shapes
+        fl.unsafe_set_vertices(self._wheel_box(*self._wheels[2], left))
+        fr.unsafe_set_vertices(self._wheel_box(*self._wheels[3], right))
+        self._shape_steer = steer
+
     def _on_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
         robot_shape, plant_shape = arbiter.shapes
         k = self._plant_index.get(id(plant_shape))
@@ -182,6 +198,7 @@ class World:
         self.space.reindex_shapes_for_body(body)
         self.t = 0.0
         self.steer = max(-self.vehicle.max_steer, min(self.vehicle.max_steer, float(steer)))
+        self._turn_front_shapes(self.steer)
         self.wheel_angle_left = 0.0
         self.wheel_angle_right = 0.0
         self.wheel_speeds = [speed, speed, speed, speed]  # rim speeds RL, RR, FL, FR [m/s]
@@ -373,6 +390,8 @@ class World:
             wr += w_rr * h / radius
 
         self.steer = steer
+        if abs(steer - self._shape_steer) > _SHAPE_STEER_STEP:
+            self._turn_front_shapes(steer)
         self.wheel_angle_left = wl
         self.wheel_angle_right = wr
         self.wheel_speeds = [w_rl, w_rr, w_fl, w_fr]

@@ -72,6 +72,12 @@ def test_fast_point_query_equals_vectorized_library_query():
     s = np.column_stack(t.sample(x, y))
     p = np.array([t.point(a, b) for a, b in zip(x, y)])
     np.testing.assert_allclose(p, s, atol=1e-12)
+    # body-frame footprint: points (dx, dy) of a body at (3, 4) heading 0.6 rad
+    offsets = [(0.0, 0.3), (0.0, -0.3), (0.8, 0.3), (0.8, -0.3)]
+    c, sn = np.cos(0.6), np.sin(0.6)
+    fx = np.array([3.0 + dx * c - dy * sn for dx, dy in offsets])
+    fy = np.array([4.0 + dx * sn + dy * c for dx, dy in offsets])
+    np.testing.assert_allclose(np.array(t.footprint(3.0, 4.0, c, sn, offsets)), np.column_stack(t.sample(fx, fy)), atol=1e-12)
 
 
 def test_slope_channels_are_the_height_gradient():

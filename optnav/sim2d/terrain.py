@@ -7,7 +7,13 @@ then only looked up. Per grid node it stores four channels:
 * ``slope_x``, ``slope_y``  height gradient ∂h/∂x, ∂h/∂y [-] in the world frame,
 * ``height``  ground height h [m] (correlated undulation + gullies).
 
-A robot on the ground feels gravity along the slope, F = −m g ∇h / √(1+|∇h|²), which is the
+Roughness: white noise smoothed by a Gaussian kernel of std ``correlation_length`` (applied
+in the Fourier domain, ``scipy.ndimage.fourier_gaussian``), rescaled so that crr has std
+``roughness · rolling_resistance_sigma`` and the slope components have RMS
+``roughness · tan(side_slope_sigma_deg)``; the height gradient of the undulation is exact
+(spectral), that of the gullies analytic.
+
+A robot on the ground feels gravity along the slope, F ≈ −m g ∇h (small slopes), which is the
 sideways / along-track push; the chassis roll and pitch follow from the height under its wheels.
 
 Gullies are washed-out channels that cross the rows: bands of a cosine cross-section
@@ -21,7 +27,8 @@ shallows along their length (so they also tilt the robot sideways). Their count 
 zero height.
 
 Queries: :meth:`Terrain.sample` is vectorized (``scipy.ndimage.map_coordinates``, bilinear);
-:meth:`Terrain.point` is the same bilinear interpolation for one point in plain Python,
+:meth:`Terrain.point` / :meth:`Terrain.footprint` are the same bilinear interpolation for one
+point / a few body-frame points in plain Python (tested equal to the library path),
 because the simulator asks for a handful of points every control tick and scipy's per-call
 overhead (~5–10 µs per channel) would dominate its time budget.
 """

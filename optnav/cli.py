@@ -266,6 +266,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("optnav: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `optnav ... | head`: the reader left; results are already on disk
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     return 0
 
 

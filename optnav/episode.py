@@ -16,9 +16,10 @@ Controller protocol (duck-typed): ``reset(ctx: EpisodeContext) -> None``,
 ``step(obs: Observation) -> Action``, optional ``needs_camera: bool``, optional
 ``waypoints`` (a list of :class:`GPSFix` the controller recorded, e.g. the reference driver).
 
-Camera hook: an object with ``rate_hz: float`` and ``render(truth: TrueState) -> CameraFrame``.
-When a controller needs a camera and none is given, ``optnav.sim2d.camera.make_camera(scenario,
-field, seed)`` is used.
+Camera hook: an object with ``rate_hz: float`` and ``frame(truth: TrueState) -> CameraFrame``
+(or ``render(truth)``). When a controller needs a camera and none is given, the runner builds
+``optnav.sim2d.camera.SyntheticCamera`` from ``scenario.camera`` (rate ``camera.rate_hz``), or
+calls ``optnav.sim2d.camera.make_camera(scenario, field, seed)`` where that exists.
 
 Seeds: the field is generated with the episode seed itself (so ``generate_field(cfg, seed)``
 reproduces an episode's field); world, sensors, camera and controller get independent
@@ -90,11 +91,27 @@ def default_max_time(route) -> float:
 
 
 def _default_camera(scenario, fld, seed: int):
+    """The synthetic camera for ``scenario`` (``optnav.sim2d.camera``), at ``scenario.camera.rate_hz``."""
     try:
         from optnav.sim2d import camera as camera_mod
     except ImportError as exc:
         raise ConfigError(f"controller '{scenario.controller.kind}' needs a camera, but optnav.sim2d.camera is unavailable ({exc})") from None
-    return camera_mod.make_camera(scenario, fld, seed)
+    if hasattr(camera_mod, "make_camera"):
+        return camera_mod.make_camera(scenario, fld, seed)
+    cfg = getattr(scenario, "camera", None)
+    veh = scenario.vehicle
+    cam = camera_mod.SyntheticCamera(
+        fld, cfg, seed, robot_length=veh.length, robot_width=veh.width, robot_rear=veh.rear_overhang
+    )
+    if not hasattr(cam, "rate_hz"):
+        cam.rate_hz = float(cfg.rate_hz) if cfg is not None else 10.0
+    return cam
+
+
+def _frame_fn(camera):
+    """``camera.frame(truth)`` (SyntheticCamera) or ``camera.render(truth)`` → CameraFrame."""
+    fn = getattr(camera, "frame", None)
+    return fn if callable(fn) else camera.render
 
 
 class _EndGate:
@@ -183,6 +200,7 @@ def run_episode(
     if needs_camera and camera is None:
         camera = _default_camera(scenario, fld, derive_seed(seed, "camera"))
     cam_period = 1.0 / float(camera.rate_hz) if needs_camera else math.inf
+    render = _frame_fn(camera) if needs_camera else None
     next_cam_t = 0.0
 
     ctx = EpisodeContext(
@@ -222,7 +240,7 @@ def run_episode(
                 fixes.append(gps)
             frame = None
             if needs_camera and t + 1e-9 >= next_cam_t:
-                frame = camera.render(truth)
+                frame = render(truth)
                 next_cam_t += cam_period
             obs = Observation(t, truth, gps, r.get("imu1"), r.get("imu2"), r.get("encoders"), frame)
             action: Action = controller.step(obs)

@@ -53,6 +53,7 @@ class ControllerConfig(Section):
 class ExperimentConfig(Section):
     kind: str = Field("single", description="what `optnav run` does (optnav.experiments.EXPERIMENTS)")
     trials: int = Field(1, ge=1, le=1000, description="repeats with seeds seed, seed+1, …")
+    plots: bool = Field(True, description="write each run's figures (sweeps turn this off: logs and metrics are kept)")
 
     @field_validator("kind")
     @classmethod

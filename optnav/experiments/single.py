@@ -40,7 +40,8 @@ def write_episode(result, out_dir: Path) -> dict[str, Any]:
     )
     write_json(out_dir / "events.json", {"events": [[t, e] for t, e in result.events]})
     write_json(out_dir / "scenario.json", scenario.model_dump(mode="json"))
-    plot_run(result, out_dir / "trajectory.png")
+    if getattr(scenario.experiment, "plots", True):
+        plot_run(result, out_dir / "trajectory.png")
     if result.waypoints:
         write_waypoints_csv(out_dir / "waypoints.csv", result.waypoints)
     write_json(out_dir / "metrics.json", result.metrics)  # last: its presence means the run finished

@@ -154,3 +154,11 @@ def test_end_gate_ignores_passing_near_the_end_early():
     hits = [gate.reached(x, 1.02) for x in np.arange(10.0, 0.0, -0.04)]
     first = int(np.argmax(hits))
     assert any(hits) and np.arange(10.0, 0.0, -0.04)[first] <= 0.3 + 1e-9
+
+
+def test_default_synthetic_camera_for_controllers_that_need_one(short_scenario):
+    ctl = _Straight(needs_camera=True)
+    run_episode(short_scenario, controller=ctl, max_time=1.0)
+    rate = short_scenario.camera.rate_hz
+    assert len(ctl.frames) == round(1.0 * rate)
+    np.testing.assert_allclose(np.diff(ctl.frames), 1.0 / rate, atol=1e-9)

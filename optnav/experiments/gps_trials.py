@@ -116,9 +116,11 @@ def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict
     from optnav.reference_driver import write_waypoints_csv
 
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     kind = scenario.controller.kind if scenario.controller.kind != "reference" else "gps"
     recording_metrics = None
+    if waypoints is not None:  # refuse a bad recording before anything is written
+        GlobalPath.from_waypoints(waypoints, None, scenario.navigation.path)
+    out_dir.mkdir(parents=True, exist_ok=True)
     if waypoints is None:
         rec = run_episode(scenario, controller="reference", seed=scenario.seed, progress=progress)
         recording_metrics = write_episode(rec, out_dir / "recording")
@@ -145,8 +147,9 @@ def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict
     metrics["paper_comparison"] = paper_comparison(
         metrics.get("lateral_error_mean_cm"), metrics.get("lateral_error_recorded_mean_cm"), len(trials)
     )
-    plot_trajectories(results, path, out_dir / "gps_trajectories")
-    plot_lateral_error(results, out_dir / "gps_lateral_error")
+    if getattr(scenario.experiment, "plots", True):  # sweeps skip the figures (logs are kept)
+        plot_trajectories(results, path, out_dir / "gps_trajectories")
+        plot_lateral_error(results, out_dir / "gps_lateral_error")
     write_json(out_dir / "metrics.json", metrics)
     print(f"paper comparison: {metrics['paper_comparison']['text']}", file=sys.stdout)
     return metrics

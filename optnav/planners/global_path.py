@@ -124,15 +124,15 @@ def _check_latlon(latlon: np.ndarray, what: str) -> None:
     bad_lat = np.flatnonzero(np.abs(latlon[:, 0]) > 90.0)
     if bad_lat.size:
         i = int(bad_lat[0])
-        raise ConfigError(f"{what}: point {i}: latitude {latlon[i, 0]!r} is outside [-90, 90] deg")
+        raise ConfigError(f"{what}: point {i}: latitude {float(latlon[i, 0])!r} is outside [-90, 90] deg")
     bad_lon = np.flatnonzero(np.abs(latlon[:, 1]) > 180.0)
     if bad_lon.size:
         i = int(bad_lon[0])
-        raise ConfigError(f"{what}: point {i}: longitude {latlon[i, 1]!r} is outside [-180, 180] deg")
+        raise ConfigError(f"{what}: point {i}: longitude {float(latlon[i, 1])!r} is outside [-180, 180] deg")
     bad_utm = np.flatnonzero((latlon[:, 0] < -80.0) | (latlon[:, 0] > 84.0))
     if bad_utm.size:
         i = int(bad_utm[0])
-        raise ConfigError(f"{what}: point {i}: latitude {latlon[i, 0]!r} is outside the UTM range [-80, 84] deg")
+        raise ConfigError(f"{what}: point {i}: latitude {float(latlon[i, 0])!r} is outside the UTM range [-80, 84] deg")
 
 
 def _thin(xy: np.ndarray, min_spacing: float) -> np.ndarray:

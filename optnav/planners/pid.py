@@ -4,9 +4,12 @@
     u = u_ff(v_target) + Kp e + Ki ∫e dt + Kd de/dt,   u_ff(v) = u0·sign(v) + k_ff v
 
 The motor command u is dimensionless in [u_min, u_max] (−1 … 1 = full reverse … full
-forward). Anti-windup: the integrator only grows while the output is not saturated in
-the same direction (conditional integration). The derivative acts on the measurement
-(no kick on set-point steps) through a first-order low-pass with time constant ``tau_d``.
+forward). Anti-windup, two parts: the integrator only grows while the output is not
+saturated in the same direction (conditional integration), and only while |e| < ``i_band``
+(integral separation), so a large step — accelerating from rest, braking for a turn — does
+not wind it up: the feed-forward carries the transient and the integral trims the steady
+state (load, slope, rolling resistance). The derivative acts on the measurement (no kick on
+set-point steps) through a first-order low-pass with time constant ``tau_d``.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ class PIDConfig(Section):
     tau_d: float = Field(0.1, ge=0.0, le=10.0, description="derivative low-pass time constant [s]")
     k_ff: float = Field(0.5, ge=0.0, le=100.0, description="feed-forward command per m/s [1/(m/s)]")
     u0: float = Field(0.09, ge=0.0, le=1.0, description="feed-forward static command (rolling resistance) [-]")
+    i_band: float = Field(0.15, gt=0.0, description="integrate only while |speed error| is below this [m/s] (inf = always)")
     u_min: float = Field(-1.0, ge=-1.0, le=0.0)
     u_max: float = Field(1.0, gt=0.0, le=1.0)
     dt: float = Field(0.05, gt=0.0, le=1.0, description="loop period [s] (paper: 50 ms)")
@@ -63,6 +67,6 @@ class PID:
         u_unsat = self.feedforward(v_target) + c.kp * e + c.ki * self.integral + c.kd * self._d_filt
         u = min(max(u_unsat, c.u_min), c.u_max)
         saturated_same_way = (u_unsat > c.u_max and e > 0) or (u_unsat < c.u_min and e < 0)
-        if not saturated_same_way:
+        if not saturated_same_way and abs(e) < c.i_band:
             self.integral += e * h
         return u

@@ -175,6 +175,7 @@ def _trace_lines(label: np.ndarray, min_points: int = 12) -> list[np.ndarray]:
     H, W = label.shape
     tracks: list[list[tuple[float, float]]] = []
     active: list[int] = []
+    merged: list[float] = []  # columns of merged blobs being followed upward
     padded = np.zeros((H, W + 2), np.int8)
     padded[:, 1:-1] = label
     dif = np.diff(padded, axis=1)
@@ -203,8 +204,9 @@ def _trace_lines(label: np.ndarray, min_points: int = 12) -> list[np.ndarray]:
         used: set[int] = set()
         new_active = []
         for k, near in claims.items():
-            if len(near) >= 2:  # lines meet: stop tracing both
+            if len(near) >= 2:  # lines meet: stop tracing both, follow the merged blob
                 used.update(near)
+                merged.append(float(xs[k]))
                 continue
             if len(near) == 1 and near[0] not in used:
                 j = near[0]
@@ -212,6 +214,11 @@ def _trace_lines(label: np.ndarray, min_points: int = 12) -> list[np.ndarray]:
                 tracks[active[j]].append((float(xs[k]), float(y)))
                 new_active.append(active[j])
             elif len(near) == 0:
+                tol = max(12.0, float(widths[k]))
+                blob = [i for i, mx in enumerate(merged) if abs(mx - xs[k]) < tol]
+                if blob:  # above a meeting point (toward the vanishing point): not a new line
+                    merged[blob[0]] = float(xs[k])
+                    continue
                 tracks.append([(float(xs[k]), float(y))])
                 new_active.append(len(tracks) - 1)
         # keep briefly-unmatched tracks alive across small breaks

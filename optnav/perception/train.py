@@ -111,7 +111,7 @@ def train(
             loss.backward()
             opt.step()
             sched.step()
-            losses.append(float(loss))
+            losses.append(float(loss.detach()))
         prob = predict(model, val_set.images)
         val = scores(confusion(prob > 0.5, val_set.masks))
         history.append({"epoch": ep, "loss": float(np.mean(losses)), **{k: round(v, 4) for k, v in val.items()}})

@@ -133,6 +133,13 @@ class SyntheticCamera:
         vy, vx = np.ogrid[-1 : 1 : self.model.height * 1j, -1 : 1 : self.model.width * 1j]
         self._vignette = (1.0 - 0.18 * (vx**2 + vy**2)).astype(np.float32)[..., None]
 
+    @classmethod
+    def from_scenario(cls, scenario, field, seed: int | None = None) -> "SyntheticCamera":
+        """Camera for an episode: ``scenario.camera`` geometry, growth stage from ``scenario.field``."""
+        growth = getattr(scenario.field, "growth_days", Conditions.growth_days)
+        return cls(field, scenario.camera, seed=scenario.seed if seed is None else seed,
+                   conditions=Conditions(growth_days=growth))
+
     # ------------------------------------------------------------------------------------
     def _visible(self, pts, x, y, yaw, roll, pitch, box, margin):
         """Indices of world points inside ``box`` whose projection falls near the image."""

@@ -1,0 +1,85 @@
+"""CRDLD loader: path masks derived from labelled row centre lines (images never copied)."""
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from optnav.perception.datasets import load_crdld, path_mask_from_row_lines
+
+ROOT = Path(__file__).resolve().parents[2] / "shared" / "data" / "crdld"
+needs_data = pytest.mark.skipif(not (ROOT / "val" / "image").is_dir(), reason="CRDLD folder absent")
+
+
+def _label(lines, size=256, thick=7):
+    lab = np.zeros((size, size), np.uint8)
+    for (x0, y0), (x1, y1) in lines:
+        cv2.line(lab, (x0, y0), (x1, y1), 255, thick)
+    return lab > 127
+
+
+def test_derived_mask_between_the_two_centre_lines():
+    # four lines converging to a vanishing point near the top centre
+    vp = (128, 20)
+    lab = _label([((x, 255), vp) for x in (-60, 60, 190, 320)])
+    mask, info = path_mask_from_row_lines(lab)
+    assert mask is not None
+    row = mask[250]
+    cols = np.nonzero(row)[0]
+    # bottom-row band spans between the lines through x = 60 and x = 190 (line centres)
+    assert abs(cols.min() - 61) <= 3 and abs(cols.max() - 189) <= 3
+    assert mask[200, 128] and not mask[250, 30] and not mask[250, 230]
+    assert info["y_top"] > vp[1]  # filled only where the two lines are apart
+
+
+def test_lines_extended_to_the_bottom():
+    # the right line stops at y = 180 (e.g. leaves the crop); it is extended to the bottom
+    lab = _label([((70, 255), (120, 40)), ((200, 180), (140, 40))])
+    mask, _ = path_mask_from_row_lines(lab)
+    assert mask is not None and mask[255].any()
+    assert mask[250, 130]
+
+
+def test_no_mask_when_lines_missing():
+    assert path_mask_from_row_lines(np.zeros((64, 64), bool))[0] is None
+    one = _label([((100, 255), (128, 20))])
+    assert path_mask_from_row_lines(one)[0] is None
+
+
+def test_loader_rejects_other_folders(tmp_path):
+    with pytest.raises(ValueError, match="CRDLD layout"):
+        load_crdld(tmp_path)
+
+
+@needs_data
+def test_loads_real_val_images():
+    data, infos = load_crdld(ROOT / "val", size=(128, 128), limit=12, with_info=True)
+    assert data.images.shape[1:] == (128, 128, 3) and data.masks.shape[1:] == (128, 128)
+    assert len(data) + data.skipped == 12 and len(data) >= 10
+    frac = data.masks.mean(axis=(1, 2))
+    assert np.all(frac > 0.05) and np.all(frac < 0.7)
+    # the robot's bottom centre lies on the derived path in (almost) every frame
+    assert data.masks[:, -3, 60:68].any(axis=1).mean() >= 0.8
+    assert all(len(i["left"]) >= 2 for i in infos)
+
+
+@needs_data
+def test_train_labels_are_resized():
+    data = load_crdld(ROOT / "train", size=(128, 128), limit=6)
+    assert len(data) >= 4 and data.masks.any(axis=(1, 2)).all()
+
+
+CRDLD_W = Path(__file__).resolve().parents[1] / "optnav" / "perception" / "checkpoints" / "unet_crdld.pt"
+
+
+@needs_data
+@pytest.mark.skipif(not CRDLD_W.is_file(), reason="CRDLD checkpoint not present")
+def test_eval_keys_on_a_few_val_images():
+    from optnav.perception.evaluate import evaluate_crdld
+
+    res = evaluate_crdld(ROOT / "val", CRDLD_W, limit=8)
+    for k in ("iou", "f1", "precision", "recall", "pixel_accuracy", "heading_error_deg", "offset_error_frac",
+              "images", "no_path_frames"):
+        assert k in res
+    assert res["images"] >= 6 and 0.0 <= res["iou"] <= 1.0

@@ -1,0 +1,107 @@
+"""U-Net: shapes, checkpoints, bad input, a tiny training run, and the shipped checkpoint."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from optnav.perception.config import CameraConfig, PerceptionConfig  # noqa: E402
+from optnav.perception.datasets import ImageSet, make_sample  # noqa: E402
+from optnav.perception.unet import Segmenter, UNet, load_checkpoint, save_checkpoint, to_tensor  # noqa: E402
+
+SHIPPED = Path(__file__).resolve().parents[1] / "optnav" / "perception" / "checkpoints" / "unet_small.pt"
+
+
+def test_shapes_and_divisibility():
+    m = UNet(depth=3, width=4).eval()
+    with torch.inference_mode():
+        assert m(torch.zeros(2, 3, 64, 48)).shape == (2, 1, 64, 48)
+    with pytest.raises(ValueError, match="divisible by 8"):
+        m(torch.zeros(1, 3, 60, 48))
+    with pytest.raises(ValueError, match="depth"):
+        UNet(depth=0)
+    with pytest.raises(ValueError, match="expected"):
+        to_tensor(np.zeros((10, 10), np.uint8))
+
+
+def test_checkpoint_round_trip_and_bad_files(tmp_path):
+    m = UNet(depth=2, width=4).eval()
+    p = tmp_path / "w.pt"
+    save_checkpoint(p, m, {"input_size": [32, 32], "view": "birdseye"})
+    m2, meta = load_checkpoint(p)
+    x = torch.rand(1, 3, 32, 32)
+    with torch.inference_mode():
+        assert torch.allclose(m(x), m2(x), atol=5e-2)  # float16 storage
+    assert meta["input_size"] == [32, 32]
+    with pytest.raises(ValueError, match="does not exist"):
+        load_checkpoint(tmp_path / "missing.pt")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="not a readable checkpoint"):
+        load_checkpoint(bad)
+    other = tmp_path / "other.pt"
+    torch.save({"hello": 1}, other)
+    with pytest.raises(ValueError, match="not an optnav U-Net"):
+        load_checkpoint(other)
+    seg = Segmenter(p)
+    with pytest.raises(ValueError, match="trained on 32x32"):
+        seg.predict(np.zeros((40, 32, 3), np.uint8))
+    with pytest.raises(ValueError, match="uint8 RGB"):
+        seg.predict(np.zeros((32, 32, 4), np.uint8))
+    assert seg.predict(np.zeros((32, 32, 3), np.uint8)).shape == (32, 32)
+
+
+def _bev_samples(n, split, seed):
+    from optnav.perception.birdseye import BirdsEyeView
+    from optnav.perception.camera_model import CameraModel
+
+    bev = BirdsEyeView.from_config(CameraModel.from_config(CameraConfig()), PerceptionConfig())
+    ims, ms = [], []
+    for i in range(n):
+        img, mask, _ = make_sample(seed + i, split, CameraConfig())
+        ims.append(bev.warp(img))
+        ms.append(bev.warp(mask.astype(np.uint8) * 255, nearest=True) > 127)
+    return ImageSet(np.stack(ims), np.stack(ms), [str(i) for i in range(n)], "birdseye")
+
+
+def test_tiny_training_learns_and_checkpoints(tmp_path):
+    from optnav.perception.train import train
+
+    data = _bev_samples(12, "train", 100)
+    out = tmp_path / "tiny.pt"
+    res = train(data, data, out, depth=2, width=4, epochs=8, batch=4, lr=1e-2, patience=20, progress=False)
+    assert out.is_file()
+    h = res["history"]
+    assert len(h) == 8
+    assert min(e["loss"] for e in h[-3:]) < 0.85 * h[0]["loss"]
+    assert res["best_epoch"] == max(range(8), key=lambda i: h[i]["iou"])  # kept the best validation IoU
+    _, meta = load_checkpoint(out)
+    assert meta["input_size"] == [96, 128] and meta["view"] == "birdseye"
+
+
+@pytest.mark.skipif(not SHIPPED.is_file(), reason="shipped checkpoint not present")
+def test_shipped_checkpoint_segments_heldout_conditions():
+    """Fresh renders with the held-out (strongest shadows, densest weeds) conditions."""
+    from optnav.perception.metrics import segmentation_metrics
+
+    seg = Segmenter(SHIPPED)
+    data = _bev_samples(12, "heldout", 9000)
+    pred = seg.predict(data.images) > 0.5
+    s = segmentation_metrics(pred, data.masks)
+    assert s["iou"] > 0.7 and s["f1"] > 0.8
+
+
+@pytest.mark.skipif(not SHIPPED.is_file(), reason="shipped checkpoint not present")
+def test_pipeline_with_unet_and_wrong_image():
+    from optnav.perception.pipeline import PathPerception
+
+    pipe = PathPerception()
+    img, _, _ = make_sample(4242, "train", CameraConfig())
+    r = pipe.process(img)
+    assert set(r.timings) >= {"warp_ms", "unet_ms", "edges_fit_ms"}
+    with pytest.raises(ValueError, match="camera image"):
+        pipe.process(np.zeros((100, 100, 3), np.uint8))
+    with pytest.raises(ValueError, match="does not exist"):
+        PathPerception(weights="/nonexistent/w.pt")

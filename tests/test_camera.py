@@ -131,3 +131,21 @@ def test_camera_config_rejects_horizon():
 
     with pytest.raises(ConfigError, match="horizon"):
         validate(CameraConfig, {"tilt_deg": 60.0, "vfov_deg": 70.0}, "camera")
+
+
+def test_make_camera_for_a_scenario_field():
+    from optnav.scenario import load_scenario
+    from optnav.sim2d.camera import make_camera
+    from optnav.sim2d.field import generate_field
+
+    sc = load_scenario("default", ["field.growth_days=12", "camera.rate_hz=5"])
+    fld = generate_field(sc.field, sc.seed)
+    cam = make_camera(sc, fld, seed=1)
+    assert cam.rate_hz == 5.0 and cam.conditions.growth_days == 12
+    c = fld.path_centerline(1)
+    i = len(c) // 3
+    d = c[i + 1] - c[i]
+    img, mask = cam.render(c[i, 0], c[i, 1], math.atan2(d[1], d[0]))
+    assert 0.1 < mask.mean() < 0.45
+    # the mask's bottom-centre pixel is on the path the robot stands on
+    assert mask[-1, cam.model.width // 2]

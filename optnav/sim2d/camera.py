@@ -89,6 +89,7 @@ class SyntheticCamera:
         robot_rear: float = 0.125,
     ):
         self.cfg = cfg or CameraConfig()
+        self.rate_hz = float(self.cfg.rate_hz)
         self.model = CameraModel.from_config(self.cfg, width, height)
         self.field = field
         self.conditions = conditions or Conditions()
@@ -135,10 +136,15 @@ class SyntheticCamera:
 
     @classmethod
     def from_scenario(cls, scenario, field, seed: int | None = None) -> "SyntheticCamera":
-        """Camera for an episode: ``scenario.camera`` geometry, growth stage from ``scenario.field``."""
+        """Camera for an episode: ``scenario.camera`` geometry and rate, the crop's growth stage
+        from ``scenario.field.growth_days``, the robot's footprint for its shadow."""
         growth = getattr(scenario.field, "growth_days", Conditions.growth_days)
-        return cls(field, scenario.camera, seed=scenario.seed if seed is None else seed,
-                   conditions=Conditions(growth_days=growth))
+        v = scenario.vehicle
+        cam = cls(field, scenario.camera, seed=scenario.seed if seed is None else seed,
+                  conditions=Conditions(growth_days=growth),
+                  robot_length=v.length, robot_width=v.width, robot_rear=v.rear_overhang)
+        cam.rate_hz = float(scenario.camera.rate_hz)
+        return cam
 
     # ------------------------------------------------------------------------------------
     def _visible(self, pts, x, y, yaw, roll, pitch, box, margin):
@@ -327,3 +333,8 @@ class SyntheticCamera:
         out.__dict__.update(self.__dict__)
         out.conditions = replace(self.conditions, **kw)
         return out
+
+
+def make_camera(scenario, field, seed: int) -> SyntheticCamera:
+    """The episode runner's camera factory (see :meth:`SyntheticCamera.from_scenario`)."""
+    return SyntheticCamera.from_scenario(scenario, field, seed)

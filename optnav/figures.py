@@ -212,7 +212,7 @@ def heatmap(table: pd.DataFrame, x: str, y: str, metric: str, agg: str = "mean",
         ax.set_xlabel(label(x))
         ax.set_ylabel(label(y))
         cb = fig.colorbar(im, ax=ax, shrink=0.9)
-        cb.set_label(f"{label(m)} ({agg})")
+        cb.set_label(f"{label(m)}, {agg} over seeds")
         if annotate and vals.size <= 144:
             finite = vals[np.isfinite(vals)]
             mid = (finite.min() + finite.max()) / 2 if finite.size else 0.0

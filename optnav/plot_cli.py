@@ -60,6 +60,7 @@ def _slug(name: str) -> str:
 def _run_figures(out_dir: Path, table: pd.DataFrame, method: str, fig_dir: Path) -> list[Path]:
     """Lateral error along the path and trajectories per method, from the first seed's artefacts."""
     from optnav import figures
+    from optnav.episode_log import read_log_metadata
     from optnav.metrics import lateral_errors
     from optnav.scenario import scenario_from_dict
 
@@ -77,12 +78,14 @@ def _run_figures(out_dir: Path, table: pd.DataFrame, method: str, fig_dir: Path)
             spec_file = art / "run_spec.json"
             if not logs or not spec_file.exists():
                 continue
-            log = logs[0]
+            # an autonomous trial's log, not the reference driver's recording (gps_trials)
+            log = sorted(logs, key=lambda f: (not f.parent.name.startswith("trial"), f.parent.name == "recording", str(f)))[0]
+            seed = read_log_metadata(log).get("seed")
             from optnav.sim2d.field import generate_field
             from optnav.sim2d.route import coverage_route
 
             scenario = scenario_from_dict(json.loads(spec_file.read_text())["scenario"])
-            fld = generate_field(scenario.field, scenario.seed)
+            fld = generate_field(scenario.field, int(seed) if seed is not None else scenario.seed)
             rte = coverage_route(fld, scenario.route, scenario.vehicle)
             xy = pd.read_parquet(log, columns=["x", "y"]).to_numpy()
             curves[str(name)] = lateral_errors(rte.xy, xy, rte.is_turn, rte.path_index)

@@ -16,6 +16,7 @@ imports neither torch nor JAX.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import importlib
@@ -46,6 +47,7 @@ ARTIFACTS_DIR = "artifacts"
 RESULTS_FILE = "results.parquet"
 SUMMARY_FILE = "sweep.json"
 RUN_SPEC_FILE = "run_spec.json"
+RUN_LOG_FILE = "run.log"
 META_COLUMNS = ["run_id", "index", "variant", "seed", "status", "error", "wall_s", "worker", "finished_at"]
 METRIC_PREFIX = "metric."
 
@@ -108,7 +110,9 @@ def execute_run(spec: RunSpec, run_fn: RunFn | None, artifacts_root: str | None)
         else:
             tmp = tempfile.mkdtemp(prefix=f"optnav-run-{spec.run_id}-")
             out_dir = Path(tmp)
-        metrics = (run_fn or run_experiment)(scenario, out_dir)
+        # the run's prints go to its own log, not through the worker into the progress bar
+        with open(out_dir / RUN_LOG_FILE, "w") as log, contextlib.redirect_stdout(log):
+            metrics = (run_fn or run_experiment)(scenario, out_dir)
         if not isinstance(metrics, Mapping):
             raise TypeError(f"run function returned {type(metrics).__name__}, expected a metrics dict")
         row.update({METRIC_PREFIX + k: v for k, v in flatten_metrics(metrics).items()})

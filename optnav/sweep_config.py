@@ -144,6 +144,7 @@ class SweepConfig(Section):
     variants: dict[str, dict[str, Any]] = Field(default_factory=dict, description="named override sets (methods)")
     keep_artifacts: bool = Field(True, description="keep each run's output folder under DIR/artifacts/")
     one_trial_per_run: bool = Field(True, description="set experiment.trials = 1 unless the sweep sets it")
+    run_plots: bool = Field(False, description="let each run draw its own figures (experiment.plots); off: cheaper runs")
 
     @field_validator("seeds", mode="before")
     @classmethod
@@ -258,6 +259,8 @@ class SweepConfig(Section):
         overrides.update(values)
         if self.one_trial_per_run and "experiment.trials" not in overrides:
             overrides["experiment.trials"] = 1
+        if "experiment.plots" not in overrides:
+            overrides["experiment.plots"] = bool(self.run_plots)
         for key, value in overrides.items():
             set_dotted(data, key, value)
         data["seed"] = int(seed)

@@ -31,3 +31,35 @@ def toy_run(scenario, out_dir: Path) -> dict:
     }
     (out_dir / "metrics.json").write_text(json.dumps(metrics))
     return metrics
+
+
+_COMPILES = {"n": 0}
+
+
+def _count_compiles(event: str, duration: float, **_: object) -> None:
+    if event == "/jax/core/compile/backend_compile_duration":
+        _COMPILES["n"] += 1
+
+
+def real_run_probe(scenario, out_dir: Path) -> dict:
+    """The real experiment, plus what this worker process had to load or compile for it:
+    ``probe.torch_loaded`` / ``probe.jax_loaded`` (after the run) and ``probe.jax_compiles``
+    (XLA compilations during this run), ``probe.pid``."""
+    import sys
+
+    from optnav.sweep import run_experiment
+
+    import jax.monitoring  # the probe itself loads JAX (not torch), to count compilations
+
+    if not _COMPILES.get("registered"):
+        jax.monitoring.register_event_duration_secs_listener(_count_compiles)
+        _COMPILES["registered"] = True
+    before = _COMPILES["n"]
+    metrics = dict(run_experiment(scenario, out_dir))
+    metrics["probe"] = {
+        "torch_loaded": "torch" in sys.modules,
+        "jax_loaded": "jax" in sys.modules,
+        "jax_compiles": _COMPILES["n"] - before,
+        "pid": os.getpid(),
+    }
+    return metrics

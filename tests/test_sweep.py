@@ -55,6 +55,7 @@ def test_grid_design_is_the_full_factorial_times_seeds():
     assert s.scenario["vehicle"]["wheelbase"] == 0.6 and s.scenario["field"]["row_spacing"] == 1.0
     assert s.scenario["seed"] == 1 and s.scenario["route"]["n_paths"] == 2
     assert s.scenario["experiment"]["trials"] == 1  # one trial per run unless the sweep says so
+    assert s.scenario["experiment"]["plots"] is False  # runs skip their own figures unless asked
 
 
 def test_run_id_is_stable_and_order_independent():

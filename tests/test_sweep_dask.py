@@ -96,3 +96,49 @@ def test_external_scheduler_gives_the_same_table_as_local_cluster(dask_cluster, 
     # both worker processes of the external cluster took runs
     assert remote["worker"].nunique() == 2 or len(remote) < 2
     assert not (tmp_path / "remote" / "artifacts").exists()  # keep_artifacts = false
+
+
+REAL = {
+    "name": "real-dask",
+    "base": "default",
+    "seeds": [0, 1],
+    "set": {"field.row_length": 6.0, "route.n_paths": 2, "sim.progress": False},
+    "grid": {"route.speed": [0.6, 0.9]},
+    "keep_artifacts": False,
+}
+
+
+@pytest.mark.slow
+def test_real_runs_on_external_scheduler_match_local_cluster(dask_cluster, tmp_path, monkeypatch):
+    """The real experiment (reference driver, tiny field) through both clusters: same table."""
+    monkeypatch.setenv("PYTHONPATH", str(TESTS))
+    cfg = validate(SweepConfig, REAL)
+    remote, _ = run_sweep(cfg, tmp_path / "remote", scheduler=dask_cluster, progress=False)
+    local, _ = run_sweep(cfg, tmp_path / "local", workers=2, progress=False)
+    assert (remote["status"] == "ok").all() and len(remote) == 4
+    wall = [c for c in remote.columns if "wall_time" in c]  # the runner's own timing
+    pd.testing.assert_frame_equal(_comparable(remote).drop(columns=wall), _comparable(local).drop(columns=wall))
+    assert remote["metric.lateral_error_mean_cm"].between(0.0, 20.0).all()
+
+
+@pytest.mark.slow
+def test_oracle_runs_do_not_load_torch_and_jax_compiles_once_per_worker(tmp_path, monkeypatch):
+    """Visual navigation with oracle perception: no torch in the worker; the second run on the
+    same worker compiles nothing new (the DWA's jitted functions are reused)."""
+    monkeypatch.setenv("PYTHONPATH", str(TESTS))
+    cfg = validate(
+        SweepConfig,
+        {
+            "name": "probe",
+            "base": "paper-vision",
+            "seeds": [0, 1, 2],
+            "set": {"perception.mode": "oracle", "field.row_length": 6.0, "sim.progress": False},
+            "keep_artifacts": False,
+        },
+    )
+    table, summary = run_sweep(cfg, tmp_path / "probe", workers=1, run_fn=sweep_toys.real_run_probe, progress=False)
+    assert (table["status"] == "ok").all(), table["error"].tolist()
+    assert table["metric.probe.pid"].nunique() == 1  # one worker took every run
+    assert not table["metric.probe.torch_loaded"].any()
+    compiles = table.sort_values("finished_at")["metric.probe.jax_compiles"].tolist()
+    assert compiles[0] > 0 and compiles[1:] == [0] * (len(compiles) - 1), compiles

@@ -22,6 +22,7 @@ from optnav.planners.pid import PIDConfig
 from optnav.planners.pure_pursuit import PurePursuitConfig
 from optnav.planners.dwa_config import DWAConfig
 from optnav.planners.visual_navigator import VisualNavConfig
+from optnav.planners.hybrid_navigator import HybridConfig
 from optnav.perception.config import CameraConfig, PerceptionConfig
 from optnav.sim2d.field_config import FieldConfig, RouteConfig
 from optnav.sim2d.physics_config import PhysicsConfig
@@ -87,6 +88,7 @@ class Scenario(Section):
     perception: PerceptionConfig = PerceptionConfig()
     dwa: DWAConfig = DWAConfig()
     visual: VisualNavConfig = VisualNavConfig()
+    hybrid: HybridConfig = HybridConfig()
     experiment: ExperimentConfig = ExperimentConfig()
 
     @model_validator(mode="after")

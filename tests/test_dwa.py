@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from optnav.config import ConfigError, validate
 from optnav.models.bicycle import rollout
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.dwa import DWA, arc_poses, distance_field, field_shape, steer_from_omega
+from optnav.planners.dwa import DWA, arc_poses, distance_field, field_shape, footprint_distance_np, steer_from_omega
 from optnav.planners.dwa_config import DWAConfig
 from optnav.planners.dwa_reference import arc_pose as reference_arc
 from optnav.planners.dwa_reference import reference_evaluate
@@ -45,6 +45,9 @@ def _compare(name: str, v0: float, d0: float, g: tuple[float, float], pts: list[
     # a collision decision right at the safety margin may flip between float32 and float64
     near = np.abs(ref["clearance"] - dwa.cfg.safety_margin) < 1e-4
     assume(not near.any())
+    shape = "circles" if dwa.cfg.obstacle_mode == "field" else dwa.cfg.footprint
+    dist0 = footprint_distance_np(obs, dwa.footprint, shape)
+    assume(not (np.abs(dist0 - dwa.cfg.safety_margin) < 1e-4).any())
     np.testing.assert_allclose(out["v"], ref["v"], rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(out["steer"], ref["steer"], rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(out["omega"], ref["omega"], rtol=1e-5, atol=1e-6)
@@ -56,15 +59,16 @@ def _compare(name: str, v0: float, d0: float, g: tuple[float, float], pts: list[
     if not adm.any():
         assert int(out["n_admissible"]) == 0
         return
-    # min-max normalisation divides by the term's span over the admissible set: compare the
-    # normalised terms where that span is well conditioned for float32 (or exactly zero)
+    # min-max normalisation divides by the term's span over the admissible set, amplifying
+    # float32 rounding by scale/span: compare the normalised terms (and totals) where the span
+    # is at least 5 % of the term's scale (≤ 20× amplification), or exactly zero
     scales = {"heading": math.pi, "clearance": dwa.cfg.clearance_cap, "velocity": VEH.max_speed}
     conditioned = True
     for term, scale in scales.items():
         t_jax, raw = out[f"term_{term}"], ref[f"raw_{term}"][adm]
         assert np.all((t_jax[adm] >= -1e-6) & (t_jax[adm] <= 1 + 1e-6))
         span = float(raw.max() - raw.min())
-        if span > 1e-2 * scale:
+        if span > 0.05 * scale:
             np.testing.assert_allclose(t_jax[adm], ref[f"term_{term}"][adm], rtol=tol, atol=tol)
         elif span > 0:
             conditioned = False
@@ -136,11 +140,20 @@ def test_wall_ahead_makes_fast_candidates_inadmissible():
 
 
 def test_obstacle_in_footprint_stops_safely():
-    dwa = DWA(DWAConfig(v_samples=5, steer_samples=5, obstacle_pad=8), VEH)
+    dwa = DWA(DWAConfig(v_samples=5, steer_samples=5, obstacle_pad=8, ignore_inside=False), VEH)
     plan = dwa.plan(1.0, 0.0, (3.0, 0.0), [[0.3, 0.0]])
     assert not plan.ok and "no admissible" in plan.reason and plan.v == pytest.approx(1.0 - VEH.max_decel * 0.2)
     rest = dwa.plan(0.0, 0.0, (3.0, 0.0), [[0.3, 0.0]])
     assert rest.ok and rest.v == 0.0  # standing still is always admissible
+
+
+def test_obstacles_already_touching_the_footprint_are_ignored():
+    dwa = DWA(DWAConfig(v_samples=5, steer_samples=5, obstacle_pad=8), VEH)
+    touching = [[0.6, 0.32], [0.3, 0.0]]  # inside / within the margin of the chassis at the start
+    plan = dwa.plan(0.5, 0.0, (3.0, 0.0), touching)
+    assert plan.ok and plan.v > 0.5
+    ahead = dwa.plan(0.5, 0.0, (3.0, 0.0), touching + [[1.1, 0.0]])  # a new obstacle ahead still counts
+    assert not ahead.ok or ahead.v < plan.v
 
 
 @settings(max_examples=30, deadline=None)

@@ -19,6 +19,9 @@ at the origin). One planning step:
    to a row of covering circles. They come as a fixed-size padded array with a mask, so
    ``jit`` compiles once per pad size; the 'field' mode instead looks distances up
    bilinearly in a grid built with ``scipy.ndimage.distance_transform_edt``.
+   Obstacles already within the safety margin of the footprint at planning time are
+   dropped (``ignore_inside``): the robot cannot stop before them, and keeping them would
+   leave only v = 0 admissible, freezing it (e.g. entering a row slightly crooked).
 4. **Admissibility.** A candidate is kept if it can stop before the first sampled
    collision on its arc: v ≤ √(2 · dist · a_dec), dist = arc length to the last
    collision-free sample (Fox's dist(v, ω), which depends on the curvature only).
@@ -175,6 +178,13 @@ def rect_clearance(x: Any, y: Any, th: Any, pts: Any, fp: Footprint) -> Any:
     return jnp.sqrt(_min_over_points(pts, sq_dist, jnp.full_like(x, jnp.inf)))
 
 
+def rect_clearance_each(pts: Any, fp: Footprint) -> Any:
+    """(M,) distance of each point to the chassis rectangle at the origin [m]; 0 inside."""
+    qx = jnp.maximum(jnp.abs(pts[:, 0] - fp.cx) - fp.hx, 0.0)
+    qy = jnp.maximum(jnp.abs(pts[:, 1]) - fp.hy, 0.0)
+    return jnp.sqrt(qx * qx + qy * qy)
+
+
 def circle_centres(x: Any, y: Any, th: Any, fp: Footprint) -> tuple[Any, Any]:
     """Footprint circle centres at poses (…,) → arrays (…, n_circles) [m]."""
     a = jnp.asarray(fp.circle_x, dtype=x.dtype)
@@ -221,6 +231,18 @@ def field_shape(cfg: DWAConfig) -> tuple[int, int]:
     x0, x1, y0, y1 = cfg.field_extent
     r = cfg.field_resolution
     return int(math.floor((y1 - y0) / r + 1e-9)) + 1, int(math.floor((x1 - x0) / r + 1e-9)) + 1
+
+
+def footprint_distance_np(points: np.ndarray, fp: Footprint, shape: str) -> np.ndarray:
+    """(M,) distance [m] of each robot-frame point to the footprint at the origin (NumPy; 0 inside)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if shape == "rectangle":
+        qx = np.maximum(np.abs(p[:, 0] - fp.cx) - fp.hx, 0.0)
+        qy = np.maximum(np.abs(p[:, 1]) - fp.hy, 0.0)
+        return np.hypot(qx, qy)
+    cx = np.asarray(fp.circle_x)
+    d = np.hypot(p[:, None, 0] - cx[None, :], p[:, None, 1]) - fp.circle_r
+    return np.maximum(d.min(axis=1), 0.0) if len(p) else np.zeros(0)
 
 
 def distance_field(points: np.ndarray, cfg: DWAConfig) -> np.ndarray:
@@ -280,6 +302,8 @@ class DWA:
         v_col = v_lo + (v_hi - v_lo) * jnp.asarray(self._fv)  # (n_v,)
         d_row = d_lo + (d_hi - d_lo) * jnp.asarray(self._fd)  # (n_δ,)
         k_row = jnp.tan(d_row) / L
+        if cfg.ignore_inside and cfg.obstacle_mode == "points":
+            obstacles = self._drop_inside(obstacles)
 
         # clearance once per (curvature, arc-length sample): (n_δ, J+1)
         s = jnp.asarray(self._s)
@@ -321,6 +345,15 @@ class DWA:
             **{f"term_{k}": val for k, val in terms.items()},
         )
 
+    def _drop_inside(self, pts: Any) -> Any:
+        """Park obstacles already within the safety margin of the footprint at the origin far away."""
+        if self.cfg.footprint == "rectangle":
+            d0 = rect_clearance_each(pts, self.footprint)
+        else:
+            cx = jnp.asarray(self.footprint.circle_x, pts.dtype)
+            d0 = jnp.maximum(jnp.min(jnp.hypot(pts[:, None, 0] - cx[None, :], pts[:, None, 1]), axis=1) - self.footprint.circle_r, 0.0)
+        return jnp.where((d0 <= self.cfg.safety_margin)[:, None], _FAR, pts)
+
     def _evaluate_best(self, v0: Any, steer0: Any, goal: Any, obstacles: Any) -> Any:
         """The chosen candidate packed in one small array (one device → host transfer)."""
         out = self._evaluate(v0, steer0, goal, obstacles)
@@ -354,7 +387,10 @@ class DWA:
             pts = np.zeros((0, 2)) if obstacles is None else np.asarray(obstacles, dtype=np.float64).reshape(-1, 2)
             if mask is not None:
                 pts = pts[np.asarray(mask, dtype=bool)]
-            return jnp.asarray(distance_field(pts[np.isfinite(pts).all(axis=1)], self.cfg))
+            pts = pts[np.isfinite(pts).all(axis=1)]
+            if self.cfg.ignore_inside:
+                pts = pts[footprint_distance_np(pts, self.footprint, "circles") > self.cfg.safety_margin]
+            return jnp.asarray(distance_field(pts, self.cfg))
         if isinstance(obstacles, jax.Array) and obstacles.shape == (self.cfg.obstacle_pad, 2) and mask is None:
             return obstacles  # already padded on device
         return jnp.asarray(self.pad_obstacles(obstacles, mask))

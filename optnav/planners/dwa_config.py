@@ -29,6 +29,9 @@ class DWAConfig(Section):
     velocity_weight: float = Field(0.2, ge=0.0, le=1e3, description="γ, gain of the forward-velocity critic")
     clearance_cap: float = Field(0.5, gt=0.0, le=100.0, description="clearance beyond this counts as free [m] (Fox's constant for no obstacle)")
     safety_margin: float = Field(0.02, ge=0.0, le=5.0, description="footprint-to-obstacle distance that counts as a collision [m]")
+    ignore_inside: bool = Field(
+        True, description="drop obstacles already within safety_margin of the footprint at planning time (they cannot be avoided and would freeze the robot)"
+    )
     footprint: Literal["rectangle", "circles"] = Field(
         "rectangle", description="exact chassis rectangle (points mode) or a row of covering circles (needed by the field mode)"
     )

@@ -85,6 +85,11 @@ def reference_evaluate(
     """Every candidate's terms, as :meth:`optnav.planners.dwa.DWA.evaluate` returns them."""
     fp = Footprint.from_vehicle(vehicle, cfg.footprint_circles)
     pts = np.zeros((0, 2)) if obstacles is None else np.asarray(obstacles, dtype=np.float64).reshape(-1, 2)
+    if cfg.ignore_inside:  # obstacles already touching the footprint at the start are dropped
+        shape = "circles" if cfg.obstacle_mode == "field" else cfg.footprint
+        keep = [rect_distance((0.0, 0.0, 0.0), pts[i : i + 1], fp) if shape == "rectangle"
+                else circles_distance_points((0.0, 0.0, 0.0), pts[i : i + 1], fp) for i in range(len(pts))]
+        pts = pts[np.array(keep, dtype=float) > cfg.safety_margin] if len(pts) else pts
     grid = distance_field(pts, cfg) if cfg.obstacle_mode == "field" else None
     gx, gy = float(goal_xy[0]), float(goal_xy[1])
     v_lo, v_hi, d_lo, d_hi = (float(b) for b in window_bounds(cfg, vehicle, v0, steer0, xp=np))

@@ -1,0 +1,94 @@
+"""The ``hybrid_trials`` experiment: the paper's Figure 13 — GPS + U-Net + DWA over the full route.
+
+As ``gps_trials``: the reference driver records the route's GPS fixes once (seed
+``scenario.seed``), then ``experiment.trials`` runs of the hybrid navigator follow the
+recording (seeds seed+1 … seed+N). Metrics overall / rows / turns against the route and
+crop contacts come from the runner; added per trial: the time share of each navigator mode
+and the number of mode switches (every switch is in ``events.json`` with its reason).
+
+Writes ``metrics.json`` (means over trials + ``trials`` + ``paper_comparison`` beside the
+paper's 12.1 / 9.5 / 14.6 cm), ``waypoints.csv``, ``recording/``, ``trial_<i>/`` and
+``figure13_trajectories.{png,pdf}`` / ``figure13_lateral_error.{png,pdf}``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+PAPER_CM = {"overall": 12.1, "rows": 9.5, "turns": 14.6}
+
+
+def mode_shares(result) -> dict[str, Any]:
+    """Fraction of control ticks in each navigator mode and the count of mode switches."""
+    from optnav.planners.hybrid_navigator import MODES
+
+    out: dict[str, Any] = {}
+    if "mode" in result.log.columns:
+        m = result.log["mode"].to_numpy()
+        for name, code in MODES.items():
+            out[f"mode_share_{name}"] = float(np.mean(m == code))
+    out["mode_switches"] = int(sum(1 for _, e in result.events if e.startswith("mode ")))
+    return out
+
+
+def paper_comparison(metrics: dict[str, Any]) -> dict[str, Any]:
+    ours = {
+        "overall": metrics.get("lateral_error_mean_cm"),
+        "rows": metrics.get("lateral_error_rows_mean_cm"),
+        "turns": metrics.get("lateral_error_turns_mean_cm"),
+    }
+    fmt = lambda v: "n/a" if v is None else f"{v:.1f}"  # noqa: E731
+    text = (
+        f"mean lateral deviation overall / rows / turns {fmt(ours['overall'])} / {fmt(ours['rows'])} / "
+        f"{fmt(ours['turns'])} cm vs the paper's {PAPER_CM['overall']} / {PAPER_CM['rows']} / {PAPER_CM['turns']} cm; "
+        f"crop contacts {metrics.get('crop_contacts')}"
+    )
+    return {"paper_cm": PAPER_CM, "ours_cm": ours, "text": text}
+
+
+def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict[str, Any]:
+    from optnav.episode import run_episode
+    from optnav.episode_log import write_json
+    from optnav.experiments.gps_trials import mean_metrics, trial_extras
+    from optnav.experiments.single import write_episode
+    from optnav.planners.global_path import GlobalPath
+    from optnav.plots_gps import plot_lateral_error, plot_trajectories
+    from optnav.reference_driver import write_waypoints_csv
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    recording_metrics = None
+    if waypoints is None:
+        rec = run_episode(scenario, controller="reference", seed=scenario.seed, progress=progress)
+        recording_metrics = write_episode(rec, out_dir / "recording")
+        waypoints = rec.waypoints
+    write_waypoints_csv(out_dir / "waypoints.csv", waypoints)
+
+    results, trials, path = [], [], None
+    for i in range(1, scenario.experiment.trials + 1):
+        res = run_episode(scenario, seed=scenario.seed + i, progress=progress, waypoints=waypoints)
+        if path is None:
+            path = GlobalPath.from_waypoints(waypoints, res.field.geo, scenario.navigation.path)
+        res.metrics.update(trial_extras(res, path))
+        res.metrics.update(mode_shares(res))
+        write_episode(res, out_dir / f"trial_{i}")
+        results.append(res)
+        trials.append(dict(res.metrics))
+
+    metrics = mean_metrics(trials)
+    metrics["experiment"] = "hybrid_trials"
+    metrics["perception"] = scenario.perception.mode
+    metrics["n_trials"] = len(trials)
+    metrics["crop_contacts_total"] = int(sum(t.get("crop_contacts", 0) for t in trials))
+    metrics["trials"] = trials
+    metrics["recording"] = recording_metrics
+    metrics["paper_comparison"] = paper_comparison(metrics)
+    plot_trajectories(results, path, out_dir / "figure13_trajectories")
+    plot_lateral_error(results, out_dir / "figure13_lateral_error")
+    write_json(out_dir / "metrics.json", metrics)
+    print(f"paper comparison: {metrics['paper_comparison']['text']}", file=sys.stdout)
+    return metrics

@@ -1,0 +1,263 @@
+"""The paper's third solution (§2.6): GPS as the global planner, vision + DWA as the local planner.
+
+Every tick the GPS navigator (two-stage EKF, recorded path in the EKF frame, pure pursuit)
+runs, so localisation and the fallback command are always current. The command actually
+sent depends on the mode:
+
+========  ====================================================================================
+``dwa``     goal = the recorded GPS path ``perception.goal_distance`` ahead of the robot's
+            projection (robot frame), obstacles = the boundary points vision sees → DWA → PID
+``gps``     pure pursuit on the GPS path (vision reports no path: row ends, headland, camera
+            dropout; or vision disagrees with the GPS path; or a turn is ahead)
+``vision``  GPS lost in a row: goal and obstacles from vision alone (the visual navigator)
+``stop``    neither source usable for ``stop_timeout``: brake, then report why
+========  ====================================================================================
+
+Every switch is an ``Action.events`` entry ``"mode A->B: reason"``; ``info['mode']`` holds
+the mode's code (:data:`MODES`) each tick.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from pydantic import Field
+
+from optnav.config import Section
+from optnav.messages import Action, EpisodeContext, Observation
+from optnav.planners.visual_navigator import DWA_INFO_KEYS, DWAStep, PathMemory, SeenPath, make_perception, to_frame
+
+MODES = {"wait": 0.0, "gps": 1.0, "dwa": 2.0, "vision": 3.0, "stop": 4.0}
+
+
+class HybridConfig(Section):
+    """Mode switching of the hybrid navigator (scenario section ``hybrid``)."""
+
+    vision_timeout: float = Field(0.35, gt=0.0, le=30.0, description="no path seen for this long → GPS pure pursuit [s]")
+    vision_confirm: int = Field(3, ge=1, le=100, description="consecutive frames with a path before DWA takes over again")
+    gps_timeout: float = Field(1.0, gt=0.0, le=60.0, description="no GPS fix fused for this long → GPS lost [s]")
+    stop_timeout: float = Field(3.0, gt=0.0, le=600.0, description="GPS lost and no path for this long → stop [s]")
+    max_offset_disagreement: float = Field(0.3, gt=0.0, le=5.0, description="vision centreline vs GPS path lateral gap that makes vision untrusted [m]")
+    max_heading_disagreement_deg: float = Field(20.0, gt=0.0, le=180.0, description="vision vs GPS path heading gap that makes vision untrusted [deg]")
+    turn_curvature: float = Field(0.25, gt=0.0, le=100.0, description="GPS path curvature within turn_lookahead that counts as a turn (pure pursuit) [1/m]")
+    turn_lookahead: float = Field(1.5, ge=0.0, le=20.0, description="how far ahead on the GPS path to look for a turn [m]")
+    entry_heading_deg: float = Field(25.0, gt=0.0, le=180.0, description="robot heading vs the seen centreline must be within this to hand over to DWA [deg]")
+    goal_corridor: float = Field(0.05, ge=0.0, le=5.0, description="the GPS goal is moved to within this of the seen centreline (vision bounds the global plan) [m]")
+    blocked_timeout: float = Field(1.0, gt=0.0, le=60.0, description="DWA commanding (near) standstill this long → pure pursuit [s]")
+    pp_turn_lookahead: float = Field(0.5, gt=0.05, le=20.0, description="pure-pursuit look-ahead where the GPS path ahead curves (turns) [m]")
+    stop_speed: float = Field(0.03, ge=0.0, le=1.0, description="speed below which a stopping robot counts as stopped [m/s]")
+
+
+INFO_KEYS = DWA_INFO_KEYS + ("mode", "perc_ok", "perc_age", "gps_age", "vision_gap_m", "vision_gap_deg", "v_target_hybrid")
+
+
+class HybridNavigator:
+    """Controller: GPS global path + vision/DWA local planner. Factory: ``HybridNavigator(scenario)``."""
+
+    name = "hybrid"
+    needs_camera = True
+
+    def __init__(self, scenario) -> None:
+        from optnav.planners.gps_navigator import GPSNavigator
+        from optnav.planners.pid import PID, PIDConfig
+
+        self.scenario = scenario
+        self.cfg: HybridConfig = getattr(scenario, "hybrid", None) or HybridConfig()
+        self.gps = GPSNavigator(scenario)
+        self.perceive = make_perception(scenario)
+        self.step_dwa = DWAStep(scenario)
+        self.step_dwa.warm_up()
+        self.goal_distance = float(scenario.perception.goal_distance)
+        self._pid_cls, self._pid_cfg = PID, getattr(scenario, "pid", None) or PIDConfig()
+        visual = getattr(scenario, "visual", None)
+        self.memory_s = visual.memory if visual is not None else 0.35
+
+    @property
+    def waypoints(self):  # not a recorder
+        return None
+
+    def reset(self, ctx: EpisodeContext) -> None:
+        self.gps.reset(ctx)
+        self.dt = ctx.dt
+        self.pid = self._pid_cls(self._pid_cfg.model_copy(update={"dt": ctx.dt}))
+        self.memory = PathMemory(self.memory_s)
+        self.step_dwa.reset()
+        self.mode = "wait"
+        self.streak = 0  # consecutive frames with a path
+        self.last_fix_t = -math.inf
+        self.fused = 0
+        self.lost_since: float | None = None
+        self.stopping = ""
+        self.last_steer = 0.0
+        self.max_dsteer = ctx.scenario.vehicle.max_steer_rate * ctx.dt
+        self.slow_since: float | None = None
+        self.blocked_until = -math.inf
+        from optnav.planners.pure_pursuit import PurePursuit
+
+        self.pp = PurePursuit(self.gps.pp_cfg, ctx.scenario.vehicle)
+
+    # ------------------------------------------------------------------ helpers
+
+    def _gps_health(self, t: float) -> bool:
+        c = self.gps.localizer.counters
+        if c.gps_fused > self.fused:
+            self.fused = c.gps_fused
+            self.last_fix_t = t
+        return t - self.last_fix_t <= self.cfg.gps_timeout
+
+    def _vision_state(self, obs: Observation, pose_local: np.ndarray) -> tuple[bool, str]:
+        if obs.camera is not None:
+            res = self.perceive(obs.camera)
+            self.memory.add(SeenPath(obs.t, pose_local.copy(), res))
+            self.streak = self.streak + 1 if res.ok else 0
+        age = self.memory.age(obs.t)
+        if age > self.cfg.vision_timeout:
+            return False, self.memory.last_reason or "no path detected"
+        return True, ""
+
+    def _path_checks(self, pose: np.ndarray, s: float, info: dict) -> tuple[bool, str]:
+        """Does vision agree with the GPS path here, and is the path straight ahead (a row)?"""
+        path = self.gps.path
+        if self._turn_ahead(s, self.cfg.turn_lookahead):
+            return False, "turn ahead on the GPS path"
+        res = self.memory.last.result
+        foot = path.point_at(s)
+        path_y = float(to_frame(pose, foot[None])[0, 1])
+        gap = abs(float(res.lateral_offset) - path_y)
+        dh = abs(math.remainder(float(path.heading_at(s)) - float(pose[2]) - float(res.heading_error), 2 * math.pi))
+        info.update(vision_gap_m=gap, vision_gap_deg=math.degrees(dh))
+        if gap > self.cfg.max_offset_disagreement:
+            return False, f"vision centreline {gap:.2f} m off the GPS path"
+        if math.degrees(dh) > self.cfg.max_heading_disagreement_deg:
+            return False, f"vision heading {math.degrees(dh):.0f} deg off the GPS path"
+        return True, ""
+
+    def _turn_ahead(self, s: float, distance: float) -> bool:
+        path = self.gps.path
+        ds = np.linspace(s, min(s + distance, path.length), 8)
+        return bool(np.max(np.abs(path.curvature_at(ds))) > self.cfg.turn_curvature)
+
+    def _pursuit(self, pose: np.ndarray, s: float) -> tuple[float, float]:
+        """Pure pursuit on the GPS path, with a short look-ahead where it curves so turns are not cut."""
+        path = self.gps.path
+        ld = self.cfg.pp_turn_lookahead if self._turn_ahead(s, self.pp.cfg.lookahead) else self.pp.cfg.lookahead
+        goal = path.point_at(min(s + ld, path.length))
+        out = self.pp.command(pose, goal)
+        return out.speed, out.steer
+
+    def _bounded_goal(self, goal: np.ndarray, pose_local: np.ndarray) -> np.ndarray:
+        """Move the GPS goal laterally to within ``goal_corridor`` of the centreline vision sees.
+
+        A recorded path can be tens of cm off the row (an RTK-float stretch while recording);
+        the rows are where the camera says they are.
+        """
+        cl = self.memory.centerline(pose_local)
+        if len(cl) < 2:
+            return goal
+        order = np.argsort(cl[:, 0])
+        yc = float(np.interp(goal[0], cl[order, 0], cl[order, 1]))
+        w = self.cfg.goal_corridor
+        return np.array([goal[0], min(max(goal[1], yc - w), yc + w)])
+
+    def _switch(self, new: str, reason: str, events: list[str]) -> None:
+        if new != self.mode:
+            events.append(f"mode {self.mode}->{new}: {reason}")
+            if new in ("gps", "stop"):
+                self.streak = 0  # DWA again only after vision_confirm fresh frames
+            self.mode = new
+
+    # ------------------------------------------------------------------ protocol
+
+    def step(self, obs: Observation) -> Action:
+        a_gps = self.gps.step(obs)
+        loc = self.gps.localizer
+        info = {k: math.nan for k in INFO_KEYS}
+        info.update(a_gps.info)
+        events = list(a_gps.events)
+        if not loc.ready or self.gps.path is None:
+            info["mode"] = MODES["wait"]
+            return Action(motor=0.0, steer=0.0, info=info, events=tuple(events))
+
+        from optnav.estimation.ekf import V
+
+        t = obs.t
+        pose_local = loc.local.pose
+        pose = loc.pose
+        v_est = float(loc.global_.x[V])
+        gps_ok = self._gps_health(t)
+        vis_ok, vis_reason = self._vision_state(obs, pose_local)
+        info.update(gps_age=min(t - self.last_fix_t, 1e3), perc_age=min(self.memory.age(t), 1e3), perc_ok=float(vis_ok))
+
+        if a_gps.done:
+            self._switch("stop", a_gps.stop_reason, events)
+            return Action(motor=0.0, steer=self.last_steer, info=info, events=tuple(events), done=True,
+                          stop_reason=a_gps.stop_reason)
+
+        # --- choose the mode
+        s = float(info.get("path_s", math.nan))
+        if vis_ok and gps_ok:
+            agree, why = self._path_checks(pose, s, info)
+            if not agree:
+                vis_ok, vis_reason = False, why
+        if vis_ok and self.mode not in ("dwa", "vision"):
+            # hand over once pure pursuit has pointed the robot roughly along the row it sees
+            dh = abs(math.degrees(float(self.memory.last.result.heading_error)))
+            if dh > self.cfg.entry_heading_deg:
+                vis_ok, vis_reason = False, "path detected, aligning with the row first"
+        if t < self.blocked_until:
+            vis_ok, vis_reason = False, "DWA blocked: no way ahead between the boundaries"
+        confirmed = vis_ok and (self.mode in ("dwa", "vision") or self.streak >= self.cfg.vision_confirm)
+        if self.stopping:
+            new, reason = "stop", self.stopping
+        elif gps_ok and confirmed:
+            new, reason = "dwa", ("path detected" if self.mode != "vision" else "GPS back")
+        elif gps_ok:
+            new, reason = "gps", (vis_reason if not vis_ok else "waiting for a steady path")
+        elif confirmed:
+            new, reason = "vision", f"GPS lost (no fix for {t - self.last_fix_t:.1f} s)"
+        else:
+            self.lost_since = t if self.lost_since is None else self.lost_since
+            if t - self.lost_since >= self.cfg.stop_timeout:
+                self.stopping = f"GPS lost and {vis_reason or 'no path'} for {self.cfg.stop_timeout:.1f} s"
+                new, reason = "stop", self.stopping
+            else:  # coast on the EKF's dead-reckoning along the GPS path for a moment
+                new, reason = "gps", f"GPS lost and {vis_reason or 'no path'}: dead-reckoning"
+        if new != "gps" or gps_ok:
+            self.lost_since = None if (gps_ok or confirmed) else self.lost_since
+        self._switch(new, reason, events)
+        info["mode"] = MODES[self.mode]
+
+        # --- command
+        if self.mode == "stop":
+            v_target, steer = 0.0, self.last_steer
+            if abs(v_est) <= self.cfg.stop_speed:
+                return Action(motor=0.0, steer=steer, info=info, events=tuple(events), done=True,
+                              stop_reason=f"stopped safely: {self.stopping}")
+        elif self.mode == "gps":
+            v_target, steer = self._pursuit(pose, s)
+        else:
+            if self.mode == "dwa":
+                path = self.gps.path
+                goal_w = path.point_at(min(s + self.goal_distance, path.length))
+                goal = self._bounded_goal(to_frame(pose, np.asarray(goal_w, dtype=float)[None])[0], pose_local)
+            else:
+                goal = self.memory.goal(pose_local)
+            obstacles = self.memory.obstacles(t, pose_local, self.step_dwa.cfg.obstacle_pad)
+            self.step_dwa.last_steer = self.last_steer
+            plan, dinfo = self.step_dwa(v_est, goal, obstacles)
+            info.update(dinfo)
+            v_target, steer = plan.v, plan.steer
+            if plan.v < 0.05 and self.mode == "dwa":
+                self.slow_since = t if self.slow_since is None else self.slow_since
+                if t - self.slow_since >= self.cfg.blocked_timeout:
+                    self.blocked_until = t + 2.0  # let pure pursuit move the robot before trying again
+                    self.streak = 0
+            else:
+                self.slow_since = None
+        steer = min(max(steer, self.last_steer - self.max_dsteer), self.last_steer + self.max_dsteer)
+        self.last_steer = steer
+        info["v_target_hybrid"] = v_target
+        motor = self.pid.step(v_target, v_est, self.dt)
+        return Action(motor=motor, steer=steer, info=info, events=tuple(events))

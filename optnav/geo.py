@@ -8,6 +8,7 @@ ENU to well under a millimetre over a field-sized area.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from pyproj import CRS, Transformer
@@ -49,7 +50,12 @@ class GeoReference:
 
 
 def utm_crs_for(lat: float, lon: float) -> CRS:
-    """The WGS 84 UTM CRS whose zone contains (lat, lon) [deg] (handles Norway/Svalbard)."""
+    """The WGS 84 UTM CRS whose zone contains (lat, lon) [deg] (from the EPSG database)."""
+    return _utm_crs_cached(round(float(lat), 4), round(float(lon), 4))
+
+
+@lru_cache(maxsize=256)
+def _utm_crs_cached(lat: float, lon: float) -> CRS:
     eps = 1e-6
     infos = query_utm_crs_info(
         datum_name="WGS 84",

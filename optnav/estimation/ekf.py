@@ -11,7 +11,8 @@ Prediction (constant turn rate and acceleration, Euler over dt):
 Updates are partial (each sensor observes a subset of the state, as robot_localization's
 per-sensor boolean vectors). Every update is gated: with innovation ν and its covariance
 S = H P Hᵀ + R, the measurement is rejected when √(νᵀ S⁻¹ ν) > gate (Mahalanobis). The
-covariance update uses the Joseph form, which keeps P symmetric positive definite.
+covariance update uses the Joseph form (vector updates) or the exact scalar form with
+re-symmetrisation (direct observations of one state), keeping P symmetric positive definite.
 """
 
 from __future__ import annotations
@@ -102,20 +103,34 @@ class EKF:
         self.accepted += 1
         return True, d
 
-    def _rows(self, idx: Sequence[int]) -> np.ndarray:
-        H = np.zeros((len(idx), N_STATE))
-        for r, i in enumerate(idx):
-            H[r, i] = 1.0
-        return H
-
     def update_state(self, idx: Sequence[int], z: Sequence[float], sigma: Sequence[float], gate: float = math.inf) -> tuple[bool, float]:
-        """Direct observation of state components ``idx`` (yaw residuals are wrapped)."""
-        z = np.asarray(z, dtype=float)
-        nu = z - self.x[list(idx)]
-        for r, i in enumerate(idx):
+        """Direct observation of state components ``idx`` (yaw residuals are wrapped).
+
+        With a diagonal R this equals the stacked update; it is done as sequential scalar
+        updates (no matrix inverse: the hot path of the 20 Hz loop), each gated on its own.
+        Returns (all accepted, largest Mahalanobis distance).
+        """
+        ok_all, d_max = True, 0.0
+        P, x = self.P, self.x
+        for i, zi, si in zip(idx, z, sigma):
+            nu = float(zi) - x[i]
             if i == YAW:
-                nu[r] = _wrap(nu[r])
-        return self.update(nu, self._rows(idx), np.diag(np.asarray(sigma, dtype=float) ** 2), gate)
+                nu = _wrap(nu)
+            S = P[i, i] + si * si
+            d = abs(nu) / math.sqrt(S) if S > 0.0 else math.inf
+            d_max = max(d_max, d)
+            if not math.isfinite(d) or d > gate:
+                self.rejected += 1
+                ok_all = False
+                continue
+            K = P[:, i] / S
+            x += K * nu
+            P -= np.outer(K, P[i, :])  # (I − K Hᵢ) P, exact for a scalar observation of state i
+            P += P.T
+            P *= 0.5  # keep it symmetric against round-off
+            self.accepted += 1
+        x[YAW] = _wrap(x[YAW])
+        return ok_all, d_max
 
     def update_position(self, xy: Sequence[float], sigma: float, antenna_x: float = 0.0, gate: float = math.inf) -> tuple[bool, float]:
         """A position fix of an antenna ``antenna_x`` [m] ahead of the rear axle (world frame)."""

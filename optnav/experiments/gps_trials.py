@@ -1,7 +1,8 @@
 """The paper's GPS experiment (§3, Figure 11): record a route, then follow it autonomously N times.
 
 1. The reference driver covers the route once (seed ``scenario.seed``) and records every GPS
-   fix as a waypoint — the paper's manually driven recording run. (``waypoints=`` skips it.)
+   fix as a waypoint — the paper's manually driven recording run, with RTK fix throughout
+   unless ``navigation.record_rtk_only = false`` (see :func:`record`). ``waypoints=`` skips it.
 2. ``experiment.trials`` autonomous runs (paper: 4) with ``scenario.controller.kind``
    (default ``gps``: EKF + pure pursuit + PID) follow the recording, with seeds seed+1 … seed+N:
    new rough-ground, sensor-noise and plant-scatter draws on the same field layout.
@@ -110,6 +111,20 @@ def paper_comparison(mean_cm: float | None, recorded_cm: float | None, n: int) -
     }
 
 
+def record(scenario, progress: bool = False):
+    """The recording run: the reference driver over the route with seed ``scenario.seed``.
+
+    With ``navigation.record_rtk_only`` the receiver keeps RTK fix for this run (no float
+    episodes): a float stretch in a recording is a path offset of tens of centimetres that
+    every trial would then faithfully follow into the crop.
+    """
+    rec_sc = scenario
+    if scenario.navigation.record_rtk_only:
+        gps = scenario.sensors.gps.model_copy(update={"float_probability": 0.0})
+        rec_sc = scenario.model_copy(update={"sensors": scenario.sensors.model_copy(update={"gps": gps})})
+    return run_episode(rec_sc, controller="reference", seed=scenario.seed, progress=progress)
+
+
 def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict[str, Any]:
     """Record (unless ``waypoints`` is given), run the trials, write metrics and figures."""
     from optnav.plots_gps import plot_lateral_error, plot_trajectories
@@ -122,7 +137,7 @@ def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict
         GlobalPath.from_waypoints(waypoints, None, scenario.navigation.path)
     out_dir.mkdir(parents=True, exist_ok=True)
     if waypoints is None:
-        rec = run_episode(scenario, controller="reference", seed=scenario.seed, progress=progress)
+        rec = record(scenario, progress)
         recording_metrics = write_episode(rec, out_dir / "recording")
         waypoints = rec.waypoints
     write_waypoints_csv(out_dir / "waypoints.csv", waypoints)

@@ -42,7 +42,11 @@ class NavigationConfig(Section):
     path: GlobalPathConfig = GlobalPathConfig()
     end_tolerance: float = Field(0.0, ge=0.0, le=10.0, description="done when the estimate is this close to (or past) the path's end [m]")
     speed_source: str = Field("ekf", pattern="^(ekf|encoders)$", description="speed fed to the PID: 'ekf' or raw 'encoders'")
-    start_search: float = Field(3.0, gt=0.0, le=1000.0, description="the robot is matched to the first this-many metres of the path at start [m]")
+    record_rtk_only: bool = Field(
+        True,
+        description="the gps_trials recording run keeps RTK fix throughout (sensors.gps.float_probability = 0 for it), "
+        "as a researcher re-drives a recording that dropped to float; the trials keep the scenario's GPS",
+    )
 
 
 class GPSNavigator:

@@ -1,0 +1,141 @@
+"""The GPS navigator end to end: the README example, the controller in the simulator, the experiment."""
+
+from __future__ import annotations
+
+import json
+import runpy
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from optnav.config import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = [  # 3 rows of 8 m joined by two headland U-turns (skipping one path each)
+    "field.n_plots=2",
+    "field.row_length=8.0",
+    "route.n_paths=3",
+    "experiment.trials=2",
+]
+
+
+def test_readme_example_runs_without_the_simulator_and_tracks(capsys):
+    runpy.run_path(str(ROOT / "examples" / "gps_kinematic.py"), run_name="__main__")
+    out = capsys.readouterr().out
+    mean_cm = float(out.split("mean ")[1].split(" cm")[0])
+    max_cm = float(out.split("max ")[1].split(" cm")[0])
+    assert mean_cm < 2.0 and max_cm < 5.0
+    assert len(Path(ROOT / "examples" / "gps_kinematic.py").read_text().splitlines()) <= 20
+
+
+def test_planners_and_estimation_import_without_the_simulator():
+    code = (
+        "import sys; import optnav.planners, optnav.estimation, optnav.planners.gps_navigator; "
+        "bad = [m for m in sys.modules if m.startswith('optnav.sim2d')]; print(bad); assert not bad"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+@pytest.fixture(scope="module")
+def recording():
+    from optnav.experiments.gps_trials import record
+    from optnav.scenario import load_scenario
+
+    sc = load_scenario("paper-gps", SMALL)
+    return sc, record(sc)
+
+
+def test_gps_navigator_follows_the_recording_with_ekf_and_logs_its_error(recording):
+    from optnav.episode import run_episode
+    from optnav.experiments.gps_trials import trial_extras
+    from optnav.planners.global_path import GlobalPath
+
+    sc, rec = recording
+    res = run_episode(sc, controller="gps", seed=1, waypoints=rec.waypoints)
+    m = res.metrics
+    assert m["stop_reason"] in ("route end reached", "path end reached")
+    assert m["route_completed"]
+    assert m["lateral_error_mean_cm"] < 5.0
+    assert m["lateral_error_rows_mean_cm"] < m["lateral_error_turns_mean_cm"]
+    log = res.log
+    for key in ("est_x", "est_y", "est_yaw", "est_err_m"):
+        assert key in log.columns
+    err = log["est_err_m"].to_numpy()
+    assert np.isfinite(err).sum() > 0.9 * len(err)
+    assert np.nanmean(err) < 0.03
+    extra = trial_extras(res, GlobalPath.from_waypoints(rec.waypoints, res.field.geo, sc.navigation.path))
+    assert extra["crop_contacts_rows"] == 0
+
+
+def test_nan_gps_fixes_in_a_run_are_dropped_and_counted(recording):
+    from optnav.episode import run_episode
+    from optnav.scenario import load_scenario
+
+    sc, rec = recording
+    sc_nan = load_scenario("paper-gps", SMALL + ["sensors.gps.nan_probability=0.05"])
+    res = run_episode(sc_nan, controller="gps", seed=1, waypoints=rec.waypoints)
+    dropped = res.log["gps_dropped"].iloc[-1]
+    assert dropped >= res.metrics["sensors_gps_nan_fixes"] > 0
+    assert np.isfinite(res.log[["est_x", "est_y"]].to_numpy()[-100:]).all()
+    assert res.metrics["lateral_error_mean_cm"] < 5.0
+
+
+def test_navigator_refuses_missing_or_bad_waypoints():
+    from optnav.episode import run_episode
+    from optnav.scenario import load_scenario
+
+    sc = load_scenario("paper-gps", SMALL)
+    with pytest.raises(ConfigError, match="needs recorded waypoints"):
+        run_episode(sc, controller="gps", seed=1, max_time=1.0)
+    with pytest.raises(ConfigError, match="need at least 4"):
+        run_episode(sc, controller="gps", seed=1, waypoints=np.array([[31.47, -83.52], [31.4701, -83.52], [31.4702, -83.52]]), max_time=1.0)
+
+
+def test_trial_means_and_paper_comparison():
+    from optnav.experiments.gps_trials import mean_metrics, paper_comparison
+
+    trials = [
+        {"lateral_error_mean_cm": 2.0, "route_completed": True, "crop_contacts": 0, "controller": "gps", "x": None},
+        {"lateral_error_mean_cm": 4.0, "route_completed": False, "crop_contacts": 2, "controller": "gps", "x": 1.0},
+    ]
+    m = mean_metrics(trials)
+    assert m == {"lateral_error_mean_cm": 3.0, "route_completed": False, "crop_contacts": 1.0, "controller": "gps", "x": 1.0}
+    pc = paper_comparison(4.15, 3.0, 4)
+    assert pc["ratio"] == pytest.approx(0.5) and "8.3 cm" in pc["text"] and "4 trial" in pc["text"]
+
+
+@pytest.mark.slow
+def test_gps_trials_experiment_writes_metrics_and_figures(tmp_path):
+    from optnav.experiments import run_experiment
+    from optnav.scenario import load_scenario
+
+    sc = load_scenario("paper-gps", SMALL)
+    m = run_experiment(sc, tmp_path / "out")
+    out = tmp_path / "out"
+    on_disk = json.loads((out / "metrics.json").read_text())
+    assert on_disk["n_trials"] == 2 and len(on_disk["trials"]) == 2
+    assert on_disk["lateral_error_mean_cm"] == pytest.approx(np.mean([t["lateral_error_mean_cm"] for t in on_disk["trials"]]))
+    assert [t["seed"] for t in on_disk["trials"]] == [1, 2]
+    assert on_disk["paper_comparison"]["paper_cm"] == 8.3
+    assert "8.3 cm" in on_disk["paper_comparison"]["text"]
+    for name in ("gps_trajectories", "gps_lateral_error"):
+        assert (out / f"{name}.png").stat().st_size > 1000
+        assert (out / f"{name}.pdf").stat().st_size > 1000
+    assert (out / "waypoints.csv").is_file() and (out / "trial_1" / "metrics.json").is_file()
+    assert m["crop_contacts_rows"] == 0
+
+
+def test_cli_refuses_a_bad_waypoint_file_with_exit_2(tmp_path):
+    bad = tmp_path / "w.csv"
+    bad.write_text("time,lat,lon,fix_quality\n0,31.47,-83.52,4\n0.1,31.47,-83.52,4\n0.2,31.47,-83.52,4\n0.3,31.47,-83.52,4\n")
+    r = subprocess.run(
+        [sys.executable, "-m", "optnav.cli", "run", "paper-gps", "--out", str(tmp_path / "o"), "--waypoints", str(bad), "--no-progress"],
+        capture_output=True, text=True, cwd=ROOT,
+    )
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and "identical" in r.stderr
+    assert not (tmp_path / "o").exists()

@@ -71,17 +71,30 @@ def test_gps_navigator_follows_the_recording_with_ekf_and_logs_its_error(recordi
     assert extra["crop_contacts_rows"] == 0
 
 
-def test_nan_gps_fixes_in_a_run_are_dropped_and_counted(recording):
+def test_gps_faults_nan_outage_and_multipath_in_a_run(recording):
+    """NaN fixes are dropped and counted; a 6 s outage dead-reckons with growing covariance and
+    recovers; multipath jumps (2 m, unflagged) are rejected by the Mahalanobis gate."""
     from optnav.episode import run_episode
     from optnav.scenario import load_scenario
 
     sc, rec = recording
-    sc_nan = load_scenario("paper-gps", SMALL + ["sensors.gps.nan_probability=0.05"])
-    res = run_episode(sc_nan, controller="gps", seed=1, waypoints=rec.waypoints)
-    dropped = res.log["gps_dropped"].iloc[-1]
-    assert dropped >= res.metrics["sensors_gps_nan_fixes"] > 0
-    assert np.isfinite(res.log[["est_x", "est_y"]].to_numpy()[-100:]).all()
-    assert res.metrics["lateral_error_mean_cm"] < 5.0
+    faults = [
+        "sensors.gps.nan_probability=0.05",
+        "sensors.gps.outages=[{start=5.0, duration=6.0}]",
+        "sensors.gps.multipath_rate=3.0",
+    ]
+    res = run_episode(load_scenario("paper-gps", SMALL + faults), controller="gps", seed=1, waypoints=rec.waypoints)
+    m, log = res.metrics, res.log
+    assert log["gps_dropped"].iloc[-1] >= m["sensors_gps_nan_fixes"] > 0
+    assert np.isfinite(log[["est_x", "est_y"]].to_numpy()[40:]).all()
+    t, err, sig = log["t"], log["est_err_m"], log["est_sigma_m"]
+    before, late_outage, after = (t > 2) & (t < 5), (t > 9) & (t < 11), (t > 13) & (t < 20)
+    assert sig[late_outage].mean() > 3 * sig[before].mean()
+    assert err[late_outage].mean() > err[before].mean()
+    assert err[after].mean() < 0.02 and sig[after].mean() < 1.5 * sig[before].mean()
+    assert m["sensors_multipath_events"] > 0 and log["gps_rejected"].iloc[-1] >= 5
+    assert err.max() < 0.1  # no jump was followed
+    assert m["lateral_error_mean_cm"] < 5.0
 
 
 def test_navigator_refuses_missing_or_bad_waypoints():

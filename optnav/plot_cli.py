@@ -103,14 +103,14 @@ def _run_figures(out_dir: Path, table: pd.DataFrame, method: str, fig_dir: Path)
 def plot_dir(out_dir: str | Path, metrics: list[str] | None = None, runs: bool = True) -> list[Path]:
     """Make the standard figures of a sweep folder; returns the written files."""
     from optnav import figures
-    from optnav.sweep import load_results
+    from optnav.sweep import META_COLUMNS, load_results
 
     out_dir = Path(out_dir)
     table = load_results(out_dir)
     if not len(table) or not (table["status"] == "ok").any():
         raise ValueError(f"'{out_dir}' has no successful runs to plot")
     summary = _summary(out_dir)
-    meta = {"run_id", "index", "variant", "seed", "status", "error", "wall_s", "worker", "finished_at"}
+    meta = set(META_COLUMNS)
     swept = summary.get("swept_keys") or [c for c in table.columns if c not in meta and not c.startswith("metric.")]
     swept = [k for k in swept if k in table.columns]
     numeric = [k for k in swept if pd.api.types.is_numeric_dtype(table[k]) and table[k].nunique() > 1]

@@ -48,7 +48,7 @@ RESULTS_FILE = "results.parquet"
 SUMMARY_FILE = "sweep.json"
 RUN_SPEC_FILE = "run_spec.json"
 RUN_LOG_FILE = "run.log"
-META_COLUMNS = ["run_id", "index", "variant", "seed", "status", "error", "wall_s", "worker", "finished_at"]
+META_COLUMNS = ["run_id", "index", "variant", "seed", "status", "error", "wall_s", "worker", "finished_at", "code_version"]
 METRIC_PREFIX = "metric."
 
 
@@ -138,6 +138,26 @@ def _cell(v: Any) -> Any:
     return v
 
 
+@functools.lru_cache(maxsize=1)
+def code_version() -> str:
+    """``git describe`` of the optnav checkout (``-dirty`` with local edits), or the package version.
+
+    Recorded with every run, so a table that mixes runs of changed code says so.
+    """
+    import subprocess
+
+    from optnav import __version__
+
+    root = Path(__file__).resolve().parent.parent
+    try:
+        out = subprocess.run(
+            ["git", "describe", "--always", "--dirty", "--abbrev=10"], cwd=root, capture_output=True, text=True, timeout=10
+        )
+    except (OSError, subprocess.SubprocessError):
+        return __version__
+    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else __version__
+
+
 def row_for(spec: RunSpec, result: Mapping[str, Any]) -> dict[str, Any]:
     """The full table row: meta columns, swept values (by dotted key), seed, metrics."""
     row = {
@@ -150,6 +170,7 @@ def row_for(spec: RunSpec, result: Mapping[str, Any]) -> dict[str, Any]:
         "wall_s": float(result.get("wall_s", math.nan)),
         "worker": result.get("worker"),
         "finished_at": time.time(),
+        "code_version": code_version(),
     }
     row.update({k: _cell(v) for k, v in spec.values.items()})
     row.update({k: _cell(v) for k, v in result.items() if k.startswith(METRIC_PREFIX)})
@@ -295,12 +316,14 @@ class SweepSummary:
     variants: list[str] = field(default_factory=list)
     seeds: list[int] = field(default_factory=list)
     base: str = ""
+    code_versions: list[str] = field(default_factory=list)
 
     def line(self) -> str:
+        mixed = f" [table mixes runs of {len(self.code_versions)} code versions]" if len(self.code_versions) > 1 else ""
         return (
             f"sweep '{self.name}': {self.n_run} runs ({self.n_ok} ok, {self.n_failed} failed; "
             f"{self.n_skipped} already done) in {self.wall_s:.1f} s wall — {self.runs_per_min:.1f} runs/min; "
-            f"table: {Path(self.out_dir) / RESULTS_FILE}"
+            f"table: {Path(self.out_dir) / RESULTS_FILE}{mixed}"
         )
 
 
@@ -421,6 +444,7 @@ def run_sweep(
         variants=[v for v in sweep.variant_names() if v is not None],
         seeds=list(sweep.seeds),
         base=sweep.base or "",
+        code_versions=sorted(table["code_version"].dropna().unique().tolist()) if "code_version" in table else [],
     )
     info = dict(summary.__dict__)
     info["sweep"] = sweep.model_dump(mode="json")

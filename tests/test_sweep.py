@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -274,10 +275,28 @@ def test_sigkill_halfway_then_restart_has_each_run_exactly_once(tmp_path):
     assert (table["status"] == "ok").all()
 
 
-def test_cli_prints_wall_time_and_runs_per_minute(tmp_path):
-    sweep = tmp_path / "toy.toml"
-    sweep.write_text('name = "cli"\nbase = "default"\nseeds = 1\n[grid]\n"vehicle.wheelbase" = [0.7]\n')
+def test_cli_runs_a_real_sweep_and_prints_wall_time_and_runs_per_minute(tmp_path):
+    sweep = tmp_path / "tiny.toml"
+    sweep.write_text(
+        'name = "cli"\nbase = "default"\nseeds = 1\n[set]\n"field.row_length" = 6.0\n"route.n_paths" = 2\n'
+        '"sim.progress" = false\n[grid]\n"route.speed" = [0.7]\n'
+    )
+    r = subprocess.run(
+        [sys.executable, "-m", "optnav.sweep_cli", str(sweep), "--out", str(tmp_path / "o"), "--workers", "1", "--no-progress"],
+        capture_output=True, text=True, timeout=180,
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "1 runs (1 ok, 0 failed; 0 already done)" in r.stdout
+    assert re.search(r"wall time \d+\.\d s, \d+\.\d runs/min", r.stdout), r.stdout
+    t = pd.read_parquet(tmp_path / "o" / RESULTS_FILE)
+    assert len(t) == 1 and t["status"].iloc[0] == "ok" and t["metric.route_completed"].iloc[0]
+    assert (tmp_path / "o" / "artifacts" / t["run_id"].iloc[0] / "log.parquet").exists()
+    assert not (tmp_path / "o" / "artifacts" / t["run_id"].iloc[0] / "trajectory.png").exists()  # runs skip their figures
+
+
+def test_cli_refuses_a_bad_design_point_with_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('base = "default"\nseeds = 1\n[grid]\n"vehicle.wheelbase" = [-0.7]\n')
     r = subprocess.run([sys.executable, "-m", "optnav.sweep_cli", str(bad), "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "vehicle.wheelbase" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()

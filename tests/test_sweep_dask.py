@@ -23,7 +23,7 @@ sys.path.insert(0, str(TESTS))
 import sweep_toys  # noqa: E402
 
 BIN = Path(sys.executable).parent
-VOLATILE = ["wall_s", "worker", "finished_at"]  # differ between any two runs of the same sweep
+VOLATILE = ["wall_s", "worker", "finished_at", "code_version"]  # differ between any two runs of the same sweep
 
 
 def _stop(proc: subprocess.Popen) -> None:

@@ -7,10 +7,10 @@
   the local EKF's compass-fused yaw at that fix);
 * global EKF — the same odometry and IMU inputs plus the GPS positions → /odometry/filtered/global.
 
-The world frame is the odometry frame: origin where the robot stood at start-up, x axis
-along the averaged compass heading's east, i.e. local ENU translated (the navsat
-transform absorbs the UTM meridian convergence). Both filters start at (0, 0, ψ₀), ψ₀
-the circular mean of both compasses over ``init_time`` of standstill.
+The world frame is the odometry frame: origin where the robot stood at start-up; since
+both filters fuse absolute compass headings it is local ENU translated there (the navsat
+transform absorbs the UTM meridian convergence and scale). Both filters start at
+(0, 0, ψ₀), ψ₀ the weighted circular mean of both compasses over ``init_time`` of standstill.
 
 A GPS fix with NaN (or no-fix quality) is dropped and counted, never fused. A fix whose
 innovation fails the Mahalanobis gate is rejected and counted; if fixes keep failing for

@@ -19,6 +19,7 @@ the ground truth (``est_err_m``) — the truth is used for that log only, never 
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 from pydantic import Field
 
@@ -41,7 +42,7 @@ class NavigationConfig(Section):
 
     path: GlobalPathConfig = GlobalPathConfig()
     end_tolerance: float = Field(0.0, ge=0.0, le=10.0, description="done when the estimate is this close to (or past) the path's end [m]")
-    speed_source: str = Field("ekf", pattern="^(ekf|encoders)$", description="speed fed to the PID: 'ekf' or raw 'encoders'")
+    speed_source: Literal["ekf", "encoders"] = Field("ekf", description="speed fed to the PID: 'ekf' or raw 'encoders'")
     record_rtk_only: bool = Field(
         True,
         description="the gps_trials recording run keeps RTK fix throughout (sensors.gps.float_probability = 0 for it), "

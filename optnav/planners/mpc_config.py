@@ -37,6 +37,7 @@ class MPCConfig(Section):
     corridor_margin: float = Field(0.02, ge=0.0, le=1.0, description="extra clearance inside the corridor [m]")
     # real time
     time_budget: float = Field(0.05, gt=0.0, le=10.0, description="a solve slower than this counts as late [s]")
+    enforce_time_budget: bool = Field(True, description="treat late solves as failed (off: results do not depend on the machine's load)")
     max_iter: int = Field(30, ge=0, le=10000, description="NLP iteration cap (ipopt/fatrop); rti always does 1")
     tol: float = Field(1e-3, gt=0.0, le=1.0, description="NLP tolerance")
     jit: bool = Field(False, description="compile the NLP functions with the C compiler (faster solves, seconds to build)")
@@ -47,6 +48,8 @@ class MPCConfig(Section):
     # tracker → actuators
     localization: Literal["ekf", "truth"] = Field("ekf", description="pose from the GPS navigator's EKF + recorded path ('ekf') or the ground truth + desired route ('truth', an oracle)")
     output: Literal["pid", "motor"] = Field("pid", description="speed plan feeds the PID set-point ('pid') or the motor command directly ('motor')")
+    steer_lead: float | None = Field(None, ge=0.0, le=2.0, description="steering set-point = plan's δ this far beyond the next tick, to cancel the servo lag [s] (None = vehicle.steer_time_constant)")
+    speed_reanchor: float = Field(0.2, ge=0.0, le=10.0, description="'pid' output: the plan starts from the last speed set-point, kept within this of the measured speed [m/s]")
     accel_gain: float = Field(0.3, ge=0.0, le=100.0, description="'motor' output: command per m/s² of planned acceleration, added to the feed-forward")
 
     @model_validator(mode="after")

@@ -121,6 +121,7 @@ class MPCNavigator:
         self.pid = PID(self.pid_cfg.model_copy(update={"dt": ctx.dt}))
         self.steer_est = 0.0
         self.steer_cmd = 0.0
+        self.v_set: float | None = None
         self._row_spacing = getattr(getattr(self.scenario, "field", None), "row_spacing", None)
         self._end_tol = 0.3
         self.gps = None
@@ -171,7 +172,14 @@ class MPCNavigator:
             pose = np.array([tr.x, tr.y, tr.yaw])
             v_meas = float(tr.vx)
             est = pose
-        state = np.array([pose[0], pose[1], pose[2], v_meas, self.steer_est])
+        v_state = v_meas
+        if self.cfg.output == "pid" and self.v_set is not None:
+            # the PID makes the robot follow the speed set-point, so the plan continues from the
+            # set-point (re-anchored when the robot falls behind) — planning from the measured
+            # speed would only ever ask the PID for v_meas + a·dt and let drag win
+            r = self.cfg.speed_reanchor
+            v_state = min(max(self.v_set, v_meas - r), v_meas + r)
+        state = np.array([pose[0], pose[1], pose[2], v_state, self.steer_est])
         cmd = self.tracker.command(state, self.dt)
         if cmd.event:
             events = events + (f"{self.name}: {cmd.event}",)
@@ -181,6 +189,7 @@ class MPCNavigator:
             c = self.pid.cfg
             motor = min(max(self.pid.feedforward(cmd.speed) + self.cfg.accel_gain * cmd.accel, c.u_min), c.u_max)
         self.steer_cmd = cmd.steer
+        self.v_set = cmd.speed
         self._servo(cmd.steer)
         info.update({
             "est_x": float(est[0]), "est_y": float(est[1]), "est_yaw": float(est[2]),

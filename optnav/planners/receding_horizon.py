@@ -28,6 +28,7 @@ from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig
 log = logging.getLogger("optnav.mpc")
 
 NX, NU = 5, 2  # state [x, y, θ, v, δ], input [a, δ̇]
+PROGRESS_FLOOR = 0.5  # reference points advance at least at this fraction of the reference speed
 
 
 @dataclass(frozen=True)
@@ -273,11 +274,17 @@ class RecedingHorizonTracker:
         ref, cfg, n, h = self.ref, self.cfg, self.solver.horizon, self.solver.dt
         assert ref is not None
         v_cap = min(cfg.v_max, self.vehicle.max_speed)
+        k = np.arange(n + 1)
+        v_ref0 = min(float(np.interp(s0, ref.s, ref.speed)), v_cap)
         if self._plan is not None:
             v_pred = np.clip(self._plan[0][:, 3], 0.0, v_cap)
         else:
-            v_ref0 = float(np.interp(s0, ref.s, ref.speed))
-            v_pred = np.minimum(v_ref0, max(v0, 0.0) + self.vehicle.max_accel * h * np.arange(n + 1))
+            v_pred = np.minimum(v_ref0, max(v0, 0.0) + self.vehicle.max_accel * h * k)
+        # the reference keeps moving at ≥ PROGRESS_FLOOR × its own speed even when the plan is slow,
+        # so a stopped robot still sees the path ahead (no standstill deadlock in tight turns)
+        s_ref = s0 + v_ref0 * h * k
+        v_ref = np.minimum(np.interp(s_ref, ref.s, ref.speed), v_cap)
+        v_pred = np.maximum(v_pred, PROGRESS_FLOOR * v_ref)
         s = s0 + np.concatenate([[0.0], np.cumsum(0.5 * (v_pred[:-1] + v_pred[1:]) * h)])
         r = ref.sample(s)
         r[:, 3] = np.minimum(r[:, 3], v_cap)
@@ -285,8 +292,6 @@ class RecedingHorizonTracker:
             # decelerate to stop at the path end: v ≤ sqrt(2 a_soft (s_end − s))
             remaining = np.maximum(ref.s[-1] - s, 0.0)
             r[:, 3] = np.minimum(r[:, 3], np.sqrt(2.0 * 0.5 * self.vehicle.max_decel * remaining))
-        # unwrap the reference heading next to the robot's so heading errors are small
-        r[:, 2] += 2.0 * math.pi * round((yaw - r[0, 2]) / (2.0 * math.pi))
         r[:, 5] = np.arctan(r[:, 4] * self.vehicle.wheelbase)
         return r, ref.corridor(s) if cfg.corridor else None
 
@@ -307,6 +312,11 @@ class RecedingHorizonTracker:
         ref, cfg, h = self.ref, self.cfg, self.solver.dt
         i, s0, lat = self.ref.project(state[:2], self._hint)
         self._hint = i
+        # express the robot's yaw next to the (unwrapped) path heading: estimators wrap at ±π,
+        # the plan and the reference must not see that 2π jump
+        yaw_ref = float(np.interp(s0, ref.s, ref.yaw))
+        state = state.copy()
+        state[2] += 2.0 * math.pi * round((yaw_ref - state[2]) / (2.0 * math.pi))
         done = self.stop_at_end and s0 >= ref.s[-1] - 0.05 and state[3] < 0.05
         r, corr = self._reference_horizon(s0, float(state[2]), float(state[3]))
         warm = None
@@ -327,7 +337,7 @@ class RecedingHorizonTracker:
         self.stats.cpu_times.append(time.process_time() - c0)
         self.stats.solves += 1
         self.stats.solve_times.append(elapsed)
-        if ok and elapsed > cfg.time_budget:
+        if ok and cfg.enforce_time_budget and elapsed > cfg.time_budget:
             ok, why = False, f"solve late ({elapsed * 1e3:.1f} ms > budget {cfg.time_budget * 1e3:.0f} ms)"
             self.stats.late += 1
         elif not ok:
@@ -369,7 +379,8 @@ class RecedingHorizonTracker:
         # set-points one control period ahead along the plan
         tq = age + dt_ctrl / h
         grid = np.arange(len(X))
-        steer = float(np.interp(tq, grid, X[:, 4]))
+        lead = self.vehicle.steer_time_constant if cfg.steer_lead is None else cfg.steer_lead
+        steer = float(np.interp(tq + lead / h, grid, X[:, 4]))  # ahead by the servo lag
         speed = float(np.interp(tq, grid, X[:, 3]))
         self._u_prev = np.asarray(u0, dtype=float).copy()
         if done:

@@ -42,6 +42,46 @@ def bench_scenario(row_length: float = 50.0, seed: int = 0, overrides: list[str]
     return scenario_from_dict(apply_overrides(data, overrides or []))
 
 
+def breakdown(scenario, ticks: int) -> dict[str, float]:
+    """CPU µs per tick of world.step, sensors.read and the controller, on a replay of the loop.
+
+    Same scenario, seeds and order as :func:`optnav.episode.run_episode`; ``runner_and_log``
+    in the result is the episode loop's remainder (observation, logging, end gate).
+    """
+    import time
+
+    from optnav.controllers import make_controller
+    from optnav.episode import derive_seed
+    from optnav.messages import EpisodeContext, Observation
+    from optnav.sim2d.field import generate_field
+    from optnav.sim2d.route import coverage_route
+    from optnav.sim2d.sensors import SensorSuite
+    from optnav.sim2d.world import World
+
+    seed = scenario.seed
+    fld = generate_field(scenario.field, seed)
+    route = coverage_route(fld, scenario.route, scenario.vehicle)
+    world = World(scenario, fld, derive_seed(seed, "world"))
+    sensors = SensorSuite(scenario.sensors, scenario.vehicle, fld.geo, derive_seed(seed, "sensors"))
+    ctl = make_controller("reference", scenario)
+    dt = 1.0 / scenario.sim.control_hz
+    ctl.reset(EpisodeContext(scenario, fld, route, fld.geo, dt, derive_seed(seed, "controller")))
+    truth = world.reset(pose=(float(route.xy[0, 0]), float(route.xy[0, 1]), float(route.yaw[0])), speed=0.0)
+    clock = time.process_time
+    t_w = t_s = t_c = 0.0
+    for k in range(ticks):
+        a = clock()
+        r = sensors.read(truth)
+        b = clock()
+        act = ctl.step(Observation(k * dt, truth, r["gps"], r["imu1"], r["imu2"], r["encoders"], None))
+        c = clock()
+        truth = world.step(act.motor, act.steer, dt)
+        d = clock()
+        t_s, t_c, t_w = t_s + b - a, t_c + c - b, t_w + d - c
+    f = 1e6 / max(ticks, 1)
+    return {"world_step": t_w * f, "sensors_read": t_s * f, "controller": t_c * f}
+
+
 def _load_average() -> float | None:
     import os
 
@@ -90,6 +130,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "meets_target": sim_t / wall >= TARGET_RTF,
         "repeats": args.repeats,
     }
+    parts = breakdown(scenario, ticks)
+    parts["runner_and_log"] = max(0.0, res.extras["loop_cpu_s"] / max(ticks, 1) * 1e6 - sum(parts.values()))
+    out["cpu_us_per_tick"] = {k: round(v, 1) for k, v in parts.items()}
     if args.profile:
         import cProfile
         import io

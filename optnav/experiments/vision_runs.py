@@ -119,7 +119,7 @@ def run(scenario, out_dir: Path, progress: bool = False) -> dict[str, Any]:
         write_episode(res, out_dir / f"trial_{i}")
         results.append(res)
         runs.append(run_summary(res))
-    figs = figure12(results, out_dir / "figure12")
+    figs = figure12(results, out_dir / "figure12") if getattr(scenario.experiment, "plots", True) else []
     errs = [r["row_lateral_error_mean_cm"] for r in runs]
     metrics = {
         "scenario": scenario.name,

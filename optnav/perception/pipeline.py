@@ -10,6 +10,8 @@ the ground). torch is imported only when a U-Net is used (oracle runs never impo
 
 from __future__ import annotations
 
+import functools
+
 import math
 import time
 from dataclasses import dataclass, field
@@ -100,20 +102,27 @@ class MaskToPath:
         return PerceptionResult(True, "", goal, centre, obs, 2 * k, offset, heading, width, timings, m)
 
 
+@functools.lru_cache(maxsize=8)
+def cached_segmenter(weights: str, threads: int | None = None):
+    """The process's one U-Net :class:`~optnav.perception.unet.Segmenter` per checkpoint: sweep
+    workers and repeated episodes reuse the loaded model (torch is imported only here)."""
+    from optnav.perception.unet import Segmenter
+
+    return Segmenter(weights, threads)
+
+
 class PathPerception:
     """Camera image → :class:`PerceptionResult` with the U-Net (paper pipeline)."""
 
     def __init__(self, camera: CameraConfig | None = None, cfg: PerceptionConfig | None = None, weights: str | None = None,
                  threads: int | None = None):
-        from optnav.perception.unet import Segmenter  # torch only here
-
         self.to_path = MaskToPath(camera, cfg)
         cfg = self.to_path.cfg
         if weights is None:
             from optnav.perception.cli import DEFAULT_WEIGHTS
 
             weights = cfg.weights or str(DEFAULT_WEIGHTS["synthetic"])
-        self.segmenter = Segmenter(weights, threads)
+        self.segmenter = cached_segmenter(str(weights), threads)  # loaded once per process
         bev = self.to_path.bev
         if self.segmenter.input_size and tuple(self.segmenter.input_size) != (bev.width, bev.height):
             raise ValueError(

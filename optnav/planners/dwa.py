@@ -35,6 +35,7 @@ once per call, so the O(poses × points) inner loop carries no mask.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -430,3 +431,10 @@ def steer_from_omega(v: float, omega: float, wheelbase: float) -> float:
     if abs(v) < 1e-9:
         return 0.0
     return math.atan(omega * wheelbase / v)
+
+
+@functools.lru_cache(maxsize=32)
+def cached_dwa(cfg: DWAConfig, vehicle: VehicleParams) -> DWA:
+    """The process's one :class:`DWA` for (config, vehicle): every episode of a sweep worker
+    reuses its compiled functions instead of tracing and compiling them again (seconds)."""
+    return DWA(cfg, vehicle)

@@ -156,11 +156,11 @@ class DWAStep:
     """Goal + obstacles (robot frame now) → DWA plan → (steer, target speed); keeps δ₀ between ticks."""
 
     def __init__(self, scenario) -> None:
-        from optnav.planners.dwa import DWA
+        from optnav.planners.dwa import cached_dwa
         from optnav.planners.dwa_config import DWAConfig
 
         self.cfg: DWAConfig = getattr(scenario, "dwa", None) or DWAConfig()
-        self.dwa = DWA(self.cfg, scenario.vehicle)
+        self.dwa = cached_dwa(self.cfg, scenario.vehicle)  # compiled once per process, not per episode
         self.last_steer = 0.0
 
     def reset(self) -> None:

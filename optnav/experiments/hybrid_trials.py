@@ -87,8 +87,9 @@ def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict
     metrics["trials"] = trials
     metrics["recording"] = recording_metrics
     metrics["paper_comparison"] = paper_comparison(metrics)
-    plot_trajectories(results, path, out_dir / "figure13_trajectories")
-    plot_lateral_error(results, out_dir / "figure13_lateral_error")
+    if getattr(scenario.experiment, "plots", True):  # sweeps skip the figures (logs are kept)
+        plot_trajectories(results, path, out_dir / "figure13_trajectories")
+        plot_lateral_error(results, out_dir / "figure13_lateral_error")
     write_json(out_dir / "metrics.json", metrics)
     print(f"paper comparison: {metrics['paper_comparison']['text']}", file=sys.stdout)
     return metrics

@@ -40,6 +40,8 @@ class HybridConfig(Section):
     gps_timeout: float = Field(1.0, gt=0.0, le=60.0, description="no GPS fix fused for this long → GPS lost [s]")
     stop_timeout: float = Field(3.0, gt=0.0, le=600.0, description="GPS lost and no path for this long → stop [s]")
     max_offset_disagreement: float = Field(0.3, gt=0.0, le=5.0, description="vision centreline vs GPS path lateral gap that makes vision untrusted [m]")
+    path_width: float | None = Field(None, gt=0.0, le=10.0, description="expected width of the seen path [m] (None: field.row_spacing, known to the farmer)")
+    max_width_error: float = Field(0.15, gt=0.0, le=5.0, description="seen path width this far from path_width makes vision untrusted [m]")
     max_heading_disagreement_deg: float = Field(20.0, gt=0.0, le=180.0, description="vision vs GPS path heading gap that makes vision untrusted [deg]")
     turn_curvature: float = Field(0.25, gt=0.0, le=100.0, description="GPS path curvature within turn_lookahead that counts as a turn (pure pursuit) [1/m]")
     turn_lookahead: float = Field(1.5, ge=0.0, le=20.0, description="how far ahead on the GPS path to look for a turn [m]")
@@ -71,6 +73,7 @@ class HybridNavigator:
         self.step_dwa.warm_up()
         self.goal_distance = float(scenario.perception.goal_distance)
         self._pid_cls, self._pid_cfg = PID, getattr(scenario, "pid", None) or PIDConfig()
+        self.path_width = self.cfg.path_width or float(getattr(getattr(scenario, "field", None), "row_spacing", 0.97))
         visual = getattr(scenario, "visual", None)
         self.memory_s = visual.memory if visual is not None else 0.35
 
@@ -123,6 +126,9 @@ class HybridNavigator:
         if self._turn_ahead(s, self.cfg.turn_lookahead):
             return False, "turn ahead on the GPS path"
         res = self.memory.last.result
+        w = float(getattr(res, "width", math.nan))
+        if math.isfinite(w) and abs(w - self.path_width) > self.cfg.max_width_error:
+            return False, f"seen path {w:.2f} m wide, expected {self.path_width:.2f} m"
         foot = path.point_at(s)
         path_y = float(to_frame(pose, foot[None])[0, 1])
         gap = abs(float(res.lateral_offset) - path_y)

@@ -1,0 +1,140 @@
+"""Hybrid navigator: GPS global path + vision/DWA local planner, its mode switches and faults.
+
+The closed-loop fault scenarios are ``slow`` (each drives a small field with one headland
+turn, ~30–60 s): GPS outage mid-row, camera blackout, plant gaps, a weedy segmenter, and
+both sources lost. GPS RTK-float episodes are switched off so the recording is clean and the
+fault under test is the only one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from optnav.config import ConfigError, deep_merge, validate
+from optnav.messages import CameraFrame
+from optnav.planners.hybrid_navigator import MODES, HybridConfig
+from optnav.scenario import builtin_dict, scenario_from_dict
+
+
+def test_config_and_registration():
+    from optnav.controllers import resolve, CONTROLLERS
+
+    with pytest.raises(ConfigError, match="hybrid.vision_timeout"):
+        validate(HybridConfig, {"vision_timeout": 0}, prefix="hybrid")
+    assert resolve(CONTROLLERS, "hybrid", "controller").__name__ == "HybridNavigator"
+    assert resolve(CONTROLLERS, "vision", "controller").__name__ == "VisualNavigator"
+    assert set(MODES) == {"wait", "gps", "dwa", "vision", "stop"}
+
+
+def _scenario(**over):
+    data = deep_merge(builtin_dict("paper-hybrid"), {
+        "name": "test-hybrid",
+        "field": {"n_plots": 1, "rows_per_plot": 4, "row_length": 8.0},
+        "route": {"n_paths": 2},
+        "perception": {"mode": "oracle"},
+        "sensors": {"gps": {"float_probability": 0.0}},
+        "experiment": {"kind": "single", "trials": 1},
+    })
+    return scenario_from_dict(deep_merge(data, over))
+
+
+class BlackoutCamera:
+    """Wraps the episode camera: black frames with empty masks during [start, start + duration)."""
+
+    def __init__(self, scenario, start: float, duration: float, seed: int = 1):
+        from optnav.sim2d.camera import make_camera
+        from optnav.sim2d.field import generate_field
+
+        self.cam = make_camera(scenario, generate_field(scenario.field, seed), seed)
+        self.rate_hz = scenario.camera.rate_hz
+        self.window = (start, start + duration)
+
+    def render(self, truth):
+        f = self.cam.frame(truth)
+        if self.window[0] <= truth.t < self.window[1]:
+            return CameraFrame(t=f.t, image=np.zeros_like(f.image), mask=np.zeros_like(f.mask), pose=f.pose)
+        return f
+
+
+_RECORDING: dict = {}
+
+
+def _run(sc, camera=None):
+    from optnav.episode import run_episode
+
+    key = (sc.field.model_dump_json(), sc.route.model_dump_json())
+    if key not in _RECORDING:  # the reference driver's recording, once per layout
+        _RECORDING[key] = run_episode(sc, controller="reference", seed=sc.seed).waypoints
+    return run_episode(sc, seed=sc.seed + 1, waypoints=_RECORDING[key], camera=camera)
+
+
+def _events(res) -> list[str]:
+    return [e for _, e in res.events]
+
+
+def _finished(res) -> bool:
+    return res.stop_reason in ("path end reached", "route end reached")
+
+
+@pytest.mark.slow
+def test_nominal_run_switches_between_dwa_in_rows_and_gps_in_turns():
+    res = _run(_scenario())
+    ev = _events(res)
+    assert _finished(res), res.stop_reason
+    assert res.metrics["crop_contacts"] == 0
+    assert any(e.startswith("mode gps->dwa: path detected") for e in ev), ev
+    assert any(e.startswith("mode dwa->gps:") for e in ev), ev
+    m = res.log["mode"].to_numpy()
+    assert np.mean(m == MODES["dwa"]) > 0.4  # rows are most of the route
+    assert res.metrics["lateral_error_rows_mean_cm"] < 8.0
+
+
+@pytest.mark.slow
+def test_gps_outage_mid_row_continues_on_vision():
+    sc = _scenario(sensors={"gps": {"float_probability": 0.0, "outages": [{"start": 5.0, "duration": 4.0}]}})
+    res = _run(sc)
+    ev = _events(res)
+    assert _finished(res), res.stop_reason
+    assert res.metrics["crop_contacts"] == 0
+    lost = [e for e in ev if e.startswith("mode dwa->vision: GPS lost")]
+    assert lost, ev
+    assert any(e.startswith("mode vision->dwa: GPS back") for e in ev), ev
+
+
+@pytest.mark.slow
+def test_camera_blackout_falls_back_to_gps_and_returns_to_dwa():
+    sc = _scenario()
+    res = _run(sc, camera=BlackoutCamera(sc, start=5.0, duration=3.0, seed=sc.seed + 1))
+    ev = _events(res)
+    assert _finished(res), res.stop_reason
+    assert res.metrics["crop_contacts"] == 0
+    i = next(i for i, e in enumerate(ev) if e.startswith("mode dwa->gps: no path"))
+    assert any(e.startswith("mode gps->dwa: path detected") for e in ev[i + 1:]), ev
+
+
+@pytest.mark.slow
+def test_plant_gaps_and_lost_boundary_frames():
+    # multi-plant gaps in the rows; the oracle mask is geometric, so the lost-boundary frames a
+    # gap causes in a segmenter are modelled by frames that report no path (30 %)
+    sc = _scenario(field={"gap_runs": 6, "gap_run_length": 1.5}, perception={"mode": "oracle", "oracle_dropout": 0.3})
+    res = _run(sc)
+    assert _finished(res), res.stop_reason
+    assert res.metrics["crop_contacts"] == 0
+
+
+@pytest.mark.slow
+def test_weedy_segmenter_is_bounded_by_the_gps_path():
+    # a weed patch that fools the segmenter: boundaries jitter by 12 cm per frame (offsets per side)
+    sc = _scenario(field={"weed_density": 20.0}, perception={"mode": "oracle", "oracle_noise": 0.12})
+    res = _run(sc)
+    assert res.metrics["crop_contacts"] == 0
+    assert _finished(res) or res.stop_reason.startswith("stopped safely"), res.stop_reason
+
+
+@pytest.mark.slow
+def test_gps_and_vision_both_lost_stops_safely_with_the_reason():
+    sc = _scenario(sensors={"gps": {"float_probability": 0.0, "outages": [{"start": 5.0, "duration": 30.0}]}})
+    res = _run(sc, camera=BlackoutCamera(sc, start=5.5, duration=30.0, seed=sc.seed + 1))
+    assert res.stop_reason.startswith("stopped safely: GPS lost"), res.stop_reason
+    assert res.metrics["crop_contacts"] == 0

@@ -57,6 +57,8 @@ def _check_out_dir(out: Path) -> None:
     parent = out if out.exists() else next((p for p in out.parents if p.exists()), Path("."))
     import os
 
+    if not parent.is_dir():
+        raise ConfigError(f"--out '{out}': '{parent}' is a file, not a directory")
     if not os.access(parent, os.W_OK):
         raise ConfigError(f"--out '{out}': '{parent}' is not writable")
 

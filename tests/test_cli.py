@@ -102,6 +102,8 @@ def test_out_is_a_file(capsys, tmp_path):
     f.write_text("x")
     code, err = _in_process(capsys, "run", "default", "--out", str(f), *SHORT)
     _assert_one_line_error(code, err, "not a directory")
+    code, err = _in_process(capsys, "run", "default", "--out", str(f / "sub"), *SHORT)
+    _assert_one_line_error(code, err, "is a file")
     assert f.read_text() == "x"
 
 

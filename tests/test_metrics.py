@@ -111,3 +111,25 @@ def test_polyline_distance_matches_brute_force(pts, line):
         proj = a + t[..., None] * ab
         ref = np.hypot(*(q[:, None] - proj).transpose(2, 0, 1)).min(axis=1)
     np.testing.assert_allclose(d, ref, atol=1e-9)
+
+
+@settings(max_examples=25, deadline=None)
+@given(offset=st.floats(0.0, 0.3), heading=st.floats(-np.pi, np.pi))
+def test_offset_line_any_heading(offset, heading):
+    c, s = np.cos(heading), np.sin(heading)
+    t = np.arange(0.0, 10.0, 0.03)
+    desired = np.column_stack([t * c, t * s])
+    tt = np.arange(-0.5, 10.5, 0.04)
+    driven = np.column_stack([tt * c - offset * s, tt * s + offset * c])
+    m = trajectory_metrics(desired, driven)
+    assert m["lateral_error_mean_cm"] == pytest.approx(100 * offset, abs=0.01)
+
+
+def test_offset_on_a_circle():
+    th = np.linspace(0.0, 1.5 * np.pi, 400)
+    desired = 2.0 * np.column_stack([np.cos(th), np.sin(th)])
+    thd = np.arange(-0.1, 1.5 * np.pi + 0.1, 0.04 / 2.1)  # driven logged every 4 cm
+    driven = 2.1 * np.column_stack([np.cos(thd), np.sin(thd)])
+    m = trajectory_metrics(desired, driven)
+    assert m["lateral_error_mean_cm"] == pytest.approx(10.0, abs=0.02)
+    assert m["lateral_error_max_cm"] == pytest.approx(10.0, abs=0.02)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 
 
@@ -15,12 +16,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="allow a results folder of a sweep with another base/[set]")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--plot", action="store_true", help="make the standard figures afterwards (as `optnav plot DIR`)")
+    p.add_argument("--dry-run", action="store_true", help="validate every design point and list the runs; run nothing")
 
 
 def main(args: argparse.Namespace) -> int:
     from optnav.config import ConfigError
     from optnav.sweep import run_sweep
 
+    if args.dry_run:
+        return dry_run(args.sweep)
     try:
         table, summary = run_sweep(
             args.sweep,
@@ -45,6 +49,26 @@ def main(args: argparse.Namespace) -> int:
 
         for path in plot_dir(args.out):
             print(path)
+    return 0
+
+
+def dry_run(path: str) -> int:
+    """Validate the sweep and every design point's scenario; print the runs without running them."""
+    from optnav.config import ConfigError
+    from optnav.sweep_config import load_sweep, validate_points
+
+    try:
+        cfg, root = load_sweep(path)
+        specs = cfg.runs(root)
+        validate_points(cfg, specs)
+    except ConfigError as exc:
+        print(f"optnav sweep: {exc}", file=sys.stderr)
+        return 2
+    points = len({(s.variant, json.dumps(s.values, sort_keys=True, default=str)) for s in specs})
+    print(f"sweep '{cfg.name}': {len(specs)} runs = {points} design points x {len(cfg.seeds)} seeds; all valid")
+    for s in specs:
+        vals = ", ".join(f"{k}={v!r}" for k, v in s.values.items())
+        print(f"  {s.run_id}  {s.variant or '-'}  seed={s.seed}  {vals}")
     return 0
 
 

@@ -9,9 +9,16 @@ is killed and started again skips the runs whose part exists, so every run is in
 exactly once. A run that raises is recorded with ``status = "failed"`` and its error.
 
 Workers stay alive across runs and execute :func:`execute_run`, whose experiment lookup and
-scenario build are cached per worker process (``functools.lru_cache``), so imported models
-and compiled JAX functions are reused by every later run on that worker. The engine itself
-imports neither torch nor JAX.
+scenario build are cached per worker process (``functools.lru_cache``); the planners cache
+their compiled JAX functions and loaded networks per process the same way
+(``optnav.planners.dwa.cached_dwa``, ``optnav.perception.pipeline.cached_segmenter``), so a
+worker compiles and loads once and every later run reuses it. The engine itself imports
+neither torch nor JAX; oracle-perception runs never import torch.
+
+Per run, ``DIR/artifacts/<run_id>/`` keeps the experiment's output (logs, metrics), the run's
+design point (``run_spec.json``) and its printed output (``run.log``). Sweeps set
+``experiment.trials = 1`` (a run is one trial) and ``experiment.plots = false`` (no per-run
+figures) unless the sweep file sets them.
 """
 
 from __future__ import annotations

@@ -167,3 +167,22 @@ def test_trials_write_per_trial_folders_and_means(capsys, tmp_path):
     per = [t["lateral_error_mean_cm"] for t in m["trials"]]
     assert m["lateral_error_mean_cm"] == pytest.approx(sum(per) / 2)
     assert (out / "trial_1" / "log.parquet").is_file()
+
+
+@pytest.mark.slow
+def test_demo_scenario_twice_identical_metrics(tmp_path):
+    """The Must-show on the full default scenario, through the installed console script path."""
+    runs = []
+    for name in ("a", "b"):
+        p = _cli("run", "default", "--out", str(tmp_path / name), "--no-progress")
+        assert p.returncode == 0, p.stderr
+        runs.append(json.loads((tmp_path / name / "metrics.json").read_text()))
+    for m in runs:
+        m.pop("wall_time_s")
+    assert runs[0] == runs[1]
+    assert runs[0]["route_completed"] is True and runs[0]["crop_contacts"] == 0
+    from optnav.episode_log import read_log_metadata
+
+    meta = read_log_metadata(tmp_path / "a" / "log.parquet")
+    assert meta["events"][-1][1] == "stop: route end reached"
+    assert meta["scenario"]["name"] == "default"

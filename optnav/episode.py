@@ -184,7 +184,10 @@ def run_episode(
     wall0 = time.perf_counter()
     seed = scenario.seed if seed is None else int(seed)
     if controller is None or isinstance(controller, str):
-        controller = make_controller(controller or scenario.controller.kind, scenario)
+        controller_name = controller or scenario.controller.kind
+        controller = make_controller(controller_name, scenario)
+    else:
+        controller_name = str(getattr(controller, "name", type(controller).__name__))
 
     fld = generate_field(scenario.field, seed)
     route = coverage_route(fld, scenario.route, scenario.vehicle)
@@ -310,7 +313,7 @@ def run_episode(
             "sim_time_s": float(t),
             "ticks": int(len(log)),
             "stop_reason": stop_reason,
-            "controller": str(getattr(controller, "name", scenario.controller.kind)),
+            "controller": controller_name,
             "scenario": scenario.name,
             "seed": int(seed),
             "gps_fixes": int(len(fixes)),

@@ -162,3 +162,8 @@ def test_default_synthetic_camera_for_controllers_that_need_one(short_scenario):
     rate = short_scenario.camera.rate_hz
     assert len(ctl.frames) == round(1.0 * rate)
     np.testing.assert_allclose(np.diff(ctl.frames), 1.0 / rate, atol=1e-9)
+
+
+def test_metrics_name_the_controller_that_drove(short_scenario):
+    r = run_episode(short_scenario, controller=_Straight(n_stop=3))
+    assert r.metrics["controller"] == "_Straight"

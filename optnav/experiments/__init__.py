@@ -13,6 +13,7 @@ from typing import Any
 EXPERIMENTS: dict[str, str] = {
     "single": "optnav.experiments.single:run",
     "gps_trials": "optnav.experiments.gps_trials:run",
+    "tracker_comparison": "optnav.experiments.tracker_comparison:run",
     "vision_runs": "optnav.experiments.vision_runs:run",
     "hybrid_trials": "optnav.experiments.hybrid_trials:run",
 }

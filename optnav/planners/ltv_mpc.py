@@ -217,6 +217,9 @@ class LTVMPC:
         o += self._nA
         Av[o : o + self._nB] = -B.reshape(-1)
         l, u = self._l, self._u
+        lo, hi = self.bounds.state_bounds(x0, n, h)
+        l[self._nx : self._nx + 2 * n] = lo.reshape(-1)
+        u[self._nx : self._nx + 2 * n] = hi.reshape(-1)
         l[:NX] = u[:NX] = x0
         l[NX : self._nx] = u[NX : self._nx] = c.reshape(-1)
         if self.corridor:
@@ -232,8 +235,13 @@ class LTVMPC:
                 half_w = 0.5 * self.vehicle.width + cfg.corridor_margin
                 hi = np.where(np.isfinite(corridor[:, 0]), corridor[:, 0] - half_w, np.inf)
                 lo = np.where(np.isfinite(corridor[:, 1]), corridor[:, 1] + half_w, -np.inf)
+                hi[0], lo[0] = np.inf, -np.inf  # z₀ is the measurement: constraining it could only make the QP infeasible
                 u[m0:] = base + np.repeat(hi, 2)
                 l[m0:] = base + np.repeat(lo, 2)
+        if np.any(l > u):  # OSQP would refuse the update (and keep solving the previous data)
+            X = np.tile(x0, (n + 1, 1))
+            return MPCSolution(False, X, np.zeros((n, NU)), "primal infeasible (corridor narrower than the footprint)", 0,
+                               time.perf_counter() - t0)
         prob = self._prob
         prob.update(Px=Pv[self._P_perm], Ax=Av[self._A_perm], q=q, l=l, u=u)
         if warm is not None:
@@ -246,7 +254,7 @@ class LTVMPC:
         # solved / solved inaccurate; an iteration-capped iterate is used if its residual is small
         ok = res.info.status_val in (1, 2) or (res.info.status_val == 7 and res.info.prim_res < 1e-2)
         if ok:
-            ok = self.bounds.project(X, U, x0, tol=max(1e-3, 20 * cfg.osqp_eps))
+            ok = self.bounds.project(X, U, x0, tol=max(1e-3, 20 * cfg.osqp_eps), h=h)
             if not ok:
                 status += " (bounds violated)"
         return MPCSolution(ok, X, U, status, int(res.info.iter), time.perf_counter() - t0)

@@ -44,7 +44,7 @@ class MPCConfig(Section):
     fallback_steps: int = Field(10, ge=0, le=400, description="ticks the shifted previous plan may be replayed before pure pursuit")
     # LTV-MPC (OSQP) options
     osqp_eps: float = Field(1e-3, gt=0.0, le=1.0, description="OSQP eps_abs = eps_rel")
-    osqp_max_iter: int = Field(200, ge=1, le=100000, description="OSQP iteration cap")
+    osqp_max_iter: int = Field(1000, ge=1, le=100000, description="OSQP iteration cap")
     # tracker → actuators
     localization: Literal["ekf", "truth"] = Field("ekf", description="pose from the GPS navigator's EKF + recorded path ('ekf') or the ground truth + desired route ('truth', an oracle)")
     output: Literal["pid", "motor"] = Field("pid", description="speed plan feeds the PID set-point ('pid') or the motor command directly ('motor')")

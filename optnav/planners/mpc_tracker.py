@@ -36,7 +36,7 @@ from optnav.planners.pure_pursuit import PurePursuitConfig
 from optnav.planners.receding_horizon import PathReference, RecedingHorizonTracker
 
 INFO_KEYS = (
-    "est_x", "est_y", "est_yaw", "est_err_m", "v_est", "steer_est", "v_target", "steer_target",
+    "est_x", "est_y", "est_yaw", "est_err_m", "est_yaw_err", "gps_fused", "gps_rejected", "gps_dropped", "v_est", "steer_est", "v_target", "steer_target",
     "accel_plan", "path_s", "path_lateral", "mpc_solve_ms", "mpc_source",
 )
 SOURCE_CODE = {"mpc": 0.0, "shifted": 1.0, "pure_pursuit": 2.0}
@@ -156,6 +156,9 @@ class MPCNavigator:
         if self.gps is not None:
             loc = self.gps.localizer
             loc.step(obs.t, obs.gps, obs.imu1, obs.imu2, obs.encoders)
+            c = loc.counters
+            info.update({"gps_fused": float(c.gps_fused), "gps_rejected": float(c.gps_rejected),
+                         "gps_dropped": float(c.gps_dropped_nan + c.gps_dropped_quality)})
             if not loc.ready:
                 self.pid.reset()
                 info["v_target"] = 0.0
@@ -194,6 +197,7 @@ class MPCNavigator:
         info.update({
             "est_x": float(est[0]), "est_y": float(est[1]), "est_yaw": float(est[2]),
             "est_err_m": math.hypot(est[0] - tr.x, est[1] - tr.y),
+            "est_yaw_err": abs(math.remainder(float(est[2]) - tr.yaw, 2.0 * math.pi)),
             "v_est": v_meas, "steer_est": self.steer_est, "v_target": cmd.speed, "steer_target": cmd.steer,
             "accel_plan": cmd.accel, "path_s": cmd.s, "path_lateral": cmd.lateral,
             "mpc_solve_ms": 1e3 * cmd.solve_time, "mpc_source": SOURCE_CODE[cmd.source],

@@ -252,10 +252,16 @@ class NMPC:
                 half_w = 0.5 * self.vehicle.width + self.cfg.corridor_margin
                 hi = np.where(np.isfinite(corridor[:, 0]), corridor[:, 0] - half_w, 1e20)
                 lo = np.where(np.isfinite(corridor[:, 1]), corridor[:, 1] + half_w, -1e20)
+                hi[0], lo[0] = 1e20, -1e20  # z₀ is the measurement: constraining it could only make the NLP infeasible
             ubg[self._icorr] = np.repeat(hi, 2)
             lbg[self._icorr] = np.repeat(lo, 2)
+        lbx, ubx = self._lbx, self._ubx
+        if np.any(x0[3:5] > self.bounds.x_hi) or np.any(x0[3:5] < self.bounds.x_lo):
+            lo, hi = self.bounds.state_bounds(x0, n, self.dt)
+            lbx, ubx = lbx.copy(), ubx.copy()
+            lbx[self._iz[1:, 3:5]], ubx[self._iz[1:, 3:5]] = lo, hi
         t0 = time.perf_counter()
-        res = self._S(x0=w0, p=p, lbx=self._lbx, ubx=self._ubx, lbg=lbg, ubg=ubg, lam_g0=self._lam_g, lam_x0=self._lam_x)
+        res = self._S(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_g0=self._lam_g, lam_x0=self._lam_x)
         elapsed = time.perf_counter() - t0
         st = self._S.stats()
         w = np.asarray(res["x"]).reshape(-1)
@@ -273,7 +279,7 @@ class NMPC:
         X = w[self._iz[:, :NX]]
         U = w[self._iu]
         if ok:
-            ok = self.bounds.project(X, U, x0, tol=max(1e-3, 20 * self.cfg.osqp_eps) if self.name == "rti" else 1e-3)
+            ok = self.bounds.project(X, U, x0, tol=max(1e-3, 20 * self.cfg.osqp_eps) if self.name == "rti" else 1e-3, h=self.dt)
             if not ok:
                 status += " (iterate infeasible)"
         if ok:

@@ -1,0 +1,184 @@
+"""Tracker comparison: pure pursuit vs NMPC vs LTV-MPC on the same route, terrain and seeds.
+
+1. The reference driver records the route once (seed ``scenario.seed``), as in the GPS
+   experiment (:func:`optnav.experiments.gps_trials.record`).
+2. For each tracker in :data:`TRACKERS` — ``pure_pursuit`` (the paper's GPS navigator: EKF +
+   pure pursuit + speed law + PID), ``nmpc`` (CasADi, ``mpc.solver``) and ``ltv_mpc`` (OSQP) —
+   ``experiment.trials`` runs with seeds seed+1 … seed+N: every tracker sees the same
+   recording, rough-ground, sensor-noise and plant draws. The MPC trackers use the same EKF
+   and recorded path as pure pursuit (``mpc.localization = "ekf"``).
+
+Writes into ``out_dir``: ``metrics.json`` with one entry per tracker (the single-run keys
+holding the mean over its trials, plus its ``trials``; MPC entries add ``mpc_solve_median_ms``,
+``mpc_solve_p99_ms`` and the share of ticks on each fallback), ``goal`` (NMPC's turn error
+against half of pure pursuit's), ``table.md`` / ``table.csv`` (lateral error overall / rows /
+turns per tracker), ``tracker_lateral_error.{png,pdf}`` (lateral error along the path, one
+line per tracker) and ``<tracker>/trial_<i>/`` single-run folders.
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from optnav.controllers import CONTROLLERS, make_controller
+from optnav.episode import run_episode
+from optnav.episode_log import write_json
+from optnav.experiments.gps_trials import mean_metrics, record, trial_extras
+from optnav.experiments.single import write_episode
+from optnav.metrics import lateral_errors
+from optnav.planners.global_path import GlobalPath
+
+TRACKERS = ("pure_pursuit", "nmpc", "ltv_mpc")
+TABLE_KEYS = (
+    ("lateral_error_mean_cm", "overall [cm]"),
+    ("lateral_error_rows_mean_cm", "rows [cm]"),
+    ("lateral_error_turns_mean_cm", "turns [cm]"),
+    ("lateral_error_max_cm", "max [cm]"),
+    ("crop_contacts", "crop contacts"),
+    ("mpc_solve_median_ms", "solve median [ms]"),
+    ("mpc_solve_p99_ms", "solve p99 [ms]"),
+    ("mpc_fallback_share", "fallback ticks [%]"),
+)
+
+
+def _controller_name(tracker: str) -> str:
+    if tracker == "pure_pursuit" and "pure_pursuit" not in CONTROLLERS:
+        return "gps"
+    return tracker
+
+
+def mpc_extras(log) -> dict[str, Any]:
+    """Solve-time and fallback figures of an MPC run, from its per-tick log."""
+    if "mpc_solve_ms" not in log.columns:
+        return {}
+    ms = log["mpc_solve_ms"].to_numpy(float)
+    src = log["mpc_source"].to_numpy(float)
+    ok = np.isfinite(ms) & np.isfinite(src)
+    ms, src = ms[ok], src[ok]
+    if not len(ms):
+        return {}
+    return {
+        "mpc_solve_median_ms": float(np.median(ms)),
+        "mpc_solve_p99_ms": float(np.percentile(ms, 99)),
+        "mpc_ticks": int(len(ms)),
+        "mpc_shifted_share": float(100.0 * np.mean(src == 1.0)),
+        "mpc_pure_pursuit_share": float(100.0 * np.mean(src == 2.0)),
+        "mpc_fallback_share": float(100.0 * np.mean(src > 0.0)),
+    }
+
+
+def _fmt(v: Any) -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "–"
+    if isinstance(v, float):
+        return f"{v:.2f}"
+    return str(v)
+
+
+def write_table(entries: dict[str, dict[str, Any]], out_dir: Path) -> str:
+    """Markdown and CSV table of the per-tracker means; returns the Markdown."""
+    head = ["tracker"] + [label for _, label in TABLE_KEYS]
+    rows = [[name] + [_fmt(m.get(k)) for k, _ in TABLE_KEYS] for name, m in entries.items()]
+    md = "| " + " | ".join(head) + " |\n|" + "---|" * len(head) + "\n"
+    md += "".join("| " + " | ".join(r) + " |\n" for r in rows)
+    (out_dir / "table.md").write_text(md)
+    with (out_dir / "table.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["tracker"] + [k for k, _ in TABLE_KEYS])
+        w.writerows([[name] + [m.get(k) for k, _ in TABLE_KEYS] for name, m in entries.items()])
+    return md
+
+
+def plot_lateral_error(results: dict[str, list], stem: Path):
+    """Lateral error [cm] along the desired route, one line per tracker (mean over its trials
+    where their samples coincide, else the first trial); turns shaded."""
+    from optnav.figures import PALETTE, new_figure, save
+
+    fig, ax = new_figure("page", aspect=0.32)
+    le0 = None
+    for i, (name, res) in enumerate(results.items()):
+        les = []
+        for r in res:
+            driven = r.driven_xy[np.isfinite(r.driven_xy).all(axis=1)]
+            les.append(lateral_errors(r.route.xy, driven, r.route.is_turn, r.route.path_index))
+        le = les[0]
+        err = le.error
+        if all(len(x.s) == len(le.s) for x in les):
+            err = np.mean([x.error for x in les], axis=0)
+        le0 = le if le0 is None else le0
+        ax.plot(le.s, err * 100.0, color=PALETTE[i % len(PALETTE)], lw=0.7, label=f"{name} (mean {100 * err.mean():.1f} cm)")
+    if le0 is not None:
+        turn = le0.is_turn.astype(int)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], turn, [0]])))
+        for k, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
+            ax.axvspan(le0.s[a], le0.s[min(b, len(le0.s) - 1)], color="0.85", lw=0, zorder=0, label="turns" if k == 0 else None)
+        ax.set_xlim(0.0, float(le0.s[-1]))
+    ax.set_ylim(bottom=0.0)
+    ax.set_xlabel("distance along the desired path [m]")
+    ax.set_ylabel("lateral error [cm]")
+    ax.set_title("Tracker comparison: lateral error along the path")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    return save(fig, stem)
+
+
+def run(scenario, out_dir: Path, progress: bool = False, waypoints=None, trackers: tuple[str, ...] = TRACKERS) -> dict[str, Any]:
+    """Record (unless ``waypoints`` is given), run every tracker's trials, write metrics, table, plot."""
+    from optnav.reference_driver import write_waypoints_csv
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    recording_metrics = None
+    if waypoints is None:
+        rec = record(scenario, progress)
+        recording_metrics = write_episode(rec, out_dir / "recording")
+        waypoints = rec.waypoints
+    write_waypoints_csv(out_dir / "waypoints.csv", waypoints)
+
+    entries: dict[str, dict[str, Any]] = {}
+    results: dict[str, list] = {}
+    path = None
+    for tracker in trackers:
+        trials, res_list = [], []
+        for i in range(1, scenario.experiment.trials + 1):
+            seed = scenario.seed + i
+            ctrl = make_controller(_controller_name(tracker), scenario)
+            res = run_episode(scenario, controller=ctrl, seed=seed, progress=progress, waypoints=waypoints)
+            if path is None:
+                path = GlobalPath.from_waypoints(waypoints, res.field.geo, scenario.navigation.path)
+            res.metrics.update(trial_extras(res, path))
+            res.metrics.update(mpc_extras(res.log))
+            res.metrics["tracker"] = tracker
+            write_episode(res, out_dir / tracker / f"trial_{i}")
+            trials.append(dict(res.metrics))
+            res_list.append(res)
+        entry = mean_metrics(trials)
+        entry["n_trials"] = len(trials)
+        entry["trials"] = trials
+        entries[tracker] = entry
+        results[tracker] = res_list
+
+    metrics: dict[str, Any] = dict(entries)
+    metrics["experiment"] = "tracker_comparison"
+    metrics["trackers"] = list(trackers)
+    metrics["recording"] = recording_metrics
+    pp = entries.get("pure_pursuit", {}).get("lateral_error_turns_mean_cm")
+    nm = entries.get("nmpc", {}).get("lateral_error_turns_mean_cm")
+    if pp is not None and nm is not None:
+        ratio = nm / pp if pp > 0 else float("inf")
+        metrics["goal"] = {
+            "nmpc_turns_cm": nm, "pure_pursuit_turns_cm": pp, "ratio": ratio, "met": bool(ratio <= 0.5),
+            "text": f"NMPC turn error {nm:.1f} cm vs pure pursuit {pp:.1f} cm: {ratio:.2f}x (goal ≤ 0.5x: {'met' if ratio <= 0.5 else 'not met'})",
+        }
+    md = write_table(entries, out_dir)
+    if getattr(scenario.experiment, "plots", True):
+        plot_lateral_error(results, out_dir / "tracker_lateral_error")
+    write_json(out_dir / "metrics.json", metrics)
+    print(md, file=sys.stdout)
+    if "goal" in metrics:
+        print(metrics["goal"]["text"], file=sys.stdout)
+    return metrics

@@ -1,0 +1,149 @@
+"""CasADi NMPC (ipopt / fatrop / rti): convergence, hard bounds, corridor, forced failures."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+from optnav.bench.mpc import closed_loop, synthetic_route
+from optnav.models.vehicle import VehicleParams
+from optnav.planners.mpc_config import MPCConfig
+from optnav.planners.nmpc import NMPC
+from optnav.planners.receding_horizon import PathReference, RecedingHorizonTracker, shift_plan
+
+VEH = VehicleParams()
+CFG = MPCConfig(horizon=30, dt=0.1, enforce_time_budget=False)  # tests must not depend on the machine's load
+SOLVERS = ("ipopt", "fatrop", "rti")
+
+
+def straight_reference(length: float = 40.0, speed: float = 0.6, half_width: float | None = None) -> PathReference:
+    s = np.arange(0.0, length, 0.03)
+    n = len(s)
+    cl = None if half_width is None else np.full(n, half_width)
+    cr = None if half_width is None else np.full(n, -half_width)
+    return PathReference.from_arrays(np.stack([s, np.zeros(n)], 1), np.zeros(n), s, np.zeros(n), np.full(n, speed), cl, cr)
+
+
+@pytest.fixture(scope="module", params=SOLVERS)
+def nmpc(request) -> NMPC:
+    return NMPC(CFG, VEH, solver=request.param)
+
+
+def test_unknown_solver_is_refused():
+    with pytest.raises(ValueError, match="unknown NMPC solver 'snopt'"):
+        NMPC(CFG, VEH, solver="snopt")
+
+
+def test_converges_from_lateral_offset(nmpc):
+    tr = RecedingHorizonTracker(nmpc, CFG, VEH)
+    lg = closed_loop(tr, straight_reference(), VEH, CFG.dt, x0=np.array([0.0, 0.3, 0.0, 0.0, 0.0]), max_time=12.0)
+    assert abs(lg["lateral"][0]) > 0.29
+    assert np.max(np.abs(lg["lateral"][lg["t"] > 8.0])) < 0.02
+    assert np.all(lg["source"] == 0)
+    assert abs(lg["v"][-1] - 0.6) < 0.02  # and holds the reference speed
+
+
+def test_bounds_hold_in_every_returned_plan(nmpc):
+    plans = []
+    orig = nmpc.solve
+
+    def spy(*a, **k):
+        sol = orig(*a, **k)
+        plans.append(sol)
+        return sol
+
+    nmpc.solve = spy
+    try:
+        tr = RecedingHorizonTracker(nmpc, CFG, VEH)
+        closed_loop(tr, straight_reference(), VEH, CFG.dt, x0=np.array([0.0, -1.0, 0.8, 0.8, 0.69]), max_time=6.0)
+    finally:
+        del nmpc.solve
+    ok = [p for p in plans if p.success]
+    assert len(ok) >= 0.95 * len(plans) > 0
+    tol = 1e-6
+    vmax = min(CFG.v_max, VEH.max_speed)
+    for p in ok:
+        assert np.all(np.abs(p.X[1:, 4]) <= VEH.max_steer + tol)
+        assert np.all(np.abs(p.U[:, 1]) <= VEH.max_steer_rate + tol)
+        assert np.all(p.U[:, 0] <= VEH.max_accel + tol) and np.all(p.U[:, 0] >= -VEH.max_decel - tol)
+        assert np.all(p.X[1:, 3] <= vmax + tol) and np.all(p.X[1:, 3] >= CFG.v_min - tol)
+
+
+def test_tracks_turns_of_the_synthetic_route():
+    """Closed loop over rows and U-turns at the vehicle's near-minimum radius (kinematic plant)."""
+    ref = synthetic_route(n_rows=2, row_length=6.0, min_turn_radius=VEH.min_turn_radius)
+    tr = RecedingHorizonTracker(NMPC(CFG, VEH, solver="fatrop"), CFG, VEH)
+    lg = closed_loop(tr, ref, VEH, CFG.dt)
+    assert lg["s"][-1] >= ref.s[-1] - 0.1  # reached the end
+    assert np.max(np.abs(lg["lateral"])) < 0.03
+    assert tr.stats.failed == 0
+
+
+def test_forced_exception_falls_back_then_pure_pursuit(monkeypatch, caplog):
+    solver = NMPC(CFG, VEH, solver="fatrop")
+    cfg = CFG.model_copy(update={"fallback_steps": 2})
+    tr = RecedingHorizonTracker(solver, cfg, VEH)
+    tr.reset(straight_reference())
+    state = np.array([0.0, 0.1, 0.0, 0.5, 0.0])
+    assert tr.command(state, 0.1).source == "mpc"
+    planned = tr._plan[1].copy()
+
+    def boom(**kw):
+        raise RuntimeError("forced failure")
+
+    monkeypatch.setattr(solver, "_S", boom)
+    with caplog.at_level(logging.WARNING, logger="optnav.mpc"):
+        cmds = [tr.command(state, 0.1) for _ in range(4)]
+    assert [c.source for c in cmds] == ["shifted", "shifted", "pure_pursuit", "pure_pursuit"]
+    # the replayed inputs are the previous plan's, one step further on each tick
+    assert cmds[0].accel == pytest.approx(planned[1, 0]) and cmds[1].accel == pytest.approx(planned[2, 0])
+    assert any("forced failure" in r.getMessage() for r in caplog.records)
+    assert all(np.isfinite(c.steer) and abs(c.steer) <= VEH.max_steer for c in cmds)
+
+
+def test_zero_iterations_is_a_failure_not_a_plan():
+    cfg = CFG.model_copy(update={"max_iter": 0, "fallback_steps": 0})
+    solver = NMPC(cfg, VEH, solver="ipopt")
+    tr = RecedingHorizonTracker(solver, cfg, VEH)
+    tr.reset(straight_reference())
+    cmd = tr.command(np.array([0.0, 0.3, 0.0, 0.5, 0.0]), 0.1)
+    assert cmd.source == "pure_pursuit"
+    assert tr.stats.failed == 1 and "pure pursuit" in tr.events[0]
+
+
+def test_infeasible_corridor_falls_back():
+    cfg = CFG.model_copy(update={"corridor": True, "fallback_steps": 0})
+    solver = NMPC(cfg, VEH, solver="ipopt")
+    tr = RecedingHorizonTracker(solver, cfg, VEH)
+    tr.reset(straight_reference(half_width=0.2))  # narrower than the chassis
+    cmd = tr.command(np.array([0.0, 0.0, 0.0, 0.5, 0.0]), 0.1)
+    assert cmd.source == "pure_pursuit"
+    assert tr.stats.failed == 1
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "fatrop"])
+def test_corridor_keeps_bumpers_inside(solver):
+    cfg = CFG.model_copy(update={"corridor": True})
+    half = 0.485
+    tr = RecedingHorizonTracker(NMPC(cfg, VEH, solver=solver), cfg, VEH)
+    tr.reset(straight_reference(half_width=half))
+    cmd = tr.command(np.array([0.0, 0.0, 0.15, 0.6, 0.0]), 0.1)  # heading for the left boundary
+    assert cmd.source == "mpc"
+    X = tr._plan[0]
+    limit = half - 0.5 * VEH.width - cfg.corridor_margin
+    for lever in (VEH.length - VEH.rear_overhang, -VEH.rear_overhang):
+        lat = X[1:, 1] + lever * X[1:, 2]  # the constraint's linearization about the reference
+        assert np.all(lat <= limit + 1e-4) and np.all(lat >= -limit - 1e-4)
+
+
+def test_shift_plan_by_one_step_drops_the_first_stage():
+    X = np.arange(6 * 5, dtype=float).reshape(6, 5)
+    U = np.arange(5 * 2, dtype=float).reshape(5, 2)
+    Xs, Us = shift_plan(X, U, 1.0)
+    np.testing.assert_array_equal(Xs[:-1], X[1:])
+    np.testing.assert_array_equal(Xs[-1], X[-1])
+    np.testing.assert_array_equal(Us[:-1], U[1:])
+    Xh, _ = shift_plan(X, U, 0.5)
+    np.testing.assert_allclose(Xh[0], 0.5 * (X[0] + X[1]))

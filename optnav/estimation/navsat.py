@@ -71,9 +71,10 @@ class NavSatTransform:
         """lat/lon [deg] → world (x, y) [m]; scalars or arrays."""
         self._need()
         e, n = self._fwd.transform(lon, lat)
-        d = np.stack([np.asarray(e, dtype=float) - self._utm0[0], np.asarray(n, dtype=float) - self._utm0[1]], axis=0)
-        w = np.tensordot(self._R, d, axes=1) / self.scale
-        x, y = w[0] + self._world0[0], w[1] + self._world0[1]
+        c, s, k = self._R[0, 0], self._R[1, 0], self.scale
+        de, dn = np.asarray(e, dtype=float) - self._utm0[0], np.asarray(n, dtype=float) - self._utm0[1]
+        x = (c * de - s * dn) / k + self._world0[0]
+        y = (s * de + c * dn) / k + self._world0[1]
         if np.ndim(x) == 0:
             return float(x), float(y)
         return x, y
@@ -83,9 +84,11 @@ class NavSatTransform:
     def to_latlon(self, x: Any, y: Any) -> tuple[Any, Any]:
         """world (x, y) [m] → lat/lon [deg]."""
         self._need()
-        d = np.stack([np.asarray(x, dtype=float) - self._world0[0], np.asarray(y, dtype=float) - self._world0[1]], axis=0)
-        u = np.tensordot(self._R.T, d, axes=1) * self.scale
-        lon, lat = self._inv.transform(u[0] + self._utm0[0], u[1] + self._utm0[1])
+        c, s, k = self._R[0, 0], self._R[1, 0], self.scale
+        dx, dy = np.asarray(x, dtype=float) - self._world0[0], np.asarray(y, dtype=float) - self._world0[1]
+        u0 = (c * dx + s * dy) * k + self._utm0[0]
+        u1 = (-s * dx + c * dy) * k + self._utm0[1]
+        lon, lat = self._inv.transform(u0, u1)
         if np.ndim(lat) == 0:
             return float(lat), float(lon)
         return lat, lon

@@ -39,7 +39,7 @@ import traceback
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any, Callable, Iterable, Iterator, Mapping
 
 import pandas as pd
 
@@ -100,6 +100,22 @@ def flatten_metrics(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, A
     return out
 
 
+@contextlib.contextmanager
+def _captured_output(path: Path) -> Iterator[None]:
+    """The run's prints and log records go to its own file, not through the worker into the
+    sweep's progress bar (a root handler also keeps logging's last-resort stderr handler quiet)."""
+    with open(path, "w") as fh:
+        handler = logging.StreamHandler(fh)
+        handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+        root = logging.getLogger()
+        root.addHandler(handler)
+        try:
+            with contextlib.redirect_stdout(fh), contextlib.redirect_stderr(fh):
+                yield
+        finally:
+            root.removeHandler(handler)
+
+
 def execute_run(spec: RunSpec, run_fn: RunFn | None, artifacts_root: str | None) -> dict[str, Any]:
     """Run one design point on a worker and return its table row (never raises)."""
     t0 = time.perf_counter()
@@ -117,8 +133,7 @@ def execute_run(spec: RunSpec, run_fn: RunFn | None, artifacts_root: str | None)
         else:
             tmp = tempfile.mkdtemp(prefix=f"optnav-run-{spec.run_id}-")
             out_dir = Path(tmp)
-        # the run's prints go to its own log, not through the worker into the progress bar
-        with open(out_dir / RUN_LOG_FILE, "w") as log, contextlib.redirect_stdout(log):
+        with _captured_output(out_dir / RUN_LOG_FILE):
             metrics = (run_fn or run_experiment)(scenario, out_dir)
         if not isinstance(metrics, Mapping):
             raise TypeError(f"run function returned {type(metrics).__name__}, expected a metrics dict")
@@ -287,7 +302,7 @@ class _Cluster:
                 n_workers=workers,
                 threads_per_worker=1,
                 processes=True,
-                dashboard_address=None,
+                dashboard_address=":0",  # a free port: no clash with other clusters on this host
                 silence_logs=logging.ERROR,
             )
             self.client = Client(self.cluster)

@@ -120,15 +120,19 @@ class HybridNavigator:
             return False, self.memory.last_reason or "no path detected"
         return True, ""
 
+    def _plausible(self) -> tuple[bool, str]:
+        """Is the newest seen path as wide as the rows are apart (a segmenter fooled by weeds is not)?"""
+        w = float(getattr(self.memory.last.result, "width", math.nan))
+        if math.isfinite(w) and abs(w - self.path_width) > self.cfg.max_width_error:
+            return False, f"seen path {w:.2f} m wide, expected {self.path_width:.2f} m"
+        return True, ""
+
     def _path_checks(self, pose: np.ndarray, s: float, info: dict) -> tuple[bool, str]:
         """Does vision agree with the GPS path here, and is the path straight ahead (a row)?"""
         path = self.gps.path
         if self._turn_ahead(s, self.cfg.turn_lookahead):
             return False, "turn ahead on the GPS path"
         res = self.memory.last.result
-        w = float(getattr(res, "width", math.nan))
-        if math.isfinite(w) and abs(w - self.path_width) > self.cfg.max_width_error:
-            return False, f"seen path {w:.2f} m wide, expected {self.path_width:.2f} m"
         foot = path.point_at(s)
         path_y = float(to_frame(pose, foot[None])[0, 1])
         gap = abs(float(res.lateral_offset) - path_y)
@@ -172,6 +176,7 @@ class HybridNavigator:
             events.append(f"mode {self.mode}->{new}: {reason}")
             if new in ("gps", "stop"):
                 self.streak = 0  # DWA again only after vision_confirm fresh frames
+            self.slow_since = None
             self.mode = new
 
     # ------------------------------------------------------------------ protocol
@@ -203,6 +208,9 @@ class HybridNavigator:
 
         # --- choose the mode
         s = float(info.get("path_s", math.nan))
+        if vis_ok:
+            vis_ok, why = self._plausible()
+            vis_reason = why or vis_reason
         if vis_ok and gps_ok:
             agree, why = self._path_checks(pose, s, info)
             if not agree:
@@ -255,9 +263,11 @@ class HybridNavigator:
             plan, dinfo = self.step_dwa(v_est, goal, obstacles)
             info.update(dinfo)
             v_target, steer = plan.v, plan.steer
-            if plan.v < 0.05 and self.mode == "dwa":
+            if plan.v < 0.05:
                 self.slow_since = t if self.slow_since is None else self.slow_since
-                if t - self.slow_since >= self.cfg.blocked_timeout:
+                if t - self.slow_since >= self.cfg.blocked_timeout and self.mode == "vision":
+                    self.stopping = f"blocked in vision-only mode: {plan.reason or 'no way ahead'}"
+                elif t - self.slow_since >= self.cfg.blocked_timeout:
                     self.blocked_until = t + 2.0  # let pure pursuit move the robot before trying again
                     self.streak = 0
             else:

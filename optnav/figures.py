@@ -268,7 +268,8 @@ def lateral_error_along_path(curves: Mapping[str, Any], ax=None, shade_turns: bo
     """
     if not curves:
         raise ValueError("lateral_error_along_path needs at least one curve")
-    fig, ax = (ax.figure, ax) if ax is not None else new_figure(width=width, aspect=0.3 if width == "page" else 0.6)
+    own = ax is None
+    fig, ax = (ax.figure, ax) if ax is not None else new_figure(width=width, aspect=0.32 if width == "page" else 0.65)
     with paper_style():
         for i, (name, c) in enumerate(curves.items()):
             s, e, turn = _curve(c)
@@ -280,7 +281,13 @@ def lateral_error_along_path(curves: Mapping[str, Any], ax=None, shade_turns: bo
         ax.set_xlabel("distance along the desired path [m]")
         ax.set_ylabel("lateral error [cm]")
         ax.set_ylim(bottom=0)
-        ax.legend(loc="upper right", ncols=min(len(curves) + 1, 4))
+        handles, labels = ax.get_legend_handles_labels()
+        order = sorted(range(len(labels)), key=lambda i: labels[i] == "turns")  # methods first
+        handles, labels = [handles[i] for i in order], [labels[i] for i in order]
+        if own:  # above the axes, so it never hides a peak
+            fig.legend(handles, labels, loc="outside upper center", ncols=min(len(labels), 4))
+        else:
+            ax.legend(handles, labels, loc="upper right", ncols=min(len(labels), 4))
     return fig
 
 

@@ -129,7 +129,9 @@ def plot_dir(out_dir: str | Path, metrics: list[str] | None = None, runs: bool =
                 suffix = "" if name is None else f"_{_slug(str(name))}"
                 written += figures.save(figures.heatmap(g, x, y, m), fig_dir / f"{_slug(m)}_heatmap_{_slug(x)}_{_slug(y)}{suffix}")
         if method is not None:
-            written += figures.save(figures.box_per_method(table, method, m), fig_dir / f"{_slug(m)}_box_{_slug(method)}")
+            order = summary.get("variants") if method == "variant" else None
+            order = [v for v in order if v in set(table[method].dropna())] if order else None
+            written += figures.save(figures.box_per_method(table, method, m, order=order), fig_dir / f"{_slug(m)}_box_{_slug(method)}")
     if runs and method is not None:
         try:
             written += _run_figures(out_dir, table, method, fig_dir)

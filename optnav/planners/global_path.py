@@ -179,7 +179,9 @@ class GlobalPath:
         self.quality: np.ndarray | None = None  # NMEA quality of each cleaned fix (None if unknown)
         self.length = float(s[-1])
         self._tree = cKDTree(xy)
-        self._tangent = np.column_stack([np.cos(yaw), np.sin(yaw)])
+        # contiguous columns: np.interp copies strided input, which costs O(N) per query
+        self._x, self._y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
+        self._tx, self._ty = np.cos(yaw), np.sin(yaw)
 
     # ------------------------------------------------------------------ constructors
 
@@ -421,21 +423,29 @@ class GlobalPath:
         lateral = float(tangent[0] * r[1] - tangent[1] * r[0])
         return Projection(int(i), float(s), foot, lateral, heading)
 
+    def _lerp(self, sq: np.ndarray, *cols: np.ndarray) -> list[np.ndarray]:
+        """Linear interpolation of ``cols`` at arc lengths ``sq`` (clamped). The samples are
+        uniform (``resolution`` apart but the last), so the segment index is O(1), not a search."""
+        i = np.clip(np.floor(sq / self.cfg.resolution).astype(np.int64), 0, len(self.s) - 2)
+        s0, s1 = self.s[i], self.s[i + 1]
+        t = np.clip((sq - s0) / (s1 - s0), 0.0, 1.0)
+        return [c[i] + t * (c[i + 1] - c[i]) for c in cols]
+
     def point_at(self, s: Any) -> np.ndarray:
         """Point(s) at arc length ``s`` [m], clamped to [0, length]; (2,) or (K, 2)."""
         sq = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
-        return np.stack([np.interp(sq, self.s, self.xy[:, 0]), np.interp(sq, self.s, self.xy[:, 1])], axis=-1)
+        x, y = self._lerp(sq, self._x, self._y)
+        return np.stack([x, y], axis=-1)
 
     def heading_at(self, s: Any) -> Any:
         """Tangent heading at arc length ``s`` [rad] (interpolated without wrap jumps)."""
         sq = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
-        c = np.interp(sq, self.s, self._tangent[:, 0])
-        sn = np.interp(sq, self.s, self._tangent[:, 1])
+        c, sn = self._lerp(sq, self._tx, self._ty)
         return np.arctan2(sn, c)
 
     def curvature_at(self, s: Any) -> Any:
         """Signed curvature at arc length ``s`` [1/m] (+ = turning left)."""
-        return np.interp(np.clip(np.asarray(s, dtype=float), 0.0, self.length), self.s, self.curvature)
+        return self._lerp(np.clip(np.asarray(s, dtype=float), 0.0, self.length), self.curvature)[0]
 
     def heading_error(self, yaw: float, s: float) -> float:
         """yaw − path heading at s, wrapped to (−π, π] [rad]."""

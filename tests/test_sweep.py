@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from optnav.config import ConfigError, validate
 from optnav.sweep import RESULTS_FILE, RUNS_DIR, consolidate, flatten_metrics, load_results, run_sweep
@@ -95,6 +97,22 @@ def test_variants_cross_the_design_and_may_start_from_their_own_base(tmp_path):
     validate_points(cfg, specs)
     with pytest.raises(ConfigError, match="needs a base scenario"):
         validate(SweepConfig, {"seeds": 1, "variants": {"a": {"base": "default"}, "b": {"seed": 1}}})
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(st.lists(st.floats(0.6, 0.8, allow_nan=False), min_size=1, max_size=4, unique=True), min_size=1, max_size=3),
+    st.lists(st.integers(0, 2**31 - 1), min_size=1, max_size=4, unique=True),
+)
+def test_any_grid_gives_product_times_seeds_unique_stable_ids(value_lists, seeds):
+    keys = ["vehicle.wheelbase", "vehicle.track_width", "field.row_spacing"][: len(value_lists)]
+    cfg = validate(SweepConfig, {"base": "default", "seeds": seeds, "grid": dict(zip(keys, value_lists))})
+    pts = cfg.points()
+    assert len(pts) == int(np.prod([len(v) for v in value_lists]))
+    ids = [run_id_for(None, p, s) for p in pts for s in seeds]
+    assert len(set(ids)) == len(ids)
+    # the same point in another key order has the same id (the id is of content, not order)
+    assert [run_id_for(None, dict(reversed(list(p.items()))), seeds[0]) for p in pts] == [run_id_for(None, p, seeds[0]) for p in pts]
 
 
 def test_random_design_is_seeded_and_in_range():

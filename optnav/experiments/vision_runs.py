@@ -96,7 +96,8 @@ def figure12(results: list, out_stem: Path) -> list[Path]:
                 ax_a.axhline(sign * half, color="#6b8e23", lw=1.0, label="crop rows" if sign > 0 else None)
         ax_a.axhline(0.0, color="0.45", lw=0.6, ls="--", label="centre line")
         ax_a.set_ylabel("offset from centre line [cm]")
-        ax_a.set_title("(A) trajectories, U-Net + DWA", loc="left")
+        mode = results[0].scenario.perception.mode if results else "unet"
+        ax_a.set_title(f"(A) trajectories, {'U-Net' if mode == 'unet' else 'oracle perception'} + DWA", loc="left")
         ax_a.legend(loc="upper right", ncols=3)
         ax_b.set_xlabel("distance along the row [m]")
         ax_b.set_ylabel("lateral error [cm]")

@@ -191,3 +191,14 @@ def test_late_solve_counts_as_failure(ltv):
     src = [tr.command(np.array([0.0, 0.05, 0.0, 0.5, 0.0]), 0.1).source for _ in range(3)]
     assert src == ["pure_pursuit"] * 3  # never a plan in time: straight to pure pursuit
     assert tr.stats.late == 3 and "late" in tr.events[0]
+
+
+def test_rti_gn_linearizes_about_the_plan_and_converges():
+    rti = LTVMPC(CFG, VEH, linearize_about="plan")
+    assert rti.name == "rti_gn"
+    tr = RecedingHorizonTracker(rti, CFG, VEH)
+    lg = closed_loop(tr, straight_reference(), VEH, CFG.dt, x0=np.array([0.0, 0.3, 0.2, 0.0, 0.0]), max_time=12.0)
+    assert np.max(np.abs(lg["lateral"][lg["t"] > 8.0])) < 0.02
+    assert np.all(lg["source"] == 0)
+    with pytest.raises(ValueError, match="linearize_about"):
+        LTVMPC(CFG, VEH, linearize_about="nowhere")

@@ -23,9 +23,10 @@ import numpy as np
 from optnav.models.bicycle import extended_rhs, rk4_step
 from optnav.models.vehicle import VehicleParams
 from optnav.planners.mpc_config import MPCConfig
+from optnav.planners.mpc_tracker import make_solver
 from optnav.planners.receding_horizon import PathReference, RecedingHorizonTracker
 
-BENCH_SOLVERS = ("ipopt", "fatrop", "rti", "ltv_mpc")
+BENCH_SOLVERS = ("ipopt", "fatrop", "rti", "rti_gn", "ltv_mpc")
 
 
 def synthetic_route(
@@ -75,16 +76,6 @@ def synthetic_route(
         np.stack([x, y], 1), yaw, s, curv, v,
         corridor_left=np.where(is_turn, np.inf, half), corridor_right=np.where(is_turn, -np.inf, -half), is_turn=is_turn,
     )
-
-
-def make_solver(name: str, cfg: MPCConfig, vehicle: VehicleParams) -> Any:
-    if name == "ltv_mpc":
-        from optnav.planners.ltv_mpc import LTVMPC
-
-        return LTVMPC(cfg, vehicle)
-    from optnav.planners.nmpc import NMPC
-
-    return NMPC(cfg, vehicle, solver=name)
 
 
 def closed_loop(
@@ -137,7 +128,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     vehicle = VehicleParams()
     data: dict[str, Any] = {"horizon": args.horizon, "dt": args.dt, "corridor": bool(args.corridor)}
-    if args.solver != "ltv_mpc":
+    if args.solver in ("ipopt", "fatrop", "rti"):
         data["solver"] = args.solver
     for item in args.set:
         path, value = parse_override(item)

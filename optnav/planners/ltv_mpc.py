@@ -59,12 +59,21 @@ def _pattern(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> tupl
 
 
 class LTVMPC:
-    """LTV-MPC; :meth:`solve` matches :class:`optnav.planners.receding_horizon.MPCSolver`."""
+    """LTV-MPC; :meth:`solve` matches :class:`optnav.planners.receding_horizon.MPCSolver`.
 
-    name = "ltv_mpc"
+    ``linearize_about="reference"`` (the LTV-MPC) expands the model about the reference;
+    ``"plan"`` expands it about the warm start (the previous plan shifted), which makes each
+    solve one Gauss–Newton SQP step of the NMPC — a real-time iteration (name ``"rti_gn"``).
+    """
 
-    def __init__(self, cfg: MPCConfig, vehicle: VehicleParams, corridor: bool | None = None) -> None:
+    def __init__(self, cfg: MPCConfig, vehicle: VehicleParams, corridor: bool | None = None,
+                 linearize_about: str = "reference") -> None:
         import osqp
+
+        if linearize_about not in ("reference", "plan"):
+            raise ValueError(f"linearize_about = '{linearize_about}': choose 'reference' or 'plan'")
+        self.linearize_about = linearize_about
+        self.name = "ltv_mpc" if linearize_about == "reference" else "rti_gn"
 
         self.cfg, self.vehicle = cfg, vehicle
         self.horizon, self.dt = n, h = cfg.horizon, cfg.dt
@@ -190,6 +199,9 @@ class LTVMPC:
         xbar[:, :4] = ref[:, :4]
         xbar[:, 4] = ref[:, 5]
         ubar = np.diff(xbar[:, 3:5], axis=0) / h
+        if self.linearize_about == "plan" and warm is not None:
+            xbar, ubar = warm[0].copy(), warm[1]
+            xbar[0] = x0
         F, A, B = self.linearize(xbar[:-1], ubar)
         c = F - np.einsum("kij,kj->ki", A, xbar[:-1]) - np.einsum("kij,kj->ki", B, ubar)
 

@@ -16,18 +16,19 @@ SOLVERS = ("ipopt", "fatrop", "rti")
 
 
 class MPCConfig(Section):
-    solver: Literal["ipopt", "fatrop", "rti"] = Field("fatrop", description="NMPC solver: ipopt | fatrop | rti (sqpmethod + OSQP, one iteration)")
+    solver: Literal["ipopt", "fatrop", "rti", "rti_gn"] = Field(
+        "fatrop", description="NMPC solver: ipopt | fatrop | rti (CasADi sqpmethod + OSQP, one iteration, exact Hessian) | rti_gn (one Gauss-Newton QP on OSQP about the shifted plan)")
     horizon: int = Field(30, ge=2, le=400, description="prediction steps N")
     dt: float = Field(0.1, gt=0.005, le=2.0, description="prediction step [s]")
     # cost
-    w_lateral: float = Field(40.0, ge=0.0, le=1e6, description="weight on lateral error² [1/m²]")
+    w_lateral: float = Field(200.0, ge=0.0, le=1e6, description="weight on lateral error² [1/m²]")
     w_heading: float = Field(4.0, ge=0.0, le=1e6, description="weight on heading error² [1/rad²]")
     w_speed: float = Field(2.0, ge=0.0, le=1e6, description="weight on speed error² [s²/m²]")
     w_steer: float = Field(0.0, ge=0.0, le=1e6, description="weight on (δ − δ_ref)², δ_ref = atan(κ L) [1/rad²]")
     w_accel: float = Field(0.5, ge=0.0, le=1e6, description="input effort on a² [s⁴/m²]")
-    w_steer_rate: float = Field(0.2, ge=0.0, le=1e6, description="input effort on δ̇² [s²/rad²]")
+    w_steer_rate: float = Field(0.02, ge=0.0, le=1e6, description="input effort on δ̇² [s²/rad²]")
     w_accel_rate: float = Field(0.1, ge=0.0, le=1e6, description="input rate on (Δa/dt)²")
-    w_steer_rate_rate: float = Field(0.01, ge=0.0, le=1e6, description="input rate on (Δδ̇/dt)²")
+    w_steer_rate_rate: float = Field(0.001, ge=0.0, le=1e6, description="input rate on (Δδ̇/dt)²")
     terminal_scale: float = Field(5.0, ge=0.0, le=1e4, description="terminal state cost = this × stage state cost")
     # limits (intersected with the vehicle's)
     v_max: float = Field(0.8, gt=0.0, le=30.0, description="speed upper bound [m/s] (≤ vehicle.max_speed)")

@@ -43,6 +43,18 @@ SOURCE_CODE = {"mpc": 0.0, "shifted": 1.0, "pure_pursuit": 2.0}
 TURN_CURVATURE = 0.1  # [1/m] path samples above this (dilated by 0.5 m) count as turns: no corridor
 
 
+def make_solver(name: str, cfg: MPCConfig, vehicle: Any) -> Any:
+    """An MPC solver by name: 'ipopt' | 'fatrop' | 'rti' (CasADi NMPC), 'rti_gn' (Gauss–Newton
+    real-time iteration on OSQP) or 'ltv_mpc' (OSQP, linearized along the reference)."""
+    if name in ("ltv_mpc", "rti_gn"):
+        from optnav.planners.ltv_mpc import LTVMPC
+
+        return LTVMPC(cfg, vehicle, linearize_about="reference" if name == "ltv_mpc" else "plan")
+    from optnav.planners.nmpc import NMPC
+
+    return NMPC(cfg, vehicle, solver=name)
+
+
 def speed_profile(s: np.ndarray, curvature: np.ndarray, wheelbase: float, pp: PurePursuitConfig,
                   v_cap: float, accel: float, decel: float) -> np.ndarray:
     """Reference speed [m/s] along a path: the speed law on atan(κL), then forward/backward
@@ -84,18 +96,10 @@ class MPCNavigator:
         self.pp_cfg: PurePursuitConfig = getattr(scenario, "pure_pursuit", None) or PurePursuitConfig()
         self.pid_cfg: PIDConfig = getattr(scenario, "pid", None) or PIDConfig()
         self.method = method
-        if method == "nmpc":
-            from optnav.planners.nmpc import NMPC
-
-            self.solver: Any = NMPC(self.cfg, self.vehicle)
-            self.name = f"nmpc-{self.cfg.solver}"
-        elif method == "ltv_mpc":
-            from optnav.planners.ltv_mpc import LTVMPC
-
-            self.solver = LTVMPC(self.cfg, self.vehicle)
-            self.name = "ltv_mpc"
-        else:
+        if method not in ("nmpc", "ltv_mpc"):
             raise ConfigError(f"MPC method '{method}': choose 'nmpc' or 'ltv_mpc'")
+        self.solver: Any = make_solver(self.cfg.solver if method == "nmpc" else "ltv_mpc", self.cfg, self.vehicle)
+        self.name = f"nmpc-{self.cfg.solver}" if method == "nmpc" else "ltv_mpc"
         self.tracker = RecedingHorizonTracker(self.solver, self.cfg, self.vehicle, self.pp_cfg)
 
     # ------------------------------------------------------------------ reference

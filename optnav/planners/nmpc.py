@@ -136,7 +136,7 @@ def _build(cfg: MPCConfig, vehicle: VehicleParams, solver: str, corridor: bool) 
             "print_status": False,
             "max_iter": 1,
             "qpsol": "osqp",
-            "convexify_strategy": "eigen-reflect",
+            # no convexification: with zero multipliers the Hessian is the PSD cost Hessian (see solve)
             "error_on_fail": False,
             "qpsol_options": {
                 "osqp": {"verbose": False, "eps_abs": cfg.osqp_eps, "eps_rel": cfg.osqp_eps, "max_iter": cfg.osqp_max_iter, "polish": False},
@@ -274,7 +274,9 @@ class NMPC:
             ok = True  # a usable iterate if the dynamics gaps are closed (checked next)
         if ok:
             gap = float(np.max(np.abs(np.asarray(res["g"]).reshape(-1)[self._eq])))
-            if gap > (0.05 if self.name == "rti" else 1e-3):  # RTI leaves O(step²) gaps by design
+            # a real-time iteration leaves gaps by design (they close over the next ticks, which is
+            # why its iterate must be kept); only a wild one is refused
+            if gap > (0.5 if self.name == "rti" else 1e-3):
                 ok, status = False, status + f" (dynamics gap {gap:.2g})"
         X = w[self._iz[:, :NX]]
         U = w[self._iu]
@@ -282,7 +284,10 @@ class NMPC:
             ok = self.bounds.project(X, U, x0, tol=max(1e-3, 20 * self.cfg.osqp_eps) if self.name == "rti" else 1e-3, h=self.dt)
             if not ok:
                 status += " (iterate infeasible)"
-        if ok:
+        if ok and self.name != "rti":
+            # rti keeps zero multipliers: its Lagrangian Hessian is then the cost Hessian alone,
+            # which is positive semidefinite here (e_lat is linear in x, y for a fixed reference
+            # heading) — a Gauss–Newton real-time iteration, robust without convexification
             self._lam_g = np.asarray(res["lam_g"]).reshape(-1)
             self._lam_x = np.asarray(res["lam_x"]).reshape(-1)
         return MPCSolution(ok, X, U, status, int(st.get("iter_count", 0)), elapsed)

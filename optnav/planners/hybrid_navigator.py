@@ -8,7 +8,8 @@ sent depends on the mode:
 ``dwa``     goal = the recorded GPS path ``perception.goal_distance`` ahead of the robot's
             projection (robot frame), obstacles = the boundary points vision sees → DWA → PID
 ``gps``     pure pursuit on the GPS path (vision reports no path: row ends, headland, camera
-            dropout; or vision disagrees with the GPS path; or a turn is ahead)
+            dropout; or vision disagrees with the GPS path or the row width; or, before DWA
+            has taken a row, a turn is still ahead)
 ``vision``  GPS lost in a row: goal and obstacles from vision alone (the visual navigator)
 ``stop``    neither source usable for ``stop_timeout``: brake, then report why
 ========  ====================================================================================
@@ -38,7 +39,8 @@ class HybridConfig(Section):
     vision_timeout: float = Field(0.35, gt=0.0, le=30.0, description="no path seen for this long → GPS pure pursuit [s]")
     vision_confirm: int = Field(3, ge=1, le=100, description="consecutive frames with a path before DWA takes over again")
     gps_timeout: float = Field(1.0, gt=0.0, le=60.0, description="no GPS fix fused for this long → GPS lost [s]")
-    stop_timeout: float = Field(3.0, gt=0.0, le=600.0, description="GPS lost and no path for this long → stop [s]")
+    stop_timeout: float = Field(10.0, gt=0.0, le=600.0, description="GPS lost and no path for this long (dead-reckoning on the headland) → stop [s]")
+    stop_timeout_row: float = Field(2.0, gt=0.0, le=600.0, description="as stop_timeout when both were lost inside a row (DWA or vision mode) [s]")
     max_offset_disagreement: float = Field(0.3, gt=0.0, le=5.0, description="vision centreline vs GPS path lateral gap that makes vision untrusted [m]")
     path_width: float | None = Field(None, gt=0.0, le=10.0, description="expected width of the seen path [m] (None: field.row_spacing, known to the farmer)")
     max_width_error: float = Field(0.15, gt=0.0, le=5.0, description="seen path width this far from path_width makes vision untrusted [m]")
@@ -92,6 +94,7 @@ class HybridNavigator:
         self.last_fix_t = -math.inf
         self.fused = 0
         self.lost_since: float | None = None
+        self.lost_in_row = False
         self.stopping = ""
         self.last_steer = 0.0
         self.max_dsteer = ctx.scenario.vehicle.max_steer_rate * ctx.dt
@@ -130,7 +133,9 @@ class HybridNavigator:
     def _path_checks(self, pose: np.ndarray, s: float, info: dict) -> tuple[bool, str]:
         """Does vision agree with the GPS path here, and is the path straight ahead (a row)?"""
         path = self.gps.path
-        if self._turn_ahead(s, self.cfg.turn_lookahead):
+        # a turn ahead keeps pure pursuit in charge (turn exits); once DWA drives a row it stays
+        # until vision loses the path at the row's end (the GPS goal is bounded to the row)
+        if self.mode not in ("dwa", "vision") and self._turn_ahead(s, self.cfg.turn_lookahead):
             return False, "turn ahead on the GPS path"
         res = self.memory.last.result
         foot = path.point_at(s)
@@ -232,9 +237,12 @@ class HybridNavigator:
         elif confirmed:
             new, reason = "vision", f"GPS lost (no fix for {t - self.last_fix_t:.1f} s)"
         else:
-            self.lost_since = t if self.lost_since is None else self.lost_since
-            if t - self.lost_since >= self.cfg.stop_timeout:
-                self.stopping = f"GPS lost and {vis_reason or 'no path'} for {self.cfg.stop_timeout:.1f} s"
+            if self.lost_since is None:
+                self.lost_since, self.lost_in_row = t, self.mode in ("dwa", "vision")
+            limit = self.cfg.stop_timeout_row if self.lost_in_row else self.cfg.stop_timeout
+            if t - self.lost_since >= limit:
+                where = "in a row" if self.lost_in_row else "on the headland"
+                self.stopping = f"GPS lost and {vis_reason or 'no path'} for {limit:.1f} s {where}"
                 new, reason = "stop", self.stopping
             else:  # coast on the EKF's dead-reckoning along the GPS path for a moment
                 new, reason = "gps", f"GPS lost and {vis_reason or 'no path'}: dead-reckoning"

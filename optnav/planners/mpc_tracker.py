@@ -40,6 +40,7 @@ INFO_KEYS = (
     "accel_plan", "path_s", "path_lateral", "mpc_solve_ms", "mpc_source",
 )
 SOURCE_CODE = {"mpc": 0.0, "shifted": 1.0, "pure_pursuit": 2.0}
+END_STOP_RADIUS = 1.0  # [m] stopped (1 s) this close to the path's end also counts as arrived
 TURN_CURVATURE = 0.1  # [1/m] path samples above this (dilated by 0.5 m) count as turns: no corridor
 
 
@@ -126,6 +127,7 @@ class MPCNavigator:
         self.steer_est = 0.0
         self.steer_cmd = 0.0
         self.v_set: float | None = None
+        self._stopped_ticks = 0
         self._row_spacing = getattr(getattr(self.scenario, "field", None), "row_spacing", None)
         self._end_tol = 0.3
         self.gps = None
@@ -208,7 +210,9 @@ class MPCNavigator:
         })
         ref = self.tracker.ref
         assert ref is not None
-        if ref.s[-1] - cmd.s <= self._end_tol:
+        remaining = ref.s[-1] - cmd.s
+        self._stopped_ticks = self._stopped_ticks + 1 if (v_meas < 0.05 and cmd.speed < 0.05) else 0
+        if remaining <= self._end_tol or (remaining <= END_STOP_RADIUS and self._stopped_ticks * self.dt >= 1.0):
             return Action(motor=0.0, steer=cmd.steer, info=info, events=events, done=True, stop_reason="path end reached")
         return Action(motor=motor, steer=cmd.steer, info=info, events=events)
 

@@ -16,8 +16,13 @@ Hard bounds: |δ| ≤ δ_max, |δ̇| ≤ δ̇_max, v_min ≤ v ≤ v_max, −a_b
 all u). Optional corridor: the rear and front bumper points' lateral offsets, linearized in the
 heading error, stay inside the per-stage corridor limits given at solve time.
 
-Solvers: 'ipopt' (interior point, warm start), 'fatrop' (structure-exploiting interior point),
-'rti' (sqpmethod, OSQP QPs, one SQP iteration per tick: the real-time iteration).
+Solvers: 'ipopt' (interior point, primal-dual warm start), 'fatrop' (structure-exploiting
+interior point, ``structure_detection='auto'``), 'rti' (CasADi sqpmethod with OSQP as QP solver
+and ``max_iter=1``: one SQP step per tick from the shifted plan, the real-time iteration; its
+multipliers are kept at zero so the QP Hessian is the cost Hessian — Gauss–Newton, convex).
+A plan is accepted only if it is finite, starts at x0, closes the dynamics gaps (ipopt/fatrop:
+1e-3; rti: 0.5, since one iteration leaves gaps that close over the next ticks) and respects
+the bounds to the solver tolerance; it is then clipped onto the bounds exactly.
 """
 
 from __future__ import annotations

@@ -28,6 +28,7 @@ from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig
 log = logging.getLogger("optnav.mpc")
 
 NX, NU = 5, 2  # state [x, y, θ, v, δ], input [a, δ̇]
+STOP_MARGIN = 0.5  # [m] the end-of-path speed profile reaches zero this far past the end
 PROGRESS_FLOOR = 0.5  # reference points advance at least at this fraction of the reference speed
 
 
@@ -303,7 +304,9 @@ class RecedingHorizonTracker:
         r[:, 3] = np.minimum(r[:, 3], v_cap)
         if self.stop_at_end:
             # decelerate to stop at the path end: v ≤ sqrt(2 a_soft (s_end − s))
-            remaining = np.maximum(ref.s[-1] - s, 0.0)
+            # zero speed STOP_MARGIN beyond the end: aiming at the end itself makes the plan
+            # (whose later stages all see v_ref = 0) settle short of it and never arrive
+            remaining = np.maximum(ref.s[-1] + STOP_MARGIN - s, 0.0)
             r[:, 3] = np.minimum(r[:, 3], np.sqrt(2.0 * 0.5 * self.vehicle.max_decel * remaining))
         r[:, 5] = np.arctan(r[:, 4] * self.vehicle.wheelbase)
         return r, ref.corridor(s) if cfg.corridor else None

@@ -333,7 +333,7 @@ class RecedingHorizonTracker:
         yaw_ref = float(np.interp(s0, ref.s, ref.yaw))
         state = state.copy()
         state[2] += 2.0 * math.pi * round((yaw_ref - state[2]) / (2.0 * math.pi))
-        done = self.stop_at_end and s0 >= ref.s[-1] - 0.05 and state[3] < 0.05
+        done = self.stop_at_end and s0 >= ref.s[-1] - 0.05  # reached the end (the runner or navigator stops)
         r, corr = self._reference_horizon(s0, float(state[2]), float(state[3]))
         warm = None
         if self._plan is not None:

@@ -171,5 +171,7 @@ def test_nmpc_episode_in_the_world_finishes():
     rec = run_episode(sc, controller="reference")
     res = run_episode(sc, controller="nmpc", waypoints=rec.waypoints)
     assert res.stop_reason == "path end reached"
-    assert res.metrics["lateral_error_mean_cm"] < 5.0
+    # (the recording of this tiny layout ends before the route does, so only the turn is scored)
+    assert res.metrics["lateral_error_turns_mean_cm"] < 5.0
     assert res.metrics["crop_contacts"] == 0
+    assert (res.log["mpc_source"] == 0).mean() > 0.99

@@ -174,4 +174,4 @@ def test_nmpc_episode_in_the_world_finishes():
     # (the recording of this tiny layout ends before the route does, so only the turn is scored)
     assert res.metrics["lateral_error_turns_mean_cm"] < 5.0
     assert res.metrics["crop_contacts"] == 0
-    assert (res.log["mpc_source"] == 0).mean() > 0.99
+    assert (res.log["mpc_source"].dropna() == 0).mean() > 0.99  # NaN while the EKF initialises

@@ -3,9 +3,13 @@
 A tracker here takes a plain reference (arrays of x, y, yaw, s, curvature, speed in the world
 frame), so it does not depend on how the global path was made. Each control tick:
 
-1. project the robot onto the reference (windowed nearest point, so it never jumps rows);
-2. sample reference states at the arc lengths the previous plan predicts (s_k = s₀ + Σ v_k dt);
-3. warm-start the solver from the previous plan shifted by the control period;
+1. project the robot onto the reference (windowed nearest point, so it never jumps rows) and
+   express its yaw next to the unwrapped path heading (no 2π jumps from the estimator);
+2. sample reference states at the arc lengths the previous plan predicts (s_k = s₀ + Σ v_k dt,
+   advancing at least at half the reference speed so a stopped robot still sees the path ahead);
+   near the end the reference speed ramps down to zero just past the end;
+3. warm-start the solver from the previous plan shifted by the control period (fractional
+   shifts interpolate);
 4. solve; a failed or late solve (``cfg.time_budget``) replays the shifted previous plan for
    up to ``cfg.fallback_steps`` ticks, then hands over to pure pursuit. Every switch is logged
    (``logging`` and :attr:`RecedingHorizonTracker.events`) — nothing raises in the loop.

@@ -47,13 +47,18 @@ def summarize(table: pd.DataFrame, by: Sequence[str], metrics: Sequence[str] = M
     return out.drop(columns="_all") if "_all" in out.columns else out
 
 
+def markdown(df: pd.DataFrame, floatfmt: str = ".2f") -> str:
+    """GitHub Markdown of ``df``; missing values (None / NaN) print as "—"."""
+    return df.astype(object).where(df.notna(), None).to_markdown(index=False, floatfmt=floatfmt, missingval="—")
+
+
 def write_table(df: pd.DataFrame, stem: str | Path, floatfmt: str = ".2f") -> list[Path]:
     """Write ``df`` as ``stem.csv`` and ``stem.md`` (GitHub Markdown); returns the paths."""
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
     csv, md = stem.with_suffix(".csv"), stem.with_suffix(".md")
     df.to_csv(csv, index=False)
-    md.write_text(df.to_markdown(index=False, floatfmt=floatfmt) + "\n")
+    md.write_text(markdown(df, floatfmt) + "\n")
     return [csv, md]
 
 
@@ -94,7 +99,7 @@ def study_main(sweep_file: str | Path, by: Sequence[str], metrics: Sequence[str]
     print(summary.line())
     summ = summarize(table, list(by), metrics)
     written = write_table(summ, Path(args.out) / "table")
-    print(summ.to_markdown(index=False, floatfmt=".2f"))
+    print(markdown(summ))
     try:
         written += plot_dir(args.out, metrics=[m for m in metrics if METRIC_PREFIX + m in table.columns] or None)
     except ValueError as exc:  # e.g. every run failed: the table says so

@@ -20,7 +20,7 @@ import pandas as pd
 
 from optnav.config import ConfigError, validate
 from optnav.plot_cli import plot_dir
-from optnav.study import fmt_mean_std, study_parser, write_table
+from optnav.study import fmt_mean_std, markdown, study_parser, write_table
 from optnav.sweep import run_sweep
 from optnav.sweep_config import SweepConfig
 
@@ -54,7 +54,12 @@ What differs from the paper (read the numbers with this in mind):
   on real images. Inference times are this machine's, not the Xavier's.
 - The segmentation metrics on real images use CRDLD (sugar beet, Lincoln UK) with path masks
   derived from its labelled row lines, not the paper's cotton images.
-- A trial here is one seed: it changes the sensor noise, the terrain and the plants.
+- A trial here is one seed: it changes the sensor noise, the terrain and the plants. For the
+  GPS and hybrid solutions each trial makes its own recording run first (the paper recorded
+  once and followed it four times), so trials run in parallel.
+- The lateral deviation is measured from the desired route sampled every 0.05 m; a trial that
+  stops safely before the end (hybrid: GPS lost with no path in view) counts its uncovered
+  part with its full distance, so one stopped trial dominates the mean: read per_trial_cm.
 """
 
 
@@ -90,25 +95,37 @@ def check_solutions() -> tuple[dict[str, str], dict[str, str]]:
 
 
 def lateral_table(table: pd.DataFrame | None, missing: dict[str, str]) -> pd.DataFrame:
+    """One row per (solution, part) that the paper reports or we measured: paper vs ours, with
+    each trial's value, how many trials completed the route and why the others stopped."""
     rows = []
     for sol, (scen, title) in SOLUTIONS.items():
         for part, metric in PARTS.items():
             paper = PAPER_CM.get((sol, part))
-            entry = {"solution": title, "scenario": scen, "part": part, "paper_cm": paper}
+            entry = {"solution": title, "part": part, "paper_cm": "—" if paper is None else f"{paper:.1f}"}
             if sol in missing:
-                entry.update(ours_cm="not run", trials="0", note=missing[sol])
-            else:
-                runs = table[table["variant"] == sol]
-                ok = runs[runs["status"] == "ok"]
-                col = f"metric.{metric}"
-                vals = ok[col].dropna() if col in ok else pd.Series(dtype=float)
-                entry.update(
-                    ours_cm=fmt_mean_std(vals.mean() if len(vals) else None, vals.std() if len(vals) > 1 else None),
-                    trials=f"{len(vals)}/{len(runs)}",
-                    note="" if len(ok) == len(runs) else f"{len(runs) - len(ok)} failed: {runs.loc[runs['status'] != 'ok', 'error'].iloc[0]}",
-                )
-            if paper is not None or sol not in missing:
-                rows.append(entry)
+                if paper is not None:
+                    rows.append({**entry, "ours_cm": "not run", "per_trial_cm": "", "completed": "", "note": missing[sol]})
+                continue
+            runs = table[table["variant"] == sol].sort_values("seed")
+            ok = runs[runs["status"] == "ok"]
+            col = f"metric.{metric}"
+            vals = ok[col].dropna() if col in ok else pd.Series(dtype=float)
+            if not len(vals) and paper is None:
+                continue  # e.g. turns of the within-row vision runs
+            done = ok["metric.route_completed"] if "metric.route_completed" in ok else pd.Series(dtype=object)
+            notes = []
+            if len(ok) < len(runs):
+                notes.append(f"{len(runs) - len(ok)} failed: {runs.loc[runs['status'] != 'ok', 'error'].iloc[0]}")
+            if "metric.stop_reason" in ok:
+                stops = ok.loc[done.astype(object).eq(False), "metric.stop_reason"].dropna().unique().tolist()
+                notes += [r if r.startswith("stopped") else f"stopped: {r}" for r in stops]
+            entry.update(
+                ours_cm=fmt_mean_std(vals.mean() if len(vals) else None, vals.std() if len(vals) > 1 else None),
+                per_trial_cm=", ".join(f"{v:.1f}" for v in vals),
+                completed=f"{int(done.astype(object).eq(True).sum())}/{len(runs)}" if done.notna().any() else f"{len(ok)}/{len(runs)} ran",
+                note="; ".join(notes),
+            )
+            rows.append(entry)
     return pd.DataFrame(rows)
 
 
@@ -188,11 +205,11 @@ def main(argv: list[str] | None = None) -> int:
         "",
         f"Lateral deviation [cm], mean ± std over {len(seeds)} trials (seeds {seeds[0]}..{seeds[-1]}):",
         "",
-        lat.to_markdown(index=False, floatfmt=".1f"),
+        markdown(lat, ".1f"),
         "",
         "Path segmentation (Table 1 of the paper):",
         "",
-        seg.to_markdown(index=False, floatfmt=".1f"),
+        markdown(seg, ".1f"),
         "",
         DIFFERENCES,
     ]

@@ -71,7 +71,7 @@ def test_tiny_training_learns_and_checkpoints(tmp_path):
 
     data = _bev_samples(12, "train", 100)
     out = tmp_path / "tiny.pt"
-    res = train(data, data, out, depth=2, width=4, epochs=8, batch=4, lr=1e-2, patience=20, progress=False)
+    res = train(data, data, out, depth=2, width=4, epochs=8, batch=4, lr=1e-2, patience=20, threads=1, progress=False)
     assert out.is_file()
     h = res["history"]
     assert len(h) == 8

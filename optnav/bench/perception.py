@@ -19,7 +19,7 @@ TARGET_FPS = 30.0
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frames", type=int, default=100, help="timed frames (default 100)")
-    parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (default 1: on this shared 2-core CPU two threads were several times slower)")
     parser.add_argument("--weights", default=None, help="checkpoint (default: the shipped synthetic one)")
     parser.add_argument("--seed", type=int, default=0)
 

@@ -114,7 +114,7 @@ def register(subparsers) -> None:
     t.add_argument("--lr", type=float, default=3e-3)
     t.add_argument("--patience", type=int, default=5)
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--threads", type=int, default=2)
+    t.add_argument("--threads", type=int, default=1, help="torch threads (default 1; 2 thrash on a shared 2-core CPU)")
     t.add_argument("--max-minutes", type=float, default=20.0)
     t.add_argument("--size", type=_size, default=(128, 128), help="CRDLD network input WIDTHxHEIGHT (default 128x128)")
     t.add_argument("--history", help="write the per-epoch history JSON here")

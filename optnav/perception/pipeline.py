@@ -115,7 +115,7 @@ class PathPerception:
     """Camera image → :class:`PerceptionResult` with the U-Net (paper pipeline)."""
 
     def __init__(self, camera: CameraConfig | None = None, cfg: PerceptionConfig | None = None, weights: str | None = None,
-                 threads: int | None = None):
+                 threads: int | None = 1):
         self.to_path = MaskToPath(camera, cfg)
         cfg = self.to_path.cfg
         if weights is None:

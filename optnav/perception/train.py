@@ -16,7 +16,7 @@ import torch
 from torch.nn import functional as F
 
 from optnav.perception.datasets import ImageSet
-from optnav.perception.metrics import confusion, scores, timing
+from optnav.perception.metrics import confusion, scores
 from optnav.perception.unet import UNet, save_checkpoint, to_tensor
 
 
@@ -51,22 +51,6 @@ def predict(model: UNet, images: np.ndarray, batch: int = 32) -> np.ndarray:
     return np.concatenate(out)
 
 
-def evaluate(model: UNet, data: ImageSet, threshold: float = 0.5, time_images: int = 50) -> dict[str, float]:
-    """Table-1 metrics on ``data`` plus single-image inference ms and fps on this CPU."""
-    prob = predict(model, data.images)
-    res = scores(confusion(prob > threshold, data.masks))
-    k = min(time_images, len(data))
-    with torch.inference_mode():
-        model(to_tensor(data.images[:1]))  # warm-up
-        t0 = time.perf_counter()
-        for i in range(k):
-            model(to_tensor(data.images[i]))
-        ms = (time.perf_counter() - t0) / k * 1000
-    res.update(timing(ms))
-    res["images"] = len(data)
-    return res
-
-
 def train(
     train_set: ImageSet,
     val_set: ImageSet,
@@ -78,7 +62,7 @@ def train(
     lr: float = 3e-3,
     patience: int = 5,
     seed: int = 0,
-    threads: int = 2,
+    threads: int = 1,
     max_minutes: float = 20.0,
     progress: bool = True,
     meta: dict | None = None,

@@ -91,7 +91,9 @@ def load_checkpoint(path: str | Path) -> tuple[UNet, dict]:
 class Segmenter:
     """Inference wrapper: RGB uint8 image(s) at the trained input size → path probability."""
 
-    def __init__(self, weights: str | Path, threads: int | None = None):
+    def __init__(self, weights: str | Path, threads: int | None = 1):
+        # one intra-op thread by default: on a shared 2-core CPU, two threads measured
+        # 5-25x slower per frame (they wait on each other); None leaves torch's setting
         if threads:
             torch.set_num_threads(threads)
         self.model, self.meta = load_checkpoint(weights)

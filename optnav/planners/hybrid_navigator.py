@@ -36,7 +36,10 @@ MODES = {"wait": 0.0, "gps": 1.0, "dwa": 2.0, "vision": 3.0, "stop": 4.0}
 class HybridConfig(Section):
     """Mode switching of the hybrid navigator (scenario section ``hybrid``)."""
 
-    vision_timeout: float = Field(0.35, gt=0.0, le=30.0, description="no path seen for this long → GPS pure pursuit [s]")
+    vision_timeout: float = Field(
+        1.0, gt=0.0, le=30.0,
+        description="no path seen for this long → GPS pure pursuit [s]; until then DWA drives on the last boundaries seen, carried by odometry (they reach ~3 m ahead, so a row's last metres are driven between the rows, not on a possibly biased recording)",
+    )
     vision_confirm: int = Field(3, ge=1, le=100, description="consecutive frames with a path before DWA takes over again")
     gps_timeout: float = Field(1.0, gt=0.0, le=60.0, description="no GPS fix fused for this long → GPS lost [s]")
     stop_timeout: float = Field(10.0, gt=0.0, le=600.0, description="GPS lost and no path for this long (dead-reckoning on the headland) → stop [s]")
@@ -131,7 +134,7 @@ class HybridNavigator:
         return True, ""
 
     def _path_checks(self, pose: np.ndarray, s: float, info: dict) -> tuple[bool, str]:
-        """Does vision agree with the GPS path here, and is the path straight ahead (a row)?"""
+        """Before DWA takes a row: does vision agree with the GPS path, and is no turn ahead?"""
         path = self.gps.path
         # a turn ahead keeps pure pursuit in charge (turn exits); once DWA drives a row it stays
         # until vision loses the path at the row's end (the GPS goal is bounded to the row)
@@ -143,6 +146,10 @@ class HybridNavigator:
         gap = abs(float(res.lateral_offset) - path_y)
         dh = abs(math.remainder(float(path.heading_at(s)) - float(pose[2]) - float(res.heading_error), 2 * math.pi))
         info.update(vision_gap_m=gap, vision_gap_deg=math.degrees(dh))
+        if self.mode in ("dwa", "vision"):
+            # in a row the camera is trusted over the recording (which can bend near row ends
+            # where it was recorded in RTK float); plausibility (width) still applies
+            return True, ""
         if gap > self.cfg.max_offset_disagreement:
             return False, f"vision centreline {gap:.2f} m off the GPS path"
         if math.degrees(dh) > self.cfg.max_heading_disagreement_deg:

@@ -138,3 +138,17 @@ def test_gps_and_vision_both_lost_stops_safely_with_the_reason():
     res = _run(sc, camera=BlackoutCamera(sc, start=5.5, duration=30.0, seed=sc.seed + 1))
     assert res.stop_reason.startswith("stopped safely: GPS lost"), res.stop_reason
     assert res.metrics["crop_contacts"] == 0
+
+
+@pytest.mark.slow
+def test_hybrid_trials_experiment_writes_figure13_and_paper_comparison(tmp_path):
+    from optnav.experiments.hybrid_trials import run
+
+    sc = _scenario(experiment={"kind": "hybrid_trials", "trials": 1})
+    m = run(sc, tmp_path)
+    for name in ("figure13_trajectories.png", "figure13_lateral_error.png", "metrics.json", "waypoints.csv"):
+        assert (tmp_path / name).is_file(), name
+    assert m["n_trials"] == 1 and m["route_completed"] is True
+    assert m["crop_contacts_total"] == 0
+    assert 0.0 < m["mode_share_dwa"] < 1.0 and m["mode_switches"] >= 2
+    assert "paper's 12.1 / 9.5 / 14.6 cm" in m["paper_comparison"]["text"]

@@ -88,8 +88,15 @@ def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict
     metrics["recording"] = recording_metrics
     metrics["paper_comparison"] = paper_comparison(metrics)
     if getattr(scenario.experiment, "plots", True):  # sweeps skip the figures (logs are kept)
-        plot_trajectories(results, path, out_dir / "figure13_trajectories")
-        plot_lateral_error(results, out_dir / "figure13_lateral_error")
+        from optnav.figures import save
+
+        who = "GPS + U-Net + DWA" if scenario.perception.mode == "unet" else "GPS + oracle perception + DWA"
+        fig = plot_trajectories(results, path)
+        fig.axes[0].set_title(f"(A) {who}: trajectories")
+        save(fig, out_dir / "figure13_trajectories")
+        fig = plot_lateral_error(results)
+        fig.axes[0].set_title(f"(B) {who}: lateral error (paper: {PAPER_CM['rows']} cm rows, {PAPER_CM['turns']} cm turns)")
+        save(fig, out_dir / "figure13_lateral_error")
     write_json(out_dir / "metrics.json", metrics)
     print(f"paper comparison: {metrics['paper_comparison']['text']}", file=sys.stdout)
     return metrics

@@ -17,3 +17,5 @@ class PhysicsConfig(Section):
     min_slip_speed: float = Field(0.05, gt=0.0, le=5.0, description="speed floor in the slip-ratio / slip-angle denominators [m/s]")
     com_ahead_of_rear_axle: float = Field(0.5, ge=0.0, le=1.0, description="centre of mass position as a fraction of the wheelbase [-]")
     chassis_hits_plants: bool = Field(True, description="count chassis-plant overlaps as crop contacts (False = high-clearance frame)")
+    steer_backlash_deg: float = Field(0.0, ge=0.0, le=10.0, description="play between the steering servo and the wheels (total width of the dead band) [deg]; 0 = rigid linkage")
+    steer_offset_deg: float = Field(0.0, ge=-10.0, le=10.0, description="constant steering misalignment: wheel angle at a zero servo angle, + = left [deg]")

@@ -13,6 +13,12 @@ changes another's noise.
   random direction lasting ``multipath_duration``, at ``multipath_rate`` per minute, that the
   receiver does not flag. Scheduled ``outages`` give no fix (None). With ``nan_probability``
   a fix carries NaN lat/lon (a receiver glitch that consumers must drop).
+  Slow wander (``correlated_sigma`` > 0): a first-order Gauss–Markov error per axis,
+  b_k = φ b_{k−1} + σ √(1−φ²) w_k with φ = exp(−Δt / ``correlated_tau``), started from its
+  stationary law N(0, σ²) and added to every fix (fix and float alike): the few-cm error of
+  RTK positions that drifts over minutes (residual atmosphere, multipath, base-station
+  position) and that no filter can average away. It has its own stream (a fifth child of
+  the sensor seed), so switching it on leaves every other draw unchanged.
 * **IMU** (``cfg.imu1``, ``cfg.imu2`` when ``imu2_enabled``; mounted over the rear axle):
   gyro z = yaw rate + constant bias (drawn once, std ``gyro_bias_sigma``) + white noise;
   body accelerations x/y (``TrueState.ax, ay``) the same way, plus gravity through the chassis
@@ -130,8 +136,9 @@ class SensorSuite:
         self.cfg = cfg
         self.vehicle = vehicle
         self.geo = geo
-        rng_gps, rng_imu1, rng_imu2, rng_enc = (
-            np.random.default_rng(s) for s in np.random.SeedSequence([int(seed), 0x5E4505]).spawn(4)
+        # spawn(5): the first four children are those of spawn(4), so older draws stay put
+        rng_gps, rng_imu1, rng_imu2, rng_enc, rng_wander = (
+            np.random.default_rng(s) for s in np.random.SeedSequence([int(seed), 0x5E4505]).spawn(5)
         )
         g = cfg.gps
         self._gps_draws = _Draws(rng_gps, uniform=True)
@@ -145,6 +152,11 @@ class SensorSuite:
         self._float_offset = (0.0, 0.0)
         self._multipath_until = -math.inf
         self._multipath_jump = (0.0, 0.0)
+        self._wander = None  # (east, north) Gauss-Markov error [m] and the time it refers to
+        if g.correlated_sigma > 0.0:
+            self._wander_draws = _Draws(rng_wander)
+            n = self._wander_draws.next()
+            self._wander = [g.correlated_sigma * n[0], g.correlated_sigma * n[1], None]
         self.imu1 = _IMU(cfg.imu1, rng_imu1)
         self.imu2 = _IMU(cfg.imu2, rng_imu2) if cfg.imu2_enabled else None
         self._enc_sched = _Schedule(cfg.encoders.rate_hz)
@@ -183,6 +195,8 @@ class SensorSuite:
         t = s.t
         # the receiver's state evolves through outages too; draws are fixed per sample
         n0, n1, n2, n3, u0, u1, u2, u3 = self._gps_draws.next()
+        if self._wander is not None:
+            self._advance_wander(t)
         if self._floating:
             if u0 < self._p_float_exit:
                 self._floating = False
@@ -212,6 +226,9 @@ class SensorSuite:
             x += sigma * n0
             y += sigma * n1
             quality = FIX_RTK
+        if self._wander is not None:
+            x += self._wander[0]
+            y += self._wander[1]
         if t < self._multipath_until:
             x += self._multipath_jump[0]
             y += self._multipath_jump[1]
@@ -221,6 +238,23 @@ class SensorSuite:
             return GPSFix(t=t, lat=math.nan, lon=math.nan, quality=quality, sigma=sigma)
         lat, lon = self.geo.to_latlon(x, y)
         return GPSFix(t=t, lat=float(lat), lon=float(lon), quality=quality, sigma=sigma)
+
+    def _advance_wander(self, t: float) -> None:
+        """Step the Gauss–Markov error to time ``t`` (exact discretization over the elapsed time)."""
+        w = self._wander
+        if w[2] is not None and t > w[2]:
+            g = self.cfg.gps
+            phi = math.exp(-(t - w[2]) / g.correlated_tau)
+            q = g.correlated_sigma * math.sqrt(1.0 - phi * phi)
+            n = self._wander_draws.next()
+            w[0] = phi * w[0] + q * n[0]
+            w[1] = phi * w[1] + q * n[1]
+        w[2] = t
+
+    @property
+    def gps_wander(self) -> tuple[float, float]:
+        """Current slow GPS error (east, north) [m]; (0, 0) when ``correlated_sigma`` is 0."""
+        return (0.0, 0.0) if self._wander is None else (self._wander[0], self._wander[1])
 
     def counters(self) -> dict[str, int]:
         return {

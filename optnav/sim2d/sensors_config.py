@@ -26,6 +26,8 @@ class GPSConfig(Section):
     outages: tuple[Outage, ...] = Field((), description="scheduled outages")
     antenna_x: float = Field(0.0, ge=-5.0, le=5.0, description="antenna ahead of the rear axle [m]")
     nan_probability: float = Field(0.0, ge=0.0, le=1.0, description="chance that a fix is reported as NaN (receiver glitch; consumers must drop it)")
+    correlated_sigma: float = Field(0.0, ge=0.0, le=10.0, description="std per axis of the slowly wandering (first-order Gauss-Markov) error added to every fix [m]; 0 = off")
+    correlated_tau: float = Field(60.0, gt=0.0, le=86400.0, description="correlation time of the wandering error [s]")
 
 
 class IMUConfig(Section):

@@ -23,8 +23,18 @@ shallows along their length (so they also tilt the robot sideways). Their count 
 ``gullies_per_100m`` per 100 m of row. Inside a gully the soil is loose:
 ``gully_rolling_resistance`` is added at the bed.
 
-``roughness = 0`` gives exactly flat, uniform ground: crr = ``rolling_resistance``, zero slope,
-zero height.
+Bumps (``bumps_per_m2`` > 0; independent of ``roughness``): clods, stones and crop residue,
+a Poisson number of them at uniform positions over the grid, each a raised-cosine mound of
+height ``bump_height`` × U(0.5, 1.5) and footprint radius ``bump_radius`` — the profile the
+tyre's contact point follows as it envelops the obstacle. A wheel rolling over one feels the
+slope force −N ∇h for the fraction of a second it is on it: pushed back, then forward, and,
+hit off-centre, sideways away from it — a short yaw / lateral impulse at that wheel. They are
+added to the grid (height and analytic gradient) once, vectorized, so the simulator's step
+costs the same. Their stream is a fourth child of the terrain seed: adding bumps leaves the
+roughness and gullies unchanged.
+
+``roughness = 0`` without bumps gives exactly flat, uniform ground: crr = ``rolling_resistance``,
+zero slope, zero height.
 
 Queries: :meth:`Terrain.sample` is vectorized (``scipy.ndimage.map_coordinates``, bilinear);
 :meth:`Terrain.point` / :meth:`Terrain.footprint` are the same bilinear interpolation for one
@@ -117,9 +127,14 @@ class Terrain:
                 gy += scale * n_y
             self._add_gullies(rng_g, xs, ys)
             np.maximum(crr, 0.0, out=crr)
+        self.bumps = np.zeros((0, 3))  # rows: centre x, centre y, height [m]
+        if cfg.bumps_per_m2 > 0.0 and cfg.bump_height > 0.0:
+            # child 3 of the same SeedSequence: children 0-2 (roughness, gullies) are unchanged
+            rng_b = np.random.default_rng(np.random.SeedSequence([self.seed, 0x7E22A1]).spawn(4)[3])
+            self._add_bumps(rng_b, xs, ys)
 
         self._flat = memoryview(self.grid.reshape(-1))
-        self._flat_value = (float(cfg.rolling_resistance), 0.0, 0.0, 0.0) if rough == 0.0 else None
+        self._flat_value = (float(cfg.rolling_resistance), 0.0, 0.0, 0.0) if self.flat else None
         self._nx = nx
         self._ny = ny
         self._inv_h = 1.0 / h
@@ -176,12 +191,46 @@ class Terrain:
             rows.append([p[0], p[1], ang, width, depth, wavelength])
         self.gullies = np.array(rows)
 
+    def _add_bumps(self, rng: np.random.Generator, xs: np.ndarray, ys: np.ndarray) -> None:
+        """Add raised-cosine bumps (height and analytic gradient) to the grid, all at once."""
+        cfg = self.cfg
+        h = self.resolution
+        x0, x1, y0, y1 = xs[0], xs[-1], ys[0], ys[-1]
+        n = int(rng.poisson(cfg.bumps_per_m2 * (x1 - x0) * (y1 - y0)))
+        cx = rng.uniform(x0, x1, n)
+        cy = rng.uniform(y0, y1, n)
+        hb = cfg.bump_height * rng.uniform(0.5, 1.5, n)
+        self.bumps = np.column_stack([cx, cy, hb])
+        if n == 0:
+            return
+        r = cfg.bump_radius
+        k = int(math.ceil(r / h))
+        offs = np.arange(-k, k + 1)
+        ii = np.rint((cx - x0) / h).astype(int)[:, None, None] + offs[None, None, :]  # (n, 1, S)
+        jj = np.rint((cy - y0) / h).astype(int)[:, None, None] + offs[None, :, None]  # (n, S, 1)
+        ii, jj = np.broadcast_arrays(ii, jj)
+        ok = (ii >= 0) & (ii < len(xs)) & (jj >= 0) & (jj < len(ys))
+        ii, jj = ii[ok], jj[ok]
+        which = np.broadcast_to(np.arange(n)[:, None, None], ok.shape)[ok]
+        dx = xs[ii] - cx[which]
+        dy = ys[jj] - cy[which]
+        d = np.hypot(dx, dy)
+        inside = d < r
+        ii, jj, dx, dy, d, hk = ii[inside], jj[inside], dx[inside], dy[inside], d[inside], hb[which[inside]]
+        w = math.pi / r
+        dh_dd = -0.5 * hk * w * np.sin(w * d)
+        inv_d = np.divide(1.0, d, out=np.zeros_like(d), where=d > 0.0)
+        grid = self.grid
+        np.add.at(grid[..., 3], (jj, ii), 0.5 * hk * (1.0 + np.cos(w * d)))
+        np.add.at(grid[..., 1], (jj, ii), dh_dd * dx * inv_d)
+        np.add.at(grid[..., 2], (jj, ii), dh_dd * dy * inv_d)
+
     # -- queries --------------------------------------------------------------------------
 
     @property
     def flat(self) -> bool:
-        """True when the ground is flat and uniform (``roughness = 0``)."""
-        return self.cfg.roughness == 0.0
+        """True when the ground is flat and uniform (``roughness = 0`` and no bumps)."""
+        return self.cfg.roughness == 0.0 and not len(self.bumps)
 
     def sample(self, x, y) -> TerrainSample:
         """Bilinear ground properties at world points (scalars or arrays)."""

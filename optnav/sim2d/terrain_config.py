@@ -23,3 +23,6 @@ class TerrainConfig(Section):
     gully_max_angle_deg: float = Field(30.0, ge=0.0, le=80.0, description="gullies run across the rows at up to this angle from the row normal [deg]")
     grid_resolution: float | None = Field(None, gt=0.005, le=5.0, description="terrain grid cell [m] (None = from correlation length and gully width)")
     margin: float = Field(6.0, ge=0.0, le=200.0, description="terrain grid extends this far beyond the field bounds [m]")
+    bumps_per_m2: float = Field(0.0, ge=0.0, le=50.0, description="random bumps (clods, stones, residue) per m^2 of ground; independent of roughness; 0 = none")
+    bump_height: float = Field(0.03, ge=0.0, le=0.5, description="mean bump height [m] (each bump: uniform 0.5-1.5 x this)")
+    bump_radius: float = Field(0.15, gt=0.01, le=2.0, description="radius of a bump's footprint as the tyre rolls over it (tyre-enveloped profile, ~ obstacle radius + sqrt(2 R h)) [m]")

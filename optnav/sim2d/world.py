@@ -8,6 +8,11 @@ Model (top-down, no gravity in the pymunk space; SI units; world = local ENU):
 * **Steering servo**: first-order lag (``vehicle.steer_time_constant``) toward the clamped
   set-point (``vehicle.max_steer``) and a rate limit (``vehicle.max_steer_rate``). Both front
   wheels push along the bicycle angle δ (ideal Ackermann steering rolls both about one centre).
+  Linkage imperfections (both off by default): play of total width ``physics.steer_backlash_deg``
+  between servo and wheels — the wheels follow the servo only once it has taken up the play
+  (the classic backlash operator, so a reversal smaller than the play leaves them where they
+  are) — and a misalignment ``physics.steer_offset_deg`` added to the wheel angle (a rover
+  that drifts to one side with a centred servo). ``TrueState.steer`` is the wheel angle δ.
 * **Drive**: all-wheel drive, 4 motors as on the paper's rover. Each wheel's motor is a DC
   motor, F_motor = (motor_force·u − back_emf·v_wheel) / 4 with v_wheel the rim speed. The
   tyre transmits F_x = C_x (v_wheel − v_ground) / max(|v_ground|, v_min) (slip-ratio
@@ -149,6 +154,9 @@ class World:
             veh.max_steer, veh.steer_time_constant, veh.max_steer_rate,
         )
         self._slopes = not self.terrain.flat
+        self._half_play = 0.5 * math.radians(phy.steer_backlash_deg)
+        self._steer_offset = math.radians(phy.steer_offset_deg)
+        self._linkage = self._half_play > 0.0 or self._steer_offset != 0.0
         self._inv_2w = 0.5 / veh.track_width
         self._inv_2l = 0.5 / L
         self.reset()
@@ -197,7 +205,9 @@ class World:
         body.angular_velocity = 0.0
         self.space.reindex_shapes_for_body(body)
         self.t = 0.0
-        self.steer = max(-self.vehicle.max_steer, min(self.vehicle.max_steer, float(steer)))
+        self.servo = max(-self.vehicle.max_steer, min(self.vehicle.max_steer, float(steer)))
+        self._play = self.servo  # wheel angle before the misalignment (inside the play)
+        self.steer = self.servo + self._steer_offset if self._linkage else self.servo
         self._turn_front_shapes(self.steer)
         self.wheel_angle_left = 0.0
         self.wheel_angle_right = 0.0
@@ -313,17 +323,29 @@ class World:
                 return fx + need, fx, 0.0
             return fx + (rr if need > 0.0 else -rr), fx, w
 
+        servo = self.servo
         steer = self.steer
+        linkage = self._linkage
+        half_play = self._half_play
+        play = self._play
         wl = self.wheel_angle_left
         wr = self.wheel_angle_right
         w_rl = w_rr = w_fl = w_fr = 0.0
         for _ in range(n_sub):
-            d = (target - steer) * lag
+            d = (target - servo) * lag
             if d > max_dstep:
                 d = max_dstep
             elif d < -max_dstep:
                 d = -max_dstep
-            steer += d
+            servo += d
+            if linkage:  # the wheels move once the servo has taken up the play
+                if servo - play > half_play:
+                    play = servo - half_play
+                elif servo - play < -half_play:
+                    play = servo + half_play
+                steer = play + self._steer_offset
+            else:
+                steer = servo
             cd = math.cos(steer)
             sd = math.sin(steer)
 
@@ -389,6 +411,8 @@ class World:
             wl += w_rl * h / radius
             wr += w_rr * h / radius
 
+        self.servo = servo
+        self._play = play
         self.steer = steer
         if abs(steer - self._shape_steer) > _SHAPE_STEER_STEP:
             self._turn_front_shapes(steer)

@@ -1,0 +1,13 @@
+"""Field-imperfection ablation on paper-gps: each imperfection of paper-gps-field alone, and all → table + figures.
+
+    .venv/bin/python studies/ablation_realism.py [--out DIR] [--workers N] [--scheduler ADDR] [--seeds N]
+"""
+
+import sys
+
+from optnav.study import MAIN_METRICS, study_main
+
+METRICS = (*MAIN_METRICS, "lateral_error_recorded_mean_cm", "est_err_mean_m")
+
+if __name__ == "__main__":
+    sys.exit(study_main("ablation_realism.toml", by=["variant"], metrics=METRICS))

@@ -212,3 +212,21 @@ def test_bumps_disturb_the_yaw_rate_of_a_straight_run():
     assert np.abs(r1).max() > 0.02  # [rad/s] short kicks as wheels roll over bumps
     assert np.std(r1) > 0.003
     assert np.abs(y1).max() > 0.005  # the rover is pushed off its line (open loop)
+
+
+# -- configuration -----------------------------------------------------------------------------
+
+
+def test_field_scenario_switches_the_imperfections_on_and_bad_values_are_refused():
+    from optnav.config import ConfigError
+    from optnav.scenario import load_scenario
+
+    sc = load_scenario("paper-gps-field")
+    assert sc.sensors.gps.correlated_sigma == 0.02 and sc.sensors.gps.correlated_tau == 120.0
+    assert sc.physics.steer_backlash_deg == 1.0 and sc.physics.steer_offset_deg == 0.5
+    assert sc.terrain.bumps_per_m2 == 1.0
+    base = load_scenario("paper-gps")
+    assert base.sensors.gps.correlated_sigma == 0.0 and base.terrain.bumps_per_m2 == 0.0
+    for bad in ("physics.steer_backlash_deg=-1", "sensors.gps.correlated_tau=0", "terrain.bumps_per_m2=-0.5"):
+        with pytest.raises(ConfigError, match=bad.split("=")[0].split(".")[-1]):
+            load_scenario("paper-gps", [bad])

@@ -12,7 +12,8 @@ Model (top-down, no gravity in the pymunk space; SI units; world = local ENU):
   between servo and wheels — the wheels follow the servo only once it has taken up the play
   (the classic backlash operator, so a reversal smaller than the play leaves them where they
   are) — and a misalignment ``physics.steer_offset_deg`` added to the wheel angle (a rover
-  that drifts to one side with a centred servo). ``TrueState.steer`` is the wheel angle δ.
+  that drifts to one side with a centred servo). ``TrueState.steer`` is the wheel angle δ,
+  ``World.servo`` the servo's.
 * **Drive**: all-wheel drive, 4 motors as on the paper's rover. Each wheel's motor is a DC
   motor, F_motor = (motor_force·u − back_emf·v_wheel) / 4 with v_wheel the rim speed. The
   tyre transmits F_x = C_x (v_wheel − v_ground) / max(|v_ground|, v_min) (slip-ratio

@@ -217,14 +217,11 @@ def test_sweep_table_has_one_row_per_run_with_values_seed_metrics_and_failures(t
     assert s2.n_run == 0 and s2.n_skipped == 27
     pd.testing.assert_frame_equal(again.drop(columns="finished_at"), table.drop(columns="finished_at"))
 
-    # failed runs are run again only when asked; each run is still in the table once
-    retried, s3 = run_sweep(toy_cfg(), out, run_fn=sweep_toys.toy_run, retry_failed=True, progress=False)
-    assert s3.n_run == 9 and s3.n_failed == 9 and len(retried) == 27 and retried["run_id"].is_unique
-
-    # a grown grid reuses the runs it shares with the old one
+    # a grown grid reuses the runs it shares with the old one; failed runs run again only when asked
     bigger = toy_cfg(grid={"vehicle.wheelbase": [0.6, 0.65, 0.7, 0.8], "field.row_spacing": [0.9, 1.0, 2.0]})
-    grown, s4 = run_sweep(bigger, out, run_fn=sweep_toys.toy_run, progress=False)
-    assert s4.n_skipped == 27 and s4.n_run == 9 and len(grown) == 36 and grown["run_id"].is_unique
+    grown, s3 = run_sweep(bigger, out, run_fn=sweep_toys.toy_run, retry_failed=True, progress=False)
+    assert s3.n_skipped == 18 and s3.n_run == 9 + 9 and s3.n_failed == 9 + 3
+    assert len(grown) == 36 and grown["run_id"].is_unique and list(grown["index"]) == list(range(36))
 
     # a folder of another base sweep is refused
     with pytest.raises(ConfigError, match="different base"):

@@ -20,7 +20,7 @@ from optnav.sweep import METRIC_PREFIX, run_sweep
 from optnav.sweep_config import SweepConfig, load_sweep
 
 STUDIES_DIR = Path(__file__).resolve().parent.parent / "studies"
-MAIN_METRICS = ("lateral_error_mean_cm", "lateral_error_rows_mean_cm", "lateral_error_turns_mean_cm", "crop_contacts")
+MAIN_METRICS = ("lateral_error_mean_cm", "lateral_error_rows_mean_cm", "lateral_error_turns_mean_cm", "crop_contacts", "route_completed")
 
 
 def summarize(table: pd.DataFrame, by: Sequence[str], metrics: Sequence[str] = MAIN_METRICS) -> pd.DataFrame:
@@ -32,7 +32,10 @@ def summarize(table: pd.DataFrame, by: Sequence[str], metrics: Sequence[str] = M
     by = [b for b in by if b in table.columns] or ["_all"]
     t = table.assign(_all="all") if by == ["_all"] else table
     cols = [METRIC_PREFIX + m for m in metrics if METRIC_PREFIX + m in t.columns]
-    ok = t[t["status"] == "ok"]
+    ok = t[t["status"] == "ok"].copy()
+    for c in cols:  # booleans (route_completed) average to the fraction of runs
+        if ok[c].dtype == object or pd.api.types.is_bool_dtype(ok[c]):
+            ok[c] = pd.to_numeric(ok[c].map(lambda v: float(v) if isinstance(v, (bool, int, float)) else None), errors="coerce")
     g_all = t.groupby(by, sort=False, dropna=False)
     out = pd.DataFrame({"runs": g_all.size(), "failed": g_all["status"].apply(lambda s: int((s != "ok").sum()))})
     if cols and len(ok):

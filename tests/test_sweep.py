@@ -315,3 +315,22 @@ def test_cli_refuses_a_bad_design_point_with_one_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "optnav.sweep_cli", str(bad), "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "vehicle.wheelbase" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_study_summary_is_mean_and_std_over_seeds_with_failures_counted(tmp_path):
+    from optnav.study import summarize, write_table
+
+    t = pd.DataFrame({
+        "variant": ["a", "a", "a", "b", "b"],
+        "seed": [0, 1, 2, 0, 1],
+        "status": ["ok", "ok", "failed", "ok", "ok"],
+        "metric.lateral_error_mean_cm": [1.0, 3.0, None, 5.0, 5.0],
+        "metric.route_completed": [True, False, None, True, True],
+    })
+    s = summarize(t, ["variant"]).set_index("variant")
+    assert s.loc["a", "runs"] == 3 and s.loc["a", "failed"] == 1
+    assert s.loc["a", "lateral_error_mean_cm"] == 2.0 and s.loc["a", "lateral_error_mean_cm_std"] == pytest.approx(np.sqrt(2))
+    assert s.loc["a", "route_completed"] == 0.5 and s.loc["b", "route_completed"] == 1.0
+    csv, md = write_table(s.reset_index(), tmp_path / "table")
+    assert pd.read_csv(csv)["lateral_error_mean_cm"].tolist() == [2.0, 5.0]
+    assert md.read_text().splitlines()[0].startswith("| variant")

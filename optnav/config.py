@@ -21,7 +21,8 @@ class ConfigError(ValueError):
 class Section(BaseModel):
     """Base of every configuration section: frozen, strict about unknown keys."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True)
+    # inf is a legal value (e.g. a disabled gate); dump it as "Infinity" so scenario.json reads back
+    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True, ser_json_inf_nan="strings")
 
 
 def _format_error(err: dict[str, Any], prefix: str = "") -> str:

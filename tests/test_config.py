@@ -55,3 +55,15 @@ def test_toml_file_with_base(tmp_path):
     f.write_text('base = "default"\nname = "mine"\n[vehicle]\nwheelbase = 0.7\n')
     s = load_scenario(f)
     assert s.name == "mine" and s.vehicle.wheelbase == 0.7 and s.field.n_plots == 2
+
+
+def test_resolved_scenario_json_reads_back():
+    """scenario.json (written by every run) must load again, inf values included."""
+    import json
+
+    from optnav.scenario import scenario_from_dict
+
+    for name in builtin_names():
+        s = load_scenario(name)
+        text = json.dumps(s.model_dump(mode="json"), allow_nan=False)
+        assert scenario_from_dict(json.loads(text)) == s

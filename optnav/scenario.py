@@ -91,6 +91,12 @@ class Scenario(Section):
     hybrid: HybridConfig = HybridConfig()
     experiment: ExperimentConfig = ExperimentConfig()
 
+    def to_json_dict(self) -> dict[str, Any]:
+        """Every key as JSON-safe values (inf as "Infinity"), loadable by :func:`scenario_from_dict`."""
+        import json
+
+        return json.loads(self.model_dump_json())
+
     @model_validator(mode="after")
     def _drivable(self) -> "Scenario":
         r_min = self.vehicle.min_turn_radius

@@ -65,5 +65,5 @@ def test_resolved_scenario_json_reads_back():
 
     for name in builtin_names():
         s = load_scenario(name)
-        text = json.dumps(s.model_dump(mode="json"), allow_nan=False)
+        text = json.dumps(s.to_json_dict(), allow_nan=False)
         assert scenario_from_dict(json.loads(text)) == s

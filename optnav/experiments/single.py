@@ -36,10 +36,10 @@ def write_episode(result, out_dir: Path) -> dict[str, Any]:
         out_dir / "log.parquet",
         result.log,
         events=result.events,
-        metadata={"scenario": scenario.model_dump(mode="json"), "seed": result.metrics.get("seed")},
+        metadata={"scenario": scenario.to_json_dict(), "seed": result.metrics.get("seed")},
     )
     write_json(out_dir / "events.json", {"events": [[t, e] for t, e in result.events]})
-    write_json(out_dir / "scenario.json", scenario.model_dump(mode="json"))
+    write_json(out_dir / "scenario.json", scenario.to_json_dict())
     if getattr(scenario.experiment, "plots", True):
         plot_run(result, out_dir / "trajectory.png")
     if result.waypoints:

@@ -152,3 +152,36 @@ def test_hybrid_trials_experiment_writes_figure13_and_paper_comparison(tmp_path)
     assert m["crop_contacts_total"] == 0
     assert 0.0 < m["mode_share_dwa"] < 1.0 and m["mode_switches"] >= 2
     assert "paper's 12.1 / 9.5 / 14.6 cm" in m["paper_comparison"]["text"]
+
+
+def test_crooked_row_entry_is_straightened_before_dwa_and_touches_no_plant(monkeypatch):
+    """Regression: a turn exit that leaves the robot ~25 deg off the row at the entry.
+
+    The full paper-hybrid run had 22–79 plant contacts per trial there: DWA took over crooked,
+    found no admissible arc and handed over to pure pursuit, which drove into the plants. Now
+    pure pursuit keeps the recorded path until the robot is aligned, and only then DWA drives.
+    """
+    from optnav.episode import run_episode
+    from optnav.sim2d.world import World
+
+    # 2 m of headland before the first plant (1 m cannot be straightened without touching it)
+    sc = _scenario(field={"n_plots": 1, "rows_per_plot": 3, "row_length": 5.0}, route={"n_paths": 1, "row_entry": 2.0})
+    rec = run_episode(sc, controller="reference", seed=sc.seed).waypoints
+    reset = World.reset
+
+    def crooked(self, pose=(0.0, 0.0, 0.0), speed=0.0):
+        x, y, yaw = pose
+        return reset(self, pose=(x, y, yaw + np.radians(25.0)), speed=speed)
+
+    monkeypatch.setattr(World, "reset", crooked)
+    res = run_episode(sc, seed=sc.seed + 1, waypoints=rec)
+    ev = _events(res)
+    off = np.degrees(np.remainder(res.log["yaw"].iloc[0] - res.route.yaw[0] + np.pi, 2 * np.pi) - np.pi)
+    assert 24.0 < off < 26.0  # the robot really started crooked
+    assert res.metrics["crop_contacts"] == 0, ev
+    assert _finished(res), res.stop_reason
+    m = res.log["mode"].to_numpy()
+    first = int(np.argmax(m == MODES["dwa"]))
+    dh = np.degrees(np.remainder(res.log["yaw"].iloc[first] - res.route.yaw[0] + np.pi, 2 * np.pi) - np.pi)
+    assert abs(dh) < 12.0, dh  # pure pursuit straightened it before DWA took the row
+    assert np.mean(m == MODES["dwa"]) > 0.3, ev  # and it did drive the row under DWA

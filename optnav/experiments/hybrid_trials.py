@@ -1,7 +1,7 @@
 """The ``hybrid_trials`` experiment: the paper's Figure 13 — GPS + U-Net + DWA over the full route.
 
 As ``gps_trials``: the reference driver records the route's GPS fixes once (seed
-``scenario.seed``), then ``experiment.trials`` runs of the hybrid navigator follow the
+``scenario.seed``; with RTK fixed throughout unless ``hybrid.record_rtk_fixed`` is off), then ``experiment.trials`` runs of the hybrid navigator follow the
 recording (seeds seed+1 … seed+N). Metrics overall / rows / turns against the route and
 crop contacts come from the runner; added per trial: the time share of each navigator mode
 and the number of mode switches (every switch is in ``events.json`` with its reason).
@@ -35,6 +35,14 @@ def mode_shares(result) -> dict[str, Any]:
     return out
 
 
+def recording_scenario(scenario):
+    """The scenario the reference driver records the global path in (RTK fixed throughout if ``hybrid.record_rtk_fixed``)."""
+    if not scenario.hybrid.record_rtk_fixed:
+        return scenario
+    gps = scenario.sensors.gps.model_copy(update={"float_probability": 0.0})
+    return scenario.model_copy(update={"sensors": scenario.sensors.model_copy(update={"gps": gps})})
+
+
 def paper_comparison(metrics: dict[str, Any]) -> dict[str, Any]:
     ours = {
         "overall": metrics.get("lateral_error_mean_cm"),
@@ -63,7 +71,7 @@ def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict
     out_dir.mkdir(parents=True, exist_ok=True)
     recording_metrics = None
     if waypoints is None:
-        rec = run_episode(scenario, controller="reference", seed=scenario.seed, progress=progress)
+        rec = run_episode(recording_scenario(scenario), controller="reference", seed=scenario.seed, progress=progress)
         recording_metrics = write_episode(rec, out_dir / "recording")
         waypoints = rec.waypoints
     write_waypoints_csv(out_dir / "waypoints.csv", waypoints)

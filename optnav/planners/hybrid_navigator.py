@@ -9,7 +9,9 @@ sent depends on the mode:
             projection (robot frame), obstacles = the boundary points vision sees → DWA → PID
 ``gps``     pure pursuit on the GPS path (vision reports no path: row ends, headland, camera
             dropout; or vision disagrees with the GPS path or the row width; or, before DWA
-            has taken a row, a turn is still ahead)
+            has taken a row, a turn is still ahead or the robot is not yet aligned with the
+            row; or DWA found no way ahead — then at ``creep_speed``; without GPS on the
+            EKF's dead-reckoning, at ``creep_speed``, for at most the stop timeout)
 ``vision``  GPS lost in a row: goal and obstacles from vision alone (the visual navigator)
 ``stop``    neither source usable for ``stop_timeout``: brake, then report why
 ========  ====================================================================================
@@ -43,18 +45,24 @@ class HybridConfig(Section):
     vision_confirm: int = Field(3, ge=1, le=100, description="consecutive frames with a path before DWA takes over again")
     gps_timeout: float = Field(1.0, gt=0.0, le=60.0, description="no GPS fix fused for this long → GPS lost [s]")
     stop_timeout: float = Field(10.0, gt=0.0, le=600.0, description="GPS lost and no path for this long (dead-reckoning on the headland) → stop [s]")
-    stop_timeout_row: float = Field(2.0, gt=0.0, le=600.0, description="as stop_timeout when both were lost inside a row (DWA or vision mode) [s]")
+    stop_timeout_row: float = Field(5.0, gt=0.0, le=600.0, description="as stop_timeout when both were lost inside a row (DWA or vision mode): pure pursuit on the EKF's dead-reckoning at creep_speed this long, then stop [s]")
     max_offset_disagreement: float = Field(0.3, gt=0.0, le=5.0, description="vision centreline vs GPS path lateral gap that makes vision untrusted [m]")
     path_width: float | None = Field(None, gt=0.0, le=10.0, description="expected width of the seen path [m] (None: field.row_spacing, known to the farmer)")
     max_width_error: float = Field(0.15, gt=0.0, le=5.0, description="seen path width this far from path_width makes vision untrusted [m]")
     max_heading_disagreement_deg: float = Field(20.0, gt=0.0, le=180.0, description="vision vs GPS path heading gap that makes vision untrusted [deg]")
     turn_curvature: float = Field(0.25, gt=0.0, le=100.0, description="GPS path curvature within turn_lookahead that counts as a turn (pure pursuit) [1/m]")
     turn_lookahead: float = Field(1.5, ge=0.0, le=20.0, description="how far ahead on the GPS path to look for a turn [m]")
-    entry_heading_deg: float = Field(25.0, gt=0.0, le=180.0, description="robot heading vs the seen centreline must be within this to hand over to DWA [deg]")
+    entry_heading_deg: float = Field(10.0, gt=0.0, le=180.0, description="robot heading vs the seen centreline and vs the GPS path must both be within this to hand over to DWA (a crooked turn exit is straightened by pure pursuit first) [deg]")
     goal_corridor: float = Field(0.05, ge=0.0, le=5.0, description="the GPS goal is moved to within this of the seen centreline (vision bounds the global plan) [m]")
-    blocked_timeout: float = Field(1.0, gt=0.0, le=60.0, description="DWA commanding (near) standstill this long → pure pursuit [s]")
-    pp_turn_lookahead: float = Field(0.5, gt=0.05, le=20.0, description="pure-pursuit look-ahead where the GPS path ahead curves (turns) [m]")
+    blocked_timeout: float = Field(1.0, gt=0.0, le=60.0, description="DWA commanding (near) standstill this long → pure pursuit at creep_speed (on GPS, or on the EKF's dead-reckoning when GPS is lost) [s]")
+    blocked_hold: float = Field(2.0, gt=0.0, le=60.0, description="after a DWA block, pure pursuit drives this long before DWA may take over again [s]")
+    creep_speed: float = Field(0.3, gt=0.0, le=5.0, description="speed cap of pure pursuit after a DWA block and while dead-reckoning without GPS [m/s]")
+    pp_turn_lookahead: float = Field(0.5, gt=0.05, le=20.0, description="pure-pursuit look-ahead where the GPS path ahead curves (turns) [m]; only with a fixed look-ahead (pure_pursuit.lookahead_gain = 0), a speed-scaled one shortens itself in turns")
     stop_speed: float = Field(0.03, ge=0.0, le=1.0, description="speed below which a stopping robot counts as stopped [m/s]")
+    record_rtk_fixed: bool = Field(
+        True,
+        description="hybrid_trials records the global path with RTK fixed throughout (gps.float_probability = 0 for the recording only, as the paper's path, the GPS experiment's, was): a float stretch across a headland turn leaves a ±0.3 m wandering spline that pure pursuit cannot follow into the next row; the trials keep their float episodes",
+    )
 
 
 INFO_KEYS = DWA_INFO_KEYS + ("mode", "perc_ok", "perc_age", "gps_age", "vision_gap_m", "vision_gap_deg", "v_target_hybrid")
@@ -161,13 +169,30 @@ class HybridNavigator:
         ds = np.linspace(s, min(s + distance, path.length), 8)
         return bool(np.max(np.abs(path.curvature_at(ds))) > self.cfg.turn_curvature)
 
-    def _pursuit(self, pose: np.ndarray, s: float) -> tuple[float, float]:
-        """Pure pursuit on the GPS path, with a short look-ahead where it curves so turns are not cut."""
+    def _pursuit(self, pose: np.ndarray, s: float, v: float) -> tuple[float, float]:
+        """Pure pursuit on the GPS path at speed ``v`` [m/s], with a short look-ahead where it curves.
+
+        A speed-scaled look-ahead (``pure_pursuit.lookahead_gain`` > 0, the paper-gps tuning
+        0.4 m + 0.6 s·v) is used as the GPS navigator uses it: it shortens in the slow turns
+        by itself. A fixed one is swapped for ``pp_turn_lookahead`` where a turn is ahead, so
+        the 1 m headland turns are not cut (a cut turn exits the arc tens of degrees off the row).
+        """
         path = self.gps.path
-        ld = self.cfg.pp_turn_lookahead if self._turn_ahead(s, self.pp.cfg.lookahead) else self.pp.cfg.lookahead
+        c = self.pp.cfg
+        if c.lookahead_gain > 0.0:
+            ld = self.pp.lookahead_distance(max(v, 0.0))
+        else:
+            ld = self.cfg.pp_turn_lookahead if self._turn_ahead(s, c.lookahead) else c.lookahead
         goal = path.point_at(min(s + ld, path.length))
         out = self.pp.command(pose, goal)
         return out.speed, out.steer
+
+    def _aligned_with_path(self, pose: np.ndarray, s: float) -> tuple[bool, float]:
+        """Robot heading vs the GPS path heading at ``s`` within ``entry_heading_deg``? (and the gap [deg])."""
+        if not math.isfinite(s):
+            return False, math.nan
+        dh = abs(math.degrees(math.remainder(float(self.gps.path.heading_at(s)) - float(pose[2]), 2 * math.pi)))
+        return dh <= self.cfg.entry_heading_deg, dh
 
     def _bounded_goal(self, goal: np.ndarray, pose_local: np.ndarray) -> np.ndarray:
         """Move the GPS goal laterally to within ``goal_corridor`` of the centreline vision sees.
@@ -229,9 +254,16 @@ class HybridNavigator:
                 vis_ok, vis_reason = False, why
         if vis_ok and self.mode not in ("dwa", "vision"):
             # hand over once pure pursuit has pointed the robot roughly along the row it sees
+            # (vision's heading error and the GPS path's heading), so DWA never starts crooked
+            # at a row entry where its arcs would all clip the first plants
             dh = abs(math.degrees(float(self.memory.last.result.heading_error)))
-            if dh > self.cfg.entry_heading_deg:
-                vis_ok, vis_reason = False, "path detected, aligning with the row first"
+            # — with GPS lost too: the EKF dead-reckons the pose along the recorded path, and a
+            # turn lost in mid-arc must not be taken for a row
+            aligned, dh_path = self._aligned_with_path(pose, s)
+            if self._turn_ahead(s, self.cfg.turn_lookahead):
+                vis_ok, vis_reason = False, "turn ahead on the GPS path"
+            elif dh > self.cfg.entry_heading_deg or not aligned:
+                vis_ok, vis_reason = False, f"path detected, aligning with the row first ({max(dh, dh_path):.0f} deg off)"
         if t < self.blocked_until:
             vis_ok, vis_reason = False, "DWA blocked: no way ahead between the boundaries"
         confirmed = vis_ok and (self.mode in ("dwa", "vision") or self.streak >= self.cfg.vision_confirm)
@@ -265,7 +297,10 @@ class HybridNavigator:
                 return Action(motor=0.0, steer=steer, info=info, events=tuple(events), done=True,
                               stop_reason=f"stopped safely: {self.stopping}")
         elif self.mode == "gps":
-            v_target, steer = self._pursuit(pose, s)
+            v_target, steer = self._pursuit(pose, s, v_est)
+            if not gps_ok or t < self.blocked_until:
+                # dead-reckoning on the EKF, or after a DWA block: slowly along the recorded path
+                v_target = min(v_target, self.cfg.creep_speed)
         else:
             if self.mode == "dwa":
                 path = self.gps.path
@@ -280,10 +315,10 @@ class HybridNavigator:
             v_target, steer = plan.v, plan.steer
             if plan.v < 0.05:
                 self.slow_since = t if self.slow_since is None else self.slow_since
-                if t - self.slow_since >= self.cfg.blocked_timeout and self.mode == "vision":
-                    self.stopping = f"blocked in vision-only mode: {plan.reason or 'no way ahead'}"
-                elif t - self.slow_since >= self.cfg.blocked_timeout:
-                    self.blocked_until = t + 2.0  # let pure pursuit move the robot before trying again
+                if t - self.slow_since >= self.cfg.blocked_timeout:
+                    # pure pursuit at creep speed (on GPS, or on the EKF's dead-reckoning in vision
+                    # mode, bounded by stop_timeout_row) moves the robot before DWA tries again
+                    self.blocked_until = t + self.cfg.blocked_hold
                     self.streak = 0
             else:
                 self.slow_since = None

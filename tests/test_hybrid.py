@@ -185,3 +185,15 @@ def test_crooked_row_entry_is_straightened_before_dwa_and_touches_no_plant(monke
     dh = np.degrees(np.remainder(res.log["yaw"].iloc[first] - res.route.yaw[0] + np.pi, 2 * np.pi) - np.pi)
     assert abs(dh) < 12.0, dh  # pure pursuit straightened it before DWA took the row
     assert np.mean(m == MODES["dwa"]) > 0.3, ev  # and it did drive the row under DWA
+
+
+@pytest.mark.slow
+def test_gps_lost_through_a_headland_turn_is_dead_reckoned_and_the_next_row_entered_straight():
+    # an RTK-float stretch from the row's end through the whole turn (the full paper-hybrid run
+    # once stopped there, and once let vision take the next row in mid-arc, 26 deg off)
+    sc = _scenario(sensors={"gps": {"float_probability": 0.0, "outages": [{"start": 10.0, "duration": 14.0}]}})
+    res = _run(sc)
+    ev = _events(res)
+    assert _finished(res), (res.stop_reason, ev)
+    assert res.metrics["crop_contacts"] == 0, ev
+    assert any("dead-reckoning" in e for e in ev), ev

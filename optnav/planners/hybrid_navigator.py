@@ -44,7 +44,9 @@ class HybridConfig(Section):
     )
     vision_confirm: int = Field(3, ge=1, le=100, description="consecutive frames with a path before DWA takes over again")
     gps_timeout: float = Field(1.0, gt=0.0, le=60.0, description="no GPS fix fused for this long → GPS lost [s]")
-    stop_timeout: float = Field(10.0, gt=0.0, le=600.0, description="GPS lost and no path for this long (dead-reckoning on the headland) → stop [s]")
+    stop_timeout: float = Field(30.0, gt=0.0, le=600.0, description="GPS lost and no path for this long (dead-reckoning on the headland, e.g. an RTK-float stretch through a turn) → stop [s]")
+    max_dead_reckoning_sigma: float = Field(0.15, gt=0.0, le=10.0, description="dead-reckoning stops sooner once the EKF's position std exceeds this [m]")
+    row_end_distance: float = Field(3.0, ge=0.0, le=50.0, description="both sources lost with a turn this close ahead on the GPS path counts as on the headland (vision ends ~1 m before the row does) [m]")
     stop_timeout_row: float = Field(5.0, gt=0.0, le=600.0, description="as stop_timeout when both were lost inside a row (DWA or vision mode): pure pursuit on the EKF's dead-reckoning at creep_speed this long, then stop [s]")
     max_offset_disagreement: float = Field(0.3, gt=0.0, le=5.0, description="vision centreline vs GPS path lateral gap that makes vision untrusted [m]")
     path_width: float | None = Field(None, gt=0.0, le=10.0, description="expected width of the seen path [m] (None: field.row_spacing, known to the farmer)")
@@ -277,11 +279,18 @@ class HybridNavigator:
             new, reason = "vision", f"GPS lost (no fix for {t - self.last_fix_t:.1f} s)"
         else:
             if self.lost_since is None:
-                self.lost_since, self.lost_in_row = t, self.mode in ("dwa", "vision")
+                # at a row's end vision is lost on purpose: the turn ahead is dead-reckoned
+                in_row = self.mode in ("dwa", "vision") and not self._turn_ahead(s, self.cfg.row_end_distance)
+                self.lost_since, self.lost_in_row = t, in_row
             limit = self.cfg.stop_timeout_row if self.lost_in_row else self.cfg.stop_timeout
+            sigma = float(info.get("est_sigma_m", math.nan))
+            where = "in a row" if self.lost_in_row else "on the headland"
             if t - self.lost_since >= limit:
-                where = "in a row" if self.lost_in_row else "on the headland"
                 self.stopping = f"GPS lost and {vis_reason or 'no path'} for {limit:.1f} s {where}"
+                new, reason = "stop", self.stopping
+            elif sigma > self.cfg.max_dead_reckoning_sigma:
+                self.stopping = (f"GPS lost and {vis_reason or 'no path'} {where}: dead-reckoning std {sigma:.2f} m "
+                                 f"> {self.cfg.max_dead_reckoning_sigma:.2f} m after {t - self.lost_since:.1f} s")
                 new, reason = "stop", self.stopping
             else:  # coast on the EKF's dead-reckoning along the GPS path for a moment
                 new, reason = "gps", f"GPS lost and {vis_reason or 'no path'}: dead-reckoning"

@@ -36,7 +36,8 @@ class VisualNavConfig(Section):
 
     memory: float = Field(0.35, ge=0.0, le=10.0, description="obstacles of frames up to this old are kept (carried by odometry) [s]")
     no_path_timeout: float = Field(0.6, gt=0.0, le=60.0, description="no path seen for this long → brake and stop [s]")
-    blocked_timeout: float = Field(2.0, gt=0.0, le=60.0, description="no admissible DWA velocity for this long → stop [s]")
+    blocked_timeout: float = Field(2.0, gt=0.0, le=60.0, description="no admissible DWA velocity, or DWA commanding below stall_speed, for this long → stop [s]")
+    stall_speed: float = Field(0.05, ge=0.0, le=1.0, description="DWA speeds below this count as no way ahead (a robot crawling at full lock towards a boundary it misreads) [m/s]")
     stop_speed: float = Field(0.03, ge=0.0, le=1.0, description="speed below which a stopping robot counts as stopped [m/s]")
 
 
@@ -255,10 +256,11 @@ class VisualNavigator:
         info.update(dinfo)
         res = self.memory.last.result
         info.update(perc_ok=1.0, perc_offset=float(res.lateral_offset), perc_heading=float(res.heading_error))
-        if not plan.ok:
+        if not plan.ok or plan.v < self.cfg.stall_speed:
             self.blocked_since = obs.t if self.blocked_since is None else self.blocked_since
             if obs.t - self.blocked_since >= self.cfg.blocked_timeout:
-                self.stopping = f"blocked: {plan.reason} for {self.cfg.blocked_timeout:.1f} s"
+                why = plan.reason if not plan.ok else f"DWA finds no way ahead (speed < {self.cfg.stall_speed:.2f} m/s)"
+                self.stopping = f"blocked: {why} for {self.cfg.blocked_timeout:.1f} s"
                 events = (f"braking: {self.stopping}",)
         else:
             self.blocked_since = None

@@ -87,14 +87,23 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
     out = copy.deepcopy(data)
     for item in overrides:
         path, value = parse_override(item)
-        node = out
-        for part in path[:-1]:
-            nxt = node.setdefault(part, {})
-            if not isinstance(nxt, dict):
-                raise ConfigError(f"--set '{item}': '{part}' is a value, not a section")
-            node = nxt
-        node[path[-1]] = value
+        set_dotted(out, ".".join(path), value, label=f"--set '{item}'")
     return out
+
+
+def set_dotted(data: dict[str, Any], key: str, value: Any, label: str | None = None) -> None:
+    """Set ``data["a"]["b"] = value`` for ``key = "a.b"``, creating sections as needed (in place)."""
+    label = label or f"key '{key}'"
+    parts = key.split(".")
+    if any(not p for p in parts):
+        raise ConfigError(f"{label}: empty part in dotted key")
+    node = data
+    for part in parts[:-1]:
+        nxt = node.setdefault(part, {})
+        if not isinstance(nxt, dict):
+            raise ConfigError(f"{label}: '{part}' is a value, not a section")
+        node = nxt
+    node[parts[-1]] = value
 
 
 def deep_merge(base: Mapping[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -196,4 +197,26 @@ def trajectory_metrics(
     }
     if crop_contacts is not None:
         out["crop_contacts"] = int(crop_contacts)
+    return out
+
+
+def mean_over_trials(trials: list[dict[str, Any]]) -> dict[str, Any]:
+    """Single-run keys holding the mean over trials.
+
+    Numbers: the mean (None entries skipped); booleans: all true; anything else: the value if
+    every trial agrees, else the distinct values joined by ", ".
+    """
+    out: dict[str, Any] = {}
+    for key in trials[0]:
+        vals = [t.get(key) for t in trials]
+        if all(isinstance(v, bool) for v in vals):
+            out[key] = all(vals)
+        elif all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+            out[key] = float(np.mean(vals))
+        elif all(v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in vals):
+            nums = [v for v in vals if v is not None]
+            out[key] = float(np.mean(nums)) if nums else None
+        else:
+            uniq = sorted({str(v) for v in vals})
+            out[key] = uniq[0] if len(uniq) == 1 else ", ".join(uniq)
     return out

@@ -42,6 +42,7 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from optnav.config import ConfigError, Section, load_toml, validate
+from optnav.config import set_dotted as _set_dotted
 
 MAX_SEED = 2**31 - 1
 
@@ -60,16 +61,7 @@ def flatten_keys(data: Mapping[str, Any], prefix: str = "", stop_at_lists: bool 
 
 def set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
     """Set ``data["a"]["b"] = value`` for ``key = "a.b"`` (creating sections as needed)."""
-    parts = key.split(".")
-    if any(not p for p in parts):
-        raise ConfigError(f"sweep key '{key}': empty part in dotted key")
-    node = data
-    for part in parts[:-1]:
-        nxt = node.setdefault(part, {})
-        if not isinstance(nxt, dict):
-            raise ConfigError(f"sweep key '{key}': '{part}' is a value, not a section")
-        node = nxt
-    node[parts[-1]] = value
+    _set_dotted(data, key, value, label=f"sweep key '{key}'")
 
 
 class RandomParam(Section):

@@ -32,6 +32,7 @@ from optnav.episode import run_episode
 from optnav.episode_log import write_json
 from optnav.experiments.single import write_episode
 from optnav.metrics import lateral_errors
+from optnav.metrics import mean_over_trials as mean_metrics  # noqa: F401  (used by the other trial experiments)
 from optnav.planners.global_path import GlobalPath
 
 PAPER_LATERAL_CM = 8.3  # Mwitta & Rains (2024): GPS + pure pursuit, mean lateral deviation
@@ -72,24 +73,6 @@ def trial_extras(result, path: GlobalPath) -> dict[str, Any]:
         out["est_yaw_err_mean_deg"] = float(np.degrees(np.nanmean(log["est_yaw_err"])))
         for c in ("gps_fused", "gps_rejected", "gps_dropped"):
             out[f"ekf_{c}"] = int(log[c].iloc[-1])
-    return out
-
-
-def mean_metrics(trials: list[dict[str, Any]]) -> dict[str, Any]:
-    """Single-run keys holding the mean over trials (bools: all true; strings: the distinct values)."""
-    out: dict[str, Any] = {}
-    for key in trials[0]:
-        vals = [t.get(key) for t in trials]
-        if all(isinstance(v, bool) for v in vals):
-            out[key] = all(vals)
-        elif all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
-            out[key] = float(np.mean(vals))
-        elif all(v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in vals):
-            nums = [v for v in vals if v is not None]
-            out[key] = float(np.mean(nums)) if nums else None
-        else:
-            uniq = sorted({str(v) for v in vals})
-            out[key] = uniq[0] if len(uniq) == 1 else ", ".join(uniq)
     return out
 
 

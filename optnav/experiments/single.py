@@ -49,19 +49,10 @@ def write_episode(result, out_dir: Path) -> dict[str, Any]:
 
 
 def aggregate_trials(trials: list[dict[str, Any]]) -> dict[str, Any]:
-    """Mean of numeric keys, all() of booleans, the first value of the rest; ``trials`` appended."""
-    out: dict[str, Any] = {}
-    for key in trials[0]:
-        vals = [t.get(key) for t in trials]
-        if all(isinstance(v, bool) for v in vals):
-            out[key] = all(vals)
-        elif all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
-            out[key] = float(sum(vals) / len(vals))
-        elif all(v is None or isinstance(v, (int, float)) for v in vals) and any(v is not None for v in vals):
-            present = [v for v in vals if v is not None]
-            out[key] = float(sum(present) / len(present))
-        else:
-            out[key] = vals[0]
+    """The trials' mean metrics (:func:`optnav.metrics.mean_over_trials`) with ``trials`` appended."""
+    from optnav.metrics import mean_over_trials
+
+    out = mean_over_trials(trials)
     out["seed"] = trials[0].get("seed")
     out["n_trials"] = len(trials)
     out["trials"] = trials

@@ -35,6 +35,10 @@ from optnav.planners.pid import PID, PIDConfig
 from optnav.planners.pure_pursuit import PurePursuitConfig
 from optnav.planners.receding_horizon import PathReference, RecedingHorizonTracker
 
+PID_BAND_MARGIN = 1.2  # integral band of the speed PID, × the largest error the re-anchored plan asks for
+STALL_TIME = 3.0  # [s] set-point ≥ STALL_SPEED with the robot below it this long → logged event
+STALL_SPEED = 0.1  # [m/s]
+
 INFO_KEYS = (
     "est_x", "est_y", "est_yaw", "est_err_m", "est_yaw_err", "gps_fused", "gps_rejected", "gps_dropped", "v_est", "steer_est", "v_target", "steer_target",
     "accel_plan", "path_s", "path_lateral", "mpc_solve_ms", "mpc_source",
@@ -123,11 +127,21 @@ class MPCNavigator:
         self.ctx = ctx
         self.dt = ctx.dt
         self.geo = ctx.geo
-        self.pid = PID(self.pid_cfg.model_copy(update={"dt": ctx.dt}))
+        # The re-anchored speed plan asks the PID for at most speed_reanchor + a_max·dt above
+        # the measured speed, so a stalled robot (climbing out of a gully) sees an error of
+        # about that size for as long as it is stuck. The PID's integral separation
+        # (i_band, meant for pure pursuit's set-point jumps) must not freeze the integrator
+        # on that error, or the motor settles below what the climb needs and the robot stays
+        # stuck with every solve "solved" (tracker-comparison study, seed 0, trial 2).
+        band = self.pid_cfg.i_band
+        if self.cfg.output == "pid":
+            band = max(band, PID_BAND_MARGIN * (self.cfg.speed_reanchor + self.vehicle.max_accel * ctx.dt))
+        self.pid = PID(self.pid_cfg.model_copy(update={"dt": ctx.dt, "i_band": band}))
         self.steer_est = 0.0
         self.steer_cmd = 0.0
         self.v_set: float | None = None
         self._stopped_ticks = 0
+        self._stall_ticks = 0
         self._row_spacing = getattr(getattr(self.scenario, "field", None), "row_spacing", None)
         self._end_tol = 0.3
         self.gps = None
@@ -188,12 +202,15 @@ class MPCNavigator:
             # speed would only ever ask the PID for v_meas + a·dt and let drag win
             r = self.cfg.speed_reanchor
             v_state = min(max(self.v_set, v_meas - r), v_meas + r)
+            # a robot pushed backwards (bounced off a gully edge) must not make the plan, and
+            # so the PID set-point, follow it into reverse: it plans from ≥ v_min and drives on
+            v_state = max(v_state, self.cfg.v_min)
         state = np.array([pose[0], pose[1], pose[2], v_state, self.steer_est])
         cmd = self.tracker.command(state, self.dt)
         if cmd.event:
             events = events + (f"{self.name}: {cmd.event}",)
         if self.cfg.output == "pid":
-            motor = self.pid.step(cmd.speed, v_meas, self.dt)
+            motor = self.pid.step(max(cmd.speed, self.cfg.v_min) if not cmd.done else cmd.speed, v_meas, self.dt)
         else:
             c = self.pid.cfg
             motor = min(max(self.pid.feedforward(cmd.speed) + self.cfg.accel_gain * cmd.accel, c.u_min), c.u_max)
@@ -212,6 +229,12 @@ class MPCNavigator:
         assert ref is not None
         remaining = ref.s[-1] - cmd.s
         self._stopped_ticks = self._stopped_ticks + 1 if (v_meas < 0.05 and cmd.speed < 0.05) else 0
+        stalled = v_meas < 0.05 and cmd.speed >= STALL_SPEED and not cmd.done
+        self._stall_ticks = self._stall_ticks + 1 if stalled else 0
+        if self._stall_ticks == max(1, round(STALL_TIME / self.dt)):  # once per stall: never silent
+            msg = self.tracker._event(f"robot stalled at s = {cmd.s:.2f} m: speed {v_meas:.2f} m/s for {STALL_TIME:.0f} s "
+                                      f"with set-point {cmd.speed:.2f} m/s (motor {motor:.2f})")
+            events = events + (f"{self.name}: {msg}",)
         if remaining <= self._end_tol or (remaining <= END_STOP_RADIUS and self._stopped_ticks * self.dt >= 1.0):
             return Action(motor=0.0, steer=cmd.steer, info=info, events=events, done=True, stop_reason="path end reached")
         return Action(motor=motor, steer=cmd.steer, info=info, events=events)

@@ -53,7 +53,8 @@ def paper_comparison(metrics: dict[str, Any]) -> dict[str, Any]:
     text = (
         f"mean lateral deviation overall / rows / turns {fmt(ours['overall'])} / {fmt(ours['rows'])} / "
         f"{fmt(ours['turns'])} cm vs the paper's {PAPER_CM['overall']} / {PAPER_CM['rows']} / {PAPER_CM['turns']} cm; "
-        f"crop contacts {metrics.get('crop_contacts')}"
+        f"crop contacts per trial {metrics.get('crop_contacts')} (all trials: rows {metrics.get('crop_contacts_rows_total')}, "
+        f"turns {metrics.get('crop_contacts_turns_total')}); {metrics.get('trials_completed')} of {metrics.get('n_trials')} trials completed"
     )
     return {"paper_cm": PAPER_CM, "ours_cm": ours, "text": text}
 
@@ -92,6 +93,9 @@ def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict
     metrics["perception"] = scenario.perception.mode
     metrics["n_trials"] = len(trials)
     metrics["crop_contacts_total"] = int(sum(t.get("crop_contacts", 0) for t in trials))
+    for part in ("rows", "turns"):  # a plant touched in a row is a failure; at a turn's edge a blemish
+        metrics[f"crop_contacts_{part}_total"] = int(sum(t.get(f"crop_contacts_{part}", 0) for t in trials))
+    metrics["trials_completed"] = int(sum(bool(t.get("route_completed")) for t in trials))
     metrics["trials"] = trials
     metrics["recording"] = recording_metrics
     metrics["paper_comparison"] = paper_comparison(metrics)

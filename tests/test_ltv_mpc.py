@@ -202,3 +202,37 @@ def test_rti_gn_linearizes_about_the_plan_and_converges():
     assert np.all(lg["source"] == 0)
     with pytest.raises(ValueError, match="linearize_about"):
         LTVMPC(CFG, VEH, linearize_about="nowhere")
+
+
+def test_unconverged_osqp_status_goes_through_the_logged_fallback(monkeypatch, caplog):
+    """An iteration-capped OSQP iterate ("maximum iterations reached") is not a plan, however
+    small its residual: the tracker must replay the shifted plan and log it, never steer with
+    it silently."""
+    from types import SimpleNamespace
+
+    ltv = LTVMPC(CFG, VEH)
+    tr = RecedingHorizonTracker(ltv, CFG, VEH)
+    tr.reset(straight_reference())
+    state = np.array([0.0, 0.3, 0.0, 0.5, 0.0])
+    assert tr.command(state, 0.1).source == "mpc"
+    real = ltv._prob.solve
+
+    def capped(**kw):  # the converged iterate, reported as OSQP does when max_iter stops it
+        r = real(**kw)
+        info = SimpleNamespace(status="maximum iterations reached", status_val=7, prim_res=0.1 * r.info.prim_res,
+                               iter=r.info.iter)
+        return SimpleNamespace(x=r.x, info=info)
+
+    monkeypatch.setattr(ltv._prob, "solve", capped)
+    with caplog.at_level(logging.WARNING, logger="optnav.mpc"):
+        cmd = tr.command(state, 0.1)
+    assert cmd.source == "shifted" and tr.stats.failed == 1
+    assert any("maximum iterations" in r.getMessage() and "shifted" in r.getMessage() for r in caplog.records)
+
+
+def test_iteration_capped_solve_is_not_a_success():
+    ltv = LTVMPC(CFG.model_copy(update={"osqp_max_iter": 5}), VEH)
+    tr = RecedingHorizonTracker(ltv, CFG, VEH)
+    tr.reset(straight_reference())
+    sol = ltv.solve(np.array([0.0, 0.3, 0.0, 0.5, 0.0]), np.zeros(2), tr._reference_horizon(0.0, 0.0, 0.5)[0], None, None)
+    assert sol.status == "maximum iterations reached" and not sol.success

@@ -175,3 +175,55 @@ def test_nmpc_episode_in_the_world_finishes():
     assert res.metrics["lateral_error_turns_mean_cm"] < 5.0
     assert res.metrics["crop_contacts"] == 0
     assert (res.log["mpc_source"].dropna() == 0).mean() > 0.99  # NaN while the EKF initialises
+
+
+def test_speed_pid_integrates_over_the_reanchored_error():
+    """Regression (tracker-comparison study, seed 0 trial 2): the re-anchored plan asks the
+    PID for at most speed_reanchor + a_max·dt above the measured speed; the PID's integral
+    band must cover that, or a robot stalled in a gully never gets more torque."""
+    base = Scenario()
+    sc = base.model_copy(update={"mpc": base.mpc.model_copy(update={"localization": "truth"})})
+    nav = MPCNavigator(sc, "ltv_mpc")
+    dt = 0.05
+    nav.reset(EpisodeContext(scenario=sc, field=None, route=straight_route(), geo=None, dt=dt, seed=0))
+    err = sc.mpc.speed_reanchor + sc.vehicle.max_accel * dt
+    assert nav.pid.cfg.i_band > err
+    nav.pid.step(err, 0.0, dt)
+    u1 = nav.pid.step(err, 0.0, dt)
+    u2 = nav.pid.step(err, 0.0, dt)
+    assert u2 > u1  # integrating
+
+
+def test_stall_is_logged_and_speed_setpoint_never_reverses():
+    base = Scenario()
+    sc = base.model_copy(update={"mpc": base.mpc.model_copy(update={"localization": "truth", "enforce_time_budget": False})})
+    nav = MPCNavigator(sc, "ltv_mpc")
+    dt = 0.05
+    nav.reset(EpisodeContext(scenario=sc, field=None, route=straight_route(30.0), geo=None, dt=dt, seed=0))
+    events, targets = [], []
+    for k in range(int(5.0 / dt)):  # wheels pushed back against a gully edge: stuck at x = 1 m, rolling back
+        truth = TrueState(t=k * dt, x=1.0, y=0.0, yaw=0.0, vx=-0.1, vy=0.0, yaw_rate=0.0, steer=0.0)
+        act = nav.step(Observation(t=k * dt, truth=truth))
+        events += list(act.events)
+        targets.append(act.info["v_target"])
+    assert sum("stalled" in e for e in events) == 1
+    assert any("stalled" in e for e in nav.tracker.events)
+    assert min(targets[1:]) >= sc.mpc.v_min - 1e-9
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("study_seed,trial", [(0, 2), (3, 4)])
+def test_ltv_mpc_does_not_stall_in_the_rough_ground_study(study_seed, trial):
+    """Regression: compare_trackers study (paper-gps, 10 m rows, roughness 2), study seed 0
+    trial 2 — LTV-MPC stalled in a gully until max_time (63 cm mean lateral error, every
+    solve "solved"); seed 3 trial 4 stalled the same way once the PID band alone was fixed."""
+    from optnav.episode import run_episode
+    from optnav.experiments.gps_trials import record
+
+    sc = load_scenario("paper-gps", ["field.n_plots=1", "field.row_length=10.0", "route.n_paths=3",
+                                     "terrain.roughness=2.0", "sim.progress=false", f"seed={study_seed}",
+                                     "mpc.enforce_time_budget=false"])
+    rec = record(sc)
+    res = run_episode(sc, controller="ltv_mpc", seed=study_seed + trial, waypoints=rec.waypoints)
+    assert res.stop_reason == "path end reached"
+    assert res.metrics["lateral_error_mean_cm"] < 3.0

@@ -254,6 +254,8 @@ class LTVMPC:
             X = np.tile(x0, (n + 1, 1))
             return MPCSolution(False, X, np.zeros((n, NU)), "primal infeasible (corridor narrower than the footprint)", 0,
                                time.perf_counter() - t0)
+        import osqp
+
         prob = self._prob
         prob.update(Px=Pv[self._P_perm], Ax=Av[self._A_perm], q=q, l=l, u=u)
         if warm is not None:
@@ -263,10 +265,16 @@ class LTVMPC:
         w = res.x
         X = np.array(w[: self._nx]).reshape(n + 1, NX)
         U = np.array(w[self._nx :]).reshape(n, NU)
-        # solved / solved inaccurate; an iteration-capped iterate is used if its residual is small
-        ok = res.info.status_val in (1, 2) or (res.info.status_val == 7 and res.info.prim_res < 1e-2)
+        # a plan is only what OSQP reports as solved ("solved inaccurate" too, if its constraint
+        # residual is within the bounds check's tolerance); "maximum iterations reached",
+        # infeasible, non-convex, ... go to the tracker's logged fallback (shifted plan, then
+        # pure pursuit) instead of steering the robot with an unconverged iterate
+        tol = max(1e-3, 20 * cfg.osqp_eps)
+        st_val = res.info.status_val
+        ok = st_val == int(osqp.SolverStatus.OSQP_SOLVED) or (
+            st_val == int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE) and res.info.prim_res <= tol)
         if ok:
-            ok = self.bounds.project(X, U, x0, tol=max(1e-3, 20 * cfg.osqp_eps), h=h)
+            ok = self.bounds.project(X, U, x0, tol=tol, h=h)
             if not ok:
                 status += " (bounds violated)"
         return MPCSolution(ok, X, U, status, int(res.info.iter), time.perf_counter() - t0)

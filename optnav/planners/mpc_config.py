@@ -50,7 +50,7 @@ class MPCConfig(Section):
     localization: Literal["ekf", "truth"] = Field("ekf", description="pose from the GPS navigator's EKF + recorded path ('ekf') or the ground truth + desired route ('truth', an oracle)")
     output: Literal["pid", "motor"] = Field("pid", description="speed plan feeds the PID set-point ('pid') or the motor command directly ('motor')")
     steer_lead: float | None = Field(None, ge=0.0, le=2.0, description="steering set-point = plan's δ this far beyond the next tick, to cancel the servo lag [s] (None = vehicle.steer_time_constant)")
-    speed_reanchor: float = Field(0.2, ge=0.0, le=10.0, description="'pid' output: the plan starts from the last speed set-point, kept within this of the measured speed [m/s]")
+    speed_reanchor: float = Field(0.5, ge=0.0, le=10.0, description="'pid' output: the plan starts from the last speed set-point, kept within this of the measured speed [m/s]")
     accel_gain: float = Field(0.3, ge=0.0, le=100.0, description="'motor' output: command per m/s² of planned acceleration, added to the feed-forward")
 
     @model_validator(mode="after")

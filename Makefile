@@ -5,6 +5,7 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed-$(shell sha1sum pyproject.toml | cut -c1-12)
 OUT     ?= results/demo
+TRIALS  ?= 1
 JOBS    ?= 2
 
 .PHONY: demo test test-slow bench clean-venv
@@ -17,8 +18,9 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/optnav run default --out $(OUT)
-	@echo "demo results are in $(OUT)/ (metrics.json, log.parquet, trajectory.png/.pdf, waypoints.csv)"
+	@# The paper's main result: GPS global path + shipped U-Net + DWA over the full route.
+	@# One trial by default (a few minutes); `make demo TRIALS=4` for the paper's four.
+	$(BIN)/optnav run paper-hybrid --out $(OUT) --set experiment.trials=$(TRIALS)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n $(JOBS)

@@ -1,0 +1,134 @@
+"""Golden regression: the full ``metrics.json`` of a fixed set of short runs, frozen.
+
+Written before the layout change (issue 10) so that moving code cannot move numbers: every
+run below goes through the command line exactly as a user would, and its metrics — wall-clock
+keys aside — must equal the stored ones *exactly*. A change that alters behaviour on purpose
+regenerates the file in a commit of its own that says why::
+
+    .venv/bin/python tests/test_golden.py        # rewrites tests/golden/metrics.json
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+HERE = Path(__file__).parent
+GOLDEN = HERE / "golden" / "metrics.json"
+SWEEP_TOML = HERE / "golden" / "sweep.toml"
+
+SMALL = ["field.row_length=10.0", "experiment.plots=false", "sim.progress=false"]
+
+# name -> (scenario, overrides); each is an `optnav run` of a few seconds.
+RUNS: dict[str, tuple[str, list[str]]] = {
+    "reference": ("default", [*SMALL, "route.n_paths=2"]),
+    "paper-gps": ("paper-gps", [*SMALL, "route.n_paths=2", "experiment.trials=2"]),
+    "paper-vision": ("paper-vision", [*SMALL, "perception.mode=oracle", "experiment.trials=2"]),
+    "paper-hybrid": ("paper-hybrid", [*SMALL, "perception.mode=oracle", "route.n_paths=2", "experiment.trials=1"]),
+    "tracker-comparison": ("tracker-comparison", [*SMALL, "route.n_paths=2", "experiment.trials=1"]),
+}
+
+# Keys that measure the machine, not the robot: dropped before comparing.
+WALL_KEYS = ("wall", "solve_ms", "solve_time", "_ms_", "fps", "per_step")
+SWEEP_DROP = ["wall_s", "worker", "finished_at", "code_version"]
+
+
+def _is_wall(key: str) -> bool:
+    k = f"_{key}_"
+    return any(w in k for w in WALL_KEYS)
+
+
+def strip_wall(obj):
+    """``obj`` with every wall-clock key removed and floats made JSON-comparable (nan → 'nan')."""
+    if isinstance(obj, dict):
+        return {k: strip_wall(v) for k, v in obj.items() if not _is_wall(str(k))}
+    if isinstance(obj, list | tuple):
+        return [strip_wall(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return repr(obj)
+    return obj
+
+
+def _optnav(*args: str) -> None:
+    cmd = [sys.executable, "-c", "import sys; from optnav.cli import main; sys.exit(main())", *args]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+
+
+def produce_run(name: str, tmp: Path) -> dict:
+    scenario, overrides = RUNS[name]
+    out = tmp / name
+    sets = [a for o in overrides for a in ("--set", o)]
+    _optnav("run", scenario, "--out", str(out), *sets)
+    return strip_wall(json.loads((out / "metrics.json").read_text()))
+
+
+def produce_sweep(tmp: Path) -> list[dict]:
+    out = tmp / "sweep"
+    _optnav("sweep", str(SWEEP_TOML), "--out", str(out), "--workers", "2")
+    table = pd.read_parquet(out / "results.parquet").drop(columns=SWEEP_DROP, errors="ignore")
+    table = table[[c for c in table.columns if not _is_wall(c)]].sort_values("run_id")
+    return strip_wall(json.loads(table.to_json(orient="records", double_precision=15)))
+
+
+def produce_all(tmp: Path) -> dict:
+    out = {name: produce_run(name, tmp) for name in RUNS}
+    out["sweep"] = produce_sweep(tmp)
+    return out
+
+
+def _golden() -> dict:
+    return json.loads(GOLDEN.read_text())
+
+
+def _first_difference(a, b, path: str = "") -> str:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            if k not in a or k not in b:
+                return f"{path}.{k}: only in {'golden' if k in a else 'new'}"
+            d = _first_difference(a[k], b[k], f"{path}.{k}")
+            if d:
+                return d
+        return ""
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return f"{path}: length {len(a)} ≠ {len(b)}"
+        for i, (x, y) in enumerate(zip(a, b)):
+            d = _first_difference(x, y, f"{path}[{i}]")
+            if d:
+                return d
+        return ""
+    return "" if a == b else f"{path}: golden {a!r} ≠ new {b!r}"
+
+
+@pytest.mark.parametrize("name", list(RUNS))
+def test_run_metrics_identical(name, tmp_path):
+    new = json.loads(json.dumps(produce_run(name, tmp_path)))
+    old = _golden()[name]
+    assert new == old, _first_difference(old, new, name)
+
+
+def test_sweep_table_identical(tmp_path):
+    new = json.loads(json.dumps(produce_sweep(tmp_path)))
+    old = _golden()["sweep"]
+    assert new == old, _first_difference(old, new, "sweep")
+
+
+def test_strip_wall_keeps_robot_keys():
+    m = {"wall_time_s": 1.0, "sim_time_s": 2.0, "solve_ms_median": 3.0, "lateral_error_mean_cm": 4.0}
+    assert strip_wall(m) == {"sim_time_s": 2.0, "lateral_error_mean_cm": 4.0}
+
+
+if __name__ == "__main__":
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        data = produce_all(Path(d))
+    GOLDEN.parent.mkdir(exist_ok=True)
+    GOLDEN.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+    print(f"wrote {GOLDEN}")

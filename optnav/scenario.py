@@ -14,20 +14,21 @@ from pydantic import Field, field_validator, model_validator
 
 from optnav.config import ConfigError, Section, apply_overrides, deep_merge, load_toml, validate
 from optnav.models.vehicle import VehicleParams
-from optnav.reference_driver import ReferenceDriverConfig
+from optnav.navigators.reference import ReferenceDriverConfig
 from optnav.estimation.config import EKFConfig
-from optnav.planners.gps_navigator import NavigationConfig
-from optnav.planners.mpc_config import MPCConfig
+from optnav.navigators.gps import NavigationConfig
+from optnav.planners.mpc.config import MPCConfig
 from optnav.planners.pid import PIDConfig
 from optnav.planners.pure_pursuit import PurePursuitConfig
-from optnav.planners.dwa_config import DWAConfig
-from optnav.planners.visual_navigator import VisualNavConfig
-from optnav.planners.hybrid_navigator import HybridConfig
-from optnav.perception.config import CameraConfig, PerceptionConfig
-from optnav.sim2d.field_config import FieldConfig, RouteConfig
-from optnav.sim2d.physics_config import PhysicsConfig
-from optnav.sim2d.sensors_config import SensorsConfig
-from optnav.sim2d.terrain_config import TerrainConfig
+from optnav.planners.dwa.config import DWAConfig
+from optnav.navigators.visual import VisualNavConfig
+from optnav.navigators.hybrid import HybridConfig
+from optnav.models.camera import CameraConfig
+from optnav.perception.config import PerceptionConfig
+from optnav.sim2d.config import FieldConfig, RouteConfig
+from optnav.sim2d.config import PhysicsConfig
+from optnav.sim2d.config import SensorsConfig
+from optnav.sim2d.config import TerrainConfig
 
 
 class SimConfig(Section):
@@ -44,7 +45,7 @@ class ControllerConfig(Section):
     @field_validator("kind")
     @classmethod
     def _known_controller(cls, v: str) -> str:
-        from optnav.controllers import CONTROLLERS
+        from optnav.navigators import CONTROLLERS
 
         if v not in CONTROLLERS:
             raise ValueError(f"unknown controller; valid: {', '.join(sorted(CONTROLLERS))}")

@@ -5,7 +5,7 @@
 
 import sys
 
-from optnav.study import MAIN_METRICS, study_main
+from optnav.sweep.report import MAIN_METRICS, study_main
 
 METRICS = (*MAIN_METRICS, "lateral_error_recorded_mean_cm", "est_err_mean_m")
 

@@ -19,10 +19,10 @@ from pathlib import Path
 import pandas as pd
 
 from optnav.config import ConfigError, validate
-from optnav.plot_cli import plot_dir
-from optnav.study import fmt_mean_std, markdown, study_parser, write_table
-from optnav.sweep import run_sweep
-from optnav.sweep_config import SweepConfig
+from optnav.cli.plot import plot_dir
+from optnav.sweep.report import fmt_mean_std, markdown, study_parser, write_table
+from optnav.sweep.engine import run_sweep
+from optnav.sweep.design import SweepConfig
 
 # solution → (built-in scenario, name in the paper)
 SOLUTIONS = {
@@ -133,8 +133,8 @@ def segmentation_table(out: Path, n_images: int) -> pd.DataFrame:
     """Table-1 metrics of the shipped checkpoints: synthetic held-out renders and CRDLD val."""
     rows = []
     try:
-        from optnav.perception.cli import CRDLD_ROOT, DEFAULT_WEIGHTS
-        from optnav.perception.datasets import write_synthetic
+        from optnav.perception.config import CRDLD_ROOT, DEFAULT_WEIGHTS
+        from optnav.sim2d.datasets import write_synthetic
         from optnav.perception.evaluate import evaluate_crdld, evaluate_synthetic
     except Exception as exc:
         return pd.DataFrame([{"data": "—", "note": f"not run: perception evaluation unavailable ({type(exc).__name__}: {exc})"}])

@@ -5,7 +5,7 @@
 
 import sys
 
-from optnav.study import study_main
+from optnav.sweep.report import study_main
 
 if __name__ == "__main__":
     sys.exit(study_main("sweep_pure_pursuit.toml", by=["pure_pursuit.lookahead", "pure_pursuit.speed_gain"]))

@@ -47,7 +47,7 @@ def real_run_probe(scenario, out_dir: Path) -> dict:
     (XLA compilations during this run), ``probe.pid``."""
     import sys
 
-    from optnav.sweep import run_experiment
+    from optnav.sweep.engine import run_experiment
 
     import jax.monitoring  # the probe itself loads JAX (not torch), to count compilations
 

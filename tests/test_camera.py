@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from optnav.messages import TrueState
-from optnav.perception.camera_model import CameraModel
-from optnav.perception.config import CameraConfig
-from optnav.perception.synthetic_field import row_layout
+from optnav.models.camera import CameraModel
+from optnav.models.camera import CameraConfig
+from optnav.sim2d.layouts import row_layout
 from optnav.sim2d.camera import Conditions, SyntheticCamera, canopy_radius
 
 SP = 0.97

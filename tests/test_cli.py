@@ -181,7 +181,7 @@ def test_demo_scenario_twice_identical_metrics(tmp_path):
         m.pop("wall_time_s")
     assert runs[0] == runs[1]
     assert runs[0]["route_completed"] is True and runs[0]["crop_contacts"] == 0
-    from optnav.episode_log import read_log_metadata
+    from optnav.files import read_log_metadata
 
     meta = read_log_metadata(tmp_path / "a" / "log.parquet")
     assert meta["events"][-1][1] == "stop: route end reached"

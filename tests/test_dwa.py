@@ -13,10 +13,10 @@ from hypothesis import strategies as st
 from optnav.config import ConfigError, validate
 from optnav.models.bicycle import rollout
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.dwa import DWA, arc_poses, distance_field, field_shape, footprint_distance_np, steer_from_omega
-from optnav.planners.dwa_config import DWAConfig
-from optnav.planners.dwa_reference import arc_pose as reference_arc
-from optnav.planners.dwa_reference import reference_evaluate
+from optnav.planners.dwa.planner import DWA, arc_poses, distance_field, field_shape, footprint_distance_np, steer_from_omega
+from optnav.planners.dwa.config import DWAConfig
+from optnav.planners.dwa.reference import arc_pose as reference_arc
+from optnav.planners.dwa.reference import reference_evaluate
 
 VEH = VehicleParams()
 SMALL = DWAConfig(v_samples=4, steer_samples=7, obstacle_pad=32)

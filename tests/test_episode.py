@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from optnav.episode import derive_seed, run_episode
+from optnav.experiments.episode import derive_seed, run_episode
 from optnav.messages import Action, CameraFrame
 from optnav.scenario import load_scenario
 
@@ -125,7 +125,7 @@ def test_camera_hook_at_camera_rate(short_scenario):
 
 
 def test_default_max_time_covers_slow_route(short_run):
-    from optnav.episode import default_max_time
+    from optnav.experiments.episode import default_max_time
 
     route = short_run.route
     assert default_max_time(route) > route.length / float(np.min(route.speed))
@@ -135,7 +135,7 @@ def test_default_max_time_covers_slow_route(short_run):
 def test_end_gate_ignores_passing_near_the_end_early():
     from types import SimpleNamespace
 
-    from optnav.episode import _EndGate
+    from optnav.experiments.episode import _EndGate
 
     # a U route: out along y=0 to x=10, around, back along y=1 to x=0.3, ending near the start
     s1 = np.arange(0.0, 10.0, 0.03)

@@ -11,7 +11,7 @@ from scipy.spatial import cKDTree
 
 from optnav.config import ConfigError
 from optnav.sim2d.field import generate_field
-from optnav.sim2d.field_config import TIFTON_LAT, TIFTON_LON, FieldConfig
+from optnav.sim2d.config import TIFTON_LAT, TIFTON_LON, FieldConfig
 
 
 def small(**kw) -> FieldConfig:

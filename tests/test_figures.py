@@ -124,8 +124,8 @@ def test_label_units():
 
 
 def test_plot_dir_makes_the_standard_figures(tmp_path):
-    from optnav.plot_cli import plot_dir
-    from optnav.sweep import RUNS_DIR, write_part
+    from optnav.cli.plot import plot_dir
+    from optnav.sweep.engine import RUNS_DIR, write_part
 
     t = sweep_table()
     for _, row in t.assign(index=range(len(t)), wall_s=1.0, worker="w", finished_at=0.0).iterrows():

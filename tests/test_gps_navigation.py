@@ -33,7 +33,7 @@ def test_readme_example_runs_without_the_simulator_and_tracks(capsys):
 
 def test_planners_and_estimation_import_without_the_simulator():
     code = (
-        "import sys; import optnav.planners, optnav.estimation, optnav.planners.gps_navigator; "
+        "import sys; import optnav.planners, optnav.estimation, optnav.navigators.gps; "
         "bad = [m for m in sys.modules if m.startswith('optnav.sim2d')]; print(bad); assert not bad"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
@@ -50,7 +50,7 @@ def recording():
 
 
 def test_gps_navigator_follows_the_recording_with_ekf_and_logs_its_error(recording):
-    from optnav.episode import run_episode
+    from optnav.experiments.episode import run_episode
     from optnav.experiments.gps_trials import trial_extras
     from optnav.planners.global_path import GlobalPath
 
@@ -74,7 +74,7 @@ def test_gps_navigator_follows_the_recording_with_ekf_and_logs_its_error(recordi
 def test_gps_faults_nan_outage_and_multipath_in_a_run(recording):
     """NaN fixes are dropped and counted; a 6 s outage dead-reckons with growing covariance and
     recovers; multipath jumps (2 m, unflagged) are rejected by the Mahalanobis gate."""
-    from optnav.episode import run_episode
+    from optnav.experiments.episode import run_episode
     from optnav.scenario import load_scenario
 
     sc, rec = recording
@@ -98,7 +98,7 @@ def test_gps_faults_nan_outage_and_multipath_in_a_run(recording):
 
 
 def test_navigator_refuses_missing_or_bad_waypoints():
-    from optnav.episode import run_episode
+    from optnav.experiments.episode import run_episode
     from optnav.scenario import load_scenario
 
     sc = load_scenario("paper-gps", SMALL)

@@ -13,12 +13,12 @@ import pytest
 
 from optnav.config import ConfigError, deep_merge, validate
 from optnav.messages import CameraFrame
-from optnav.planners.hybrid_navigator import MODES, HybridConfig
+from optnav.navigators.hybrid import MODES, HybridConfig
 from optnav.scenario import builtin_dict, scenario_from_dict
 
 
 def test_config_and_registration():
-    from optnav.controllers import resolve, CONTROLLERS
+    from optnav.navigators import resolve, CONTROLLERS
 
     with pytest.raises(ConfigError, match="hybrid.vision_timeout"):
         validate(HybridConfig, {"vision_timeout": 0}, prefix="hybrid")
@@ -61,7 +61,7 @@ _RECORDING: dict = {}
 
 
 def _run(sc, camera=None):
-    from optnav.episode import run_episode
+    from optnav.experiments.episode import run_episode
 
     key = (sc.field.model_dump_json(), sc.route.model_dump_json())
     if key not in _RECORDING:  # the reference driver's recording, once per layout
@@ -161,7 +161,7 @@ def test_crooked_row_entry_is_straightened_before_dwa_and_touches_no_plant(monke
     found no admissible arc and handed over to pure pursuit, which drove into the plants. Now
     pure pursuit keeps the recorded path until the robot is aligned, and only then DWA drives.
     """
-    from optnav.episode import run_episode
+    from optnav.experiments.episode import run_episode
     from optnav.sim2d.world import World
 
     # 2 m of headland before the first plant (1 m cannot be straightened without touching it)

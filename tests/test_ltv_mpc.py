@@ -12,9 +12,9 @@ from hypothesis import strategies as st
 from optnav.bench.mpc import closed_loop
 from optnav.models.bicycle import extended_rhs, rk4_step
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.ltv_mpc import LTVMPC, _pattern
-from optnav.planners.mpc_config import MPCConfig
-from optnav.planners.receding_horizon import PathReference, RecedingHorizonTracker
+from optnav.planners.mpc.ltv import LTVMPC, _pattern
+from optnav.planners.mpc.config import MPCConfig
+from optnav.planners.mpc.receding_horizon import PathReference, RecedingHorizonTracker
 
 VEH = VehicleParams()
 CFG = MPCConfig(horizon=30, dt=0.1, enforce_time_budget=False)  # tests must not depend on the machine's load

@@ -11,12 +11,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from optnav.config import ConfigError
-from optnav.controllers import make_controller
+from optnav.navigators import make_controller
 from optnav.messages import EpisodeContext, Observation, TrueState
 from optnav.models.bicycle import kinematic_rhs, rk4_step
-from optnav.planners.mpc_tracker import INFO_KEYS, MPCNavigator, speed_profile, turn_mask_from_curvature
+from optnav.navigators.mpc import INFO_KEYS, MPCNavigator, speed_profile, turn_mask_from_curvature
 from optnav.planners.pure_pursuit import PurePursuitConfig
-from optnav.planners.receding_horizon import PathReference
+from optnav.planners.mpc.receding_horizon import PathReference
 from optnav.scenario import Scenario, load_scenario
 
 
@@ -165,7 +165,7 @@ def test_controllers_and_scenario_are_wired():
 
 @pytest.mark.slow
 def test_nmpc_episode_in_the_world_finishes():
-    from optnav.episode import run_episode
+    from optnav.experiments.episode import run_episode
 
     sc = load_scenario("default", ["field.row_length=8", "route.n_paths=2", "mpc.enforce_time_budget=false"])
     rec = run_episode(sc, controller="reference")
@@ -217,7 +217,7 @@ def test_ltv_mpc_does_not_stall_in_the_rough_ground_study(study_seed, trial):
     """Regression: compare_trackers study (paper-gps, 10 m rows, roughness 2), study seed 0
     trial 2 — LTV-MPC stalled in a gully until max_time (63 cm mean lateral error, every
     solve "solved"); seed 3 trial 4 stalled the same way once the PID band alone was fixed."""
-    from optnav.episode import run_episode
+    from optnav.experiments.episode import run_episode
     from optnav.experiments.gps_trials import record
 
     sc = load_scenario("paper-gps", ["field.n_plots=1", "field.row_length=10.0", "route.n_paths=3",

@@ -9,9 +9,9 @@ import pytest
 
 from optnav.bench.mpc import closed_loop, synthetic_route
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.mpc_config import MPCConfig
-from optnav.planners.nmpc import NMPC
-from optnav.planners.receding_horizon import PathReference, RecedingHorizonTracker, shift_plan
+from optnav.planners.mpc.config import MPCConfig
+from optnav.planners.mpc.nmpc import NMPC
+from optnav.planners.mpc.receding_horizon import PathReference, RecedingHorizonTracker, shift_plan
 
 VEH = VehicleParams()
 CFG = MPCConfig(horizon=30, dt=0.1, enforce_time_budget=False)  # tests must not depend on the machine's load

@@ -11,11 +11,12 @@ from hypothesis import strategies as st
 
 from optnav.perception.birdseye import BirdsEyeView
 from optnav.perception.boundaries import fit_boundaries
-from optnav.perception.camera_model import CameraModel
-from optnav.perception.config import CameraConfig, PerceptionConfig
+from optnav.models.camera import CameraModel
+from optnav.models.camera import CameraConfig
+from optnav.perception.config import PerceptionConfig
 from optnav.perception.oracle import OraclePerception
 from optnav.perception.pipeline import OBSTACLE_PAD, MaskToPath
-from optnav.perception.synthetic_field import row_layout
+from optnav.sim2d.layouts import row_layout
 from optnav.sim2d.camera import SyntheticCamera
 
 CAM = CameraModel.from_config(CameraConfig())
@@ -172,7 +173,7 @@ def test_oracle_does_not_import_torch():
     code = (
         "import sys\n"
         "from optnav.perception.oracle import OraclePerception\n"
-        "from optnav.perception.synthetic_field import row_layout\n"
+        "from optnav.sim2d.layouts import row_layout\n"
         "from optnav.sim2d.camera import SyntheticCamera\n"
         "m = SyntheticCamera(row_layout(n_rows=6)).render(5.0, 2.4, 0.0)[1]\n"
         "assert OraclePerception().process_mask(m).ok\n"

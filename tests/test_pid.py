@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from optnav.planners import PID, PIDConfig
-from optnav.sim2d.physics_config import PhysicsConfig
+from optnav.sim2d.config import PhysicsConfig
 
 PHY = PhysicsConfig()
 MASS, CRR, G = 90.0, 0.04, 9.81

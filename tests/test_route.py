@@ -11,7 +11,7 @@ from hypothesis import given, settings, strategies as st
 from optnav.config import ConfigError
 from optnav.models.vehicle import VehicleParams
 from optnav.sim2d.field import generate_field
-from optnav.sim2d.field_config import FieldConfig, RouteConfig
+from optnav.sim2d.config import FieldConfig, RouteConfig
 from optnav.sim2d.route import check_layout, coverage_order, coverage_route, turn_depth
 
 VEH = VehicleParams()  # min turning radius 0.894 m

@@ -11,7 +11,7 @@ from optnav.messages import FIX_FLOAT, FIX_RTK, TrueState
 from optnav.models.vehicle import VehicleParams
 from optnav.scenario import Scenario
 from optnav.sim2d.sensors import SensorSuite
-from optnav.sim2d.sensors_config import GPSConfig, IMUConfig, Outage, SensorsConfig
+from optnav.sim2d.config import GPSConfig, IMUConfig, Outage, SensorsConfig
 from optnav.sim2d.world import World
 
 GEO = GeoReference(31.471987, -83.527951)

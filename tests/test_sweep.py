@@ -18,8 +18,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from optnav.config import ConfigError, validate
-from optnav.sweep import RESULTS_FILE, RUNS_DIR, consolidate, flatten_metrics, load_results, run_sweep
-from optnav.sweep_config import SweepConfig, run_id_for, validate_points
+from optnav.sweep.engine import RESULTS_FILE, RUNS_DIR, consolidate, flatten_metrics, load_results, run_sweep
+from optnav.sweep.design import SweepConfig, run_id_for, validate_points
 
 TESTS = Path(__file__).resolve().parent
 sys.path.insert(0, str(TESTS))  # workers and this module import the toy run function by name
@@ -69,7 +69,7 @@ def test_run_id_is_stable_and_order_independent():
     assert a == "2cf8e3f0ac970877"  # a hash of the content, not of Python's hash seed
     # the same value in another process gives the same id
     out = subprocess.run(
-        [sys.executable, "-c", "from optnav.sweep_config import run_id_for; print(run_id_for(None, {'c': 'x', 'a.b': 1.5}, 3))"],
+        [sys.executable, "-c", "from optnav.sweep.design import run_id_for; print(run_id_for(None, {'c': 'x', 'a.b': 1.5}, 3))"],
         capture_output=True, text=True, check=True, env={**os.environ, "PYTHONHASHSEED": "123"},
     )
     assert out.stdout.strip() == a
@@ -246,9 +246,9 @@ KILL_SWEEP = """
 import sys
 sys.path.insert(0, {tests!r})
 import sweep_toys
-from optnav.sweep import run_sweep
+from optnav.sweep.engine import run_sweep
 from optnav.config import validate
-from optnav.sweep_config import SweepConfig
+from optnav.sweep.design import SweepConfig
 cfg = validate(SweepConfig, {cfg!r})
 run_sweep(cfg, {out!r}, run_fn=sweep_toys.toy_run, workers=2, progress=False)
 """
@@ -297,7 +297,7 @@ def test_cli_runs_a_real_sweep_and_prints_wall_time_and_runs_per_minute(tmp_path
         '"sim.progress" = false\n[grid]\n"route.speed" = [0.7]\n'
     )
     r = subprocess.run(
-        [sys.executable, "-m", "optnav.sweep_cli", str(sweep), "--out", str(tmp_path / "o"), "--workers", "1", "--no-progress"],
+        [sys.executable, "-m", "optnav.cli.sweep", str(sweep), "--out", str(tmp_path / "o"), "--workers", "1", "--no-progress"],
         capture_output=True, text=True, timeout=180,
     )
     assert r.returncode == 0, r.stderr[-2000:]
@@ -312,13 +312,13 @@ def test_cli_runs_a_real_sweep_and_prints_wall_time_and_runs_per_minute(tmp_path
 def test_cli_refuses_a_bad_design_point_with_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('base = "default"\nseeds = 1\n[grid]\n"vehicle.wheelbase" = [-0.7]\n')
-    r = subprocess.run([sys.executable, "-m", "optnav.sweep_cli", str(bad), "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
+    r = subprocess.run([sys.executable, "-m", "optnav.cli.sweep", str(bad), "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "vehicle.wheelbase" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
 
 
 def test_study_summary_is_mean_and_std_over_seeds_with_failures_counted(tmp_path):
-    from optnav.study import summarize, write_table
+    from optnav.sweep.report import summarize, write_table
 
     t = pd.DataFrame({
         "variant": ["a", "a", "a", "b", "b"],

@@ -15,8 +15,8 @@ import pandas as pd
 import pytest
 
 from optnav.config import validate
-from optnav.sweep import run_sweep
-from optnav.sweep_config import SweepConfig
+from optnav.sweep.engine import run_sweep
+from optnav.sweep.design import SweepConfig
 
 TESTS = Path(__file__).resolve().parent
 sys.path.insert(0, str(TESTS))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from optnav.sim2d.terrain import Terrain
-from optnav.sim2d.terrain_config import TerrainConfig
+from optnav.sim2d.config import TerrainConfig
 
 BOUNDS = (0.0, 0.0, 40.0, 12.0)
 

@@ -7,8 +7,11 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from optnav.perception.config import CameraConfig, PerceptionConfig  # noqa: E402
-from optnav.perception.datasets import ImageSet, make_sample  # noqa: E402
+from optnav.models.camera import CameraConfig  # noqa: E402
+
+from optnav.perception.config import PerceptionConfig  # noqa: E402
+from optnav.perception.datasets import ImageSet  # noqa: E402
+from optnav.sim2d.datasets import make_sample  # noqa: E402
 from optnav.perception.unet import Segmenter, UNet, load_checkpoint, save_checkpoint, to_tensor  # noqa: E402
 
 SHIPPED = Path(__file__).resolve().parents[1] / "optnav" / "perception" / "checkpoints" / "unet_small.pt"
@@ -55,7 +58,7 @@ def test_checkpoint_round_trip_and_bad_files(tmp_path):
 
 def _bev_samples(n, split, seed):
     from optnav.perception.birdseye import BirdsEyeView
-    from optnav.perception.camera_model import CameraModel
+    from optnav.models.camera import CameraModel
 
     bev = BirdsEyeView.from_config(CameraModel.from_config(CameraConfig()), PerceptionConfig())
     ims, ms = [], []

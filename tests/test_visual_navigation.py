@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from optnav.config import deep_merge
-from optnav.planners.visual_navigator import PathMemory, SeenPath, carry, from_frame, to_frame
+from optnav.navigators.visual import PathMemory, SeenPath, carry, from_frame, to_frame
 from optnav.scenario import builtin_dict, scenario_from_dict
 
 pose_st = st.tuples(st.floats(-50, 50), st.floats(-50, 50), st.floats(-math.pi, math.pi))
@@ -61,7 +61,7 @@ def _vision_scenario(**over):
 
 
 def test_visual_navigation_follows_the_row_and_stops_at_its_end():
-    from optnav.episode import run_episode
+    from optnav.experiments.episode import run_episode
     from optnav.experiments.vision_runs import run_summary
 
     res = run_episode(_vision_scenario())

@@ -55,8 +55,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     from optnav.config import ConfigError
     from optnav.models.vehicle import VehicleParams
-    from optnav.planners.dwa import DWA
-    from optnav.planners.dwa_config import DWAConfig
+    from optnav.planners.dwa.planner import DWA
+    from optnav.planners.dwa.config import DWAConfig
 
     if args.samples < 1 or args.obstacles < 0 or args.repeats < 1:
         raise ConfigError("--samples and --repeats must be >= 1 and --obstacles >= 0")
@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         out["target_median_ms"] = target
         out["meets_target"] = med * 1e3 <= target
     if args.reference:
-        from optnav.planners.dwa_reference import reference_evaluate
+        from optnav.planners.dwa.reference import reference_evaluate
 
         t0 = time.perf_counter()
         reference_evaluate(cfg, vehicle, v0, d0, (2.0, 0.0), pts)

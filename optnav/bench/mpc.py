@@ -22,9 +22,9 @@ import numpy as np
 
 from optnav.models.bicycle import extended_rhs, rk4_step
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.mpc_config import MPCConfig
-from optnav.planners.mpc_tracker import make_solver
-from optnav.planners.receding_horizon import PathReference, RecedingHorizonTracker
+from optnav.planners.mpc.config import MPCConfig
+from optnav.navigators.mpc import make_solver
+from optnav.planners.mpc.receding_horizon import PathReference, RecedingHorizonTracker
 
 BENCH_SOLVERS = ("ipopt", "fatrop", "rti", "rti_gn", "ltv_mpc")
 

@@ -26,8 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from optnav.config import ConfigError
-    from optnav.perception.config import CameraConfig, PerceptionConfig
-    from optnav.perception.datasets import make_sample
+    from optnav.models.camera import CameraConfig
+    from optnav.perception.config import PerceptionConfig
+    from optnav.sim2d.datasets import make_sample
     from optnav.perception.pipeline import PathPerception
 
     if args.frames < 1:

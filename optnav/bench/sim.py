@@ -45,13 +45,13 @@ def bench_scenario(row_length: float = 50.0, seed: int = 0, overrides: list[str]
 def breakdown(scenario, ticks: int) -> dict[str, float]:
     """CPU µs per tick of world.step, sensors.read and the controller, on a replay of the loop.
 
-    Same scenario, seeds and order as :func:`optnav.episode.run_episode`; ``runner_and_log``
+    Same scenario, seeds and order as :func:`optnav.experiments.episode.run_episode`; ``runner_and_log``
     in the result is the episode loop's remainder (observation, logging, end gate).
     """
     import time
 
-    from optnav.controllers import make_controller
-    from optnav.episode import derive_seed
+    from optnav.navigators import make_controller
+    from optnav.experiments.episode import derive_seed
     from optnav.messages import EpisodeContext, Observation
     from optnav.sim2d.field import generate_field
     from optnav.sim2d.route import coverage_route
@@ -92,7 +92,7 @@ def _load_average() -> float | None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from optnav.episode import run_episode
+    from optnav.experiments.episode import run_episode
 
     if args.repeats < 1:
         from optnav.config import ConfigError

@@ -20,7 +20,7 @@ EXPERIMENTS: dict[str, str] = {
 
 
 def get_experiment(kind: str):
-    from optnav.controllers import resolve
+    from optnav.navigators import resolve
 
     return resolve(EXPERIMENTS, kind, "experiment")
 

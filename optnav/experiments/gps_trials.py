@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from optnav.episode import run_episode
-from optnav.episode_log import write_json
+from optnav.experiments.episode import run_episode
+from optnav.files import write_json
 from optnav.experiments.single import write_episode
 from optnav.metrics import lateral_errors
 from optnav.metrics import mean_over_trials as mean_metrics  # noqa: F401  (used by the other trial experiments)
@@ -110,8 +110,8 @@ def record(scenario, progress: bool = False):
 
 def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict[str, Any]:
     """Record (unless ``waypoints`` is given), run the trials, write metrics and figures."""
-    from optnav.plots_gps import plot_lateral_error, plot_trajectories
-    from optnav.reference_driver import write_waypoints_csv
+    from optnav.figures.paper import plot_lateral_error, plot_trajectories
+    from optnav.navigators.reference import write_waypoints_csv
 
     out_dir = Path(out_dir)
     kind = scenario.controller.kind if scenario.controller.kind != "reference" else "gps"

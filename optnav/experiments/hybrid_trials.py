@@ -24,7 +24,7 @@ PAPER_CM = {"overall": 12.1, "rows": 9.5, "turns": 14.6}
 
 def mode_shares(result) -> dict[str, Any]:
     """Fraction of control ticks in each navigator mode and the count of mode switches."""
-    from optnav.planners.hybrid_navigator import MODES
+    from optnav.navigators.hybrid import MODES
 
     out: dict[str, Any] = {}
     if "mode" in result.log.columns:
@@ -60,13 +60,13 @@ def paper_comparison(metrics: dict[str, Any]) -> dict[str, Any]:
 
 
 def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict[str, Any]:
-    from optnav.episode import run_episode
-    from optnav.episode_log import write_json
+    from optnav.experiments.episode import run_episode
+    from optnav.files import write_json
     from optnav.experiments.gps_trials import mean_metrics, trial_extras
     from optnav.experiments.single import write_episode
     from optnav.planners.global_path import GlobalPath
-    from optnav.plots_gps import plot_lateral_error, plot_trajectories
-    from optnav.reference_driver import write_waypoints_csv
+    from optnav.figures.paper import plot_lateral_error, plot_trajectories
+    from optnav.navigators.reference import write_waypoints_csv
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -20,14 +20,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from optnav.episode import run_episode
-from optnav.episode_log import write_json, write_log_parquet
-from optnav.plots import plot_run
+from optnav.experiments.episode import run_episode
+from optnav.files import write_json, write_log_parquet
+from optnav.figures.runs import plot_run
 
 
 def write_episode(result, out_dir: Path) -> dict[str, Any]:
-    """Write an :class:`~optnav.episode.EpisodeResult`'s artefacts into ``out_dir``; returns metrics."""
-    from optnav.reference_driver import write_waypoints_csv
+    """Write an :class:`~optnav.experiments.episode.EpisodeResult`'s artefacts into ``out_dir``; returns metrics."""
+    from optnav.navigators.reference import write_waypoints_csv
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -65,7 +65,7 @@ def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict
     n = scenario.experiment.trials
     if n == 1:
         return write_episode(run_episode(scenario, progress=progress, waypoints=waypoints), out_dir)
-    from optnav.episode_log import write_json
+    from optnav.files import write_json
 
     trials = []
     for i in range(n):

@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from optnav.controllers import CONTROLLERS, make_controller
-from optnav.episode import run_episode
-from optnav.episode_log import write_json
+from optnav.navigators import CONTROLLERS, make_controller
+from optnav.experiments.episode import run_episode
+from optnav.files import write_json
 from optnav.experiments.gps_trials import mean_metrics, record, trial_extras
 from optnav.experiments.single import write_episode
 from optnav.metrics import lateral_errors
@@ -128,7 +128,7 @@ def plot_lateral_error(results: dict[str, list], stem: Path):
 
 def run(scenario, out_dir: Path, progress: bool = False, waypoints=None, trackers: tuple[str, ...] = TRACKERS) -> dict[str, Any]:
     """Record (unless ``waypoints`` is given), run every tracker's trials, write metrics, table, plot."""
-    from optnav.reference_driver import write_waypoints_csv
+    from optnav.navigators.reference import write_waypoints_csv
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -108,8 +108,8 @@ def figure12(results: list, out_stem: Path) -> list[Path]:
 
 
 def run(scenario, out_dir: Path, progress: bool = False) -> dict[str, Any]:
-    from optnav.episode import run_episode
-    from optnav.episode_log import write_json
+    from optnav.experiments.episode import run_episode
+    from optnav.files import write_json
     from optnav.experiments.single import write_episode
 
     out_dir = Path(out_dir)

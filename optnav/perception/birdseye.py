@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from optnav.perception.camera_model import CameraModel
+from optnav.models.camera import CameraModel
 from optnav.perception.config import PerceptionConfig
 
 

@@ -1,52 +1,16 @@
-"""Configuration of the camera (ZED2 left sensor) and the visual path-perception pipeline."""
+"""Configuration of the visual path-perception pipeline (the camera itself: :mod:`optnav.models.camera`)."""
 
 from __future__ import annotations
 
-import math
+from pathlib import Path
 
 from pydantic import Field, model_validator
 
 from optnav.config import Section
 
-
-class CameraConfig(Section):
-    """ZED2 left sensor as in the paper: 1280 × 720, FOV 110° × 70°, 1.5 m high, 25° from vertical.
-
-    ``width``/``height`` are the rendered resolution (lower than the sensor for speed); the
-    field of view, and so the geometry, is the same at every resolution.
-    """
-
-    sensor_width: int = Field(1280, ge=16, le=8192, description="native sensor width [px]")
-    sensor_height: int = Field(720, ge=16, le=8192, description="native sensor height [px]")
-    width: int = Field(320, ge=16, le=8192, description="rendered image width [px]")
-    height: int = Field(180, ge=16, le=8192, description="rendered image height [px]")
-    hfov_deg: float = Field(110.0, gt=10.0, lt=170.0, description="horizontal field of view [deg]")
-    vfov_deg: float = Field(70.0, gt=10.0, lt=170.0, description="vertical field of view [deg]")
-    mount_height: float = Field(1.5, gt=0.05, le=10.0, description="optical centre above ground [m]")
-    tilt_deg: float = Field(25.0, ge=0.0, lt=80.0, description="optical axis angle from the vertical (down) [deg]")
-    mount_x: float = Field(0.5, ge=-5.0, le=5.0, description="camera ahead of the rear-axle midpoint [m]")
-    rate_hz: float = Field(10.0, gt=0.0, le=120.0, description="frame rate when a controller needs the camera [Hz]")
-
-    @model_validator(mode="after")
-    def _sees_ground(self) -> "CameraConfig":
-        if self.tilt_deg + self.vfov_deg / 2 >= 89.0:
-            raise ValueError(
-                f"camera.tilt_deg + camera.vfov_deg/2 = {self.tilt_deg + self.vfov_deg / 2:.1f} deg: the image "
-                "would contain the horizon; keep it below 89 deg"
-            )
-        return self
-
-    @property
-    def hfov(self) -> float:
-        return math.radians(self.hfov_deg)
-
-    @property
-    def vfov(self) -> float:
-        return math.radians(self.vfov_deg)
-
-    @property
-    def tilt(self) -> float:
-        return math.radians(self.tilt_deg)
+CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"  # the shipped U-Net weights
+DEFAULT_WEIGHTS = {"synthetic": CHECKPOINTS / "unet_small.pt", "crdld": CHECKPOINTS / "unet_crdld.pt"}
+CRDLD_ROOT = Path(__file__).resolve().parents[3] / "shared" / "data" / "crdld"
 
 
 class PerceptionConfig(Section):

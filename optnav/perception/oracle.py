@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from optnav.perception.config import CameraConfig, PerceptionConfig
+from optnav.models.camera import CameraConfig
+
+from optnav.perception.config import PerceptionConfig
 from optnav.perception.pipeline import N_CENTRE, MaskToPath, PerceptionResult, no_path
 
 

@@ -20,8 +20,9 @@ import numpy as np
 
 from optnav.perception.birdseye import BirdsEyeView
 from optnav.perception.boundaries import Boundaries, fit_boundaries
-from optnav.perception.camera_model import CameraModel
-from optnav.perception.config import CameraConfig, PerceptionConfig
+from optnav.models.camera import CameraModel
+from optnav.models.camera import CameraConfig
+from optnav.perception.config import PerceptionConfig
 
 OBSTACLE_PAD = 1.0e3  # padding rows of the fixed-size obstacle array sit this far away [m]
 N_CENTRE = 32  # centreline samples
@@ -119,7 +120,7 @@ class PathPerception:
         self.to_path = MaskToPath(camera, cfg)
         cfg = self.to_path.cfg
         if weights is None:
-            from optnav.perception.cli import DEFAULT_WEIGHTS
+            from optnav.perception.config import DEFAULT_WEIGHTS
 
             weights = cfg.weights or str(DEFAULT_WEIGHTS["synthetic"])
         self.segmenter = cached_segmenter(str(weights), threads)  # loaded once per process

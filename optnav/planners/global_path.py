@@ -276,7 +276,7 @@ class GlobalPath:
         cls, path: str | Path, frame: LocalFrame | None = None, cfg: GlobalPathConfig | None = None
     ) -> "GlobalPath":
         """Path from the reference driver's CSV (``time,lat,lon,fix_quality``)."""
-        from optnav.reference_driver import read_waypoints_csv  # the writer's own reader (lazy: no cycle)
+        from optnav.navigators.reference import read_waypoints_csv  # the writer's own reader (lazy: no cycle)
 
         t = read_waypoints_csv(path)
         return cls.from_latlon(

@@ -20,8 +20,8 @@ import cv2
 import numpy as np
 
 from optnav.messages import CameraFrame, TrueState
-from optnav.perception.camera_model import CameraModel
-from optnav.perception.config import CameraConfig
+from optnav.models.camera import CameraModel
+from optnav.models.camera import CameraConfig
 
 SOIL_RES = 0.012  # soil texture [m/px]
 SOIL_SIZE = 256  # periodic soil texture side [px] (3 m period)

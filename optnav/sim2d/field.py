@@ -34,7 +34,7 @@ import numpy as np
 
 from optnav.config import ConfigError
 from optnav.geo import GeoReference
-from optnav.sim2d.field_config import FieldConfig
+from optnav.sim2d.config import FieldConfig
 
 #: spacing [m] of the ``row_lines`` polylines along the rows
 ROW_LINE_STEP = 0.25

@@ -54,7 +54,7 @@ from scipy.spatial import cKDTree
 from optnav.config import ConfigError
 from optnav.geo import GeoReference
 from optnav.sim2d.field import Field, field_geometry
-from optnav.sim2d.field_config import FieldConfig, RouteConfig
+from optnav.sim2d.config import FieldConfig, RouteConfig
 
 
 # ------------------------------------------------------------------------------ order

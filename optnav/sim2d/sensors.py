@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from optnav.messages import FIX_FLOAT, FIX_RTK, EncoderReading, GPSFix, IMUReading, TrueState
-from optnav.sim2d.sensors_config import IMUConfig, SensorsConfig
+from optnav.sim2d.config import IMUConfig, SensorsConfig
 from optnav.sim2d.terrain import GRAVITY
 
 _EPS_T = 1e-9  # [s] tolerance in the sample schedule

@@ -52,7 +52,7 @@ import numpy as np
 from scipy import fft as sfft
 from scipy.ndimage import fourier_gaussian, map_coordinates
 
-from optnav.sim2d.terrain_config import TerrainConfig
+from optnav.sim2d.config import TerrainConfig
 
 GRAVITY = 9.81  # [m/s^2]
 _MAX_CELLS = 4_000_000  # grid size cap; the cell is coarsened beyond it

@@ -1,7 +1,7 @@
 """MPC tracking controllers for the episode runner: NMPC or LTV-MPC instead of pure pursuit.
 
 Controllers ``"nmpc"`` (:class:`NMPCNavigator`) and ``"ltv_mpc"`` (:class:`LTVMPCNavigator`)
-follow the protocol of :mod:`optnav.episode` (``reset(ctx)``, ``step(obs) -> Action``).
+follow the protocol of :mod:`optnav.experiments.episode` (``reset(ctx)``, ``step(obs) -> Action``).
 Per control tick:
 
 1. the pose and speed come from the GPS navigator's two-stage EKF and the recorded path
@@ -10,7 +10,7 @@ Per control tick:
    (``"truth"``: an oracle for planning studies);
 2. the steering angle δ, not measured, is estimated from the commands through the servo
    model (first-order lag + rate limit of :class:`~optnav.models.vehicle.VehicleParams`);
-3. :class:`~optnav.planners.receding_horizon.RecedingHorizonTracker` solves the MPC (with
+3. :class:`~optnav.planners.mpc.receding_horizon.RecedingHorizonTracker` solves the MPC (with
    its fallbacks: shifted plan, then pure pursuit);
 4. the steering set-point is the plan's δ one control period ahead; the speed plan drives
    the PID speed loop's set-point (``mpc.output = "pid"``) or the motor command directly
@@ -30,10 +30,10 @@ import numpy as np
 
 from optnav.config import ConfigError
 from optnav.messages import Action, EpisodeContext, Observation
-from optnav.planners.mpc_config import MPCConfig
+from optnav.planners.mpc.config import MPCConfig
 from optnav.planners.pid import PID, PIDConfig
 from optnav.planners.pure_pursuit import PurePursuitConfig
-from optnav.planners.receding_horizon import PathReference, RecedingHorizonTracker
+from optnav.planners.mpc.receding_horizon import PathReference, RecedingHorizonTracker
 
 PID_BAND_MARGIN = 1.2  # integral band of the speed PID, × the largest error the re-anchored plan asks for
 STALL_TIME = 3.0  # [s] set-point ≥ STALL_SPEED with the robot below it this long → logged event
@@ -52,10 +52,10 @@ def make_solver(name: str, cfg: MPCConfig, vehicle: Any) -> Any:
     """An MPC solver by name: 'ipopt' | 'fatrop' | 'rti' (CasADi NMPC), 'rti_gn' (Gauss–Newton
     real-time iteration on OSQP) or 'ltv_mpc' (OSQP, linearized along the reference)."""
     if name in ("ltv_mpc", "rti_gn"):
-        from optnav.planners.ltv_mpc import LTVMPC
+        from optnav.planners.mpc.ltv import LTVMPC
 
         return LTVMPC(cfg, vehicle, linearize_about="reference" if name == "ltv_mpc" else "plan")
-    from optnav.planners.nmpc import NMPC
+    from optnav.planners.mpc.nmpc import NMPC
 
     return NMPC(cfg, vehicle, solver=name)
 
@@ -146,7 +146,7 @@ class MPCNavigator:
         self._end_tol = 0.3
         self.gps = None
         if self.cfg.localization == "ekf":
-            from optnav.planners.gps_navigator import GPSNavigator
+            from optnav.navigators.gps import GPSNavigator
 
             self.gps = GPSNavigator(self.scenario)
             self.gps.reset(ctx)  # builds the recorded path and the localizer; refuses missing waypoints

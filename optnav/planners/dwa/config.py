@@ -10,7 +10,7 @@ from optnav.config import Section
 
 
 class DWAConfig(Section):
-    """Window resolution, horizon, critic gains and footprint of :class:`optnav.planners.dwa.DWA`.
+    """Window resolution, horizon, critic gains and footprint of :class:`optnav.planners.dwa.planner.DWA`.
 
     The candidate set is a ``v_samples × steer_samples`` grid over the dynamic window
     (speed reachable in ``interval`` under the vehicle's accel/decel limits × steering

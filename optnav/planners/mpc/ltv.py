@@ -1,6 +1,6 @@
 """Linear time-varying MPC on OSQP: the bicycle model linearized along the reference.
 
-Same model, cost and bounds as :mod:`optnav.planners.nmpc` (state [x, y, θ, v, δ], input
+Same model, cost and bounds as :mod:`optnav.planners.mpc.nmpc` (state [x, y, θ, v, δ], input
 [a, δ̇], RK4 step of :func:`optnav.models.bicycle.extended_rhs`), but the dynamics are the
 first-order expansion of the RK4 step about the reference states x̄_k and inputs ū_k:
 
@@ -26,8 +26,8 @@ import scipy.sparse as sp
 
 from optnav.models.bicycle import extended_rhs, rk4_step
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.mpc_config import MPCConfig
-from optnav.planners.receding_horizon import NU, NX, MPCSolution, PlanBounds
+from optnav.planners.mpc.config import MPCConfig
+from optnav.planners.mpc.receding_horizon import NU, NX, MPCSolution, PlanBounds
 
 _LIN_CACHE: dict[Any, Any] = {}
 
@@ -59,7 +59,7 @@ def _pattern(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> tupl
 
 
 class LTVMPC:
-    """LTV-MPC; :meth:`solve` matches :class:`optnav.planners.receding_horizon.MPCSolver`.
+    """LTV-MPC; :meth:`solve` matches :class:`optnav.planners.mpc.receding_horizon.MPCSolver`.
 
     ``linearize_about="reference"`` (the LTV-MPC) expands the model about the reference;
     ``"plan"`` expands it about the warm start (the previous plan shifted), which makes each
@@ -191,7 +191,7 @@ class LTVMPC:
         corridor: np.ndarray | None = None,
         warm: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> MPCSolution:
-        """Same arguments as :meth:`optnav.planners.nmpc.NMPC.solve`."""
+        """Same arguments as :meth:`optnav.planners.mpc.nmpc.NMPC.solve`."""
         cfg, n, h = self.cfg, self.horizon, self.dt
         t0 = time.perf_counter()
         # linearization point: the reference states, inputs from its finite differences

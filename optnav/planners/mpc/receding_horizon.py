@@ -26,7 +26,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.mpc_config import MPCConfig
+from optnav.planners.mpc.config import MPCConfig
 from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig
 
 log = logging.getLogger("optnav.mpc")

@@ -1,4 +1,4 @@
-"""A slow, obviously-correct NumPy (float64) DWA with the same scoring as ``optnav.planners.dwa``.
+"""A slow, obviously-correct NumPy (float64) DWA with the same scoring as ``optnav.planners.dwa.planner``.
 
 Written as plain loops over candidates and sample times, with the equations in the open,
 so the JAX planner can be checked against it (tests/test_dwa.py). Do not use it to drive.
@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.dwa import Footprint, distance_field, grid_fractions, window_bounds
-from optnav.planners.dwa_config import DWAConfig
+from optnav.planners.dwa.planner import Footprint, distance_field, grid_fractions, window_bounds
+from optnav.planners.dwa.config import DWAConfig
 
 
 def arc_pose(s: float, kappa: float) -> tuple[float, float, float]:
@@ -82,7 +82,7 @@ def _normalize(raw: np.ndarray, admissible: np.ndarray) -> np.ndarray:
 def reference_evaluate(
     cfg: DWAConfig, vehicle: VehicleParams, v0: float, steer0: float, goal_xy: Any, obstacles: np.ndarray | None
 ) -> dict[str, np.ndarray]:
-    """Every candidate's terms, as :meth:`optnav.planners.dwa.DWA.evaluate` returns them."""
+    """Every candidate's terms, as :meth:`optnav.planners.dwa.planner.DWA.evaluate` returns them."""
     fp = Footprint.from_vehicle(vehicle, cfg.footprint_circles)
     pts = np.zeros((0, 2)) if obstacles is None else np.asarray(obstacles, dtype=np.float64).reshape(-1, 2)
     if cfg.ignore_inside:  # obstacles already touching the footprint at the start are dropped

@@ -45,8 +45,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.dwa_config import DWAConfig
-from optnav.planners.dwa_critics import CRITICS, Rollouts, score
+from optnav.planners.dwa.config import DWAConfig
+from optnav.planners.dwa.critics import CRITICS, Rollouts, score
 
 _FAR = 1.0e4  # where masked-out obstacles are parked [m]
 

@@ -4,7 +4,7 @@ One consistent style sized for a two-column paper: a figure is one column (3.5 i
 full page width (7.16 in) wide, 8 pt text, and is saved as PDF (vector, for the paper) and
 PNG (300 dpi, for slides and READMEs) by :func:`save`.
 
-Table functions take the sweep table (:func:`optnav.sweep.load_results`): one row per run,
+Table functions take the sweep table (:func:`optnav.sweep.engine.load_results`): one row per run,
 swept keys as columns, metrics as ``metric.*`` columns; only rows with ``status == "ok"``
 are plotted. Units: metres in the world frame, metrics in the units their names carry.
 """
@@ -83,7 +83,7 @@ def new_figure(width: str | float = "column", aspect: float = 0.72, nrows: int =
 
 def save(fig, stem: str | Path, formats: Sequence[str] = ("pdf", "png")) -> list[Path]:
     """Write ``fig`` to ``stem.pdf`` and ``stem.png`` (atomically, 300 dpi PNG); returns the paths."""
-    from optnav.episode_log import atomic_path
+    from optnav.files import atomic_path
 
     stem = Path(stem)
     if stem.suffix.lower() in (".pdf", ".png", ".svg"):

@@ -60,7 +60,7 @@ def _slug(name: str) -> str:
 def _run_figures(out_dir: Path, table: pd.DataFrame, method: str, fig_dir: Path) -> list[Path]:
     """Lateral error along the path and trajectories per method, from the first seed's artefacts."""
     from optnav import figures
-    from optnav.episode_log import read_log_metadata
+    from optnav.files import read_log_metadata
     from optnav.metrics import lateral_errors
     from optnav.scenario import scenario_from_dict
 
@@ -103,7 +103,7 @@ def _run_figures(out_dir: Path, table: pd.DataFrame, method: str, fig_dir: Path)
 def plot_dir(out_dir: str | Path, metrics: list[str] | None = None, runs: bool = True) -> list[Path]:
     """Make the standard figures of a sweep folder; returns the written files."""
     from optnav import figures
-    from optnav.sweep import META_COLUMNS, load_results
+    from optnav.sweep.engine import META_COLUMNS, load_results
 
     out_dir = Path(out_dir)
     table = load_results(out_dir)

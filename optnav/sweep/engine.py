@@ -11,7 +11,7 @@ exactly once. A run that raises is recorded with ``status = "failed"`` and its e
 Workers stay alive across runs and execute :func:`execute_run`, whose experiment lookup and
 scenario build are cached per worker process (``functools.lru_cache``); the planners cache
 their compiled JAX functions and loaded networks per process the same way
-(``optnav.planners.dwa.cached_dwa``, ``optnav.perception.pipeline.cached_segmenter``), so a
+(``optnav.planners.dwa.planner.cached_dwa``, ``optnav.perception.pipeline.cached_segmenter``), so a
 worker compiles and loads once and every later run reuses it. The engine itself imports
 neither torch nor JAX; oracle-perception runs never import torch.
 
@@ -44,7 +44,7 @@ from typing import Any, Callable, Iterable, Iterator, Mapping
 import pandas as pd
 
 from optnav.config import ConfigError
-from optnav.sweep_config import RunSpec, SweepConfig, load_sweep, validate_points
+from optnav.sweep.design import RunSpec, SweepConfig, load_sweep, validate_points
 
 RunFn = Callable[[Any, Path], Mapping[str, Any]]
 """A run function: ``(scenario: Scenario, out_dir: Path) -> metrics dict``."""
@@ -170,7 +170,7 @@ def code_version() -> str:
 
     from optnav import __version__
 
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]
     try:
         out = subprocess.run(
             ["git", "describe", "--always", "--dirty", "--abbrev=10"], cwd=root, capture_output=True, text=True, timeout=10

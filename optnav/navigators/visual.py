@@ -157,8 +157,8 @@ class DWAStep:
     """Goal + obstacles (robot frame now) → DWA plan → (steer, target speed); keeps δ₀ between ticks."""
 
     def __init__(self, scenario) -> None:
-        from optnav.planners.dwa import cached_dwa
-        from optnav.planners.dwa_config import DWAConfig
+        from optnav.planners.dwa.planner import cached_dwa
+        from optnav.planners.dwa.config import DWAConfig
 
         self.cfg: DWAConfig = getattr(scenario, "dwa", None) or DWAConfig()
         self.dwa = cached_dwa(self.cfg, scenario.vehicle)  # compiled once per process, not per episode

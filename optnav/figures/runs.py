@@ -41,7 +41,7 @@ def draw_route(ax, route) -> None:
 
 
 def plot_run(result, path: str | Path | None = None, title: str | None = None):
-    """Field, route and driven path of an :class:`~optnav.episode.EpisodeResult`.
+    """Field, route and driven path of an :class:`~optnav.experiments.episode.EpisodeResult`.
 
     With ``path`` (``.png``), also writes ``.pdf`` beside it (atomically) and returns the paths;
     otherwise returns the Figure.
@@ -79,7 +79,7 @@ def plot_run(result, path: str | Path | None = None, title: str | None = None):
 
 def save_figure(fig, path: str | Path, formats: tuple[str, ...] = ("png", "pdf")) -> list[Path]:
     """Save ``fig`` as ``path`` with each suffix in ``formats`` (atomic per file)."""
-    from optnav.episode_log import atomic_path
+    from optnav.files import atomic_path
 
     base = Path(path).with_suffix("")
     out = []

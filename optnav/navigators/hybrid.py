@@ -30,7 +30,7 @@ from pydantic import Field
 
 from optnav.config import Section
 from optnav.messages import Action, EpisodeContext, Observation
-from optnav.planners.visual_navigator import DWA_INFO_KEYS, DWAStep, PathMemory, SeenPath, make_perception, to_frame
+from optnav.navigators.visual import DWA_INFO_KEYS, DWAStep, PathMemory, SeenPath, make_perception, to_frame
 
 MODES = {"wait": 0.0, "gps": 1.0, "dwa": 2.0, "vision": 3.0, "stop": 4.0}
 
@@ -77,7 +77,7 @@ class HybridNavigator:
     needs_camera = True
 
     def __init__(self, scenario) -> None:
-        from optnav.planners.gps_navigator import GPSNavigator
+        from optnav.navigators.gps import GPSNavigator
         from optnav.planners.pid import PID, PIDConfig
 
         self.scenario = scenario

@@ -15,9 +15,7 @@ from pathlib import Path
 
 from optnav.config import ConfigError
 
-CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"
-DEFAULT_WEIGHTS = {"synthetic": CHECKPOINTS / "unet_small.pt", "crdld": CHECKPOINTS / "unet_crdld.pt"}
-CRDLD_ROOT = Path(__file__).resolve().parents[3] / "shared" / "data" / "crdld"
+from optnav.perception.config import CRDLD_ROOT, DEFAULT_WEIGHTS
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -29,7 +27,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def cmd_dataset(args) -> int:
-    from optnav.perception.datasets import write_synthetic
+    from optnav.sim2d.datasets import write_synthetic
 
     try:
         out = write_synthetic(Path(args.out), args.n, seed=args.seed, split=args.split, progress=not args.quiet)

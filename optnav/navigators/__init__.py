@@ -3,7 +3,7 @@
 ``CONTROLLERS[name]`` is a ``"module:attr"`` string; the attribute is a factory
 ``Factory(scenario) -> Controller`` (a class or a function). Later issues add their rows
 here (e.g. ``"gps": "optnav.navigators.gps:GPSNavigator"``). The protocol a controller follows
-is documented in :mod:`optnav.episode`.
+is documented in :mod:`optnav.experiments.episode`.
 """
 
 from __future__ import annotations
@@ -14,14 +14,14 @@ from typing import Any
 from optnav.config import ConfigError
 
 CONTROLLERS: dict[str, str] = {
-    "reference": "optnav.reference_driver:ReferenceDriver",
-    "nmpc": "optnav.planners.mpc_tracker:NMPCNavigator",
-    "ltv_mpc": "optnav.planners.mpc_tracker:LTVMPCNavigator",
-    "gps": "optnav.planners.gps_navigator:GPSNavigator",
-    "pure_pursuit": "optnav.planners.gps_navigator:GPSNavigator",
-    "vision": "optnav.planners.visual_navigator:VisualNavigator",
-    "dwa": "optnav.planners.visual_navigator:VisualNavigator",
-    "hybrid": "optnav.planners.hybrid_navigator:HybridNavigator",
+    "reference": "optnav.navigators.reference:ReferenceDriver",
+    "nmpc": "optnav.navigators.mpc:NMPCNavigator",
+    "ltv_mpc": "optnav.navigators.mpc:LTVMPCNavigator",
+    "gps": "optnav.navigators.gps:GPSNavigator",
+    "pure_pursuit": "optnav.navigators.gps:GPSNavigator",
+    "vision": "optnav.navigators.visual:VisualNavigator",
+    "dwa": "optnav.navigators.visual:VisualNavigator",
+    "hybrid": "optnav.navigators.hybrid:HybridNavigator",
 }
 
 

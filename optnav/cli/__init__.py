@@ -23,7 +23,7 @@ EXIT_BAD_INPUT = 2
 
 # optional sub-command modules: each has register(subparsers) adding its own parser(s),
 # whose handler is set with parser.set_defaults(func=callable(args) -> int | None)
-PLUGINS = ("optnav.perception.cli", "optnav.sweep_cli", "optnav.plot_cli")
+PLUGINS = ("optnav.cli.perception", "optnav.cli.sweep", "optnav.cli.plot")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -64,7 +64,7 @@ def _check_out_dir(out: Path) -> None:
 
 
 def cmd_run(args) -> int:
-    from optnav.controllers import CONTROLLERS, resolve
+    from optnav.navigators import CONTROLLERS, resolve
     from optnav.experiments import get_experiment
 
     scenario = _load(args)
@@ -72,7 +72,7 @@ def cmd_run(args) -> int:
     resolve(CONTROLLERS, scenario.controller.kind, "controller")  # import errors before any output
     waypoints = None
     if args.waypoints is not None:
-        from optnav.reference_driver import read_waypoints_csv
+        from optnav.navigators.reference import read_waypoints_csv
 
         waypoints = read_waypoints_csv(args.waypoints)
     out = Path(args.out)
@@ -185,7 +185,7 @@ def cmd_bench(args) -> int:
     bargs = p.parse_args(args.bench_args)
     result = mod.run(bargs)
     if bargs.json:
-        from optnav.episode_log import _jsonable
+        from optnav.files import _jsonable
 
         print(json.dumps(_jsonable(result), sort_keys=True))
     else:

@@ -3,7 +3,7 @@ seeds, write the table (CSV + Markdown) and the standard figures.
 
 A study is then a few lines::
 
-    from optnav.study import study_main
+    from optnav.sweep.report import study_main
     study_main("sweep_pure_pursuit.toml", by=["pure_pursuit.lookahead", "pure_pursuit.speed_gain"])
 """
 
@@ -16,10 +16,10 @@ from typing import Any, Sequence
 
 import pandas as pd
 
-from optnav.sweep import METRIC_PREFIX, run_sweep
-from optnav.sweep_config import SweepConfig, load_sweep
+from optnav.sweep.engine import METRIC_PREFIX, run_sweep
+from optnav.sweep.design import SweepConfig, load_sweep
 
-STUDIES_DIR = Path(__file__).resolve().parent.parent / "studies"
+STUDIES_DIR = Path(__file__).resolve().parents[2] / "studies"
 MAIN_METRICS = ("lateral_error_mean_cm", "lateral_error_rows_mean_cm", "lateral_error_turns_mean_cm", "crop_contacts", "route_completed")
 
 
@@ -89,7 +89,7 @@ def load_study(sweep_file: str | Path, seeds: int | None = None) -> tuple[SweepC
 def study_main(sweep_file: str | Path, by: Sequence[str], metrics: Sequence[str] = MAIN_METRICS, argv: list[str] | None = None) -> int:
     """Run a study end to end: sweep → ``table.csv/.md`` (mean ± std over seeds) → figures."""
     from optnav.config import ConfigError
-    from optnav.plot_cli import plot_dir
+    from optnav.cli.plot import plot_dir
 
     name = Path(sweep_file).stem
     args = study_parser(name, f"Study '{name}': sweep {sweep_file}, summary table and figures.").parse_args(argv)

@@ -1,4 +1,4 @@
-"""``optnav sweep SWEEP.toml --out DIR``: run a parameter sweep on Dask (see :mod:`optnav.sweep`)."""
+"""``optnav sweep SWEEP.toml --out DIR``: run a parameter sweep on Dask (see :mod:`optnav.sweep.engine`)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from optnav.config import ConfigError
-    from optnav.sweep import run_sweep
+    from optnav.sweep.engine import run_sweep
 
     if args.dry_run:
         return dry_run(args.sweep)
@@ -45,7 +45,7 @@ def main(args: argparse.Namespace) -> int:
         first = failed.iloc[0]
         print(f"{len(failed)} failed run(s); first: {first['run_id']}: {first['error']}", file=sys.stderr)
     if args.plot:
-        from optnav.plot_cli import plot_dir
+        from optnav.cli.plot import plot_dir
 
         for path in plot_dir(args.out):
             print(path)
@@ -55,7 +55,7 @@ def main(args: argparse.Namespace) -> int:
 def dry_run(path: str) -> int:
     """Validate the sweep and every design point's scenario; print the runs without running them."""
     from optnav.config import ConfigError
-    from optnav.sweep_config import load_sweep, validate_points
+    from optnav.sweep.design import load_sweep, validate_points
 
     try:
         cfg, root = load_sweep(path)
@@ -89,7 +89,7 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-if __name__ == "__main__":  # python -m optnav.sweep_cli SWEEP.toml --out DIR
+if __name__ == "__main__":  # python -m optnav.cli.sweep SWEEP.toml --out DIR
     parser = argparse.ArgumentParser(prog="optnav sweep")
     add_arguments(parser)
     sys.exit(main(parser.parse_args()))

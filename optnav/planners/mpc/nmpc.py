@@ -34,8 +34,8 @@ import numpy as np
 
 from optnav.models.bicycle import extended_rhs, rk4_step
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.mpc_config import SOLVERS, MPCConfig
-from optnav.planners.receding_horizon import NU, NX, MPCSolution, PlanBounds
+from optnav.planners.mpc.config import SOLVERS, MPCConfig
+from optnav.planners.mpc.receding_horizon import NU, NX, MPCSolution, PlanBounds
 
 NZ = NX + NU  # augmented NLP state
 # compile the NLP's derivative functions with the system C compiler (build takes seconds)
@@ -180,7 +180,7 @@ def _build(cfg: MPCConfig, vehicle: VehicleParams, solver: str, corridor: bool) 
 
 
 class NMPC:
-    """Nonlinear MPC; :meth:`solve` matches :class:`optnav.planners.receding_horizon.MPCSolver`."""
+    """Nonlinear MPC; :meth:`solve` matches :class:`optnav.planners.mpc.receding_horizon.MPCSolver`."""
 
     def __init__(self, cfg: MPCConfig, vehicle: VehicleParams, solver: str | None = None, corridor: bool | None = None) -> None:
         self.cfg = cfg

@@ -170,12 +170,12 @@ def run_episode(
     """Run one episode of ``scenario`` and return its log, events and metrics.
 
     ``controller``: None (use ``scenario.controller.kind``), a name from
-    :data:`optnav.controllers.CONTROLLERS`, or an object following the controller protocol.
+    :data:`optnav.navigators.CONTROLLERS`, or an object following the controller protocol.
     ``seed``: defaults to ``scenario.seed``. ``waypoints``: handed to the controller in the
     :class:`EpisodeContext` (a recorded table for GPS navigators). ``max_time`` [s] overrides
     ``scenario.sim.max_time`` and the route-based default.
     """
-    from optnav.controllers import make_controller
+    from optnav.navigators import make_controller
     from optnav.sim2d.field import generate_field
     from optnav.sim2d.route import coverage_route
     from optnav.sim2d.sensors import SensorSuite

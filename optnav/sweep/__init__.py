@@ -1,0 +1,2 @@
+"""Sweeps on Dask: the design (:mod:`~optnav.sweep.design`), running it (:mod:`~optnav.sweep.engine`)
+and what comes out of it (:mod:`~optnav.sweep.report`), as do-mpc's sampling separates them."""

@@ -23,6 +23,8 @@ demo: $(STAMP)
 	$(BIN)/optnav run paper-hybrid --out $(OUT) --set experiment.trials=$(TRIALS)
 
 test: $(STAMP)
+	@# the layer contract first (pyproject.toml [tool.importlinter]): a wrong-way import fails fast
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -n $(JOBS)
 
 test-slow: $(STAMP)

@@ -52,16 +52,27 @@ class ControllerConfig(Section):
         return v
 
 
+# What ``optnav run`` does, by ``experiment.kind``: "module:attr" of
+# ``run(scenario, out_dir: Path, progress: bool) -> dict`` (the metrics it wrote to
+# ``out_dir/metrics.json``). Names only, imported lazily (:func:`optnav.experiments.get_experiment`),
+# so a scenario validates without importing the experiments, which sit above it.
+EXPERIMENTS: dict[str, str] = {
+    "single": "optnav.experiments.single:run",
+    "gps_trials": "optnav.experiments.gps_trials:run",
+    "tracker_comparison": "optnav.experiments.tracker_comparison:run",
+    "vision_runs": "optnav.experiments.vision_runs:run",
+    "hybrid_trials": "optnav.experiments.hybrid_trials:run",
+}
+
+
 class ExperimentConfig(Section):
-    kind: str = Field("single", description="what `optnav run` does (optnav.experiments.EXPERIMENTS)")
+    kind: str = Field("single", description="what `optnav run` does (optnav.scenario.EXPERIMENTS)")
     trials: int = Field(1, ge=1, le=1000, description="repeats with seeds seed, seed+1, …")
     plots: bool = Field(True, description="write each run's figures (sweeps turn this off: logs and metrics are kept)")
 
     @field_validator("kind")
     @classmethod
     def _known_experiment(cls, v: str) -> str:
-        from optnav.experiments import EXPERIMENTS
-
         if v not in EXPERIMENTS:
             raise ValueError(f"unknown experiment; valid: {', '.join(sorted(EXPERIMENTS))}")
         return v

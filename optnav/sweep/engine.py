@@ -64,7 +64,7 @@ METRIC_PREFIX = "metric."
 
 @functools.lru_cache(maxsize=None)
 def _experiment_fn(kind: str) -> Callable[..., Mapping[str, Any]]:
-    """The experiment callable for ``kind`` (``optnav.experiments.EXPERIMENTS``), imported once per worker."""
+    """The experiment callable for ``kind`` (``optnav.scenario.EXPERIMENTS``), imported once per worker."""
     from optnav.experiments import get_experiment
 
     return get_experiment(kind)

@@ -1,25 +1,49 @@
-"""Writing run artefacts: the per-tick log as Parquet, JSON files, all written atomically.
+"""Every on-disk format of optnav, and the one atomic writer they all go through.
 
-Every writer goes through a temporary file in the target directory and ``os.replace``, so
-an interrupted run never leaves a half-written file in place of a good one.
+- JSON (:func:`write_json`): sorted, indented, NaN/inf as ``null``;
+- the per-tick episode log as Parquet (:func:`write_log_parquet`, :func:`read_log_metadata`);
+- waypoint CSV, the reference driver's recording (:func:`write_waypoints_csv`,
+  :func:`read_waypoints_csv`): ``time [s], lat, lon [deg], fix_quality [NMEA]``;
+- GPX tracks, read only (:func:`read_gpx`).
+
+Every writer in the package, here and elsewhere (sweep tables, figures), writes through
+:func:`atomic_path`: a temporary file in the target directory, flushed to disk, then
+``os.replace``, so an interrupted run never leaves a half-written file in place of a good one.
 """
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
 import tempfile
+import xml.etree.ElementTree as ET
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Iterator
+from typing import TYPE_CHECKING, Any, Iterator
 
 import numpy as np
+
+from optnav.config import ConfigError
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+WAYPOINT_COLUMNS = ("time", "lat", "lon", "fix_quality")
+
+
+# ---- the atomic writer ----------------------------------------------------------------------
 
 
 @contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path next to ``path``; on success it replaces ``path`` atomically."""
+    """Yield a temporary path next to ``path``; when the block succeeds it replaces ``path`` atomically.
+
+    The temporary file is ``.<stem>.<random><suffix>.tmp`` in ``path``'s directory (created if
+    missing), so a reader globbing ``*<suffix>`` never sees it and a crash leaves only a
+    ``.*.tmp`` file behind. It is fsynced before the rename: the new file is whole on disk.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f"{path.suffix}.tmp")
@@ -27,34 +51,48 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     tmp_path = Path(tmp)
     try:
         yield tmp_path
+        with open(tmp_path, "rb") as fh:
+            os.fsync(fh.fileno())
         os.replace(tmp_path, path)
     finally:
         tmp_path.unlink(missing_ok=True)
 
 
-def _jsonable(v: Any) -> Any:
+def write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically; returns the path."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+    return Path(path)
+
+
+# ---- JSON -----------------------------------------------------------------------------------
+
+
+def jsonable(v: Any) -> Any:
+    """``v`` with NumPy scalars and arrays as Python numbers and lists, tuples as lists, keys as
+    text, and non-finite floats as ``None`` (JSON has no NaN)."""
     if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
+        return {str(k): jsonable(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
+        return [jsonable(x) for x in v]
     if isinstance(v, (np.bool_, bool)):
         return bool(v)
     if isinstance(v, np.integer):
         return int(v)
     if isinstance(v, (float, np.floating)):
         f = float(v)
-        return f if math.isfinite(f) else None  # JSON has no NaN
+        return f if math.isfinite(f) else None
     if isinstance(v, np.ndarray):
-        return _jsonable(v.tolist())
+        return jsonable(v.tolist())
     return v
 
 
 def write_json(path: str | Path, data: dict[str, Any]) -> Path:
     """Write ``data`` as sorted, indented JSON (NaN/inf → null), atomically."""
-    text = json.dumps(_jsonable(data), indent=2, sort_keys=True) + "\n"
-    with atomic_path(path) as tmp:
-        tmp.write_text(text)
-    return Path(path)
+    return write_text(path, json.dumps(jsonable(data), indent=2, sort_keys=True) + "\n")
+
+
+# ---- episode logs ---------------------------------------------------------------------------
 
 
 def write_log_parquet(path: str | Path, log, events=None, metadata: dict[str, Any] | None = None) -> Path:
@@ -68,7 +106,7 @@ def write_log_parquet(path: str | Path, log, events=None, metadata: dict[str, An
     table = pa.Table.from_pandas(log, preserve_index=False)
     meta = dict(table.schema.metadata or {})
     extra = {"events": [[float(t), str(e)] for t, e in (events or [])], **(metadata or {})}
-    meta[b"optnav"] = json.dumps(_jsonable(extra)).encode()
+    meta[b"optnav"] = json.dumps(jsonable(extra)).encode()
     table = table.replace_schema_metadata(meta)
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp)
@@ -82,3 +120,104 @@ def read_log_metadata(path: str | Path) -> dict[str, Any]:
     meta = pq.read_schema(path).metadata or {}
     raw = meta.get(b"optnav")
     return json.loads(raw) if raw else {}
+
+
+# ---- waypoint CSV ---------------------------------------------------------------------------
+
+
+def write_waypoints_csv(path: str | Path, fixes) -> Path:
+    """Write GPS fixes as a waypoint CSV (``time, lat, lon, fix_quality``), atomically.
+
+    ``fixes``: an iterable of :class:`~optnav.messages.GPSFix` or a DataFrame with those columns
+    (``time`` or ``t``). Lat/lon are written with 10 decimals (≈ 0.01 mm).
+    """
+    import pandas as pd
+
+    path = Path(path)
+    if isinstance(fixes, pd.DataFrame):
+        tcol = "time" if "time" in fixes.columns else "t"
+        rows = zip(fixes[tcol], fixes["lat"], fixes["lon"], fixes["fix_quality"])
+    else:
+        rows = ((f.t, f.lat, f.lon, f.quality) for f in fixes)
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(WAYPOINT_COLUMNS)
+        for t, lat, lon, q in rows:
+            w.writerow([f"{float(t):.3f}", f"{float(lat):.10f}", f"{float(lon):.10f}", int(q)])
+    return path
+
+
+def read_waypoints_csv(path: str | Path) -> "pd.DataFrame":
+    """Read a waypoint CSV into a DataFrame (time [s], lat, lon [deg], fix_quality [int]).
+
+    A missing, empty or malformed file (missing column, non-numeric or NaN value, lat/lon out
+    of range) raises :class:`ConfigError` with one line naming the file and the problem.
+    """
+    import pandas as pd
+
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"waypoint file '{p}' does not exist")
+    try:
+        df = pd.read_csv(p, skipinitialspace=True)
+    except pd.errors.EmptyDataError:
+        raise ConfigError(f"waypoint file '{p}' is empty") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ConfigError(f"waypoint file '{p}' is not valid CSV: {first}") from None
+    df.columns = [str(c).strip().lower() for c in df.columns]
+    missing = [c for c in WAYPOINT_COLUMNS if c not in df.columns]
+    if missing:
+        raise ConfigError(
+            f"waypoint file '{p}' lacks column(s) {', '.join(missing)}; expected header: {','.join(WAYPOINT_COLUMNS)}"
+        )
+    if len(df) == 0:
+        raise ConfigError(f"waypoint file '{p}' has a header but no waypoints")
+    out = {}
+    for c in WAYPOINT_COLUMNS:
+        col = pd.to_numeric(df[c], errors="coerce")
+        bad = np.flatnonzero(~np.isfinite(col.to_numpy(dtype=float)))
+        if len(bad):
+            r = int(bad[0])
+            raise ConfigError(
+                f"waypoint file '{p}' line {r + 2}: column '{c}' = {df[c].iloc[r]!r} is not a finite number"
+            )
+        out[c] = col.to_numpy(dtype=float)
+    for c, lim in (("lat", 90.0), ("lon", 180.0)):
+        bad = np.flatnonzero(np.abs(out[c]) > lim)
+        if len(bad):
+            r = int(bad[0])
+            raise ConfigError(f"waypoint file '{p}' line {r + 2}: {c} = {out[c][r]} is outside ±{lim:g} degrees")
+    q = out["fix_quality"]
+    if np.any(q != np.round(q)) or np.any(q < 0):
+        r = int(np.flatnonzero((q != np.round(q)) | (q < 0))[0])
+        raise ConfigError(f"waypoint file '{p}' line {r + 2}: fix_quality = {q[r]} is not a non-negative integer")
+    return pd.DataFrame(
+        {"time": out["time"], "lat": out["lat"], "lon": out["lon"], "fix_quality": q.astype(int)}
+    )
+
+
+# ---- GPX ------------------------------------------------------------------------------------
+
+
+def read_gpx(path: str | Path) -> np.ndarray:
+    """(N, 2) [lat, lon] [deg] of the track points of a GPX file (``trkpt``, else ``rtept``, else ``wpt``)."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"GPX file '{p}' does not exist")
+    try:
+        root = ET.parse(p).getroot()
+    except ET.ParseError as exc:
+        raise ConfigError(f"GPX file '{p}' is not valid XML: {exc}") from None
+    by_tag: dict[str, list[tuple[float, float]]] = {"trkpt": [], "rtept": [], "wpt": []}
+    for el in root.iter():
+        tag = el.tag.rsplit("}", 1)[-1]  # namespace-agnostic (GPX 1.0 and 1.1)
+        if tag in by_tag:
+            try:
+                by_tag[tag].append((float(el.attrib["lat"]), float(el.attrib["lon"])))
+            except (KeyError, ValueError):
+                raise ConfigError(f"GPX file '{p}': a <{tag}> has a missing or non-numeric lat/lon") from None
+    for tag in ("trkpt", "rtept", "wpt"):
+        if by_tag[tag]:
+            return np.asarray(by_tag[tag], dtype=float)
+    raise ConfigError(f"GPX file '{p}' has no trkpt, rtept or wpt points")

@@ -72,7 +72,7 @@ def cmd_run(args) -> int:
     resolve(CONTROLLERS, scenario.controller.kind, "controller")  # import errors before any output
     waypoints = None
     if args.waypoints is not None:
-        from optnav.navigators.reference import read_waypoints_csv
+        from optnav.files import read_waypoints_csv
 
         waypoints = read_waypoints_csv(args.waypoints)
     out = Path(args.out)
@@ -185,9 +185,9 @@ def cmd_bench(args) -> int:
     bargs = p.parse_args(args.bench_args)
     result = mod.run(bargs)
     if bargs.json:
-        from optnav.files import _jsonable
+        from optnav.files import jsonable
 
-        print(json.dumps(_jsonable(result), sort_keys=True))
+        print(json.dumps(jsonable(result), sort_keys=True))
     else:
         for k, v in result.items():
             print(f"{k:28s} {_fmt(v)}")

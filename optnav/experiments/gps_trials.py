@@ -111,7 +111,7 @@ def record(scenario, progress: bool = False):
 def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict[str, Any]:
     """Record (unless ``waypoints`` is given), run the trials, write metrics and figures."""
     from optnav.figures.paper import plot_lateral_error, plot_trajectories
-    from optnav.navigators.reference import write_waypoints_csv
+    from optnav.files import write_waypoints_csv
 
     out_dir = Path(out_dir)
     kind = scenario.controller.kind if scenario.controller.kind != "reference" else "gps"

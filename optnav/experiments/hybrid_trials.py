@@ -66,7 +66,7 @@ def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict
     from optnav.experiments.single import write_episode
     from optnav.planners.global_path import GlobalPath
     from optnav.figures.paper import plot_lateral_error, plot_trajectories
-    from optnav.navigators.reference import write_waypoints_csv
+    from optnav.files import write_waypoints_csv
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -27,7 +27,7 @@ from optnav.figures.runs import plot_run
 
 def write_episode(result, out_dir: Path) -> dict[str, Any]:
     """Write an :class:`~optnav.experiments.episode.EpisodeResult`'s artefacts into ``out_dir``; returns metrics."""
-    from optnav.navigators.reference import write_waypoints_csv
+    from optnav.files import write_waypoints_csv
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

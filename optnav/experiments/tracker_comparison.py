@@ -128,7 +128,7 @@ def plot_lateral_error(results: dict[str, list], stem: Path):
 
 def run(scenario, out_dir: Path, progress: bool = False, waypoints=None, trackers: tuple[str, ...] = TRACKERS) -> dict[str, Any]:
     """Record (unless ``waypoints`` is given), run every tracker's trials, write metrics, table, plot."""
-    from optnav.navigators.reference import write_waypoints_csv
+    from optnav.files import write_waypoints_csv
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -4,26 +4,20 @@ It stands in for the paper's manually driven recording run: it steers with pure 
 the *true* pose against the route (look-ahead point ``l_d`` metres of arc length ahead of the
 nearest route point), holds the route's reference speed (slowing ahead of turns) with the
 PID speed loop and its feed-forward, and records every GPS fix it receives as a waypoint —
-the file the GPS navigator later follows (CSV: ``time, lat, lon, fix_quality``).
+the file the GPS navigator later follows (:func:`optnav.files.write_waypoints_csv`).
 """
 
 from __future__ import annotations
 
-import csv
 import math
-import os
-import tempfile
-from pathlib import Path
 
 import numpy as np
 from pydantic import Field
 
-from optnav.config import ConfigError, Section
+from optnav.config import Section
 from optnav.messages import Action, EpisodeContext, GPSFix, Observation
 from optnav.planners.pid import PID, PIDConfig
 from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig
-
-WAYPOINT_COLUMNS = ("time", "lat", "lon", "fix_quality")
 
 
 class ReferenceDriverConfig(Section):
@@ -125,84 +119,3 @@ class ReferenceDriver:
             info={"v_target": v_target, "route_index": float(i), "alpha": out.alpha},
         )
 
-
-# --------------------------------------------------------------------------- waypoint files
-
-
-def write_waypoints_csv(path: str | Path, fixes) -> Path:
-    """Write GPS fixes as a waypoint CSV (``time, lat, lon, fix_quality``), atomically.
-
-    ``fixes``: an iterable of :class:`GPSFix` or a DataFrame with those columns (``time`` or
-    ``t``). Lat/lon are written with 10 decimals (≈ 0.01 mm).
-    """
-    import pandas as pd
-
-    path = Path(path)
-    if isinstance(fixes, pd.DataFrame):
-        tcol = "time" if "time" in fixes.columns else "t"
-        rows = zip(fixes[tcol], fixes["lat"], fixes["lon"], fixes["fix_quality"])
-    else:
-        rows = ((f.t, f.lat, f.lon, f.quality) for f in fixes)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(WAYPOINT_COLUMNS)
-            for t, lat, lon, q in rows:
-                w.writerow([f"{float(t):.3f}", f"{float(lat):.10f}", f"{float(lon):.10f}", int(q)])
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def read_waypoints_csv(path: str | Path) -> "pd.DataFrame":
-    """Read a waypoint CSV into a DataFrame (time [s], lat, lon [deg], fix_quality [int]).
-
-    A missing, empty or malformed file (missing column, non-numeric or NaN value, lat/lon out
-    of range) raises :class:`ConfigError` with one line naming the file and the problem.
-    """
-    import pandas as pd
-
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"waypoint file '{p}' does not exist")
-    try:
-        df = pd.read_csv(p, skipinitialspace=True)
-    except pd.errors.EmptyDataError:
-        raise ConfigError(f"waypoint file '{p}' is empty") from None
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ConfigError(f"waypoint file '{p}' is not valid CSV: {first}") from None
-    df.columns = [str(c).strip().lower() for c in df.columns]
-    missing = [c for c in WAYPOINT_COLUMNS if c not in df.columns]
-    if missing:
-        raise ConfigError(
-            f"waypoint file '{p}' lacks column(s) {', '.join(missing)}; expected header: {','.join(WAYPOINT_COLUMNS)}"
-        )
-    if len(df) == 0:
-        raise ConfigError(f"waypoint file '{p}' has a header but no waypoints")
-    out = {}
-    for c in WAYPOINT_COLUMNS:
-        col = pd.to_numeric(df[c], errors="coerce")
-        bad = np.flatnonzero(~np.isfinite(col.to_numpy(dtype=float)))
-        if len(bad):
-            r = int(bad[0])
-            raise ConfigError(
-                f"waypoint file '{p}' line {r + 2}: column '{c}' = {df[c].iloc[r]!r} is not a finite number"
-            )
-        out[c] = col.to_numpy(dtype=float)
-    for c, lim in (("lat", 90.0), ("lon", 180.0)):
-        bad = np.flatnonzero(np.abs(out[c]) > lim)
-        if len(bad):
-            r = int(bad[0])
-            raise ConfigError(f"waypoint file '{p}' line {r + 2}: {c} = {out[c][r]} is outside ±{lim:g} degrees")
-    q = out["fix_quality"]
-    if np.any(q != np.round(q)) or np.any(q < 0):
-        r = int(np.flatnonzero((q != np.round(q)) | (q < 0))[0])
-        raise ConfigError(f"waypoint file '{p}' line {r + 2}: fix_quality = {q[r]} is not a non-negative integer")
-    return pd.DataFrame(
-        {"time": out["time"], "lat": out["lat"], "lon": out["lon"], "fix_quality": q.astype(int)}
-    )

@@ -1,6 +1,6 @@
 """Planners and trackers, importable without the simulator."""
 
-from optnav.planners.global_path import GlobalPath, GlobalPathConfig, Projection, read_gpx
+from optnav.planners.global_path import GlobalPath, GlobalPathConfig, Projection
 from optnav.planners.pid import PID, PIDConfig
 from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig, PurePursuitOutput, pure_pursuit_steer, speed_law
 
@@ -14,6 +14,5 @@ __all__ = [
     "PurePursuitConfig",
     "PurePursuitOutput",
     "pure_pursuit_steer",
-    "read_gpx",
     "speed_law",
 ]

@@ -34,7 +34,6 @@ curvature, and the look-ahead point l_d further along the path.
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -46,6 +45,7 @@ from scipy.interpolate import CubicSpline, make_smoothing_spline
 from scipy.spatial import cKDTree
 
 from optnav.config import ConfigError, Section
+from optnav.files import read_gpx, read_waypoints_csv
 from optnav.geo import utm_crs_for
 
 
@@ -89,32 +89,6 @@ class Projection:
 def wrap_angle(a: Any) -> Any:
     """Wrap to (−π, π]."""
     return np.arctan2(np.sin(a), np.cos(a))
-
-
-# ----------------------------------------------------------------------------- file readers
-
-
-def read_gpx(path: str | Path) -> np.ndarray:
-    """(N, 2) [lat, lon] of the track points of a GPX file (``trkpt``, else ``rtept``, else ``wpt``)."""
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"GPX file '{p}' does not exist")
-    try:
-        root = ET.parse(p).getroot()
-    except ET.ParseError as exc:
-        raise ConfigError(f"GPX file '{p}' is not valid XML: {exc}") from None
-    by_tag: dict[str, list[tuple[float, float]]] = {"trkpt": [], "rtept": [], "wpt": []}
-    for el in root.iter():
-        tag = el.tag.rsplit("}", 1)[-1]  # namespace-agnostic (GPX 1.0 and 1.1)
-        if tag in by_tag:
-            try:
-                by_tag[tag].append((float(el.attrib["lat"]), float(el.attrib["lon"])))
-            except (KeyError, ValueError):
-                raise ConfigError(f"GPX file '{p}': a <{tag}> has a missing or non-numeric lat/lon") from None
-    for tag in ("trkpt", "rtept", "wpt"):
-        if by_tag[tag]:
-            return np.asarray(by_tag[tag], dtype=float)
-    raise ConfigError(f"GPX file '{p}' has no trkpt, rtept or wpt points")
 
 
 # ----------------------------------------------------------------------------- UTM
@@ -276,8 +250,6 @@ class GlobalPath:
         cls, path: str | Path, frame: LocalFrame | None = None, cfg: GlobalPathConfig | None = None
     ) -> "GlobalPath":
         """Path from the reference driver's CSV (``time,lat,lon,fix_quality``)."""
-        from optnav.navigators.reference import read_waypoints_csv  # the writer's own reader (lazy: no cycle)
-
         t = read_waypoints_csv(path)
         return cls.from_latlon(
             np.column_stack([t["lat"], t["lon"]]), frame, cfg, quality=t["fix_quality"], what=f"waypoint file '{path}'"

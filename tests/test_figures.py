@@ -136,3 +136,27 @@ def test_plot_dir_makes_the_standard_figures(tmp_path):
     assert "lateral_error_mean_cm_heatmap_pure_pursuit-lookahead_pure_pursuit-speed_gain_nmpc.png" in names
     assert "lateral_error_mean_cm_box_variant.pdf" in names
     assert all(p.exists() and p.stat().st_size > 1000 for p in paths)
+
+
+def test_turn_shading_spans_the_turn_samples():
+    from optnav.figures.runs import draw_turns
+
+    fig, ax = figures.new_figure()
+    s = np.arange(10.0)
+    draw_turns(ax, s, np.array([0, 0, 1, 1, 1, 0, 0, 0, 1, 1], bool))
+    spans = [(p.get_x(), p.get_x() + p.get_width()) for p in ax.patches]
+    assert spans == [(2.0, 5.0), (8.0, 9.0)]  # [s_a, s_b), clipped at the path's end
+    assert [p.get_label() for p in ax.patches] == ["turns", None]  # one legend entry
+
+
+def test_mean_curve_averages_runs_on_the_same_samples():
+    from optnav.metrics import lateral_errors
+
+    s = np.linspace(0, 5, 101)
+    desired = np.c_[s, 0 * s]
+    a, b = (lateral_errors(desired, np.c_[s, 0 * s + d]) for d in (0.02, 0.04))
+    s_out, err, turn = figures.mean_curve([a, b])
+    np.testing.assert_allclose(err, 0.03, atol=1e-12)
+    np.testing.assert_array_equal(s_out, a.s)
+    short = lateral_errors(desired[:50], np.c_[s, 0 * s + 0.04])
+    np.testing.assert_allclose(figures.mean_curve([a, short])[1], a.error)  # samples differ: the first

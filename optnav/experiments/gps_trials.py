@@ -110,7 +110,7 @@ def record(scenario, progress: bool = False):
 
 def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict[str, Any]:
     """Record (unless ``waypoints`` is given), run the trials, write metrics and figures."""
-    from optnav.figures.paper import plot_lateral_error, plot_trajectories
+    from optnav.figures import trial_figures
     from optnav.files import write_waypoints_csv
 
     out_dir = Path(out_dir)
@@ -146,8 +146,7 @@ def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict
         metrics.get("lateral_error_mean_cm"), metrics.get("lateral_error_recorded_mean_cm"), len(trials)
     )
     if getattr(scenario.experiment, "plots", True):  # sweeps skip the figures (logs are kept)
-        plot_trajectories(results, path, out_dir / "gps_trajectories")
-        plot_lateral_error(results, out_dir / "gps_lateral_error")
+        trial_figures(results, path, out_dir / "gps", ("GPS + pure pursuit: trajectories", "GPS + pure pursuit: lateral error along the path"))
     write_json(out_dir / "metrics.json", metrics)
     print(f"paper comparison: {metrics['paper_comparison']['text']}", file=sys.stdout)
     return metrics

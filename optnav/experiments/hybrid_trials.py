@@ -65,7 +65,6 @@ def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict
     from optnav.experiments.gps_trials import mean_metrics, trial_extras
     from optnav.experiments.single import write_episode
     from optnav.planners.global_path import GlobalPath
-    from optnav.figures.paper import plot_lateral_error, plot_trajectories
     from optnav.files import write_waypoints_csv
 
     out_dir = Path(out_dir)
@@ -100,15 +99,13 @@ def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict
     metrics["recording"] = recording_metrics
     metrics["paper_comparison"] = paper_comparison(metrics)
     if getattr(scenario.experiment, "plots", True):  # sweeps skip the figures (logs are kept)
-        from optnav.figures import save
+        from optnav.figures import trial_figures
 
         who = "GPS + U-Net + DWA" if scenario.perception.mode == "unet" else "GPS + oracle perception + DWA"
-        fig = plot_trajectories(results, path)
-        fig.axes[0].set_title(f"(A) {who}: trajectories")
-        save(fig, out_dir / "figure13_trajectories")
-        fig = plot_lateral_error(results)
-        fig.axes[0].set_title(f"(B) {who}: lateral error (paper: {PAPER_CM['rows']} cm rows, {PAPER_CM['turns']} cm turns)")
-        save(fig, out_dir / "figure13_lateral_error")
+        trial_figures(results, path, out_dir / "figure13", (
+            f"(A) {who}: trajectories",
+            f"(B) {who}: lateral error (paper: {PAPER_CM['rows']} cm rows, {PAPER_CM['turns']} cm turns)",
+        ))
     write_json(out_dir / "metrics.json", metrics)
     print(f"paper comparison: {metrics['paper_comparison']['text']}", file=sys.stdout)
     return metrics

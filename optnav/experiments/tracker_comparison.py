@@ -30,7 +30,6 @@ from optnav.experiments.episode import run_episode
 from optnav.files import write_json
 from optnav.experiments.gps_trials import mean_metrics, record, trial_extras
 from optnav.experiments.single import write_episode
-from optnav.metrics import lateral_errors
 from optnav.planners.global_path import GlobalPath
 
 TRACKERS = ("pure_pursuit", "nmpc", "ltv_mpc")
@@ -97,33 +96,10 @@ def write_table(entries: dict[str, dict[str, Any]], out_dir: Path) -> str:
 def plot_lateral_error(results: dict[str, list], stem: Path):
     """Lateral error [cm] along the desired route, one line per tracker (mean over its trials
     where their samples coincide, else the first trial); turns shaded."""
-    from optnav.figures import PALETTE, new_figure, save
+    from optnav.figures import lateral_error_along_path, mean_curve, route_lateral_errors, save
 
-    fig, ax = new_figure("page", aspect=0.32)
-    le0 = None
-    for i, (name, res) in enumerate(results.items()):
-        les = []
-        for r in res:
-            driven = r.driven_xy[np.isfinite(r.driven_xy).all(axis=1)]
-            les.append(lateral_errors(r.route.xy, driven, r.route.is_turn, r.route.path_index))
-        le = les[0]
-        err = le.error
-        if all(len(x.s) == len(le.s) for x in les):
-            err = np.mean([x.error for x in les], axis=0)
-        le0 = le if le0 is None else le0
-        ax.plot(le.s, err * 100.0, color=PALETTE[i % len(PALETTE)], lw=0.7, label=f"{name} (mean {100 * err.mean():.1f} cm)")
-    if le0 is not None:
-        turn = le0.is_turn.astype(int)
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], turn, [0]])))
-        for k, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
-            ax.axvspan(le0.s[a], le0.s[min(b, len(le0.s) - 1)], color="0.85", lw=0, zorder=0, label="turns" if k == 0 else None)
-        ax.set_xlim(0.0, float(le0.s[-1]))
-    ax.set_ylim(bottom=0.0)
-    ax.set_xlabel("distance along the desired path [m]")
-    ax.set_ylabel("lateral error [cm]")
-    ax.set_title("Tracker comparison: lateral error along the path")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0))
-    return save(fig, stem)
+    curves = {name: mean_curve([route_lateral_errors(r.route, r.driven_xy) for r in res]) for name, res in results.items()}
+    return save(lateral_error_along_path(curves, title="Tracker comparison: lateral error along the path"), stem)
 
 
 def run(scenario, out_dir: Path, progress: bool = False, waypoints=None, trackers: tuple[str, ...] = TRACKERS) -> dict[str, Any]:

@@ -78,33 +78,16 @@ def run_summary(result, reference: np.ndarray | None = None) -> dict[str, Any]:
 
 def figure12(results: list, out_stem: Path) -> list[Path]:
     """Figure 12: (A) offsets from the centreline, (B) lateral errors, one line per run."""
-    from optnav.figures import PALETTE, new_figure, paper_style, save
+    from optnav.figures import row_figure
 
-    fig, (ax_a, ax_b) = new_figure(width="page", aspect=0.55, nrows=2, ncols=1)
-    with paper_style():
-        half = None
-        for i, res in enumerate(results):
-            ref = row_reference(res.route)
-            s, off = signed_offsets(ref, res.driven_xy)
-            ax_a.plot(s, 100 * off, color=PALETTE[i % len(PALETTE)], lw=0.8, label=f"run {i + 1}")
-            le = row_lateral_errors(res, ref)
-            ax_b.plot(le.s, 100 * le.error, color=PALETTE[i % len(PALETTE)], lw=0.7,
-                      label=f"run {i + 1} (mean {100 * np.mean(le.error):.1f} cm)")
-            half = 50.0 * float(res.scenario.field.row_spacing)
-        if half is not None:
-            for sign in (1, -1):
-                ax_a.axhline(sign * half, color="#6b8e23", lw=1.0, label="crop rows" if sign > 0 else None)
-        ax_a.axhline(0.0, color="0.45", lw=0.6, ls="--", label="centre line")
-        ax_a.set_ylabel("offset from centre line [cm]")
-        mode = results[0].scenario.perception.mode if results else "unet"
-        ax_a.set_title(f"(A) trajectories, {'U-Net' if mode == 'unet' else 'oracle perception'} + DWA", loc="left")
-        ax_a.legend(loc="upper right", ncols=3)
-        ax_b.set_xlabel("distance along the row [m]")
-        ax_b.set_ylabel("lateral error [cm]")
-        ax_b.set_ylim(bottom=0)
-        ax_b.set_title(f"(B) lateral error (paper: mean {PAPER_ROWS_CM} cm)", loc="left")
-        ax_b.legend(loc="upper right", ncols=2)
-    return save(fig, out_stem)
+    names = [f"run {i}" for i in range(1, len(results) + 1)]
+    refs = [row_reference(res.route) for res in results]
+    offsets = {n: signed_offsets(ref, res.driven_xy) for n, res, ref in zip(names, results, refs)}
+    errors = {n: row_lateral_errors(res, ref) for n, res, ref in zip(names, results, refs)}
+    spacing = float(results[-1].scenario.field.row_spacing) if results else None
+    mode = results[0].scenario.perception.mode if results else "unet"
+    titles = (f"(A) trajectories, {'U-Net' if mode == 'unet' else 'oracle perception'} + DWA", f"(B) lateral error (paper: mean {PAPER_ROWS_CM} cm)")
+    return row_figure(offsets, errors, spacing, titles, out_stem)
 
 
 def run(scenario, out_dir: Path, progress: bool = False) -> dict[str, Any]:

@@ -19,8 +19,7 @@ from pathlib import Path
 import pandas as pd
 
 from optnav.config import ConfigError, validate
-from optnav.cli.plot import plot_dir
-from optnav.sweep.report import fmt_mean_std, markdown, study_parser, write_table
+from optnav.sweep.report import fmt_mean_std, markdown, plot_dir, study_parser, write_table
 from optnav.sweep.engine import run_sweep
 from optnav.sweep.design import SweepConfig
 

@@ -124,8 +124,8 @@ def test_label_units():
 
 
 def test_plot_dir_makes_the_standard_figures(tmp_path):
-    from optnav.cli.plot import plot_dir
-    from optnav.sweep.engine import RUNS_DIR, write_part
+    from optnav.sweep.report import plot_dir
+    from optnav.sweep.table import RUNS_DIR, write_part
 
     t = sweep_table()
     for _, row in t.assign(index=range(len(t)), wall_s=1.0, worker="w", finished_at=0.0).iterrows():
@@ -136,6 +136,13 @@ def test_plot_dir_makes_the_standard_figures(tmp_path):
     assert "lateral_error_mean_cm_heatmap_pure_pursuit-lookahead_pure_pursuit-speed_gain_nmpc.png" in names
     assert "lateral_error_mean_cm_box_variant.pdf" in names
     assert all(p.exists() and p.stat().st_size > 1000 for p in paths)
+
+
+def test_figures_use_the_tables_metric_prefix():
+    from optnav.figures.style import METRIC_PREFIX
+    from optnav.sweep.table import METRIC_PREFIX as TABLE_PREFIX
+
+    assert METRIC_PREFIX == TABLE_PREFIX
 
 
 def test_turn_shading_spans_the_turn_samples():

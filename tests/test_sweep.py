@@ -18,7 +18,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from optnav.config import ConfigError, validate
-from optnav.sweep.engine import RESULTS_FILE, RUNS_DIR, consolidate, flatten_metrics, load_results, run_sweep
+from optnav.sweep.engine import run_sweep
+from optnav.sweep.table import RESULTS_FILE, RUNS_DIR, consolidate, flatten_metrics, load_results
 from optnav.sweep.design import SweepConfig, run_id_for, validate_points
 
 TESTS = Path(__file__).resolve().parent

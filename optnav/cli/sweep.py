@@ -45,7 +45,7 @@ def main(args: argparse.Namespace) -> int:
         first = failed.iloc[0]
         print(f"{len(failed)} failed run(s); first: {first['run_id']}: {first['error']}", file=sys.stderr)
     if args.plot:
-        from optnav.cli.plot import plot_dir
+        from optnav.sweep.report import plot_dir
 
         for path in plot_dir(args.out):
             print(path)

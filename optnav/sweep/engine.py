@@ -2,11 +2,10 @@
 
 Runs go through ``dask.distributed``: an embedded ``LocalCluster`` (worker processes, one
 thread each) by default, or an existing cluster given by its scheduler address — the same
-code path (a ``Client``). Each finished run is written by the client to its own Parquet part
-``DIR/runs/<run_id>.parquet`` (temp file + rename, so a part is whole or absent); the parts
-are consolidated into ``DIR/results.parquet`` at the end and on every start. A sweep that
-is killed and started again skips the runs whose part exists, so every run is in the table
-exactly once. A run that raises is recorded with ``status = "failed"`` and its error.
+code path (a ``Client``). Each finished run is written by the client to its own part of the
+results table (:mod:`optnav.sweep.table`), consolidated into ``DIR/results.parquet`` at the
+end and on every start. A sweep that is killed and started again skips the runs whose part
+exists, so every run is in the table exactly once. A run that raises is recorded with ``status = "failed"`` and its error.
 
 Workers stay alive across runs and execute :func:`execute_run`, whose experiment lookup and
 scenario build are cached per worker process (``functools.lru_cache``); the planners cache
@@ -26,7 +25,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
-import importlib
 import json
 import logging
 import math
@@ -36,27 +34,24 @@ import sys
 import tempfile
 import time
 import traceback
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Mapping
+from typing import Any, Callable, Iterator, Mapping
 
 import pandas as pd
 
 from optnav.config import ConfigError
+from optnav.files import write_text
 from optnav.sweep.design import RunSpec, SweepConfig, load_sweep, validate_points
+from optnav.sweep.table import METRIC_PREFIX, RESULTS_FILE, RUNS_DIR, consolidate, flatten_metrics, row_for, write_part
 
 RunFn = Callable[[Any, Path], Mapping[str, Any]]
 """A run function: ``(scenario: Scenario, out_dir: Path) -> metrics dict``."""
 
-RUNS_DIR = "runs"
 ARTIFACTS_DIR = "artifacts"
-RESULTS_FILE = "results.parquet"
 SUMMARY_FILE = "sweep.json"
 RUN_SPEC_FILE = "run_spec.json"
 RUN_LOG_FILE = "run.log"
-META_COLUMNS = ["run_id", "index", "variant", "seed", "status", "error", "wall_s", "worker", "finished_at", "code_version"]
-METRIC_PREFIX = "metric."
 
 
 # ---- what a worker runs ---------------------------------------------------------------------
@@ -82,22 +77,6 @@ def run_experiment(scenario: Any, out_dir: Path) -> Mapping[str, Any]:
     """The default run function: the scenario's experiment for its seed, without a progress bar."""
     kind = getattr(scenario.experiment, "kind", "single")
     return _experiment_fn(kind)(scenario, out_dir, False)
-
-
-def flatten_metrics(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Scalar metrics as flat ``a.b`` keys; lists (e.g. per-trial entries) are left out."""
-    out: dict[str, Any] = {}
-    for k, v in metrics.items():
-        key = f"{prefix}.{k}" if prefix else str(k)
-        if isinstance(v, Mapping):
-            out.update(flatten_metrics(v, key))
-        elif isinstance(v, bool) or v is None or isinstance(v, str):
-            out[key] = v
-        elif isinstance(v, (int, float)):
-            out[key] = float(v) if isinstance(v, float) else int(v)
-        elif hasattr(v, "item") and getattr(v, "ndim", 1) == 0:  # numpy scalar
-            out[key] = v.item()
-    return out
 
 
 @contextlib.contextmanager
@@ -148,141 +127,6 @@ def execute_run(spec: RunSpec, run_fn: RunFn | None, artifacts_root: str | None)
     row["wall_s"] = time.perf_counter() - t0
     row["worker"] = f"{os.uname().nodename}:{os.getpid()}"
     return row
-
-
-# ---- the table ------------------------------------------------------------------------------
-
-
-def _cell(v: Any) -> Any:
-    """A value Parquet can hold in a column (lists and dicts as JSON text)."""
-    if isinstance(v, (list, tuple, dict)):
-        return json.dumps(v, sort_keys=True, default=str)
-    return v
-
-
-@functools.lru_cache(maxsize=1)
-def code_version() -> str:
-    """``git describe`` of the optnav checkout (``-dirty`` with local edits), or the package version.
-
-    Recorded with every run, so a table that mixes runs of changed code says so.
-    """
-    import subprocess
-
-    from optnav import __version__
-
-    root = Path(__file__).resolve().parents[2]
-    try:
-        out = subprocess.run(
-            ["git", "describe", "--always", "--dirty", "--abbrev=10"], cwd=root, capture_output=True, text=True, timeout=10
-        )
-    except (OSError, subprocess.SubprocessError):
-        return __version__
-    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else __version__
-
-
-def row_for(spec: RunSpec, result: Mapping[str, Any]) -> dict[str, Any]:
-    """The full table row: meta columns, swept values (by dotted key), seed, metrics."""
-    row = {
-        "run_id": spec.run_id,
-        "index": spec.index,
-        "variant": spec.variant,
-        "seed": spec.seed,
-        "status": result.get("status", "failed"),
-        "error": result.get("error"),
-        "wall_s": float(result.get("wall_s", math.nan)),
-        "worker": result.get("worker"),
-        "finished_at": time.time(),
-        "code_version": code_version(),
-    }
-    row.update({k: _cell(v) for k, v in spec.values.items()})
-    row.update({k: _cell(v) for k, v in result.items() if k.startswith(METRIC_PREFIX)})
-    return row
-
-
-def write_part(runs_dir: Path, row: Mapping[str, Any]) -> Path:
-    """Write one run's row to ``runs_dir/<run_id>.parquet`` atomically (temp file + rename)."""
-    runs_dir.mkdir(parents=True, exist_ok=True)
-    final = runs_dir / f"{row['run_id']}.parquet"
-    fd, tmp = tempfile.mkstemp(dir=runs_dir, prefix=f".{row['run_id']}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        pd.DataFrame([dict(row)]).to_parquet(tmp, index=False)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, final)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return final
-
-
-def _clean_column(col: pd.Series) -> pd.Series:
-    """Object columns of mixed types: numbers become float, anything else text (Parquet needs one type)."""
-    if col.dtype != object:
-        return col
-    kinds = {type(v) for v in col.dropna()}
-    if len(kinds) <= 1:
-        return col
-    if kinds <= {int, float}:
-        return col.astype(float)
-    return col.map(lambda v: None if v is None or (isinstance(v, float) and math.isnan(v)) else str(v))
-
-
-def read_parts(runs_dir: Path) -> pd.DataFrame:
-    """All finished runs in ``runs_dir`` (one row per run_id; a rerun's newer part wins)."""
-    files = sorted(runs_dir.glob("*.parquet")) if runs_dir.is_dir() else []
-    frames = []
-    for f in files:
-        try:
-            frames.append(pd.read_parquet(f))
-        except Exception:  # a part damaged outside the engine: treat the run as not done
-            f.unlink(missing_ok=True)
-    if not frames:
-        return pd.DataFrame(columns=META_COLUMNS)
-    with warnings.catch_warnings():  # all-NA columns (e.g. error of an ok run) are fine to concat
-        warnings.simplefilter("ignore", FutureWarning)
-        df = pd.concat(frames, ignore_index=True, sort=False)
-    df = df.sort_values("finished_at").drop_duplicates("run_id", keep="last")
-    return df
-
-
-def consolidate(out_dir: Path, specs: Iterable[RunSpec] | None = None) -> pd.DataFrame:
-    """Rebuild ``out_dir/results.parquet`` from the part files (atomically); returns the table.
-
-    Rows are in design order; columns: meta, swept keys, metrics (``metric.*``, sorted).
-    """
-    out_dir = Path(out_dir)
-    df = read_parts(out_dir / RUNS_DIR)
-    if specs is not None and len(df):
-        order = {s.run_id: s.index for s in specs}
-        df["index"] = df["run_id"].map(order).fillna(df["index"]).astype(int)
-    df = df.sort_values(["index", "run_id"]).reset_index(drop=True) if len(df) else df
-    metrics = sorted(c for c in df.columns if c.startswith(METRIC_PREFIX))
-    others = [c for c in df.columns if c not in META_COLUMNS and c not in metrics]
-    df = df[[c for c in META_COLUMNS if c in df.columns] + others + metrics]
-    df = df.apply(_clean_column)
-    fd, tmp = tempfile.mkstemp(dir=out_dir, prefix=".results.", suffix=".tmp")
-    os.close(fd)
-    try:
-        df.to_parquet(tmp, index=False)
-        os.replace(tmp, out_dir / RESULTS_FILE)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return pd.read_parquet(out_dir / RESULTS_FILE)  # the table exactly as a reader will see it
-
-
-def load_results(out_dir: str | Path) -> pd.DataFrame:
-    """The consolidated table of a sweep folder (rebuilt from the parts if they are newer)."""
-    out_dir = Path(out_dir)
-    res = out_dir / RESULTS_FILE
-    runs = out_dir / RUNS_DIR
-    parts = list(runs.glob("*.parquet")) if runs.is_dir() else []
-    if not res.exists() or any(p.stat().st_mtime > res.stat().st_mtime for p in parts):
-        if not parts and not res.exists():
-            raise FileNotFoundError(f"'{out_dir}' holds no sweep results ({RESULTS_FILE} or {RUNS_DIR}/)")
-        return consolidate(out_dir)
-    return pd.read_parquet(res)
 
 
 # ---- the cluster ----------------------------------------------------------------------------
@@ -471,7 +315,5 @@ def run_sweep(
     info = dict(summary.__dict__)
     info["sweep"] = sweep.model_dump(mode="json")
     info["table"] = {"rows": int(len(table)), "ok": int((table["status"] == "ok").sum()) if len(table) else 0}
-    tmp = out / f".{SUMMARY_FILE}.tmp"
-    tmp.write_text(json.dumps(info, indent=2, default=str))
-    os.replace(tmp, out / SUMMARY_FILE)
+    write_text(out / SUMMARY_FILE, json.dumps(info, indent=2, default=str))
     return table, summary

@@ -1,5 +1,5 @@
-"""What a study script needs on top of the sweep engine: run a sweep file, summarize over
-seeds, write the table (CSV + Markdown) and the standard figures.
+"""What comes out of a sweep folder: the summary over seeds, its table (CSV + Markdown), the
+standard figures (:func:`plot_dir`, also ``optnav plot DIR``), and a study script's main.
 
 A study is then a few lines::
 
@@ -10,17 +10,23 @@ A study is then a few lines::
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 from typing import Any, Sequence
 
+import numpy as np
 import pandas as pd
 
-from optnav.sweep.engine import METRIC_PREFIX, run_sweep
+from optnav import figures
+from optnav.files import read_log_metadata
 from optnav.sweep.design import SweepConfig, load_sweep
+from optnav.sweep.engine import ARTIFACTS_DIR, RUN_SPEC_FILE, SUMMARY_FILE, run_sweep
+from optnav.sweep.table import META_COLUMNS, METRIC_PREFIX, load_results
 
 STUDIES_DIR = Path(__file__).resolve().parents[2] / "studies"
 MAIN_METRICS = ("lateral_error_mean_cm", "lateral_error_rows_mean_cm", "lateral_error_turns_mean_cm", "crop_contacts", "route_completed")
+PLOT_METRICS = tuple(m for m in MAIN_METRICS if m != "route_completed")  # plot_dir's default (a share is no figure)
 
 
 def summarize(table: pd.DataFrame, by: Sequence[str], metrics: Sequence[str] = MAIN_METRICS) -> pd.DataFrame:
@@ -65,6 +71,124 @@ def write_table(df: pd.DataFrame, stem: str | Path, floatfmt: str = ".2f") -> li
     return [csv, md]
 
 
+# ---- figures of a sweep folder --------------------------------------------------------------
+
+
+def _summary(out_dir: Path) -> dict[str, Any]:
+    p = out_dir / SUMMARY_FILE
+    return json.loads(p.read_text()) if p.exists() else {}
+
+
+def _metrics(table: pd.DataFrame, wanted: list[str] | None) -> list[str]:
+    cols = [c for c in table.columns if c.startswith(METRIC_PREFIX)]
+    if wanted:
+        return [figures.metric_column(table, m) for m in wanted]
+    chosen = [METRIC_PREFIX + m for m in PLOT_METRICS if METRIC_PREFIX + m in cols]
+    if not chosen:  # unknown experiment: the first few numeric metrics
+        chosen = [c for c in cols if pd.api.types.is_numeric_dtype(table[c])][:4]
+    return [c for c in chosen if table[c].notna().any()]
+
+
+def _method_column(table: pd.DataFrame, swept: list[str]) -> str | None:
+    if "variant" in table.columns and table["variant"].notna().any():
+        return "variant"
+    for k in swept:
+        if k in table.columns and not pd.api.types.is_numeric_dtype(table[k]):
+            return k
+    return None
+
+
+def _slug(name: str) -> str:
+    return name.replace(METRIC_PREFIX, "").replace(".", "-").replace("/", "-")
+
+
+def _run_figures(out_dir: Path, table: pd.DataFrame, method: str, fig_dir: Path) -> list[Path]:
+    """Lateral error along the path and trajectories per method, from the first seed's artefacts."""
+    # the simulator only when there are runs to redraw (it is heavy to import)
+    from optnav.scenario import scenario_from_dict
+    from optnav.sim2d.field import generate_field
+    from optnav.sim2d.route import coverage_route
+
+    ok = table[table["status"] == "ok"]
+    if not len(ok):
+        return []
+    seed = int(ok["seed"].min())
+    curves: dict[str, Any] = {}
+    paths: dict[str, np.ndarray] = {}
+    field = route = None
+    for name, g in ok[ok["seed"] == seed].groupby(method, sort=False):
+        for run_id in g["run_id"]:
+            art = out_dir / ARTIFACTS_DIR / str(run_id)
+            logs = sorted(art.rglob("log.parquet")) if art.is_dir() else []
+            spec_file = art / RUN_SPEC_FILE
+            if not logs or not spec_file.exists():
+                continue
+            # an autonomous trial's log, not the reference driver's recording (gps_trials)
+            log = sorted(logs, key=lambda f: (not f.parent.name.startswith("trial"), f.parent.name == "recording", str(f)))[0]
+            seed = read_log_metadata(log).get("seed")
+            scenario = scenario_from_dict(json.loads(spec_file.read_text())["scenario"])
+            fld = generate_field(scenario.field, int(seed) if seed is not None else scenario.seed)
+            rte = coverage_route(fld, scenario.route, scenario.vehicle)
+            xy = pd.read_parquet(log, columns=["x", "y"]).to_numpy()
+            curves[str(name)] = figures.route_lateral_errors(rte, xy)
+            paths[str(name)] = xy
+            if field is None:
+                field, route = fld, rte
+            break
+    out: list[Path] = []
+    if curves:
+        out += figures.save(figures.lateral_error_along_path(curves), fig_dir / "lateral_error_along_path")
+        out += figures.save(figures.trajectories(field, paths, route), fig_dir / "trajectories")
+    return out
+
+
+def plot_dir(out_dir: str | Path, metrics: list[str] | None = None, runs: bool = True) -> list[Path]:
+    """Make the standard figures of a sweep folder into ``DIR/figures/``; returns the written files.
+
+    From the table: each metric against each numeric swept key with the seed spread (lines per
+    method, or per value of a second key), a heat map over the first two numeric swept keys
+    (per method), a box plot per method (variant or categorical key). With ``runs``, from the
+    runs' artefacts when a sweep has methods: the lateral error along the path per method and
+    the trajectories over the field, for the first seed.
+    """
+    out_dir = Path(out_dir)
+    table = load_results(out_dir)
+    if not len(table) or not (table["status"] == "ok").any():
+        raise ValueError(f"'{out_dir}' has no successful runs to plot")
+    summary = _summary(out_dir)
+    meta = set(META_COLUMNS)
+    swept = summary.get("swept_keys") or [c for c in table.columns if c not in meta and not c.startswith(METRIC_PREFIX)]
+    swept = [k for k in swept if k in table.columns]
+    numeric = [k for k in swept if pd.api.types.is_numeric_dtype(table[k]) and table[k].nunique() > 1]
+    method = _method_column(table, swept)
+    fig_dir = out_dir / "figures"
+    written: list[Path] = []
+    for m in _metrics(table, metrics):
+        for p in numeric:
+            others = [k for k in numeric if k != p and table[k].nunique() <= 6]
+            hue = method or (others[0] if others else None)
+            written += figures.save(figures.metric_vs_param(table, p, m, hue=hue), fig_dir / f"{_slug(m)}_vs_{_slug(p)}")
+        if len(numeric) >= 2:
+            x, y = numeric[0], numeric[1]
+            groups = [(None, table)] if method is None else list(table.groupby(method))
+            for name, g in groups:
+                suffix = "" if name is None else f"_{_slug(str(name))}"
+                written += figures.save(figures.heatmap(g, x, y, m), fig_dir / f"{_slug(m)}_heatmap_{_slug(x)}_{_slug(y)}{suffix}")
+        if method is not None:
+            order = summary.get("variants") if method == "variant" else None
+            order = [v for v in order if v in set(table[method].dropna())] if order else None
+            written += figures.save(figures.box_per_method(table, method, m, order=order), fig_dir / f"{_slug(m)}_box_{_slug(method)}")
+    if runs and method is not None:
+        try:
+            written += _run_figures(out_dir, table, method, fig_dir)
+        except Exception as exc:  # the table figures stand on their own
+            print(f"optnav plot: skipped the per-run figures: {type(exc).__name__}: {exc}", file=sys.stderr)
+    return written
+
+
+# ---- a study script -------------------------------------------------------------------------
+
+
 def study_parser(name: str, description: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=f"studies/{name}.py", description=description)
     p.add_argument("--out", default=f"results/studies/{name}", help="results folder (default: results/studies/%(prog)s)")
@@ -89,7 +213,6 @@ def load_study(sweep_file: str | Path, seeds: int | None = None) -> tuple[SweepC
 def study_main(sweep_file: str | Path, by: Sequence[str], metrics: Sequence[str] = MAIN_METRICS, argv: list[str] | None = None) -> int:
     """Run a study end to end: sweep → ``table.csv/.md`` (mean ± std over seeds) → figures."""
     from optnav.config import ConfigError
-    from optnav.cli.plot import plot_dir
 
     name = Path(sweep_file).stem
     args = study_parser(name, f"Study '{name}': sweep {sweep_file}, summary table and figures.").parse_args(argv)

@@ -1,0 +1,161 @@
+"""The results table of a sweep folder: one row per run, streamed as parts, consolidated.
+
+Layout of ``DIR``: each finished run's row is its own Parquet part ``DIR/runs/<run_id>.parquet``
+(written atomically, so a part is whole or absent); :func:`consolidate` gathers the parts into
+``DIR/results.parquet``. A row holds the meta columns (:data:`META_COLUMNS`), every swept value
+under its dotted key, and every scalar metric as ``metric.<dotted key>``
+(:func:`flatten_metrics`).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import time
+import warnings
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import pandas as pd
+
+from optnav.files import atomic_path
+from optnav.sweep.design import RunSpec
+
+RUNS_DIR = "runs"
+RESULTS_FILE = "results.parquet"
+META_COLUMNS = ["run_id", "index", "variant", "seed", "status", "error", "wall_s", "worker", "finished_at", "code_version"]
+METRIC_PREFIX = "metric."
+
+
+def flatten_metrics(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Scalar metrics as flat ``a.b`` keys; lists (e.g. per-trial entries) are left out."""
+    out: dict[str, Any] = {}
+    for k, v in metrics.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(v, Mapping):
+            out.update(flatten_metrics(v, key))
+        elif isinstance(v, bool) or v is None or isinstance(v, str):
+            out[key] = v
+        elif isinstance(v, (int, float)):
+            out[key] = float(v) if isinstance(v, float) else int(v)
+        elif hasattr(v, "item") and getattr(v, "ndim", 1) == 0:  # numpy scalar
+            out[key] = v.item()
+    return out
+
+
+def _cell(v: Any) -> Any:
+    """A value Parquet can hold in a column (lists and dicts as JSON text)."""
+    if isinstance(v, (list, tuple, dict)):
+        return json.dumps(v, sort_keys=True, default=str)
+    return v
+
+
+@functools.lru_cache(maxsize=1)
+def code_version() -> str:
+    """``git describe`` of the optnav checkout (``-dirty`` with local edits), or the package version.
+
+    Recorded with every run, so a table that mixes runs of changed code says so.
+    """
+    import subprocess
+
+    from optnav import __version__
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        out = subprocess.run(
+            ["git", "describe", "--always", "--dirty", "--abbrev=10"], cwd=root, capture_output=True, text=True, timeout=10
+        )
+    except (OSError, subprocess.SubprocessError):
+        return __version__
+    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else __version__
+
+
+def row_for(spec: RunSpec, result: Mapping[str, Any]) -> dict[str, Any]:
+    """The full table row: meta columns, swept values (by dotted key), seed, metrics."""
+    row = {
+        "run_id": spec.run_id,
+        "index": spec.index,
+        "variant": spec.variant,
+        "seed": spec.seed,
+        "status": result.get("status", "failed"),
+        "error": result.get("error"),
+        "wall_s": float(result.get("wall_s", math.nan)),
+        "worker": result.get("worker"),
+        "finished_at": time.time(),
+        "code_version": code_version(),
+    }
+    row.update({k: _cell(v) for k, v in spec.values.items()})
+    row.update({k: _cell(v) for k, v in result.items() if k.startswith(METRIC_PREFIX)})
+    return row
+
+
+def write_part(runs_dir: Path, row: Mapping[str, Any]) -> Path:
+    """Write one run's row to ``runs_dir/<run_id>.parquet`` atomically."""
+    final = runs_dir / f"{row['run_id']}.parquet"
+    with atomic_path(final) as tmp:
+        pd.DataFrame([dict(row)]).to_parquet(tmp, index=False)
+    return final
+
+
+def _clean_column(col: pd.Series) -> pd.Series:
+    """Object columns of mixed types: numbers become float, anything else text (Parquet needs one type)."""
+    if col.dtype != object:
+        return col
+    kinds = {type(v) for v in col.dropna()}
+    if len(kinds) <= 1:
+        return col
+    if kinds <= {int, float}:
+        return col.astype(float)
+    return col.map(lambda v: None if v is None or (isinstance(v, float) and math.isnan(v)) else str(v))
+
+
+def read_parts(runs_dir: Path) -> pd.DataFrame:
+    """All finished runs in ``runs_dir`` (one row per run_id; a rerun's newer part wins)."""
+    files = sorted(runs_dir.glob("*.parquet")) if runs_dir.is_dir() else []
+    frames = []
+    for f in files:
+        try:
+            frames.append(pd.read_parquet(f))
+        except Exception:  # a part damaged outside the engine: treat the run as not done
+            f.unlink(missing_ok=True)
+    if not frames:
+        return pd.DataFrame(columns=META_COLUMNS)
+    with warnings.catch_warnings():  # all-NA columns (e.g. error of an ok run) are fine to concat
+        warnings.simplefilter("ignore", FutureWarning)
+        df = pd.concat(frames, ignore_index=True, sort=False)
+    df = df.sort_values("finished_at").drop_duplicates("run_id", keep="last")
+    return df
+
+
+def consolidate(out_dir: Path, specs: Iterable[RunSpec] | None = None) -> pd.DataFrame:
+    """Rebuild ``out_dir/results.parquet`` from the part files (atomically); returns the table.
+
+    Rows are in design order; columns: meta, swept keys, metrics (``metric.*``, sorted).
+    """
+    out_dir = Path(out_dir)
+    df = read_parts(out_dir / RUNS_DIR)
+    if specs is not None and len(df):
+        order = {s.run_id: s.index for s in specs}
+        df["index"] = df["run_id"].map(order).fillna(df["index"]).astype(int)
+    df = df.sort_values(["index", "run_id"]).reset_index(drop=True) if len(df) else df
+    metrics = sorted(c for c in df.columns if c.startswith(METRIC_PREFIX))
+    others = [c for c in df.columns if c not in META_COLUMNS and c not in metrics]
+    df = df[[c for c in META_COLUMNS if c in df.columns] + others + metrics]
+    df = df.apply(_clean_column)
+    with atomic_path(out_dir / RESULTS_FILE) as tmp:
+        df.to_parquet(tmp, index=False)
+    return pd.read_parquet(out_dir / RESULTS_FILE)  # the table exactly as a reader will see it
+
+
+def load_results(out_dir: str | Path) -> pd.DataFrame:
+    """The consolidated table of a sweep folder (rebuilt from the parts if they are newer)."""
+    out_dir = Path(out_dir)
+    res = out_dir / RESULTS_FILE
+    runs = out_dir / RUNS_DIR
+    parts = list(runs.glob("*.parquet")) if runs.is_dir() else []
+    if not res.exists() or any(p.stat().st_mtime > res.stat().st_mtime for p in parts):
+        if not parts and not res.exists():
+            raise FileNotFoundError(f"'{out_dir}' holds no sweep results ({RESULTS_FILE} or {RUNS_DIR}/)")
+        return consolidate(out_dir)
+    return pd.read_parquet(res)

@@ -124,8 +124,8 @@ def test_label_units():
 
 
 def test_plot_dir_makes_the_standard_figures(tmp_path):
-    from optnav.cli.plot import plot_dir
-    from optnav.sweep.engine import RUNS_DIR, write_part
+    from optnav.sweep.report import plot_dir
+    from optnav.sweep.table import RUNS_DIR, write_part
 
     t = sweep_table()
     for _, row in t.assign(index=range(len(t)), wall_s=1.0, worker="w", finished_at=0.0).iterrows():
@@ -136,3 +136,34 @@ def test_plot_dir_makes_the_standard_figures(tmp_path):
     assert "lateral_error_mean_cm_heatmap_pure_pursuit-lookahead_pure_pursuit-speed_gain_nmpc.png" in names
     assert "lateral_error_mean_cm_box_variant.pdf" in names
     assert all(p.exists() and p.stat().st_size > 1000 for p in paths)
+
+
+def test_figures_use_the_tables_metric_prefix():
+    from optnav.figures.style import METRIC_PREFIX
+    from optnav.sweep.table import METRIC_PREFIX as TABLE_PREFIX
+
+    assert METRIC_PREFIX == TABLE_PREFIX
+
+
+def test_turn_shading_spans_the_turn_samples():
+    from optnav.figures.runs import draw_turns
+
+    fig, ax = figures.new_figure()
+    s = np.arange(10.0)
+    draw_turns(ax, s, np.array([0, 0, 1, 1, 1, 0, 0, 0, 1, 1], bool))
+    spans = [(p.get_x(), p.get_x() + p.get_width()) for p in ax.patches]
+    assert spans == [(2.0, 5.0), (8.0, 9.0)]  # [s_a, s_b), clipped at the path's end
+    assert [p.get_label() for p in ax.patches] == ["turns", None]  # one legend entry
+
+
+def test_mean_curve_averages_runs_on_the_same_samples():
+    from optnav.metrics import lateral_errors
+
+    s = np.linspace(0, 5, 101)
+    desired = np.c_[s, 0 * s]
+    a, b = (lateral_errors(desired, np.c_[s, 0 * s + d]) for d in (0.02, 0.04))
+    s_out, err, turn = figures.mean_curve([a, b])
+    np.testing.assert_allclose(err, 0.03, atol=1e-12)
+    np.testing.assert_array_equal(s_out, a.s)
+    short = lateral_errors(desired[:50], np.c_[s, 0 * s + 0.04])
+    np.testing.assert_allclose(figures.mean_curve([a, short])[1], a.error)  # samples differ: the first

@@ -1,4 +1,5 @@
-"""Messages between simulator, estimators and planners (like ROS message types).
+"""Messages between simulator, estimators and planners (like ROS message types), and the
+interfaces the episode runner drives: :class:`Controller` and :class:`Camera`.
 
 Plain frozen dataclasses so planners and estimators depend on these, not on the simulator.
 Frames: world = local ENU at the field origin; body = x forward, y left; yaw CCW from x.
@@ -7,7 +8,7 @@ Frames: world = local ENU at the field origin; body = x forward, y left; yaw CCW
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -108,3 +109,67 @@ class EpisodeContext:
     dt: float  # control period [s]
     seed: int
     waypoints: Any = None  # recorded waypoint table (lat, lon, ...) for GPS navigators
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """What the episode runner drives (:func:`optnav.experiments.episode.run_episode`).
+
+    Per episode ``reset(ctx)`` once, then per control tick (every ``ctx.dt`` s)
+    ``step(obs) -> Action``: the motor command in [-1, 1] and the steering set-point δ_ref [rad];
+    ``Action.info`` is logged as columns (the same keys every tick), ``Action.events`` are
+    timestamped into the run's events, ``Action.done`` ends the episode (terminated, with
+    ``Action.stop_reason``). ``obs.gps`` / ``imu1`` / ``imu2`` / ``encoders`` are ``None`` on
+    ticks the sensor has no new reading; ``obs.camera`` only when ``needs_camera`` and a frame
+    is due; ``obs.truth`` is for reference drivers, oracles and logging, not for control.
+
+    Members with defaults (inherited by subclassing ``Controller``; a class that only matches
+    structurally must define them): ``name`` (in the run's metrics; default the class name),
+    ``needs_camera`` (default False), ``waypoints`` (the GPS fixes a recording controller
+    kept, written to ``waypoints.csv``; default None: not a recorder). A ~20-line controller
+    (``examples/straight_line_controller.py``)::
+
+        import math
+        from optnav.messages import Action, Controller, EpisodeContext, Observation
+
+        class StraightLine(Controller):  # hold the start heading, stop after `distance` m
+            name = "straight_line"
+
+            def __init__(self, distance: float = 5.0, motor: float = 0.3, gain: float = 1.5) -> None:
+                self.distance, self.motor, self.gain = distance, motor, gain
+
+            def reset(self, ctx: EpisodeContext) -> None:
+                (self.x0, self.y0), self.yaw0 = ctx.route.xy[0], float(ctx.route.yaw[0])
+
+            def step(self, obs: Observation) -> Action:
+                s = obs.truth  # a demonstration: a real controller estimates its pose
+                heading_err = math.remainder(self.yaw0 - s.yaw, math.tau)  # [rad], in [-π, π]
+                driven = math.hypot(s.x - self.x0, s.y - self.y0)  # [m] from the start
+                if driven >= self.distance:
+                    return Action(0.0, 0.0, {"driven_m": driven}, done=True, stop_reason="distance driven")
+                return Action(self.motor, self.gain * heading_err, {"driven_m": driven})
+
+    Run it with ``run_episode(scenario, controller=StraightLine())``, or register a factory
+    ``Factory(scenario) -> Controller`` in :data:`optnav.navigators.CONTROLLERS`.
+    """
+
+    needs_camera: bool = False
+    waypoints: list[GPSFix] | None = None
+
+    @property
+    def name(self) -> str:
+        return type(self).__name__
+
+    def reset(self, ctx: EpisodeContext) -> None: ...
+
+    def step(self, obs: Observation) -> Action: ...
+
+
+@runtime_checkable
+class Camera(Protocol):
+    """A camera the runner renders from when the controller ``needs_camera``: frames every
+    1 / ``rate_hz`` s of simulated time (``optnav.sim2d.camera.SyntheticCamera``, or a test's wrapper)."""
+
+    rate_hz: float  # [Hz]
+
+    def frame(self, truth: TrueState) -> CameraFrame: ...

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from optnav.experiments.episode import derive_seed, run_episode
-from optnav.messages import Action, CameraFrame
+from optnav.messages import Action, CameraFrame, Controller
 from optnav.scenario import load_scenario
 
 SHORT = ["field.row_length=8", "route.n_paths=2"]
@@ -68,7 +68,7 @@ def test_derived_seeds_are_distinct_and_stable():
     assert seeds == [derive_seed(7, s) for s in ("world", "sensors", "camera", "controller")]
 
 
-class _Straight:
+class _Straight(Controller):
     """Constant motor, straight steering; optional stop after n ticks; records camera frames."""
 
     def __init__(self, n_stop=None, needs_camera=False):
@@ -110,7 +110,7 @@ class _FakeCamera:
     def __init__(self):
         self.calls = 0
 
-    def render(self, truth):
+    def frame(self, truth):
         self.calls += 1
         return CameraFrame(t=truth.t, image=np.zeros((2, 2, 3), np.uint8))
 
@@ -167,3 +167,39 @@ def test_default_synthetic_camera_for_controllers_that_need_one(short_scenario):
 def test_metrics_name_the_controller_that_drove(short_scenario):
     r = run_episode(short_scenario, controller=_Straight(n_stop=3))
     assert r.metrics["controller"] == "_Straight"
+
+
+def test_terminated_and_truncated_as_gymnasium_defines_them(short_run, short_scenario):
+    assert short_run.terminated and not short_run.truncated  # route end reached: the task ended
+    done = run_episode(short_scenario, controller=_Straight(n_stop=3))
+    assert done.terminated and not done.truncated
+    cut = run_episode(short_scenario, controller=_Straight(), max_time=1.0)
+    assert cut.truncated and not cut.terminated and cut.stop_reason == "max_time"
+
+
+def test_controller_protocol_defaults_and_refusal(short_scenario):
+    ctl = _Straight()
+    assert ctl.name == "_Straight" and ctl.waypoints is None and ctl.needs_camera is False
+
+    class NotAController:
+        def step(self, obs):
+            return Action(0.0, 0.0)
+
+    with pytest.raises(TypeError, match="optnav.messages.Controller"):
+        run_episode(short_scenario, controller=NotAController(), max_time=1.0)
+
+
+def test_example_controller_holds_its_heading_and_stops_where_it_says(short_scenario):
+    import runpy
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "straight_line_controller.py"
+    StraightLine = runpy.run_path(str(example))["StraightLine"]
+    r = run_episode(short_scenario, controller=StraightLine(distance=4.0))
+    assert r.stop_reason == "distance driven" and r.terminated
+    assert r.metrics["controller"] == "straight_line"
+    start = r.route.xy[0]
+    assert 4.0 <= np.hypot(*(r.final_state.pose[:2] - start)) < 4.2
+    heading_err = np.remainder(r.log["yaw"].to_numpy() - r.route.yaw[0] + np.pi, 2 * np.pi) - np.pi
+    assert np.abs(heading_err).max() < np.radians(3.0)
+    assert r.log["driven_m"].iloc[-1] >= 4.0

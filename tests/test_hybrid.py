@@ -50,7 +50,7 @@ class BlackoutCamera:
         self.rate_hz = scenario.camera.rate_hz
         self.window = (start, start + duration)
 
-    def render(self, truth):
+    def frame(self, truth):
         f = self.cam.frame(truth)
         if self.window[0] <= truth.t < self.window[1]:
             return CameraFrame(t=f.t, image=np.zeros_like(f.image), mask=np.zeros_like(f.mask), pose=f.pose)

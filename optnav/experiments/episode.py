@@ -1,25 +1,23 @@
 """The episode runner: world, sensors, a controller and the log, stepped at the control rate.
 
-One control tick (period dt = 1 / ``sim.control_hz``, 50 ms in the paper):
+One control tick (period dt = 1 / ``sim.control_hz``, 50 ms in the paper), in three parts:
 
-1. the sensors read the true state (each sensor only when due: ``None`` otherwise);
-2. if the controller has ``needs_camera``, a camera frame is rendered when due;
-3. ``controller.step(Observation) -> Action`` (motor command in [-1, 1], steering set-point [rad]);
-4. the tick is logged; the controller may ask to stop (``Action.done``);
-5. ``World.step(motor, steer, dt)`` advances the physics (substeps inside the world).
+- **stepping** (:class:`_Simulation`): the sensors read the true state (each sensor only when
+  due: ``None`` otherwise), a camera frame is rendered when due if the controller
+  ``needs_camera``; ``controller.step(Observation) -> Action``; unless the action ends the
+  run, ``World.step(motor, steer, dt)`` advances the physics (substeps inside the world);
+- **logging** (:class:`_EpisodeLog`): the tick's state, command, the controller's
+  ``Action.info`` and ``Action.events``, and every GPS fix;
+- **termination**, as Gymnasium defines it: :func:`_is_terminated` — the task ended (the
+  controller says done: its route is finished or it stopped safely; the robot crossed the end
+  of the route) — and :func:`_is_truncated` — cut short from outside the task (the state stopped
+  being finite; ``max_time``, default route length over its slowest reference speed × 3 + 20 s).
+  Each gives its reason (``metrics['stop_reason']``); a terminated tick wins over a truncated one.
 
-The run stops when the controller says done, when the robot crosses the end of the route,
-when the state stops being finite, or at ``max_time`` (default: route length over its
-slowest reference speed × 3 + 20 s).
-
-Controller protocol (duck-typed): ``reset(ctx: EpisodeContext) -> None``,
-``step(obs: Observation) -> Action``, optional ``needs_camera: bool``, optional
-``waypoints`` (a list of :class:`GPSFix` the controller recorded, e.g. the reference driver).
-
-Camera hook: an object with ``rate_hz: float`` and ``frame(truth: TrueState) -> CameraFrame``
-(or ``render(truth)``). When a controller needs a camera and none is given, the runner builds
-``optnav.sim2d.camera.SyntheticCamera`` from ``scenario.camera`` (rate ``camera.rate_hz``), or
-calls ``optnav.sim2d.camera.make_camera(scenario, field, seed)`` where that exists.
+The controller follows :class:`optnav.messages.Controller`; the camera
+:class:`optnav.messages.Camera`. When a controller needs a camera and none is given, the runner
+builds one with ``optnav.sim2d.camera.make_camera(scenario, field, seed)`` (``scenario.camera``,
+rate ``camera.rate_hz``).
 
 Seeds: the field is generated with the episode seed itself (so ``generate_field(cfg, seed)``
 reproduces an episode's field); world, sensors, camera and controller get independent
@@ -37,8 +35,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from optnav.config import ConfigError
-from optnav.messages import Action, EpisodeContext, GPSFix, Observation, TrueState
+from optnav.messages import Action, Camera, Controller, EpisodeContext, GPSFix, Observation, TrueState
 from optnav.metrics import trajectory_metrics
 
 SEED_TAGS = {"world": 1, "sensors": 2, "camera": 3, "controller": 4}
@@ -70,6 +67,8 @@ class EpisodeResult:
     waypoints: list[GPSFix] | None  # what the controller recorded (reference driver), else None
     final_state: TrueState | None = None
     stop_reason: str = ""
+    terminated: bool = False  # the task ended (stop_reason says how) ...
+    truncated: bool = False  # ... or it was cut short (time limit, non-finite state)
     extras: dict[str, Any] = dc_field(default_factory=dict)
 
     @property
@@ -90,28 +89,11 @@ def default_max_time(route) -> float:
     return MAX_TIME_FACTOR * length / v_min + MAX_TIME_SLACK
 
 
-def _default_camera(scenario, fld, seed: int):
+def _default_camera(scenario, fld, seed: int) -> Camera:
     """The synthetic camera for ``scenario`` (``optnav.sim2d.camera``), at ``scenario.camera.rate_hz``."""
-    try:
-        from optnav.sim2d import camera as camera_mod
-    except ImportError as exc:
-        raise ConfigError(f"controller '{scenario.controller.kind}' needs a camera, but optnav.sim2d.camera is unavailable ({exc})") from None
-    if hasattr(camera_mod, "make_camera"):
-        return camera_mod.make_camera(scenario, fld, seed)
-    cfg = getattr(scenario, "camera", None)
-    veh = scenario.vehicle
-    cam = camera_mod.SyntheticCamera(
-        fld, cfg, seed, robot_length=veh.length, robot_width=veh.width, robot_rear=veh.rear_overhang
-    )
-    if not hasattr(cam, "rate_hz"):
-        cam.rate_hz = float(cfg.rate_hz) if cfg is not None else 10.0
-    return cam
+    from optnav.sim2d.camera import make_camera
 
-
-def _frame_fn(camera):
-    """``camera.frame(truth)`` (SyntheticCamera) or ``camera.render(truth)`` → CameraFrame."""
-    fn = getattr(camera, "frame", None)
-    return fn if callable(fn) else camera.render
+    return make_camera(scenario, fld, seed)
 
 
 class _EndGate:
@@ -158,19 +140,105 @@ class _EndGate:
         return along >= 0.0 and abs(lateral) <= END_LATERAL
 
 
+class _EpisodeLog:
+    """One episode's record: per tick ``LOG_COLUMNS`` + the controller's ``Action.info`` keys,
+    the ``(t, text)`` events and every GPS fix the sensors produced."""
+
+    def __init__(self) -> None:
+        self.cols: dict[str, list] = {c: [] for c in LOG_COLUMNS}
+        self._appends = tuple(self.cols[c].append for c in LOG_COLUMNS)
+        self.infos: list[dict] = []
+        self.events: list[tuple[float, str]] = []
+        self.fixes: list[GPSFix] = []
+
+    def tick(self, obs: Observation, action: Action, crop_contacts: int) -> None:
+        s = obs.truth
+        row = (obs.t, s.x, s.y, s.yaw, s.vx, s.vy, s.yaw_rate, s.steer, action.steer, action.motor, crop_contacts)
+        for append, v in zip(self._appends, row):
+            append(v)
+        if obs.gps is not None:
+            self.fixes.append(obs.gps)
+        self.infos.append(action.info)
+        if action.events:
+            self.events.extend((obs.t, e) for e in action.events)
+
+    def table(self) -> pd.DataFrame:
+        """The per-tick log; an info key that clashes with a column is logged as ``info_<key>``."""
+        log = pd.DataFrame({c: np.asarray(v, dtype=float) for c, v in self.cols.items()})
+        if self.infos and any(self.infos):
+            info_df = pd.DataFrame.from_records(self.infos)
+            info_df.columns = [c if c not in log.columns else f"info_{c}" for c in info_df.columns]
+            log = pd.concat([log, info_df], axis=1)
+        return log
+
+    def gps_table(self) -> pd.DataFrame:
+        f = self.fixes
+        return pd.DataFrame(
+            {
+                "time": [x.t for x in f],
+                "lat": [x.lat for x in f],
+                "lon": [x.lon for x in f],
+                "fix_quality": np.asarray([x.quality for x in f], dtype=int),
+                "sigma": [x.sigma for x in f],
+            }
+        )
+
+
+class _Simulation:
+    """The stepping part: what the controller observes at time t, and what its action does."""
+
+    def __init__(self, world, sensors, camera: Camera | None, truth: TrueState) -> None:
+        self.world, self.sensors, self.camera, self.truth = world, sensors, camera, truth
+        self.cam_period = 1.0 / float(camera.rate_hz) if camera is not None else math.inf
+        self.next_cam_t = 0.0
+
+    def observe(self, t: float) -> Observation:
+        r = self.sensors.read(self.truth)
+        frame = None
+        if self.camera is not None and t + 1e-9 >= self.next_cam_t:
+            frame = self.camera.frame(self.truth)
+            self.next_cam_t += self.cam_period
+        return Observation(t, self.truth, r.get("gps"), r.get("imu1"), r.get("imu2"), r.get("encoders"), frame)
+
+    def advance(self, action: Action, dt: float) -> None:
+        self.truth = self.world.step(action.motor, action.steer, dt)
+
+
+def _nan_state(truth: TrueState) -> bool:
+    return truth.x != truth.x or truth.y != truth.y  # NaN: the physics blew up
+
+
+def _is_terminated(action: Action, truth: TrueState, gate: _EndGate) -> str:
+    """The task ended: the reason, else "". ``truth`` is the state after the tick's physics step."""
+    if action.done:  # the controller finished its route or stopped safely (no physics step then)
+        return action.stop_reason or "controller done"
+    if gate.reached(truth.x, truth.y):
+        return "route end reached"
+    return ""
+
+
+def _is_truncated(truth: TrueState, k: int, max_ticks: int) -> str:
+    """Cut short from outside the task after tick ``k``: the reason, else ""."""
+    if _nan_state(truth):
+        return "state not finite"
+    if k + 1 >= max_ticks:
+        return "max_time"
+    return ""
+
+
 def run_episode(
     scenario,
-    controller=None,
+    controller: str | Controller | None = None,
     seed: int | None = None,
     progress: bool = False,
-    camera=None,
+    camera: Camera | None = None,
     waypoints=None,
     max_time: float | None = None,
 ) -> EpisodeResult:
     """Run one episode of ``scenario`` and return its log, events and metrics.
 
     ``controller``: None (use ``scenario.controller.kind``), a name from
-    :data:`optnav.navigators.CONTROLLERS`, or an object following the controller protocol.
+    :data:`optnav.navigators.CONTROLLERS`, or a :class:`~optnav.messages.Controller`.
     ``seed``: defaults to ``scenario.seed``. ``waypoints``: handed to the controller in the
     :class:`EpisodeContext` (a recorded table for GPS navigators). ``max_time`` [s] overrides
     ``scenario.sim.max_time`` and the route-based default.
@@ -183,11 +251,16 @@ def run_episode(
 
     wall0 = time.perf_counter()
     seed = scenario.seed if seed is None else int(seed)
-    if controller is None or isinstance(controller, str):
+    controller_name = ""
+    if controller is None or isinstance(controller, str):  # the metrics name it by its registry key
         controller_name = controller or scenario.controller.kind
         controller = make_controller(controller_name, scenario)
-    else:
-        controller_name = str(getattr(controller, "name", type(controller).__name__))
+    if not isinstance(controller, Controller):
+        raise TypeError(
+            f"{type(controller).__name__} does not follow optnav.messages.Controller (name, needs_camera, "
+            "waypoints, reset, step): subclass Controller for the defaults"
+        )
+    controller_name = controller_name or str(controller.name)
 
     fld = generate_field(scenario.field, seed)
     route = coverage_route(fld, scenario.route, scenario.vehicle)
@@ -199,12 +272,10 @@ def run_episode(
         max_time = scenario.sim.max_time if scenario.sim.max_time is not None else default_max_time(route)
     max_ticks = int(math.ceil(max_time / dt))
 
-    needs_camera = bool(getattr(controller, "needs_camera", False))
-    if needs_camera and camera is None:
+    if not controller.needs_camera:
+        camera = None
+    elif camera is None:
         camera = _default_camera(scenario, fld, derive_seed(seed, "camera"))
-    cam_period = 1.0 / float(camera.rate_hz) if needs_camera else math.inf
-    render = _frame_fn(camera) if needs_camera else None
-    next_cam_t = 0.0
 
     ctx = EpisodeContext(
         scenario=scenario, field=fld, route=route, geo=fld.geo, dt=dt,
@@ -212,14 +283,9 @@ def run_episode(
     )
     controller.reset(ctx)
     x0, y0 = float(route.xy[0, 0]), float(route.xy[0, 1])
-    truth = world.reset(pose=(x0, y0, float(route.yaw[0])), speed=0.0)
+    sim = _Simulation(world, sensors, camera, world.reset(pose=(x0, y0, float(route.yaw[0])), speed=0.0))
     gate = _EndGate(route)
-
-    cols: dict[str, list] = {c: [] for c in LOG_COLUMNS}
-    c_t, c_x, c_y, c_yaw, c_v, c_vy, c_r, c_st, c_sc, c_m, c_cc = (cols[c] for c in LOG_COLUMNS)
-    infos: list[dict] = []
-    events: list[tuple[float, str]] = []
-    fixes: list[GPSFix] = []
+    record = _EpisodeLog()
 
     bar = None
     if progress and sys.stderr.isatty():
@@ -229,79 +295,37 @@ def run_episode(
     bar_every = max(1, int(round(1.0 / dt)))  # refresh once per simulated second
     bar_done = 0
 
-    stop_reason = "max_time"
-    t = 0.0
-    k = 0
+    stop_reason, terminated = "max_time", False  # _is_truncated says so on the last tick at the latest
+    t_end = 0.0  # time of the last finite state [s]
     loop0 = time.perf_counter()
     cpu0 = time.process_time()
     try:
         for k in range(max_ticks):
             t = k * dt
-            r = sensors.read(truth)
-            gps = r.get("gps")
-            if gps is not None:
-                fixes.append(gps)
-            frame = None
-            if needs_camera and t + 1e-9 >= next_cam_t:
-                frame = render(truth)
-                next_cam_t += cam_period
-            obs = Observation(t, truth, gps, r.get("imu1"), r.get("imu2"), r.get("encoders"), frame)
+            obs = sim.observe(t)
             action: Action = controller.step(obs)
-
-            c_t.append(t)
-            c_x.append(truth.x)
-            c_y.append(truth.y)
-            c_yaw.append(truth.yaw)
-            c_v.append(truth.vx)
-            c_vy.append(truth.vy)
-            c_r.append(truth.yaw_rate)
-            c_st.append(truth.steer)
-            c_sc.append(action.steer)
-            c_m.append(action.motor)
-            c_cc.append(world.crop_contacts)
-            infos.append(action.info)
-            if action.events:
-                events.extend((t, e) for e in action.events)
-            if action.done:
-                stop_reason = action.stop_reason or "controller done"
-                break
-
-            truth = world.step(action.motor, action.steer, dt)
-            if truth.x != truth.x or truth.y != truth.y:  # NaN: physics blew up
-                stop_reason = "state not finite"
-                break
-            if gate.reached(truth.x, truth.y):
-                stop_reason = "route end reached"
-                t = (k + 1) * dt
+            record.tick(obs, action, world.crop_contacts)
+            if not action.done:
+                sim.advance(action, dt)
+            done = _is_terminated(action, sim.truth, gate)
+            cut = "" if done else _is_truncated(sim.truth, k, max_ticks)
+            if done or cut:
+                stop_reason, terminated = done or cut, bool(done)
+                t_end = t if action.done or _nan_state(sim.truth) else (k + 1) * dt
                 break
             if bar is not None and k % bar_every == 0:
                 done_m = int(gate.s[gate.idx] - gate.s[0])
                 bar.update(done_m - bar_done)
                 bar_done = done_m
-        else:
-            t = max_ticks * dt
     finally:
         if bar is not None:
             bar.close()
     loop_wall = time.perf_counter() - loop0
     loop_cpu = time.process_time() - cpu0
-    events.append((t, f"stop: {stop_reason}"))
+    record.events.append((t_end, f"stop: {stop_reason}"))
 
-    log = pd.DataFrame({c: np.asarray(v, dtype=float) for c, v in cols.items()})
-    if infos and any(infos):
-        info_df = pd.DataFrame.from_records(infos)
-        info_df.columns = [c if c not in log.columns else f"info_{c}" for c in info_df.columns]
-        log = pd.concat([log, info_df], axis=1)
-    gps_df = pd.DataFrame(
-        {
-            "time": [f.t for f in fixes],
-            "lat": [f.lat for f in fixes],
-            "lon": [f.lon for f in fixes],
-            "fix_quality": np.asarray([f.quality for f in fixes], dtype=int),
-            "sigma": [f.sigma for f in fixes],
-        }
-    )
-
+    truth = sim.truth
+    log = record.table()
     driven = log[["x", "y"]].to_numpy()
     if math.isfinite(truth.x) and math.isfinite(truth.y):
         driven = np.vstack([driven, [[truth.x, truth.y]]])
@@ -310,33 +334,34 @@ def run_episode(
     )
     metrics.update(
         {
-            "sim_time_s": float(t),
+            "sim_time_s": float(t_end),
             "ticks": int(len(log)),
             "stop_reason": stop_reason,
             "controller": controller_name,
             "scenario": scenario.name,
             "seed": int(seed),
-            "gps_fixes": int(len(fixes)),
+            "gps_fixes": int(len(record.fixes)),
         }
     )
-    counters = sensors.counters() if hasattr(sensors, "counters") else {}
-    metrics.update({f"sensors_{k}": int(v) for k, v in counters.items()})
+    metrics.update({f"sensors_{k}": int(v) for k, v in sensors.counters().items()})
     metrics["wall_time_s"] = float(time.perf_counter() - wall0)
     return EpisodeResult(
         scenario=scenario,
         field=fld,
         route=route,
         log=log,
-        events=events,
+        events=record.events,
         metrics=metrics,
-        gps_fixes=gps_df,
-        waypoints=getattr(controller, "waypoints", None),
+        gps_fixes=record.gps_table(),
+        waypoints=controller.waypoints,
         final_state=truth,
         stop_reason=stop_reason,
+        terminated=terminated,
+        truncated=not terminated,
         extras={
             "loop_wall_s": loop_wall,
             "loop_cpu_s": loop_cpu,
             "setup_wall_s": loop0 - wall0,
-            "contacted_plants": np.asarray(sorted(getattr(world, "contacted_plants", ()) or ()), dtype=int),
+            "contacted_plants": np.asarray(sorted(world.contacted_plants), dtype=int),
         },
     )

@@ -3,7 +3,7 @@
 ``CONTROLLERS[name]`` is a ``"module:attr"`` string; the attribute is a factory
 ``Factory(scenario) -> Controller`` (a class or a function). Later issues add their rows
 here (e.g. ``"gps": "optnav.navigators.gps:GPSNavigator"``). The protocol a controller follows
-is documented in :mod:`optnav.experiments.episode`.
+is :class:`optnav.messages.Controller`.
 """
 
 from __future__ import annotations

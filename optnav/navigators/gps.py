@@ -55,6 +55,7 @@ class GPSNavigator:
 
     name = "gps"
     needs_camera = False
+    waypoints = None  # not a recorder
 
     def __init__(self, scenario) -> None:
         self.scenario = scenario

@@ -93,6 +93,7 @@ class MPCNavigator:
     'nmpc' (solver from ``mpc.solver``) or 'ltv_mpc'."""
 
     needs_camera = False
+    waypoints = None  # not a recorder
 
     def __init__(self, scenario: Any, method: str = "nmpc") -> None:
         self.scenario = scenario

@@ -194,6 +194,7 @@ class VisualNavigator:
 
     name = "vision"
     needs_camera = True
+    waypoints = None  # not a recorder
 
     def __init__(self, scenario) -> None:
         from optnav.planners.pid import PID, PIDConfig

@@ -42,7 +42,7 @@ def test_planners_and_estimation_import_without_the_simulator():
 
 @pytest.fixture(scope="module")
 def recording():
-    from optnav.experiments.gps_trials import record
+    from optnav.experiments.trials import record
     from optnav.scenario import load_scenario
 
     sc = load_scenario("paper-gps", SMALL)
@@ -51,7 +51,7 @@ def recording():
 
 def test_gps_navigator_follows_the_recording_with_ekf_and_logs_its_error(recording):
     from optnav.experiments.episode import run_episode
-    from optnav.experiments.gps_trials import trial_extras
+    from optnav.experiments.trials import trial_extras
     from optnav.planners.global_path import GlobalPath
 
     sc, rec = recording
@@ -109,13 +109,14 @@ def test_navigator_refuses_missing_or_bad_waypoints():
 
 
 def test_trial_means_and_paper_comparison():
-    from optnav.experiments.gps_trials import mean_metrics, paper_comparison
+    from optnav.experiments.gps_trials import paper_comparison
+    from optnav.metrics import mean_over_trials
 
     trials = [
         {"lateral_error_mean_cm": 2.0, "route_completed": True, "crop_contacts": 0, "controller": "gps", "x": None},
         {"lateral_error_mean_cm": 4.0, "route_completed": False, "crop_contacts": 2, "controller": "gps", "x": 1.0},
     ]
-    m = mean_metrics(trials)
+    m = mean_over_trials(trials)
     assert m == {"lateral_error_mean_cm": 3.0, "route_completed": False, "crop_contacts": 1.0, "controller": "gps", "x": 1.0}
     pc = paper_comparison(4.15, 3.0, 4)
     assert pc["ratio"] == pytest.approx(0.5) and "8.3 cm" in pc["text"] and "4 trial" in pc["text"]

@@ -218,7 +218,7 @@ def test_ltv_mpc_does_not_stall_in_the_rough_ground_study(study_seed, trial):
     trial 2 — LTV-MPC stalled in a gully until max_time (63 cm mean lateral error, every
     solve "solved"); seed 3 trial 4 stalled the same way once the PID band alone was fixed."""
     from optnav.experiments.episode import run_episode
-    from optnav.experiments.gps_trials import record
+    from optnav.experiments.trials import record
 
     sc = load_scenario("paper-gps", ["field.n_plots=1", "field.row_length=10.0", "route.n_paths=3",
                                      "terrain.roughness=2.0", "sim.progress=false", f"seed={study_seed}",

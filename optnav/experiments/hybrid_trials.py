@@ -1,10 +1,12 @@
 """The ``hybrid_trials`` experiment: the paper's Figure 13 — GPS + U-Net + DWA over the full route.
 
-As ``gps_trials``: the reference driver records the route's GPS fixes once (seed
-``scenario.seed``; with RTK fixed throughout unless ``hybrid.record_rtk_fixed`` is off), then ``experiment.trials`` runs of the hybrid navigator follow the
-recording (seeds seed+1 … seed+N). Metrics overall / rows / turns against the route and
-crop contacts come from the runner; added per trial: the time share of each navigator mode
-and the number of mode switches (every switch is in ``events.json`` with its reason).
+The record-then-N-trials loop of :mod:`optnav.experiments.trials`, as ``gps_trials``: the
+reference driver records the route's GPS fixes once (seed ``scenario.seed``; RTK fixed
+throughout unless ``navigation.record_rtk_fixed`` is off), then ``experiment.trials`` runs of
+the hybrid navigator follow the recording (seeds seed+1 … seed+N). Metrics overall / rows /
+turns against the route and crop contacts come from the runner; added per trial: the time
+share of each navigator mode and the number of mode switches (every switch is in
+``events.json`` with its reason).
 
 Writes ``metrics.json`` (means over trials + ``trials`` + ``paper_comparison`` beside the
 paper's 12.1 / 9.5 / 14.6 cm), ``waypoints.csv``, ``recording/``, ``trial_<i>/`` and
@@ -18,6 +20,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from optnav.experiments.trials import Arm, record_then_trials
+from optnav.files import write_json
 
 PAPER_CM = {"overall": 12.1, "rows": 9.5, "turns": 14.6}
 
@@ -33,14 +38,6 @@ def mode_shares(result) -> dict[str, Any]:
             out[f"mode_share_{name}"] = float(np.mean(m == code))
     out["mode_switches"] = int(sum(1 for _, e in result.events if e.startswith("mode ")))
     return out
-
-
-def recording_scenario(scenario):
-    """The scenario the reference driver records the global path in (RTK fixed throughout if ``hybrid.record_rtk_fixed``)."""
-    if not scenario.hybrid.record_rtk_fixed:
-        return scenario
-    gps = scenario.sensors.gps.model_copy(update={"float_probability": 0.0})
-    return scenario.model_copy(update={"sensors": scenario.sensors.model_copy(update={"gps": gps})})
 
 
 def paper_comparison(metrics: dict[str, Any]) -> dict[str, Any]:
@@ -60,50 +57,28 @@ def paper_comparison(metrics: dict[str, Any]) -> dict[str, Any]:
 
 
 def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict[str, Any]:
-    from optnav.experiments.episode import run_episode
-    from optnav.files import write_json
-    from optnav.experiments.gps_trials import mean_metrics, trial_extras
-    from optnav.experiments.single import write_episode
-    from optnav.planners.global_path import GlobalPath
+    """Record (unless ``waypoints`` is given), run the hybrid's trials, write metrics and Figure 13."""
     from optnav.figures.paper import plot_lateral_error, plot_trajectories
-    from optnav.navigators.reference import write_waypoints_csv
 
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    recording_metrics = None
-    if waypoints is None:
-        rec = run_episode(recording_scenario(scenario), controller="reference", seed=scenario.seed, progress=progress)
-        recording_metrics = write_episode(rec, out_dir / "recording")
-        waypoints = rec.waypoints
-    write_waypoints_csv(out_dir / "waypoints.csv", waypoints)
+    kind = scenario.controller.kind
+    done = record_then_trials(scenario, out_dir, {kind: Arm(kind, extras=mode_shares)}, progress, waypoints)
+    results, trials = done.arms[kind].results, done.arms[kind].metrics  # episodes, their metrics
 
-    results, trials, path = [], [], None
-    for i in range(1, scenario.experiment.trials + 1):
-        res = run_episode(scenario, seed=scenario.seed + i, progress=progress, waypoints=waypoints)
-        if path is None:
-            path = GlobalPath.from_waypoints(waypoints, res.field.geo, scenario.navigation.path)
-        res.metrics.update(trial_extras(res, path))
-        res.metrics.update(mode_shares(res))
-        write_episode(res, out_dir / f"trial_{i}")
-        results.append(res)
-        trials.append(dict(res.metrics))
-
-    metrics = mean_metrics(trials)
+    metrics = done.arms[kind].summary()
     metrics["experiment"] = "hybrid_trials"
     metrics["perception"] = scenario.perception.mode
-    metrics["n_trials"] = len(trials)
     metrics["crop_contacts_total"] = int(sum(t.get("crop_contacts", 0) for t in trials))
     for part in ("rows", "turns"):  # a plant touched in a row is a failure; at a turn's edge a blemish
         metrics[f"crop_contacts_{part}_total"] = int(sum(t.get(f"crop_contacts_{part}", 0) for t in trials))
     metrics["trials_completed"] = int(sum(bool(t.get("route_completed")) for t in trials))
-    metrics["trials"] = trials
-    metrics["recording"] = recording_metrics
+    metrics["recording"] = done.recording
     metrics["paper_comparison"] = paper_comparison(metrics)
-    if getattr(scenario.experiment, "plots", True):  # sweeps skip the figures (logs are kept)
+    if scenario.experiment.plots:  # sweeps skip the figures (logs are kept)
         from optnav.figures import save
 
         who = "GPS + U-Net + DWA" if scenario.perception.mode == "unet" else "GPS + oracle perception + DWA"
-        fig = plot_trajectories(results, path)
+        fig = plot_trajectories(results, done.path)
         fig.axes[0].set_title(f"(A) {who}: trajectories")
         save(fig, out_dir / "figure13_trajectories")
         fig = plot_lateral_error(results)

@@ -1,7 +1,9 @@
 """Tracker comparison: pure pursuit vs NMPC vs LTV-MPC on the same route, terrain and seeds.
 
+The record-then-N-trials loop of :mod:`optnav.experiments.trials` with one arm per tracker:
+
 1. The reference driver records the route once (seed ``scenario.seed``), as in the GPS
-   experiment (:func:`optnav.experiments.gps_trials.record`).
+   experiment (:func:`optnav.experiments.trials.record`).
 2. For each tracker in :data:`TRACKERS` — ``pure_pursuit`` (the paper's GPS navigator: EKF +
    pure pursuit + speed law + PID), ``nmpc`` (CasADi, ``mpc.solver``) and ``ltv_mpc`` (OSQP) —
    ``experiment.trials`` runs with seeds seed+1 … seed+N: every tracker sees the same
@@ -25,13 +27,10 @@ from typing import Any
 
 import numpy as np
 
-from optnav.navigators import CONTROLLERS, make_controller
-from optnav.experiments.episode import run_episode
+from optnav.experiments.trials import Arm, record_then_trials
 from optnav.files import write_json
-from optnav.experiments.gps_trials import mean_metrics, record, trial_extras
-from optnav.experiments.single import write_episode
 from optnav.metrics import lateral_errors
-from optnav.planners.global_path import GlobalPath
+from optnav.navigators import make_controller
 
 TRACKERS = ("pure_pursuit", "nmpc", "ltv_mpc")
 TABLE_KEYS = (
@@ -44,12 +43,6 @@ TABLE_KEYS = (
     ("mpc_solve_p99_ms", "solve p99 [ms]"),
     ("mpc_fallback_share", "fallback ticks [%]"),
 )
-
-
-def _controller_name(tracker: str) -> str:
-    if tracker == "pure_pursuit" and "pure_pursuit" not in CONTROLLERS:
-        return "gps"
-    return tracker
 
 
 def mpc_extras(log) -> dict[str, Any]:
@@ -128,44 +121,20 @@ def plot_lateral_error(results: dict[str, list], stem: Path):
 
 def run(scenario, out_dir: Path, progress: bool = False, waypoints=None, trackers: tuple[str, ...] = TRACKERS) -> dict[str, Any]:
     """Record (unless ``waypoints`` is given), run every tracker's trials, write metrics, table, plot."""
-    from optnav.navigators.reference import write_waypoints_csv
-
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    recording_metrics = None
-    if waypoints is None:
-        rec = record(scenario, progress)
-        recording_metrics = write_episode(rec, out_dir / "recording")
-        waypoints = rec.waypoints
-    write_waypoints_csv(out_dir / "waypoints.csv", waypoints)
 
-    entries: dict[str, dict[str, Any]] = {}
-    results: dict[str, list] = {}
-    path = None
-    for tracker in trackers:
-        trials, res_list = [], []
-        for i in range(1, scenario.experiment.trials + 1):
-            seed = scenario.seed + i
-            ctrl = make_controller(_controller_name(tracker), scenario)
-            res = run_episode(scenario, controller=ctrl, seed=seed, progress=progress, waypoints=waypoints)
-            if path is None:
-                path = GlobalPath.from_waypoints(waypoints, res.field.geo, scenario.navigation.path)
-            res.metrics.update(trial_extras(res, path))
-            res.metrics.update(mpc_extras(res.log))
-            res.metrics["tracker"] = tracker
-            write_episode(res, out_dir / tracker / f"trial_{i}")
-            trials.append(dict(res.metrics))
-            res_list.append(res)
-        entry = mean_metrics(trials)
-        entry["n_trials"] = len(trials)
-        entry["trials"] = trials
-        entries[tracker] = entry
-        results[tracker] = res_list
+    def arm(tracker: str) -> Arm:  # a fresh controller per trial; the metrics take its own name
+        return Arm(lambda: make_controller(tracker, scenario), folder=tracker,
+                   extras=lambda res: {**mpc_extras(res.log), "tracker": tracker})
+
+    done = record_then_trials(scenario, out_dir, {t: arm(t) for t in trackers}, progress, waypoints)
+    entries = {tracker: trials.summary() for tracker, trials in done.arms.items()}
+    results = {tracker: trials.results for tracker, trials in done.arms.items()}
 
     metrics: dict[str, Any] = dict(entries)
     metrics["experiment"] = "tracker_comparison"
     metrics["trackers"] = list(trackers)
-    metrics["recording"] = recording_metrics
+    metrics["recording"] = done.recording
     pp = entries.get("pure_pursuit", {}).get("lateral_error_turns_mean_cm")
     nm = entries.get("nmpc", {}).get("lateral_error_turns_mean_cm")
     if pp is not None and nm is not None:
@@ -175,7 +144,7 @@ def run(scenario, out_dir: Path, progress: bool = False, waypoints=None, tracker
             "text": f"NMPC turn error {nm:.1f} cm vs pure pursuit {pp:.1f} cm: {ratio:.2f}x (goal ≤ 0.5x: {'met' if ratio <= 0.5 else 'not met'})",
         }
     md = write_table(entries, out_dir)
-    if getattr(scenario.experiment, "plots", True):
+    if scenario.experiment.plots:
         plot_lateral_error(results, out_dir / "tracker_lateral_error")
     write_json(out_dir / "metrics.json", metrics)
     print(md, file=sys.stdout)

@@ -108,19 +108,14 @@ def figure12(results: list, out_stem: Path) -> list[Path]:
 
 
 def run(scenario, out_dir: Path, progress: bool = False) -> dict[str, Any]:
-    from optnav.experiments.episode import run_episode
+    from optnav.experiments.trials import run_trials
     from optnav.files import write_json
-    from optnav.experiments.single import write_episode
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    results, runs = [], []
-    for i in range(scenario.experiment.trials):
-        res = run_episode(scenario, seed=scenario.seed + i, progress=progress)
-        write_episode(res, out_dir / f"trial_{i}")
-        results.append(res)
-        runs.append(run_summary(res))
-    figs = figure12(results, out_dir / "figure12") if getattr(scenario.experiment, "plots", True) else []
+    results = run_trials(scenario, out_dir, first=0, progress=progress).results
+    runs = [run_summary(res) for res in results]
+    figs = figure12(results, out_dir / "figure12") if scenario.experiment.plots else []
     errs = [r["row_lateral_error_mean_cm"] for r in runs]
     metrics = {
         "scenario": scenario.name,

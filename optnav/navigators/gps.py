@@ -43,10 +43,12 @@ class NavigationConfig(Section):
     path: GlobalPathConfig = GlobalPathConfig()
     end_tolerance: float = Field(0.0, ge=0.0, le=10.0, description="done when the estimate is this close to (or past) the path's end [m]")
     speed_source: Literal["ekf", "encoders"] = Field("ekf", description="speed fed to the PID: 'ekf' or raw 'encoders'")
-    record_rtk_only: bool = Field(
+    record_rtk_fixed: bool = Field(
         True,
-        description="the gps_trials recording run keeps RTK fix throughout (sensors.gps.float_probability = 0 for it), "
-        "as a researcher re-drives a recording that dropped to float; the trials keep the scenario's GPS",
+        description="the recording run of gps_trials, hybrid_trials and tracker_comparison keeps RTK fix throughout "
+        "(sensors.gps.float_probability = 0 for it), as a researcher re-drives a recording that dropped to float: "
+        "a float stretch is a path offset of tens of centimetres (±0.3 m across a headland turn) that every trial "
+        "would follow; the trials keep the scenario's GPS",
     )
 
 

@@ -61,10 +61,6 @@ class HybridConfig(Section):
     creep_speed: float = Field(0.3, gt=0.0, le=5.0, description="speed cap of pure pursuit after a DWA block and while dead-reckoning without GPS [m/s]")
     pp_turn_lookahead: float = Field(0.5, gt=0.05, le=20.0, description="pure-pursuit look-ahead where the GPS path ahead curves (turns) [m]; only with a fixed look-ahead (pure_pursuit.lookahead_gain = 0), a speed-scaled one shortens itself in turns")
     stop_speed: float = Field(0.03, ge=0.0, le=1.0, description="speed below which a stopping robot counts as stopped [m/s]")
-    record_rtk_fixed: bool = Field(
-        True,
-        description="hybrid_trials records the global path with RTK fixed throughout (gps.float_probability = 0 for the recording only, as the paper's path, the GPS experiment's, was): a float stretch across a headland turn leaves a ±0.3 m wandering spline that pure pursuit cannot follow into the next row; the trials keep their float episodes",
-    )
 
 
 INFO_KEYS = DWA_INFO_KEYS + ("mode", "perc_ok", "perc_age", "gps_age", "vision_gap_m", "vision_gap_deg", "v_target_hybrid")

@@ -1,0 +1,211 @@
+"""Episodes in bulk: N trials of one controller, and the record-then-N-trials loop.
+
+:func:`run_trials` runs ``experiment.trials`` episodes, trial i with seed ``seed + i`` into
+``trial_<i>/`` (a single-run folder, :func:`write_episode`). :func:`record_then_trials` is the
+paper's protocol that ``gps_trials``, ``hybrid_trials`` and ``tracker_comparison`` share:
+
+1. **record**: the reference driver covers the route once (seed ``scenario.seed``) and keeps
+   every GPS fix — the paper's manually driven recording run, with RTK fix throughout unless
+   ``navigation.record_rtk_fixed = false`` (:func:`record`) — into ``recording/``. Given
+   ``waypoints`` (a recorded file) skip it; they are refused before anything is written if no
+   path can be made of them;
+2. ``waypoints.csv``: the recording;
+3. for each :class:`Arm` (a controller), trials 1 … N with seeds seed+1 … seed+N: new
+   rough-ground, sensor-noise and plant-scatter draws on the same field layout, every arm the
+   same ones. Each trial's metrics get :func:`trial_extras` (the paper's measure against the
+   recorded path, contacts by place, the EKF's error) and the arm's own extras.
+
+The experiments keep only what is theirs: the arms, the summary and its paper comparison,
+the figures, and ``metrics.json`` (written last: its presence means the run finished).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from optnav.experiments.episode import EpisodeResult, run_episode
+from optnav.files import write_json, write_log_parquet
+from optnav.figures.runs import plot_run
+from optnav.messages import Controller
+from optnav.metrics import lateral_errors, mean_over_trials
+from optnav.planners.global_path import GlobalPath
+
+# A controller for each trial: a name in optnav.navigators.CONTROLLERS (the metrics name it so),
+# a factory called once per trial (the metrics take the controller's own name), or None
+# (scenario.controller.kind).
+ControllerSpec = str | Callable[[], Controller] | None
+Extras = Callable[[EpisodeResult], dict[str, Any]]
+
+
+def write_episode(result: EpisodeResult, out_dir: Path) -> dict[str, Any]:
+    """Write an episode's artefacts into ``out_dir`` (a single-run folder); returns its metrics."""
+    from optnav.navigators.reference import write_waypoints_csv
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    scenario = result.scenario
+    write_log_parquet(
+        out_dir / "log.parquet",
+        result.log,
+        events=result.events,
+        metadata={"scenario": scenario.to_json_dict(), "seed": result.metrics.get("seed")},
+    )
+    write_json(out_dir / "events.json", {"events": [[t, e] for t, e in result.events]})
+    write_json(out_dir / "scenario.json", scenario.to_json_dict())
+    if scenario.experiment.plots:
+        plot_run(result, out_dir / "trajectory.png")
+    if result.waypoints:
+        write_waypoints_csv(out_dir / "waypoints.csv", result.waypoints)
+    write_json(out_dir / "metrics.json", result.metrics)  # last: its presence means the run finished
+    return result.metrics
+
+
+@dataclass
+class Trials:
+    """One controller's trials: the episodes and their (extended) metrics, in seed order."""
+
+    results: list[EpisodeResult] = field(default_factory=list)
+    metrics: list[dict[str, Any]] = field(default_factory=list)
+
+    def summary(self) -> dict[str, Any]:
+        """The single-run keys holding the mean over trials (:func:`~optnav.metrics.mean_over_trials`),
+        ``n_trials`` and ``trials`` (each trial's metrics)."""
+        out = mean_over_trials(self.metrics)
+        out["n_trials"] = len(self.metrics)
+        out["trials"] = self.metrics
+        return out
+
+
+def run_trials(
+    scenario,
+    out_dir: Path,
+    controller: ControllerSpec = None,
+    *,
+    first: int = 1,
+    waypoints=None,
+    extras: Extras | None = None,
+    progress: bool = False,
+) -> Trials:
+    """``experiment.trials`` episodes, trial i = first … first + N − 1 with seed ``seed + i``
+    into ``out_dir/trial_<i>/``; ``extras(result)`` is added to each trial's metrics."""
+    out = Trials()
+    for i in range(first, first + scenario.experiment.trials):
+        ctrl = controller if controller is None or isinstance(controller, str) else controller()
+        res = run_episode(scenario, controller=ctrl, seed=scenario.seed + i, progress=progress, waypoints=waypoints)
+        if extras is not None:
+            res.metrics.update(extras(res))
+        write_episode(res, out_dir / f"trial_{i}")
+        out.results.append(res)
+        out.metrics.append(dict(res.metrics))
+    return out
+
+
+def recording_scenario(scenario):
+    """The scenario the reference driver records in: RTK fixed throughout if
+    ``navigation.record_rtk_fixed`` (``sensors.gps.float_probability = 0``), else ``scenario``.
+
+    A float stretch in a recording is a path offset of tens of centimetres that every trial
+    would then faithfully follow into the crop.
+    """
+    if not scenario.navigation.record_rtk_fixed:
+        return scenario
+    gps = scenario.sensors.gps.model_copy(update={"float_probability": 0.0})
+    return scenario.model_copy(update={"sensors": scenario.sensors.model_copy(update={"gps": gps})})
+
+
+def record(scenario, progress: bool = False) -> EpisodeResult:
+    """The recording run: the reference driver over the route with seed ``scenario.seed``."""
+    return run_episode(recording_scenario(scenario), controller="reference", seed=scenario.seed, progress=progress)
+
+
+def _route_labels(route, xy: np.ndarray) -> np.ndarray:
+    """is_turn of the route point nearest each of (K, 2) points."""
+    from scipy.spatial import cKDTree
+
+    _, idx = cKDTree(np.asarray(route.xy)).query(xy)
+    return np.asarray(route.is_turn, bool)[idx]
+
+
+def trial_extras(result, path: GlobalPath) -> dict[str, Any]:
+    """Metrics a trial on a recorded path adds to the runner's: vs the recorded path, contacts by place, EKF error."""
+    out: dict[str, Any] = {}
+    driven = result.driven_xy
+    driven = driven[np.isfinite(driven).all(axis=1)]
+    le = lateral_errors(path.xy, driven)
+    turn = _route_labels(result.route, le.xy)
+    e = le.error * 100.0
+    out["lateral_error_recorded_mean_cm"] = float(e.mean())
+    out["lateral_error_recorded_rows_mean_cm"] = float(e[~turn].mean()) if (~turn).any() else None
+    out["lateral_error_recorded_turns_mean_cm"] = float(e[turn].mean()) if turn.any() else None
+    log = result.log
+    cc = log["crop_contacts"].to_numpy()
+    inc = np.diff(np.concatenate([[0.0], cc]))
+    k = np.flatnonzero(inc > 0)
+    if len(k):
+        where = _route_labels(result.route, log[["x", "y"]].to_numpy()[k])
+        out["crop_contacts_rows"] = int(inc[k][~where].sum())
+        out["crop_contacts_turns"] = int(inc[k][where].sum())
+    else:
+        out["crop_contacts_rows"] = out["crop_contacts_turns"] = 0
+    if "est_err_m" in log.columns and np.isfinite(log["est_err_m"]).any():
+        out["est_err_mean_m"] = float(np.nanmean(log["est_err_m"]))
+        out["est_err_max_m"] = float(np.nanmax(log["est_err_m"]))
+        out["est_yaw_err_mean_deg"] = float(np.degrees(np.nanmean(log["est_yaw_err"])))
+        for c in ("gps_fused", "gps_rejected", "gps_dropped"):
+            out[f"ekf_{c}"] = int(log[c].iloc[-1])
+    return out
+
+
+@dataclass(frozen=True)
+class Arm:
+    """One controller's trials in :func:`record_then_trials`."""
+
+    controller: ControllerSpec = None
+    folder: str = ""  # its trials go to out_dir / folder / trial_<i>
+    extras: Extras | None = None  # what the experiment adds to each trial's metrics, after trial_extras
+
+
+@dataclass
+class RecordedTrials:
+    """What :func:`record_then_trials` produced."""
+
+    waypoints: Any  # the recording (GPS fixes) or the given table
+    recording: dict[str, Any] | None  # the recording run's metrics (None: waypoints were given)
+    path: GlobalPath  # the recording in the field frame: the paper's measure and the figures
+    arms: dict[str, Trials]
+
+
+def record_then_trials(
+    scenario, out_dir: Path, arms: dict[str, Arm], progress: bool = False, waypoints=None
+) -> RecordedTrials:
+    """Record (unless ``waypoints`` is given), write ``waypoints.csv``, run every arm's trials."""
+    from optnav.navigators.reference import write_waypoints_csv
+    from optnav.sim2d.field import field_geometry
+
+    out_dir = Path(out_dir)
+    geo = field_geometry(scenario.field).geo  # every trial's field has this georeference
+    if waypoints is not None:  # refuse a bad recording before anything is written
+        path = GlobalPath.from_waypoints(waypoints, geo, scenario.navigation.path)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    recording = None
+    if waypoints is None:
+        rec = record(scenario, progress)
+        recording = write_episode(rec, out_dir / "recording")
+        waypoints = rec.waypoints
+        path = GlobalPath.from_waypoints(waypoints, geo, scenario.navigation.path)
+    write_waypoints_csv(out_dir / "waypoints.csv", waypoints)
+
+    def extras_of(arm: Arm) -> Extras:
+        return lambda res: {**trial_extras(res, path), **(arm.extras(res) if arm.extras else {})}
+
+    done = {
+        name: run_trials(scenario, out_dir / arm.folder, arm.controller, waypoints=waypoints,
+                         extras=extras_of(arm), progress=progress)
+        for name, arm in arms.items()
+    }
+    return RecordedTrials(waypoints=waypoints, recording=recording, path=path, arms=done)

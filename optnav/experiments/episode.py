@@ -146,16 +146,25 @@ class _EpisodeLog:
 
     def __init__(self) -> None:
         self.cols: dict[str, list] = {c: [] for c in LOG_COLUMNS}
-        self._appends = tuple(self.cols[c].append for c in LOG_COLUMNS)
+        self._row = tuple(self.cols[c].append for c in LOG_COLUMNS)
         self.infos: list[dict] = []
         self.events: list[tuple[float, str]] = []
         self.fixes: list[GPSFix] = []
 
     def tick(self, obs: Observation, action: Action, crop_contacts: int) -> None:
         s = obs.truth
-        row = (obs.t, s.x, s.y, s.yaw, s.vx, s.vy, s.yaw_rate, s.steer, action.steer, action.motor, crop_contacts)
-        for append, v in zip(self._appends, row):
-            append(v)
+        t, x, y, yaw, v, vy, r, st, sc, m, cc = self._row  # list appends, in LOG_COLUMNS order
+        t(obs.t)
+        x(s.x)
+        y(s.y)
+        yaw(s.yaw)
+        v(s.vx)
+        vy(s.vy)
+        r(s.yaw_rate)
+        st(s.steer)
+        sc(action.steer)
+        m(action.motor)
+        cc(crop_contacts)
         if obs.gps is not None:
             self.fixes.append(obs.gps)
         self.infos.append(action.info)
@@ -212,7 +221,7 @@ def _is_terminated(action: Action, truth: TrueState, gate: _EndGate) -> str:
     """The task ended: the reason, else "". ``truth`` is the state after the tick's physics step."""
     if action.done:  # the controller finished its route or stopped safely (no physics step then)
         return action.stop_reason or "controller done"
-    if gate.reached(truth.x, truth.y):
+    if gate.reached(truth.x, truth.y):  # False for a NaN state (its comparisons are false)
         return "route end reached"
     return ""
 

@@ -8,4 +8,4 @@ import sys
 from optnav.sweep.report import study_main
 
 if __name__ == "__main__":
-    sys.exit(study_main("sweep_dwa_gains.toml", by=["dwa.heading_weight", "dwa.clearance_weight", "dwa.velocity_weight"]))
+    sys.exit(study_main("sweep_dwa_gains.toml", by=["dwa.critics.heading.weight", "dwa.critics.clearance.weight", "dwa.critics.velocity.weight"]))

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from optnav.config import ConfigError, validate
 from optnav.models.bicycle import rollout
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.dwa.planner import DWA, arc_poses, distance_field, field_shape, footprint_distance_np, steer_from_omega
+from optnav.planners.dwa.planner import DWA, arc_at, distance_field, field_shape, footprint_distance, steer_from_omega
 from optnav.planners.dwa.config import DWAConfig
 from optnav.planners.dwa.reference import arc_pose as reference_arc
 from optnav.planners.dwa.reference import reference_evaluate
@@ -46,7 +46,7 @@ def _compare(name: str, v0: float, d0: float, g: tuple[float, float], pts: list[
     near = np.abs(ref["clearance"] - dwa.cfg.safety_margin) < 1e-4
     assume(not near.any())
     shape = "circles" if dwa.cfg.obstacle_mode == "field" else dwa.cfg.footprint
-    dist0 = footprint_distance_np(obs, dwa.footprint, shape)
+    dist0 = footprint_distance(obs, dwa.footprint, shape, xp=np)
     assume(not (np.abs(dist0 - dwa.cfg.safety_margin) < 1e-4).any())
     np.testing.assert_allclose(out["v"], ref["v"], rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(out["steer"], ref["steer"], rtol=1e-5, atol=1e-6)
@@ -62,7 +62,7 @@ def _compare(name: str, v0: float, d0: float, g: tuple[float, float], pts: list[
     # min-max normalisation divides by the term's span over the admissible set, amplifying
     # float32 rounding by scale/span: compare the normalised terms (and totals) where the span
     # is at least 5 % of the term's scale (≤ 20× amplification), or exactly zero
-    scales = {"heading": math.pi, "clearance": dwa.cfg.clearance_cap, "velocity": VEH.max_speed}
+    scales = {"heading": math.pi, "clearance": dwa.cfg.critics.clearance.cap, "velocity": VEH.max_speed}
     conditioned = True
     for term, scale in scales.items():
         t_jax, raw = out[f"term_{term}"], ref[f"raw_{term}"][adm]
@@ -102,7 +102,7 @@ def test_jax_scores_match_numpy_reference_distance_field(v0, d0, g, pts):
 def test_closed_form_arc_matches_bicycle_rollout(v, d, t):
     n = 200
     traj = rollout(np.zeros(3), np.tile([v, d], (n, 1)), t / n, VEH.wheelbase)
-    x, y, th = (float(a) for a in arc_poses(jnp.float32(v), jnp.float32(math.tan(d) / VEH.wheelbase), jnp.float32(t)))
+    x, y, th = (float(a) for a in arc_at(jnp.float32(v) * jnp.float32(t), jnp.float32(math.tan(d) / VEH.wheelbase)))
     np.testing.assert_allclose(reference_arc(v * t, math.tan(d) / VEH.wheelbase), traj[-1], atol=1e-6)
     np.testing.assert_allclose([x, y, th], traj[-1], atol=1e-5)
 
@@ -219,3 +219,22 @@ def test_config_rejects_bad_values_with_one_line():
         validate(DWAConfig, {"obstacle_mode": "field"}, prefix="dwa")
     assert DWAConfig().with_samples(2000).n_candidates == 2000
     assert DWAConfig().with_samples(20000).n_candidates == 20000
+
+
+def test_each_critic_reads_its_own_section():
+    from optnav.planners.dwa.config import DWACriticsConfig
+    from optnav.planners.dwa.critics import CRITICS
+
+    assert list(CRITICS) == list(DWACriticsConfig.model_fields)
+    cfg = validate(DWAConfig, {"v_samples": 4, "steer_samples": 9, "obstacle_pad": 8,
+                               "critics": {"heading": {"weight": 1.5}, "clearance": {"weight": 0.0, "cap": 0.3},
+                                           "velocity": {"weight": 0.7}}}, prefix="dwa")
+    out = {k: np.asarray(v) for k, v in DWA(cfg, VEH).evaluate(0.5, 0.1, (2.0, 0.4), [[1.5, 0.45]]).items()}
+    adm = out["admissible"]
+    np.testing.assert_allclose(out["total"][adm], 1.5 * out["term_heading"][adm] + 0.7 * out["term_velocity"][adm], rtol=1e-6)
+    ref = reference_evaluate(cfg, VEH, 0.5, 0.1, (2.0, 0.4), np.array([[1.5, 0.45]]))
+    assert ref["raw_clearance"].max() <= 0.3  # the clearance critic's own cap
+    with pytest.raises(ConfigError, match="dwa.critics.heading.weight"):
+        validate(DWAConfig, {"critics": {"heading": {"weight": -1.0}}}, prefix="dwa")
+    with pytest.raises(ConfigError, match="dwa.heading_weight"):
+        validate(DWAConfig, {"heading_weight": 2.0}, prefix="dwa")

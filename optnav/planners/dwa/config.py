@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 from pydantic import Field, model_validator
@@ -9,14 +10,45 @@ from pydantic import Field, model_validator
 from optnav.config import Section
 
 
+class HeadingCriticConfig(Section):
+    """``[dwa.critics.heading]``: π − |angle between the arc's end heading and the line to the goal| [rad]."""
+
+    weight: float = Field(2.0, ge=0.0, le=1e3, description="α, gain of the heading-to-goal critic")
+
+
+class ClearanceCriticConfig(Section):
+    """``[dwa.critics.clearance]``: distance footprint → nearest obstacle over the arc, capped [m]."""
+
+    weight: float = Field(0.2, ge=0.0, le=1e3, description="β, gain of the obstacle-clearance critic")
+    cap: float = Field(0.5, gt=0.0, le=100.0, description="clearance beyond this counts as free [m] (Fox's constant for no obstacle)")
+
+
+class VelocityCriticConfig(Section):
+    """``[dwa.critics.velocity]``: forward speed v [m/s]."""
+
+    weight: float = Field(0.2, ge=0.0, le=1e3, description="γ, gain of the forward-velocity critic")
+
+
+class DWACriticsConfig(Section):
+    """One section per critic of :mod:`optnav.planners.dwa.critics` (``[dwa.critics.<name>]``), each
+    with its gain and its own parameters; the terms are added in this field order.
+
+    Gains follow Fox et al. (1997): G = α heading + β clearance + γ velocity, each term
+    normalised to [0, 1] over the admissible candidates.
+    """
+
+    heading: HeadingCriticConfig = HeadingCriticConfig()
+    clearance: ClearanceCriticConfig = ClearanceCriticConfig()
+    velocity: VelocityCriticConfig = VelocityCriticConfig()
+
+
 class DWAConfig(Section):
-    """Window resolution, horizon, critic gains and footprint of :class:`optnav.planners.dwa.planner.DWA`.
+    """Window resolution, horizon, critics and footprint of :class:`optnav.planners.dwa.planner.DWA`.
 
     The candidate set is a ``v_samples × steer_samples`` grid over the dynamic window
     (speed reachable in ``interval`` under the vehicle's accel/decel limits × steering
     angle reachable under its rate limit); each (v, δ) is the Ackermann-feasible
-    (v, ω = v tan δ / L). Critic gains follow Fox et al. (1997): α heading, β clearance,
-    γ velocity, each term normalised to [0, 1] over the admissible candidates.
+    (v, ω = v tan δ / L). The objective's terms are in ``critics`` (:class:`DWACriticsConfig`).
     """
 
     v_samples: int = Field(20, ge=1, le=4096, description="speed samples across the dynamic window")
@@ -24,10 +56,7 @@ class DWAConfig(Section):
     interval: float = Field(0.2, gt=0.0, le=5.0, description="control interval of the dynamic window [s] (paper: camera rate, 5 fps)")
     horizon: float = Field(2.0, gt=0.0, le=20.0, description="rollout horizon [s]")
     clearance_ds: float = Field(0.1, gt=0.001, le=5.0, description="arc-length step of the footprint clearance samples [m]")
-    heading_weight: float = Field(2.0, ge=0.0, le=1e3, description="α, gain of the heading-to-goal critic")
-    clearance_weight: float = Field(0.2, ge=0.0, le=1e3, description="β, gain of the obstacle-clearance critic")
-    velocity_weight: float = Field(0.2, ge=0.0, le=1e3, description="γ, gain of the forward-velocity critic")
-    clearance_cap: float = Field(0.5, gt=0.0, le=100.0, description="clearance beyond this counts as free [m] (Fox's constant for no obstacle)")
+    critics: DWACriticsConfig = DWACriticsConfig()
     safety_margin: float = Field(0.02, ge=0.0, le=5.0, description="footprint-to-obstacle distance that counts as a collision [m]")
     ignore_inside: bool = Field(
         True, description="drop obstacles already within safety_margin of the footprint at planning time (they cannot be avoided and would freeze the robot)"
@@ -68,16 +97,12 @@ class DWAConfig(Section):
 
     def n_arc_samples(self, vehicle_max_speed: float) -> int:
         """Clearance samples per curvature: s_j = j·ds, j = 0 … J, J·ds ≥ v_cap·T (the longest arc)."""
-        import math
-
         return math.ceil(self.speed_cap(vehicle_max_speed) * self.horizon / self.clearance_ds - 1e-9) + 1
 
     def with_samples(self, n: int) -> "DWAConfig":
         """Copy whose grid has exactly ``n`` candidates (v_samples = the largest divisor of n ≤ √n / 2)."""
         if n < 1:
             raise ValueError(f"samples = {n}: need at least 1 candidate")
-        import math
-
         target = max(1, int(math.sqrt(n) / 2))
         nv = max(d for d in range(1, target + 1) if n % d == 0)
         return self.model_copy(update={"v_samples": nv, "steer_samples": n // nv})

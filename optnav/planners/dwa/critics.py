@@ -10,15 +10,18 @@ candidates to one raw value per candidate; the planner normalises every raw term
     clearance = min(distance footprint → nearest obstacle over the arc, cap)         [m]
     velocity  = v                                                                    [m/s]
 
-A new term is one more :class:`Critic` in :data:`CRITICS` plus its gain in ``DWAConfig``.
+Each critic reads its own section ``[dwa.critics.<name>]`` (:class:`~optnav.planners.dwa.config.DWACriticsConfig`):
+its gain ``weight`` and its own parameters. A new term is one more raw function in
+:data:`CRITICS` and one more section in ``DWACriticsConfig``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple
 
 import jax.numpy as jnp
+
+from optnav.planners.dwa.config import ClearanceCriticConfig, DWACriticsConfig, HeadingCriticConfig, VelocityCriticConfig
 
 
 class Rollouts(NamedTuple):
@@ -34,14 +37,7 @@ class Rollouts(NamedTuple):
     free_dist: Any  # arc length driven before the first sampled collision [m] (inf: none)
 
 
-@dataclass(frozen=True)
-class Critic:
-    name: str
-    weight_key: str  # the DWAConfig field holding its gain
-    raw: Callable[[Rollouts, Any, Any], Any]  # (rollouts, goal_xy (2,), cfg) -> (N,)
-
-
-def heading_raw(r: Rollouts, goal: Any, cfg: Any) -> Any:
+def heading_raw(r: Rollouts, goal: Any, cfg: HeadingCriticConfig) -> Any:
     """π − |θ_end − bearing(end → goal)|: π when the arc ends pointing at the goal."""
     bearing = jnp.arctan2(goal[1] - r.end_y, goal[0] - r.end_x)
     d = bearing - r.end_yaw
@@ -49,21 +45,22 @@ def heading_raw(r: Rollouts, goal: Any, cfg: Any) -> Any:
     return jnp.pi - err
 
 
-def clearance_raw(r: Rollouts, goal: Any, cfg: Any) -> Any:
-    """Distance to the nearest obstacle along the arc, capped at ``cfg.clearance_cap`` [m]."""
-    return jnp.minimum(r.clearance, cfg.clearance_cap)
+def clearance_raw(r: Rollouts, goal: Any, cfg: ClearanceCriticConfig) -> Any:
+    """Distance to the nearest obstacle along the arc, capped at ``cfg.cap`` [m]."""
+    return jnp.minimum(r.clearance, cfg.cap)
 
 
-def velocity_raw(r: Rollouts, goal: Any, cfg: Any) -> Any:
+def velocity_raw(r: Rollouts, goal: Any, cfg: VelocityCriticConfig) -> Any:
     """Forward speed [m/s]: prefer the fastest admissible arc."""
     return r.v
 
 
-CRITICS: tuple[Critic, ...] = (
-    Critic("heading", "heading_weight", heading_raw),
-    Critic("clearance", "clearance_weight", clearance_raw),
-    Critic("velocity", "velocity_weight", velocity_raw),
-)
+CRITICS: dict[str, Callable[[Rollouts, Any, Any], Any]] = {
+    "heading": heading_raw,
+    "clearance": clearance_raw,
+    "velocity": velocity_raw,
+}
+"""Critic name (its ``[dwa.critics.<name>]`` section) → raw term (rollouts, goal_xy (2,), its config) → (N,)."""
 
 
 def normalize(raw: Any, admissible: Any) -> Any:
@@ -75,15 +72,15 @@ def normalize(raw: Any, admissible: Any) -> Any:
     return jnp.where(ok, (raw - lo) / jnp.where(ok, span, 1.0), 0.0)
 
 
-def score(r: Rollouts, goal: Any, admissible: Any, cfg: Any, critics: tuple[Critic, ...] = CRITICS) -> tuple[Any, dict[str, Any]]:
+def score(r: Rollouts, goal: Any, admissible: Any, critics: DWACriticsConfig) -> tuple[Any, dict[str, Any]]:
     """Weighted sum of the normalised critic terms; inadmissible candidates get −inf.
 
     Returns (total (N,), {critic name: normalised term (N,)}).
     """
     total = jnp.zeros_like(r.v)
     terms = {}
-    for c in critics:
-        t = normalize(c.raw(r, goal, cfg), admissible)
-        terms[c.name] = t
-        total = total + getattr(cfg, c.weight_key) * t
+    for name, c in critics:  # the sections in field order: heading, clearance, velocity
+        t = normalize(CRITICS[name](r, goal, c), admissible)
+        terms[name] = t
+        total = total + c.weight * t
     return jnp.where(admissible, total, -jnp.inf), terms

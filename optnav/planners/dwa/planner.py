@@ -25,8 +25,9 @@ at the origin). One planning step:
 4. **Admissibility.** A candidate is kept if it can stop before the first sampled
    collision on its arc: v ≤ √(2 · dist · a_dec), dist = arc length to the last
    collision-free sample (Fox's dist(v, ω), which depends on the curvature only).
-5. **Objective.** Critics (``dwa_critics``): heading, clearance, velocity, each
-   normalised over the admissible set, weighted by α, β, γ. The best (v, ω) is returned
+5. **Objective.** Critics (:mod:`~optnav.planners.dwa.critics`, each with its own
+   ``[dwa.critics.<name>]`` section): heading, clearance, velocity, each normalised over the
+   admissible set, weighted by α, β, γ. The best (v, ω) is returned
    with δ = atan(ω L / v) (the sampled δ, which stays defined at v = 0).
 
 Compute runs in float32 (JAX's default). Obstacles outside the mask are parked far away
@@ -46,7 +47,7 @@ import numpy as np
 
 from optnav.models.vehicle import VehicleParams
 from optnav.planners.dwa.config import DWAConfig
-from optnav.planners.dwa.critics import CRITICS, Rollouts, score
+from optnav.planners.dwa.critics import Rollouts, score
 
 _FAR = 1.0e4  # where masked-out obstacles are parked [m]
 
@@ -89,7 +90,7 @@ class DWAPlan:
 
 def window_bounds(cfg: DWAConfig, vehicle: VehicleParams, v0: Any, steer0: Any, xp: Any = jnp) -> tuple[Any, Any, Any, Any]:
     """(v_lo, v_hi, δ_lo, δ_hi) of the dynamic window from speed v0 [m/s] and steering δ0 [rad]."""
-    v_max = vehicle.max_speed if cfg.v_max is None else min(cfg.v_max, vehicle.max_speed)
+    v_max = cfg.speed_cap(vehicle.max_speed)
     v_min = min(cfg.v_min, v_max)
     i = cfg.interval
     v_lo = xp.clip(v0 - vehicle.max_decel * i, v_min, v_max)
@@ -120,16 +121,7 @@ def covered_samples(v: Any, cfg: DWAConfig, n_samples: int, xp: Any = jnp) -> An
 
 
 def arc_at(s: Any, kappa: Any) -> tuple[Any, Any, Any]:
-    """Closed-form pose after arc length s on curvature κ from the origin; broadcasts."""
-    th = kappa * s
-    x = s * jnp.sinc(th / jnp.pi)
-    y = s * jnp.sin(0.5 * th) * jnp.sinc(th / (2.0 * jnp.pi))
-    return x, y, th
-
-
-def arc_poses(v: Any, kappa: Any, t: Any) -> tuple[Any, Any, Any]:
-    """Closed-form pose after time t on the arc (v, κ) from the origin; broadcasts."""
-    s = v * t
+    """Closed-form pose (x, y, θ) after arc length s [m] on curvature κ [1/m] from the origin; broadcasts."""
     th = kappa * s
     x = s * jnp.sinc(th / jnp.pi)
     y = s * jnp.sin(0.5 * th) * jnp.sinc(th / (2.0 * jnp.pi))
@@ -179,11 +171,18 @@ def rect_clearance(x: Any, y: Any, th: Any, pts: Any, fp: Footprint) -> Any:
     return jnp.sqrt(_min_over_points(pts, sq_dist, jnp.full_like(x, jnp.inf)))
 
 
-def rect_clearance_each(pts: Any, fp: Footprint) -> Any:
-    """(M,) distance of each point to the chassis rectangle at the origin [m]; 0 inside."""
-    qx = jnp.maximum(jnp.abs(pts[:, 0] - fp.cx) - fp.hx, 0.0)
-    qy = jnp.maximum(jnp.abs(pts[:, 1]) - fp.hy, 0.0)
-    return jnp.sqrt(qx * qx + qy * qy)
+def footprint_distance(pts: Any, fp: Footprint, shape: str, xp: Any = jnp) -> Any:
+    """(M,) distance [m] of each robot-frame point (M, 2) to the footprint at the origin; 0 inside.
+
+    ``shape`` 'rectangle' (the chassis) or 'circles' (the covering circles); ``xp`` jnp on the
+    device, np on the host (the field mode's filtering before the distance transform).
+    """
+    if shape == "rectangle":
+        qx = xp.maximum(xp.abs(pts[:, 0] - fp.cx) - fp.hx, 0.0)
+        qy = xp.maximum(xp.abs(pts[:, 1]) - fp.hy, 0.0)
+        return xp.sqrt(qx * qx + qy * qy)
+    cx = xp.asarray(fp.circle_x, dtype=pts.dtype)
+    return xp.maximum(xp.min(xp.hypot(pts[:, None, 0] - cx[None, :], pts[:, None, 1]), axis=1) - fp.circle_r, 0.0)
 
 
 def circle_centres(x: Any, y: Any, th: Any, fp: Footprint) -> tuple[Any, Any]:
@@ -232,18 +231,6 @@ def field_shape(cfg: DWAConfig) -> tuple[int, int]:
     x0, x1, y0, y1 = cfg.field_extent
     r = cfg.field_resolution
     return int(math.floor((y1 - y0) / r + 1e-9)) + 1, int(math.floor((x1 - x0) / r + 1e-9)) + 1
-
-
-def footprint_distance_np(points: np.ndarray, fp: Footprint, shape: str) -> np.ndarray:
-    """(M,) distance [m] of each robot-frame point to the footprint at the origin (NumPy; 0 inside)."""
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    if shape == "rectangle":
-        qx = np.maximum(np.abs(p[:, 0] - fp.cx) - fp.hx, 0.0)
-        qy = np.maximum(np.abs(p[:, 1]) - fp.hy, 0.0)
-        return np.hypot(qx, qy)
-    cx = np.asarray(fp.circle_x)
-    d = np.hypot(p[:, None, 0] - cx[None, :], p[:, None, 1]) - fp.circle_r
-    return np.maximum(d.min(axis=1), 0.0) if len(p) else np.zeros(0)
 
 
 def distance_field(points: np.ndarray, cfg: DWAConfig) -> np.ndarray:
@@ -338,7 +325,7 @@ class DWA:
             v=v, steer=flat(dd), omega=v * flat(kk), end_x=flat(ex), end_y=flat(ey), end_yaw=flat(eth),
             clearance=jnp.where(clearance > 0.5 * _FAR, jnp.inf, clearance), free_dist=free_dist,
         )
-        total, terms = score(r, goal, admissible, cfg, CRITICS)
+        total, terms = score(r, goal, admissible, cfg.critics)
         best = jnp.argmax(total)
         return dict(
             v=v, steer=r.steer, omega=r.omega, clearance=r.clearance, free_dist=free_dist,
@@ -348,11 +335,7 @@ class DWA:
 
     def _drop_inside(self, pts: Any) -> Any:
         """Park obstacles already within the safety margin of the footprint at the origin far away."""
-        if self.cfg.footprint == "rectangle":
-            d0 = rect_clearance_each(pts, self.footprint)
-        else:
-            cx = jnp.asarray(self.footprint.circle_x, pts.dtype)
-            d0 = jnp.maximum(jnp.min(jnp.hypot(pts[:, None, 0] - cx[None, :], pts[:, None, 1]), axis=1) - self.footprint.circle_r, 0.0)
+        d0 = footprint_distance(pts, self.footprint, self.cfg.footprint)
         return jnp.where((d0 <= self.cfg.safety_margin)[:, None], _FAR, pts)
 
     def _evaluate_best(self, v0: Any, steer0: Any, goal: Any, obstacles: Any) -> Any:
@@ -390,7 +373,7 @@ class DWA:
                 pts = pts[np.asarray(mask, dtype=bool)]
             pts = pts[np.isfinite(pts).all(axis=1)]
             if self.cfg.ignore_inside:
-                pts = pts[footprint_distance_np(pts, self.footprint, "circles") > self.cfg.safety_margin]
+                pts = pts[footprint_distance(pts, self.footprint, "circles", xp=np) > self.cfg.safety_margin]
             return jnp.asarray(distance_field(pts, self.cfg))
         if isinstance(obstacles, jax.Array) and obstacles.shape == (self.cfg.obstacle_pad, 2) and mask is None:
             return obstacles  # already padded on device
@@ -418,12 +401,6 @@ class DWA:
         v, omega, steer, total, clear = (float(a) for a in packed[2:])
         return DWAPlan(v=v, omega=omega, steer=steer, index=best, score=total, n_admissible=n_adm,
                        clearance=clear, ok=True)
-
-    def trajectory(self, v: float, steer: float, dt: float = 0.1) -> np.ndarray:
-        """(T/dt + 1, 3) poses (x, y, θ) of the arc (v, δ) over the horizon, robot frame."""
-        t = np.arange(0.0, self.cfg.horizon + 1e-9, dt)
-        x, y, th = arc_poses(jnp.float32(v), jnp.float32(math.tan(steer) / self.vehicle.wheelbase), jnp.asarray(t, jnp.float32))
-        return np.stack([np.asarray(x), np.asarray(y), np.asarray(th)], axis=1)
 
 
 def steer_from_omega(v: float, omega: float, wheelbase: float) -> float:

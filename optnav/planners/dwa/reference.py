@@ -122,15 +122,15 @@ def reference_evaluate(
             rows.append(dict(
                 v=v, steer=steer, omega=v * kappa, clearance=clear, free_dist=free_dist,
                 admissible=v * v <= 2.0 * vehicle.max_decel * free_dist,
-                heading_raw=math.pi - err, clearance_raw=min(clear, cfg.clearance_cap), velocity_raw=v,
+                heading_raw=math.pi - err, clearance_raw=min(clear, cfg.critics.clearance.cap), velocity_raw=v,
             ))
     out = {k: np.array([r[k] for r in rows]) for k in rows[0]}
     adm = out["admissible"]
     total = np.zeros(len(rows))
-    for name, key in (("heading", "heading_weight"), ("clearance", "clearance_weight"), ("velocity", "velocity_weight")):
+    for name, critic in cfg.critics:  # [dwa.critics.<name>], in the planner's order
         out[f"raw_{name}"] = out.pop(f"{name}_raw")
         out[f"term_{name}"] = _normalize(out[f"raw_{name}"], adm)
-        total += getattr(cfg, key) * out[f"term_{name}"]
+        total += critic.weight * out[f"term_{name}"]
     out["total"] = np.where(adm, total, -np.inf)
     out["best"] = np.array(int(np.argmax(out["total"])))
     out["n_admissible"] = np.array(int(adm.sum()))

@@ -9,13 +9,12 @@ import pytest
 
 from optnav.bench.mpc import closed_loop, synthetic_route
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.mpc.config import MPCConfig
+from optnav.planners.mpc.config import NMPC_SOLVERS, MPCConfig
 from optnav.planners.mpc.nmpc import NMPC
 from optnav.planners.mpc.receding_horizon import PathReference, RecedingHorizonTracker, shift_plan
 
 VEH = VehicleParams()
 CFG = MPCConfig(horizon=30, dt=0.1, enforce_time_budget=False)  # tests must not depend on the machine's load
-SOLVERS = ("ipopt", "fatrop", "rti")
 
 
 def straight_reference(length: float = 40.0, speed: float = 0.6, half_width: float | None = None) -> PathReference:
@@ -26,7 +25,7 @@ def straight_reference(length: float = 40.0, speed: float = 0.6, half_width: flo
     return PathReference.from_arrays(np.stack([s, np.zeros(n)], 1), np.zeros(n), s, np.zeros(n), np.full(n, speed), cl, cr)
 
 
-@pytest.fixture(scope="module", params=SOLVERS)
+@pytest.fixture(scope="module", params=NMPC_SOLVERS)
 def nmpc(request) -> NMPC:
     return NMPC(CFG, VEH, solver=request.param)
 

@@ -22,11 +22,11 @@ import numpy as np
 
 from optnav.models.bicycle import extended_rhs, rk4_step
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.mpc.config import MPCConfig
+from optnav.planners.mpc.config import NMPC_SOLVERS, SOLVERS, MPCConfig
 from optnav.navigators.mpc import make_solver
 from optnav.planners.mpc.receding_horizon import PathReference, RecedingHorizonTracker
 
-BENCH_SOLVERS = ("ipopt", "fatrop", "rti", "rti_gn", "ltv_mpc")
+BENCH_SOLVERS = (*SOLVERS, "ltv_mpc")
 
 
 def synthetic_route(
@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     vehicle = VehicleParams()
     data: dict[str, Any] = {"horizon": args.horizon, "dt": args.dt, "corridor": bool(args.corridor)}
-    if args.solver in ("ipopt", "fatrop", "rti"):
+    if args.solver in NMPC_SOLVERS:
         data["solver"] = args.solver
     for item in args.set:
         path, value = parse_override(item)

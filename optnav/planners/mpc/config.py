@@ -6,17 +6,20 @@ error [m/s], inputs a [m/s²] and δ̇ [rad/s], input rates Δa/Δt [m/s³] and 
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, get_args
 
 from pydantic import Field, model_validator
 
 from optnav.config import Section
 
-SOLVERS = ("ipopt", "fatrop", "rti")
+NMPCSolver = Literal["ipopt", "fatrop", "rti"]  # the CasADi solvers of optnav.planners.mpc.nmpc.NMPC
+Solver = Literal[NMPCSolver, "rti_gn"]  # mpc.solver: an NMPC solver, or one Gauss-Newton QP on OSQP (optnav.planners.mpc.ltv.LTVMPC)
+NMPC_SOLVERS: tuple[str, ...] = get_args(NMPCSolver)
+SOLVERS: tuple[str, ...] = get_args(Solver)
 
 
 class MPCConfig(Section):
-    solver: Literal["ipopt", "fatrop", "rti", "rti_gn"] = Field(
+    solver: Solver = Field(
         "fatrop", description="NMPC solver: ipopt | fatrop | rti (CasADi sqpmethod + OSQP, one iteration, exact Hessian) | rti_gn (one Gauss-Newton QP on OSQP about the shifted plan)")
     horizon: int = Field(30, ge=2, le=400, description="prediction steps N")
     dt: float = Field(0.1, gt=0.005, le=2.0, description="prediction step [s]")

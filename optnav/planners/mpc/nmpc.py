@@ -34,7 +34,7 @@ import numpy as np
 
 from optnav.models.bicycle import extended_rhs, rk4_step
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.mpc.config import SOLVERS, MPCConfig
+from optnav.planners.mpc.config import NMPC_SOLVERS, MPCConfig
 from optnav.planners.mpc.receding_horizon import NU, NX, MPCSolution, PlanBounds
 
 NZ = NX + NU  # augmented NLP state
@@ -154,7 +154,7 @@ def _build(cfg: MPCConfig, vehicle: VehicleParams, solver: str, corridor: bool) 
             opts.update(_JIT)
         S = ca.nlpsol("nmpc_rti", "sqpmethod", nlp, opts)
     else:
-        raise ValueError(f"unknown NMPC solver '{solver}'; choose one of {', '.join(SOLVERS)}")
+        raise ValueError(f"unknown NMPC solver '{solver}'; choose one of {', '.join(NMPC_SOLVERS)}")
 
     # bounds, stage-wise in the same order as w
     big = 1e20
@@ -186,8 +186,8 @@ class NMPC:
         self.cfg = cfg
         self.vehicle = vehicle
         self.name = solver or cfg.solver
-        if self.name not in SOLVERS:
-            raise ValueError(f"unknown NMPC solver '{self.name}'; choose one of {', '.join(SOLVERS)}")
+        if self.name not in NMPC_SOLVERS:
+            raise ValueError(f"unknown NMPC solver '{self.name}'; choose one of {', '.join(NMPC_SOLVERS)}")
         self.horizon = cfg.horizon
         self.dt = cfg.dt
         self.corridor = cfg.corridor if corridor is None else corridor

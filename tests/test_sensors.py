@@ -56,7 +56,7 @@ def test_gps_fix_noise_matches_sigma_fix():
 
 
 def test_gps_rate_antenna_offset_and_float_episodes():
-    suite = SensorSuite(gps_cfg(rate_hz=10.0, sigma_fix=0.0, antenna_x=0.5), VEH, GEO, seed=0)
+    suite = SensorSuite(gps_cfg(rate_hz=10.0, sigma_fix=0.0), VEH.model_copy(update={"antenna_x": 0.5}), GEO, seed=0)
     fixes = collect(suite, 40, "gps", yaw=0.0)
     assert [f is not None for f in fixes] == [True, False] * 20  # 10 Hz on a 20 Hz tick
     ex, ey = gps_errors([f for f in fixes if f])
@@ -152,7 +152,7 @@ def test_encoder_ticks_match_distance_on_no_slip_ground():
     while s.x < 20.0:
         s = w.step(0.4, 0.0, DT)
         enc = suite.read(s)["encoders"] or enc
-    tpr = sc.sensors.encoders.ticks_per_rev
+    tpr = sc.vehicle.encoder_ticks_per_rev
     expected = s.x / (2 * math.pi * sc.vehicle.wheel_radius) * tpr
     assert enc.ticks_left == pytest.approx(expected, rel=0.01)
     assert enc.ticks_right == pytest.approx(expected, rel=0.01)
@@ -172,7 +172,7 @@ def test_encoder_ticks_match_distance_on_no_slip_ground():
 def test_encoders_count_quadrature_ticks():
     cfg = SensorsConfig()
     suite = SensorSuite(cfg, VEH, GEO, seed=0)
-    tpr = cfg.encoders.ticks_per_rev
+    tpr = VEH.encoder_ticks_per_rev
     e = suite.read(truth(0.0, wl=2 * math.pi * 3.25, wr=-2 * math.pi * 0.5))["encoders"]
     assert e.ticks_left == int(3.25 * tpr) and e.ticks_right == -tpr // 2
 

@@ -1,4 +1,5 @@
-"""Ackermann vehicle parameters: geometry, actuator limits and servo lag.
+"""Ackermann vehicle parameters: geometry, actuator limits, servo lag and the sensor mounting
+and resolution the estimator needs (GPS antenna position, encoder resolution).
 
 Angles are configured in degrees (the edge) and exposed in radians (the inside).
 """
@@ -17,6 +18,8 @@ class VehicleParams(Section):
 
     Reference point: rear-axle midpoint. Defaults are a rover sized to drive in the path
     between cotton rows spaced 0.97 m (38 in); the paper does not list its dimensions.
+    The robot facts the navigators' estimator needs live here too (the simulated sensors read
+    them from here): where the GPS antenna sits and how many counts a wheel revolution gives.
     """
 
     wheelbase: float = Field(0.75, gt=0.0, le=10.0, description="L, rear to front axle [m]")
@@ -34,6 +37,8 @@ class VehicleParams(Section):
     min_speed: float = Field(0.0, ge=0.0, le=30.0, description="min commanded forward speed [m/s]")
     max_accel: float = Field(1.0, gt=0.0, le=20.0, description="max acceleration [m/s^2]")
     max_decel: float = Field(2.0, gt=0.0, le=20.0, description="max braking deceleration [m/s^2]")
+    antenna_x: float = Field(0.0, ge=-5.0, le=5.0, description="GPS antenna ahead of the rear axle, on the body x axis [m]")
+    encoder_ticks_per_rev: int = Field(2048, ge=1, le=1_000_000, description="rear-wheel encoders: quadrature counts per wheel revolution")
 
     @model_validator(mode="after")
     def _consistent(self) -> "VehicleParams":

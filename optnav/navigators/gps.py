@@ -82,8 +82,8 @@ class GPSNavigator:
         self.path_field = GlobalPath.from_waypoints(ctx.waypoints, ctx.geo, self.nav.path)
         self.path: GlobalPath | None = None
         sc = self.scenario
-        odo = WheelOdometry(sc.sensors.encoders.ticks_per_rev, self.vehicle.wheel_radius, self.vehicle.track_width, self.vehicle.wheelbase)
-        self.localizer = Localizer(self.ekf_cfg, odo, antenna_x=sc.sensors.gps.antenna_x)
+        odo = WheelOdometry(self.vehicle.encoder_ticks_per_rev, self.vehicle.wheel_radius, self.vehicle.track_width, self.vehicle.wheelbase)
+        self.localizer = Localizer(self.ekf_cfg, odo, antenna_x=self.vehicle.antenna_x)
         self.pp = PurePursuit(self.pp_cfg, self.vehicle)
         self.pid = PID(self.pid_cfg.model_copy(update={"dt": ctx.dt}))
         self.hint: int | None = None

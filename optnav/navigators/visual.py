@@ -144,8 +144,8 @@ def local_odometry(scenario) -> Any:
     from optnav.estimation.odometry import WheelOdometry
 
     v = scenario.vehicle
-    odo = WheelOdometry(scenario.sensors.encoders.ticks_per_rev, v.wheel_radius, v.track_width, v.wheelbase)
-    return Localizer(getattr(scenario, "ekf", None) or EKFConfig(), odo, antenna_x=scenario.sensors.gps.antenna_x)
+    odo = WheelOdometry(v.encoder_ticks_per_rev, v.wheel_radius, v.track_width, v.wheelbase)
+    return Localizer(getattr(scenario, "ekf", None) or EKFConfig(), odo, antenna_x=v.antenna_x)
 
 
 # ------------------------------------------------------------------ the DWA step shared with the hybrid navigator

@@ -82,6 +82,8 @@ class Outage(Section):
 
 
 class GPSConfig(Section):
+    """RTK-GPS receiver; where its antenna sits is a robot fact, ``vehicle.antenna_x``."""
+
     rate_hz: float = Field(10.0, gt=0.0, le=100.0, description="fix rate [Hz]")
     sigma_fix: float = Field(0.015, ge=0.0, le=10.0, description="noise std per horizontal axis (east, north) with RTK fix [m]")
     sigma_float: float = Field(0.25, ge=0.0, le=50.0, description="noise std per horizontal axis with RTK float [m]")
@@ -91,7 +93,6 @@ class GPSConfig(Section):
     multipath_magnitude: float = Field(2.0, ge=0.0, le=100.0, description="jump size [m]")
     multipath_duration: float = Field(1.0, ge=0.0, le=60.0, description="jump length [s]")
     outages: tuple[Outage, ...] = Field((), description="scheduled outages")
-    antenna_x: float = Field(0.0, ge=-5.0, le=5.0, description="antenna ahead of the rear axle [m]")
     nan_probability: float = Field(0.0, ge=0.0, le=1.0, description="chance that a fix is reported as NaN (receiver glitch; consumers must drop it)")
     correlated_sigma: float = Field(0.0, ge=0.0, le=10.0, description="std per axis of the slowly wandering (first-order Gauss-Markov) error added to every fix [m]; 0 = off")
     correlated_tau: float = Field(60.0, gt=0.0, le=86400.0, description="correlation time of the wandering error [s]")
@@ -109,7 +110,8 @@ class IMUConfig(Section):
 
 
 class EncoderConfig(Section):
-    ticks_per_rev: int = Field(2048, ge=1, le=1_000_000, description="quadrature counts per wheel revolution")
+    """Rear-wheel encoders; their resolution is a robot fact, ``vehicle.encoder_ticks_per_rev``."""
+
     rate_hz: float = Field(20.0, gt=0.0, le=1000.0, description="output rate [Hz]")
 
 

@@ -4,7 +4,7 @@ Every sensor draws from its own ``np.random.Generator`` (children of one
 ``SeedSequence(seed)``, in a fixed order), so enabling or re-configuring one sensor never
 changes another's noise.
 
-* **RTK-GPS** (``cfg.gps``): antenna ``antenna_x`` ahead of the rear-axle midpoint, reported
+* **RTK-GPS** (``cfg.gps``): antenna ``vehicle.antenna_x`` ahead of the rear-axle midpoint, reported
   as latitude/longitude through :meth:`optnav.geo.GeoReference.to_latlon` (pyproj). Noise is
   per axis (east, north): σ = ``sigma_fix`` with an RTK fix (quality 4). RTK float (quality 5)
   comes in Markov episodes (entered with ``float_probability`` per second, mean length
@@ -24,7 +24,7 @@ changes another's noise.
   body accelerations x/y (``TrueState.ax, ay``) the same way, plus gravity through the chassis
   tilt when ``tilt_gravity``; compass heading = yaw + ``heading_bias_deg`` + white noise, wrapped to (−π, π].
 * **Encoders** (``cfg.encoders``): accumulated quadrature counts of the rear wheels,
-  floor(angle / 2π · ticks_per_rev), from the world's wheel rotation angles — which include
+  floor(angle / 2π · ``vehicle.encoder_ticks_per_rev``), from the world's wheel rotation angles — which include
   tyre slip, so wheel spin shows up as extra ticks.
 
 Each sensor emits at its own rate: :meth:`SensorSuite.read` returns a reading for a sensor
@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from optnav.messages import FIX_FLOAT, FIX_RTK, EncoderReading, GPSFix, IMUReading, TrueState
+from optnav.models.vehicle import VehicleParams
 from optnav.sim2d.config import IMUConfig, SensorsConfig
 from optnav.sim2d.terrain import GRAVITY
 
@@ -132,7 +133,7 @@ class SensorSuite:
     ``multipath_events``; :meth:`counters` returns them as a dict.
     """
 
-    def __init__(self, cfg: SensorsConfig, vehicle: Any, geo: Any, seed: int) -> None:
+    def __init__(self, cfg: SensorsConfig, vehicle: VehicleParams, geo: Any, seed: int) -> None:
         self.cfg = cfg
         self.vehicle = vehicle
         self.geo = geo
@@ -160,7 +161,7 @@ class SensorSuite:
         self.imu1 = _IMU(cfg.imu1, rng_imu1)
         self.imu2 = _IMU(cfg.imu2, rng_imu2) if cfg.imu2_enabled else None
         self._enc_sched = _Schedule(cfg.encoders.rate_hz)
-        self._ticks_per_rad = cfg.encoders.ticks_per_rev / _TWO_PI
+        self._ticks_per_rad = vehicle.encoder_ticks_per_rev / _TWO_PI
         del rng_enc  # encoders are noise-free counters; the stream is reserved so others stay put
         self.gps_fixes = 0
         self.gps_outage_ticks = 0
@@ -213,8 +214,9 @@ class SensorSuite:
                 self.gps_outage_ticks += 1
                 return None
         c, sn = math.cos(s.yaw), math.sin(s.yaw)
-        x = s.x + g.antenna_x * c
-        y = s.y + g.antenna_x * sn
+        a = self.vehicle.antenna_x
+        x = s.x + a * c
+        y = s.y + a * sn
         if self._floating:
             sigma = g.sigma_float
             x += self._float_offset[0] + 0.6 * sigma * n0

@@ -40,6 +40,20 @@ def test_planners_and_estimation_import_without_the_simulator():
     assert r.returncode == 0, r.stdout + r.stderr
 
 
+def test_navigators_take_the_robot_facts_from_the_vehicle():
+    from optnav.navigators.common import make_localizer, speed_pid
+    from optnav.scenario import load_scenario
+
+    sc = load_scenario("paper-gps", ["vehicle.antenna_x=0.3", "vehicle.encoder_ticks_per_rev=1024"])
+    loc = make_localizer(sc)
+    assert loc.antenna_x == 0.3 and loc.odometry.ticks_per_rev == 1024
+    pid = speed_pid(sc.pid, 0.1, i_band=0.7)
+    assert pid.cfg.dt == 0.1 and pid.cfg.i_band == 0.7 and pid.cfg.kp == sc.pid.kp
+    for old in ("sensors.gps.antenna_x=0.3", "sensors.encoders.ticks_per_rev=1024"):
+        with pytest.raises(ConfigError, match="unknown key"):
+            load_scenario("paper-gps", [old])
+
+
 @pytest.fixture(scope="module")
 def recording():
     from optnav.experiments.gps_trials import record

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from optnav.config import deep_merge
-from optnav.navigators.visual import PathMemory, SeenPath, carry, from_frame, to_frame
+from optnav.navigators.common import PathMemory, SeenPath, carry, from_frame, to_frame
 from optnav.scenario import builtin_dict, scenario_from_dict
 
 pose_st = st.tuples(st.floats(-50, 50), st.floats(-50, 50), st.floats(-math.pi, math.pi))

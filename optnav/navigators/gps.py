@@ -24,11 +24,10 @@ from typing import Literal
 from pydantic import Field
 
 from optnav.config import ConfigError, Section
-from optnav.estimation.localizer import Localizer
-from optnav.estimation.odometry import WheelOdometry
 from optnav.messages import Action, EpisodeContext, Observation
+from optnav.navigators.common import gps_counts, make_localizer, speed_pid
 from optnav.planners.global_path import GlobalPath, GlobalPathConfig
-from optnav.planners.pid import PID, PIDConfig
+from optnav.planners.pid import PIDConfig
 from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig
 
 INFO_KEYS = (
@@ -59,14 +58,9 @@ class GPSNavigator:
     def __init__(self, scenario) -> None:
         self.scenario = scenario
         self.vehicle = scenario.vehicle
-        self.nav: NavigationConfig = getattr(scenario, "navigation", None) or NavigationConfig()
-        self.pp_cfg: PurePursuitConfig = getattr(scenario, "pure_pursuit", None) or PurePursuitConfig()
-        self.pid_cfg: PIDConfig = getattr(scenario, "pid", None) or PIDConfig()
-        self.ekf_cfg = getattr(scenario, "ekf", None)
-        if self.ekf_cfg is None:
-            from optnav.estimation.config import EKFConfig
-
-            self.ekf_cfg = EKFConfig()
+        self.nav: NavigationConfig = scenario.navigation
+        self.pp_cfg: PurePursuitConfig = scenario.pure_pursuit
+        self.pid_cfg: PIDConfig = scenario.pid
 
     # ------------------------------------------------------------------ protocol
 
@@ -81,11 +75,9 @@ class GPSNavigator:
         # built now in the field frame so a bad recording is refused before the robot moves
         self.path_field = GlobalPath.from_waypoints(ctx.waypoints, ctx.geo, self.nav.path)
         self.path: GlobalPath | None = None
-        sc = self.scenario
-        odo = WheelOdometry(self.vehicle.encoder_ticks_per_rev, self.vehicle.wheel_radius, self.vehicle.track_width, self.vehicle.wheelbase)
-        self.localizer = Localizer(self.ekf_cfg, odo, antenna_x=self.vehicle.antenna_x)
+        self.localizer = make_localizer(self.scenario)
         self.pp = PurePursuit(self.pp_cfg, self.vehicle)
-        self.pid = PID(self.pid_cfg.model_copy(update={"dt": ctx.dt}))
+        self.pid = speed_pid(self.pid_cfg, ctx.dt)
         self.hint: int | None = None
         self._enc_speed = 0.0
 
@@ -94,12 +86,7 @@ class GPSNavigator:
         loc.step(obs.t, obs.gps, obs.imu1, obs.imu2, obs.encoders)
         if loc.last_odom is not None:
             self._enc_speed = loc.last_odom.speed
-        c = loc.counters
-        counts = {
-            "gps_fused": float(c.gps_fused),
-            "gps_rejected": float(c.gps_rejected),
-            "gps_dropped": float(c.gps_dropped_nan + c.gps_dropped_quality),
-        }
+        counts = gps_counts(loc)
         if not loc.ready:
             info = {k: math.nan for k in INFO_KEYS}
             info.update(counts)

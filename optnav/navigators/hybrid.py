@@ -23,14 +23,15 @@ the mode's code (:data:`MODES`) each tick.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 from pydantic import Field
 
 from optnav.config import Section
 from optnav.messages import Action, EpisodeContext, Observation
-from optnav.navigators.visual import DWA_INFO_KEYS, DWAStep, PathMemory, SeenPath, make_perception, to_frame
+from optnav.navigators.common import DWA_INFO_KEYS, DWAStep, PathMemory, SeenPath, make_perception, speed_pid, to_frame
+from optnav.navigators.gps import GPSNavigator
+from optnav.planners.pure_pursuit import PurePursuit
 
 MODES = {"wait": 0.0, "gps": 1.0, "dwa": 2.0, "vision": 3.0, "stop": 4.0}
 
@@ -77,20 +78,15 @@ class HybridNavigator:
     needs_camera = True
 
     def __init__(self, scenario) -> None:
-        from optnav.navigators.gps import GPSNavigator
-        from optnav.planners.pid import PID, PIDConfig
-
         self.scenario = scenario
-        self.cfg: HybridConfig = getattr(scenario, "hybrid", None) or HybridConfig()
+        self.cfg: HybridConfig = scenario.hybrid
         self.gps = GPSNavigator(scenario)
         self.perceive = make_perception(scenario)
         self.step_dwa = DWAStep(scenario)
         self.step_dwa.warm_up()
         self.goal_distance = float(scenario.perception.goal_distance)
-        self._pid_cls, self._pid_cfg = PID, getattr(scenario, "pid", None) or PIDConfig()
-        self.path_width = self.cfg.path_width or float(getattr(getattr(scenario, "field", None), "row_spacing", 0.97))
-        visual = getattr(scenario, "visual", None)
-        self.memory_s = visual.memory if visual is not None else 0.35
+        self.path_width = self.cfg.path_width or float(scenario.field.row_spacing)
+        self.memory_s = scenario.visual.memory
 
     @property
     def waypoints(self):  # not a recorder
@@ -99,7 +95,7 @@ class HybridNavigator:
     def reset(self, ctx: EpisodeContext) -> None:
         self.gps.reset(ctx)
         self.dt = ctx.dt
-        self.pid = self._pid_cls(self._pid_cfg.model_copy(update={"dt": ctx.dt}))
+        self.pid = speed_pid(self.scenario.pid, ctx.dt)
         self.memory = PathMemory(self.memory_s)
         self.step_dwa.reset()
         self.mode = "wait"
@@ -113,8 +109,6 @@ class HybridNavigator:
         self.max_dsteer = ctx.scenario.vehicle.max_steer_rate * ctx.dt
         self.slow_since: float | None = None
         self.blocked_until = -math.inf
-        from optnav.planners.pure_pursuit import PurePursuit
-
         self.pp = PurePursuit(self.gps.pp_cfg, ctx.scenario.vehicle)
 
     # ------------------------------------------------------------------ helpers
@@ -138,7 +132,7 @@ class HybridNavigator:
 
     def _plausible(self) -> tuple[bool, str]:
         """Is the newest seen path as wide as the rows are apart (a segmenter fooled by weeds is not)?"""
-        w = float(getattr(self.memory.last.result, "width", math.nan))
+        w = float(self.memory.last.result.width)
         if math.isfinite(w) and abs(w - self.path_width) > self.cfg.max_width_error:
             return False, f"seen path {w:.2f} m wide, expected {self.path_width:.2f} m"
         return True, ""
@@ -230,12 +224,10 @@ class HybridNavigator:
             info["mode"] = MODES["wait"]
             return Action(motor=0.0, steer=0.0, info=info, events=tuple(events))
 
-        from optnav.estimation.ekf import V
-
         t = obs.t
         pose_local = loc.local.pose
         pose = loc.pose
-        v_est = float(loc.global_.x[V])
+        v_est = loc.speed
         gps_ok = self._gps_health(t)
         vis_ok, vis_reason = self._vision_state(obs, pose_local)
         info.update(gps_age=min(t - self.last_fix_t, 1e3), perc_age=min(self.memory.age(t), 1e3), perc_ok=float(vis_ok))

@@ -30,8 +30,9 @@ import numpy as np
 
 from optnav.config import ConfigError
 from optnav.messages import Action, EpisodeContext, Observation
+from optnav.navigators.common import gps_counts, speed_pid
 from optnav.planners.mpc.config import MPCConfig
-from optnav.planners.pid import PID, PIDConfig
+from optnav.planners.pid import PIDConfig
 from optnav.planners.pure_pursuit import PurePursuitConfig
 from optnav.planners.mpc.receding_horizon import PathReference, RecedingHorizonTracker
 
@@ -97,9 +98,9 @@ class MPCNavigator:
     def __init__(self, scenario: Any, method: str = "nmpc") -> None:
         self.scenario = scenario
         self.vehicle = scenario.vehicle
-        self.cfg: MPCConfig = getattr(scenario, "mpc", None) or MPCConfig()
-        self.pp_cfg: PurePursuitConfig = getattr(scenario, "pure_pursuit", None) or PurePursuitConfig()
-        self.pid_cfg: PIDConfig = getattr(scenario, "pid", None) or PIDConfig()
+        self.cfg: MPCConfig = scenario.mpc
+        self.pp_cfg: PurePursuitConfig = scenario.pure_pursuit
+        self.pid_cfg: PIDConfig = scenario.pid
         self.method = method
         if method not in ("nmpc", "ltv_mpc"):
             raise ConfigError(f"MPC method '{method}': choose 'nmpc' or 'ltv_mpc'")
@@ -109,7 +110,7 @@ class MPCNavigator:
 
     # ------------------------------------------------------------------ reference
     def _reference(self, xy: np.ndarray, yaw: np.ndarray, s: np.ndarray, curvature: np.ndarray,
-                   speed: np.ndarray | None, is_turn: np.ndarray | None, row_spacing: float | None) -> PathReference:
+                   speed: np.ndarray | None, is_turn: np.ndarray | None, row_spacing: float) -> PathReference:
         v = self.vehicle
         if speed is None:
             speed = speed_profile(s, curvature, v.wheelbase, self.pp_cfg, min(self.cfg.v_max, v.max_speed),
@@ -117,7 +118,7 @@ class MPCNavigator:
         if is_turn is None:
             is_turn = turn_mask_from_curvature(s, curvature)
         cl = cr = None
-        if self.cfg.corridor and row_spacing is not None:
+        if self.cfg.corridor:
             half = 0.5 * row_spacing
             cl, cr = np.where(is_turn, np.inf, half), np.where(is_turn, -np.inf, -half)
         return PathReference.from_arrays(xy, yaw, s, curvature, speed, cl, cr, is_turn)
@@ -136,13 +137,13 @@ class MPCNavigator:
         band = self.pid_cfg.i_band
         if self.cfg.output == "pid":
             band = max(band, PID_BAND_MARGIN * (self.cfg.speed_reanchor + self.vehicle.max_accel * ctx.dt))
-        self.pid = PID(self.pid_cfg.model_copy(update={"dt": ctx.dt, "i_band": band}))
+        self.pid = speed_pid(self.pid_cfg, ctx.dt, i_band=band)
         self.steer_est = 0.0
         self.steer_cmd = 0.0
         self.v_set: float | None = None
         self._stopped_ticks = 0
         self._stall_ticks = 0
-        self._row_spacing = getattr(getattr(self.scenario, "field", None), "row_spacing", None)
+        self._row_spacing = self.scenario.field.row_spacing
         self._end_tol = 0.3
         self.gps = None
         if self.cfg.localization == "ekf":
@@ -176,9 +177,7 @@ class MPCNavigator:
         if self.gps is not None:
             loc = self.gps.localizer
             loc.step(obs.t, obs.gps, obs.imu1, obs.imu2, obs.encoders)
-            c = loc.counters
-            info.update({"gps_fused": float(c.gps_fused), "gps_rejected": float(c.gps_rejected),
-                         "gps_dropped": float(c.gps_dropped_nan + c.gps_dropped_quality)})
+            info.update(gps_counts(loc))
             if not loc.ready:
                 self.pid.reset()
                 info["v_target"] = 0.0

@@ -44,9 +44,9 @@ class ReferenceDriver:
     name = "reference"
     needs_camera = False
 
-    def __init__(self, scenario, cfg: ReferenceDriverConfig | None = None) -> None:
+    def __init__(self, scenario) -> None:
         self.scenario = scenario
-        self.cfg = cfg or getattr(scenario, "reference", None) or ReferenceDriverConfig()
+        self.cfg: ReferenceDriverConfig = scenario.reference
         self.vehicle = scenario.vehicle
         v_max = float(self.vehicle.max_speed)
         pp_cfg = PurePursuitConfig(

@@ -93,11 +93,6 @@ class NavSatTransform:
             return float(lat), float(lon)
         return lat, lon
 
-    def world_yaw_to_true(self, yaw_world: float) -> float:
-        """World-frame yaw → true (ENU) yaw at the datum [rad]."""
-        a = yaw_world - self.theta - self.convergence
-        return math.atan2(math.sin(a), math.cos(a))
-
     def pose_to(self, frame: Any, pose: Any) -> np.ndarray:
         """World pose (x, y, yaw) → the same pose in another lat/lon-anchored ``frame``
         (anything with ``to_local(lat, lon)``, e.g. the field's GeoReference). The yaw is

@@ -70,11 +70,6 @@ class VehicleParams(Section):
         """Smallest turning radius of the rear-axle midpoint, R = L / tan δ_max [m]."""
         return turning_radius(self.wheelbase, self.max_steer)
 
-    @property
-    def max_curvature(self) -> float:
-        """Largest path curvature κ = tan δ_max / L [1/m]."""
-        return math.tan(self.max_steer) / self.wheelbase
-
 
 def turning_radius(wheelbase: float, steer: float) -> float:
     """R = L / tan δ of the rear-axle midpoint [m]; ``inf`` for δ = 0."""

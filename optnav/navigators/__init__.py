@@ -25,10 +25,6 @@ CONTROLLERS: dict[str, str] = {
 }
 
 
-def controller_names() -> list[str]:
-    return sorted(CONTROLLERS)
-
-
 def resolve(table: dict[str, str], name: str, what: str) -> Any:
     """Import ``table[name]`` ("module:attr"); unknown names and missing modules are ConfigErrors."""
     if name not in table:

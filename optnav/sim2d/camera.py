@@ -123,7 +123,7 @@ class SyntheticCamera:
         self._weed_col = np.clip(np.array([80, 125, 50])[None, :] + rng.normal(0, 14, (weeds.shape[0], 3)), 1, 255)
         lines = np.asarray(field.row_lines, dtype=float)
         self._lines = lines
-        rd = np.asarray(getattr(field, "row_direction", (1.0, 0.0)), dtype=float)
+        rd = np.asarray(field.row_direction, dtype=float)
         self._row_dir = rd / np.linalg.norm(rd)
         s_all = lines.reshape(-1, 2) @ self._row_dir
         self._row_s = (float(s_all.min()), float(s_all.max()))
@@ -138,10 +138,9 @@ class SyntheticCamera:
     def from_scenario(cls, scenario, field, seed: int | None = None) -> "SyntheticCamera":
         """Camera for an episode: ``scenario.camera`` geometry and rate, the crop's growth stage
         from ``scenario.field.growth_days``, the robot's footprint for its shadow."""
-        growth = getattr(scenario.field, "growth_days", Conditions.growth_days)
         v = scenario.vehicle
         cam = cls(field, scenario.camera, seed=scenario.seed if seed is None else seed,
-                  conditions=Conditions(growth_days=growth),
+                  conditions=Conditions(growth_days=scenario.field.growth_days),
                   robot_length=v.length, robot_width=v.width, robot_rear=v.rear_overhang)
         cam.rate_hz = float(scenario.camera.rate_hz)
         return cam

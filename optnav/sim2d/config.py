@@ -4,7 +4,7 @@ rear-wheel encoders) and the rough ground (seeded, spatially correlated) with gu
 
 from __future__ import annotations
 
-from pydantic import Field, model_validator
+from pydantic import Field
 
 from optnav.config import Section
 
@@ -54,10 +54,6 @@ class RouteConfig(Section):
     speed: float = Field(0.8, gt=0.0, le=10.0, description="reference driver speed in rows [m/s]")
     turn_speed: float = Field(0.5, gt=0.0, le=10.0, description="reference driver speed in turns [m/s]")
     resolution: float = Field(0.03, gt=0.001, le=1.0, description="route sample spacing [m] (paper: 3 cm)")
-
-    @model_validator(mode="after")
-    def _speeds(self) -> "RouteConfig":
-        return self
 
 
 class PhysicsConfig(Section):

@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field as dc_field
-from typing import Protocol, Sequence
+from typing import Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -75,12 +75,6 @@ def turn_depth(d: float, radius: float) -> float:
 
 
 # ------------------------------------------------------------------------ primitives
-class _Prim(Protocol):
-    length: float
-
-    def eval(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
-
-
 @dataclass(frozen=True)
 class _Line:
     p0: np.ndarray
@@ -225,10 +219,6 @@ class Route:
         yaw = self.yaw[idx]
         lat = -np.sin(yaw) * rel[..., 0] + np.cos(yaw) * rel[..., 1]
         return idx, lat
-
-    def row_mask(self, path: int) -> np.ndarray:
-        """Bool (N,) of the samples on path ``path``'s row segment."""
-        return self.path_index == path
 
 
 def check_layout(field_cfg: FieldConfig, route_cfg: RouteConfig, vehicle=None) -> list[int]:

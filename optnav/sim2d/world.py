@@ -66,7 +66,6 @@ from optnav.sim2d.terrain import GRAVITY, Terrain
 
 WHEEL, CHASSIS, PLANT = 1, 2, 3
 _SHAPE_STEER_STEP = math.radians(1.0)  # re-turn the front tyre footprints after this much steering
-WHEEL_NAMES = ("rear_left", "rear_right", "front_left", "front_right")
 
 
 class World:

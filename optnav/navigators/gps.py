@@ -26,6 +26,7 @@ from pydantic import Field
 from optnav.config import ConfigError, Section
 from optnav.estimation.localizer import Localizer
 from optnav.estimation.odometry import WheelOdometry
+from optnav.geometry import wrap_angle
 from optnav.messages import Action, EpisodeContext, Observation
 from optnav.planners.global_path import GlobalPath, GlobalPathConfig
 from optnav.planners.pid import PID, PIDConfig
@@ -125,7 +126,7 @@ class GPSNavigator:
             "est_y": float(est[1]),
             "est_yaw": float(est[2]),
             "est_err_m": math.hypot(est[0] - tr.x, est[1] - tr.y),
-            "est_yaw_err": abs(math.remainder(est[2] - tr.yaw, 2.0 * math.pi)),
+            "est_yaw_err": abs(wrap_angle(est[2] - tr.yaw)),
             "est_sigma_m": loc.global_.position_sigma,
             "v_est": float(v_est),
             "v_target": float(out.speed),

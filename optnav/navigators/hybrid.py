@@ -29,6 +29,7 @@ import numpy as np
 from pydantic import Field
 
 from optnav.config import Section
+from optnav.geometry import wrap_angle
 from optnav.messages import Action, EpisodeContext, Observation
 from optnav.navigators.visual import DWA_INFO_KEYS, DWAStep, PathMemory, SeenPath, make_perception, to_frame
 
@@ -154,7 +155,7 @@ class HybridNavigator:
         foot = path.point_at(s)
         path_y = float(to_frame(pose, foot[None])[0, 1])
         gap = abs(float(res.lateral_offset) - path_y)
-        dh = abs(math.remainder(float(path.heading_at(s)) - float(pose[2]) - float(res.heading_error), 2 * math.pi))
+        dh = abs(wrap_angle(float(path.heading_at(s)) - float(pose[2]) - float(res.heading_error)))
         info.update(vision_gap_m=gap, vision_gap_deg=math.degrees(dh))
         if self.mode in ("dwa", "vision"):
             # in a row the camera is trusted over the recording (which can bend near row ends
@@ -193,7 +194,7 @@ class HybridNavigator:
         """Robot heading vs the GPS path heading at ``s`` within ``entry_heading_deg``? (and the gap [deg])."""
         if not math.isfinite(s):
             return False, math.nan
-        dh = abs(math.degrees(math.remainder(float(self.gps.path.heading_at(s)) - float(pose[2]), 2 * math.pi)))
+        dh = abs(math.degrees(wrap_angle(float(self.gps.path.heading_at(s)) - float(pose[2]))))
         return dh <= self.cfg.entry_heading_deg, dh
 
     def _bounded_goal(self, goal: np.ndarray, pose_local: np.ndarray) -> np.ndarray:

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from optnav.config import ConfigError
+from optnav.geometry import wrap_angle
 from optnav.messages import Action, EpisodeContext, Observation
 from optnav.planners.mpc.config import MPCConfig
 from optnav.planners.pid import PID, PIDConfig
@@ -220,7 +221,7 @@ class MPCNavigator:
         info.update({
             "est_x": float(est[0]), "est_y": float(est[1]), "est_yaw": float(est[2]),
             "est_err_m": math.hypot(est[0] - tr.x, est[1] - tr.y),
-            "est_yaw_err": abs(math.remainder(float(est[2]) - tr.yaw, 2.0 * math.pi)),
+            "est_yaw_err": abs(wrap_angle(float(est[2]) - tr.yaw)),
             "v_est": v_meas, "steer_est": self.steer_est, "v_target": cmd.speed, "steer_target": cmd.steer,
             "accel_plan": cmd.accel, "path_s": cmd.s, "path_lateral": cmd.lateral,
             "mpc_solve_ms": 1e3 * cmd.solve_time, "mpc_source": SOURCE_CODE[cmd.source],

@@ -47,6 +47,7 @@ from scipy.spatial import cKDTree
 
 from optnav.config import ConfigError, Section
 from optnav.geo import utm_crs_for
+from optnav.geometry import wrap_angle
 
 
 class GlobalPathConfig(Section):
@@ -84,11 +85,6 @@ class Projection:
     point: np.ndarray  # foot point (2,) [m]
     lateral: float  # signed lateral error, + = point is left of the path [m]
     heading: float  # path heading at the foot point [rad]
-
-
-def wrap_angle(a: Any) -> Any:
-    """Wrap to (−π, π]."""
-    return np.arctan2(np.sin(a), np.cos(a))
 
 
 # ----------------------------------------------------------------------------- file readers

@@ -53,6 +53,7 @@ from scipy.spatial import cKDTree
 
 from optnav.config import ConfigError
 from optnav.geo import GeoReference
+from optnav.geometry import wrap_angle
 from optnav.sim2d.field import Field, field_geometry
 from optnav.sim2d.config import FieldConfig, RouteConfig
 
@@ -133,7 +134,7 @@ def _turn_prims(exit_xy, exit_yaw, entry_xy, entry_yaw, radius) -> tuple[list, s
     c, s = math.cos(exit_yaw), math.sin(exit_yaw)
     rel = np.asarray(entry_xy, float) - np.asarray(exit_xy, float)
     u, v = rel[0] * c + rel[1] * s, -rel[0] * s + rel[1] * c
-    dyaw = math.remainder(entry_yaw - exit_yaw - math.pi, 2.0 * math.pi)
+    dyaw = wrap_angle(entry_yaw - exit_yaw - math.pi)
     if abs(u) > 1e-3 or abs(dyaw) > 1e-6 or abs(v) < 1e-6:
         raise ValueError(f"headland turn needs opposite poses on one row-end line (u={u:.4g}, dyaw={dyaw:.3g}, v={v:.4g})")
     d, sig = abs(v), math.copysign(1.0, v)

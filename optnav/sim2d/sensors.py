@@ -38,18 +38,12 @@ from typing import Any
 
 import numpy as np
 
+from optnav.geometry import TWO_PI, wrap_angle
 from optnav.messages import FIX_FLOAT, FIX_RTK, EncoderReading, GPSFix, IMUReading, TrueState
 from optnav.sim2d.config import IMUConfig, SensorsConfig
 from optnav.sim2d.terrain import GRAVITY
 
 _EPS_T = 1e-9  # [s] tolerance in the sample schedule
-_TWO_PI = 2.0 * math.pi
-
-
-def _wrap(a: float) -> float:
-    """Angle to (−π, π]."""
-    return a - _TWO_PI * math.floor((a + math.pi) / _TWO_PI)
-
 
 class _Schedule:
     """Sample times k / rate; due once per call when the next sample time has passed."""
@@ -120,7 +114,7 @@ class _IMU:
             gyro_z=s.yaw_rate + self.gyro_bias + self._gs * n0,
             accel_x=ax + self.accel_bias[0] + self._as * n1,
             accel_y=ay + self.accel_bias[1] + self._as * n2,
-            heading=_wrap(s.yaw + self.heading_offset + self._hs * n3),
+            heading=wrap_angle(s.yaw + self.heading_offset + self._hs * n3),
         )
 
 
@@ -160,7 +154,7 @@ class SensorSuite:
         self.imu1 = _IMU(cfg.imu1, rng_imu1)
         self.imu2 = _IMU(cfg.imu2, rng_imu2) if cfg.imu2_enabled else None
         self._enc_sched = _Schedule(cfg.encoders.rate_hz)
-        self._ticks_per_rad = cfg.encoders.ticks_per_rev / _TWO_PI
+        self._ticks_per_rad = cfg.encoders.ticks_per_rev / TWO_PI
         del rng_enc  # encoders are noise-free counters; the stream is reserved so others stay put
         self.gps_fixes = 0
         self.gps_outage_ticks = 0
@@ -205,7 +199,7 @@ class SensorSuite:
             self._float_offset = (0.8 * g.sigma_float * n2, 0.8 * g.sigma_float * n3)
         if u1 < self._p_multipath and t >= self._multipath_until:
             self.multipath_events += 1
-            ang = _TWO_PI * u2
+            ang = TWO_PI * u2
             self._multipath_jump = (g.multipath_magnitude * math.cos(ang), g.multipath_magnitude * math.sin(ang))
             self._multipath_until = t + g.multipath_duration
         for start, end in self._outages:

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from optnav.geometry import wrap_angle
 from optnav.models.vehicle import VehicleParams
 from optnav.planners.dwa.planner import Footprint, distance_field, grid_fractions, window_bounds
 from optnav.planners.dwa.config import DWAConfig
@@ -118,7 +119,7 @@ def reference_evaluate(
                     free_dist = max(j - 1, 0) * ds  # arc length to the last sample known to be free
             ex, ey, eth = arc_pose(v * cfg.horizon, kappa)
             err = math.atan2(gy - ey, gx - ex) - eth
-            err = abs(math.atan2(math.sin(err), math.cos(err)))
+            err = abs(wrap_angle(err))
             rows.append(dict(
                 v=v, steer=steer, omega=v * kappa, clearance=clear, free_dist=free_dist,
                 admissible=v * v <= 2.0 * vehicle.max_decel * free_dist,

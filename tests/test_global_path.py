@@ -185,7 +185,7 @@ def test_windowed_nearest_does_not_jump_to_the_parallel_row():
     leg2 = np.column_stack([np.arange(10, 0, -0.08), np.full(125, 0.97)])
     p = GlobalPath.from_xy(np.vstack([leg1, turn, leg2]), EXACT)
     q = np.array([5.0, 0.55])  # drifted 55 cm towards the return leg while on leg 1
-    hint = p.nearest_index([4.9, 0.0])
+    hint = p.project([4.9, 0.0]).index
     assert p.project(q).s > 10.0  # global search: matched to the return leg
     pr = p.project(q, hint=hint)
     assert pr.s == pytest.approx(5.0, abs=0.01)
@@ -203,4 +203,4 @@ def test_lateral_error_on_a_rotated_line_is_the_offset(x, y, heading):
     pr = p.project(q)
     assert pr.lateral == pytest.approx(y, abs=1e-6)
     assert pr.s == pytest.approx(x, abs=1e-6)
-    assert p.lateral_errors(q[None])[0] == pytest.approx(abs(y), abs=1e-6)
+    assert p.distance(q[None])[0] == pytest.approx(abs(y), abs=1e-6)

@@ -25,17 +25,17 @@ Pipeline (:meth:`GlobalPath.from_latlon`; the file readers end there too):
    1/σ² of its fix quality so RTK-float stretches barely pull the path), re-parametrised by
    arc length and resampled every ``resolution`` metres (paper: 3 cm).
 
-Queries (world frame, metres, radians; left of the path is positive lateral error):
-nearest point (KD-tree, or a window around the previous index so the match cannot jump to
-a parallel row), projection with arc length and signed lateral error, heading error,
-curvature, and the look-ahead point l_d further along the path.
+Queries (world frame, metres, radians; left of the path is positive lateral error) are those
+of every :class:`optnav.geometry.Path`: projection (foot point, arc length, signed lateral
+error; tracked within ``window_back``/``window_ahead`` of the previous match so it cannot
+jump to a parallel row), heading error, curvature, and the look-ahead point l_d further on.
 """
 
 from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -43,11 +43,11 @@ import numpy as np
 from pydantic import Field
 from pyproj import CRS, Transformer
 from scipy.interpolate import CubicSpline, make_smoothing_spline
-from scipy.spatial import cKDTree
 
 from optnav.config import ConfigError, Section
 from optnav.geo import utm_crs_for
-from optnav.geometry import wrap_angle
+from optnav import geometry
+from optnav.geometry import arc_length
 
 
 class GlobalPathConfig(Section):
@@ -74,17 +74,6 @@ class GlobalPathConfig(Section):
 
 class LocalFrame(Protocol):
     def to_local(self, lat: Any, lon: Any) -> tuple[Any, Any]: ...
-
-
-@dataclass(frozen=True)
-class Projection:
-    """Where a point lies relative to the path."""
-
-    index: int  # nearest resampled point
-    s: float  # arc length of the foot point [m]
-    point: np.ndarray  # foot point (2,) [m]
-    lateral: float  # signed lateral error, + = point is left of the path [m]
-    heading: float  # path heading at the foot point [rad]
 
 
 # ----------------------------------------------------------------------------- file readers
@@ -145,39 +134,27 @@ def _thin(xy: np.ndarray, min_spacing: float) -> np.ndarray:
 # ----------------------------------------------------------------------------- the path
 
 
-class GlobalPath:
+@dataclass(frozen=True, eq=False, kw_only=True)
+class GlobalPath(geometry.Path):
     """A smooth path resampled at uniform arc length; build with a ``from_*`` constructor.
 
-    Attributes: ``xy (N, 2)`` [m] in the local frame, ``s (N,)`` arc length [m], ``yaw (N,)``
-    tangent heading [rad], ``curvature (N,)`` [1/m], ``length`` [m], ``latlon`` the cleaned
-    fixes (M, 2) [deg] it was fitted to (None when built from x/y), ``utm_crs``.
+    A :class:`optnav.geometry.Path` (``xy (N, 2)`` [m] in the local frame, ``s (N,)`` arc
+    length [m], ``yaw (N,)`` tangent heading [rad], ``curvature (N,)`` [1/m], and its
+    queries) that also keeps where it came from: ``cfg``, ``latlon`` the cleaned fixes
+    (M, 2) [deg] it was fitted to (None when built from x/y), ``fixes_xy`` the same fixes in
+    the local frame [m], ``quality`` their NMEA fix quality (None if unknown), ``utm_crs``.
     """
 
-    def __init__(
-        self,
-        xy: np.ndarray,
-        s: np.ndarray,
-        yaw: np.ndarray,
-        curvature: np.ndarray,
-        cfg: GlobalPathConfig,
-        latlon: np.ndarray | None = None,
-        utm_crs: CRS | None = None,
-        fixes_xy: np.ndarray | None = None,
-    ) -> None:
-        self.xy = xy
-        self.s = s
-        self.yaw = yaw
-        self.curvature = curvature
-        self.cfg = cfg
-        self.latlon = latlon
-        self.utm_crs = utm_crs
-        self.fixes_xy = fixes_xy  # cleaned fixes in the local frame [m]
-        self.quality: np.ndarray | None = None  # NMEA quality of each cleaned fix (None if unknown)
-        self.length = float(s[-1])
-        self._tree = cKDTree(xy)
-        # contiguous columns: np.interp copies strided input, which costs O(N) per query
-        self._x, self._y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
-        self._tx, self._ty = np.cos(yaw), np.sin(yaw)
+    cfg: GlobalPathConfig
+    latlon: np.ndarray | None = None
+    utm_crs: CRS | None = None
+    fixes_xy: np.ndarray | None = None
+    quality: np.ndarray | None = None
+
+    @property
+    def window(self) -> tuple[float, float]:  # type: ignore[override]
+        """Tracking window of :meth:`project` [m]: (``cfg.window_back``, ``cfg.window_ahead``)."""
+        return (self.cfg.window_back, self.cfg.window_ahead)
 
     # ------------------------------------------------------------------ constructors
 
@@ -262,10 +239,7 @@ class GlobalPath:
         x, y = frame.to_local(np.asarray(lat_k), np.asarray(lon_k))
         local = np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
         path = cls._fit(local, cfg, weights)
-        path.latlon = ll
-        path.quality = None if quality is None else q[keep]
-        path.utm_crs = crs
-        return path
+        return replace(path, latlon=ll, quality=None if quality is None else q[keep], utm_crs=crs)
 
     @classmethod
     def from_waypoints_csv(
@@ -341,7 +315,7 @@ class GlobalPath:
 
     @classmethod
     def _fit(cls, pts: np.ndarray, cfg: GlobalPathConfig, weights: np.ndarray | None) -> "GlobalPath":
-        chord = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        chord = arc_length(pts)
         if cfg.smoothing > 0.0:
             # penalised spline: bandwidth b ≈ (λ h)^(1/4) for mean fix spacing h
             h = chord[-1] / (len(chord) - 1)
@@ -360,7 +334,7 @@ class GlobalPath:
 
         # re-parametrise by arc length so the samples are exactly `resolution` apart
         fine = np.linspace(0.0, chord[-1], max(int(chord[-1] / (cfg.resolution / 8.0)), 16) + 1)
-        fine_len = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ev(fine), axis=0).T))])
+        fine_len = arc_length(ev(fine))
         n = max(int(math.floor(fine_len[-1] / cfg.resolution)), 1)
         s = np.arange(n + 1) * cfg.resolution
         if fine_len[-1] - s[-1] > 1e-6:
@@ -371,96 +345,4 @@ class GlobalPath:
         yaw = np.arctan2(d1[:, 1], d1[:, 0])
         speed = np.maximum(np.hypot(d1[:, 0], d1[:, 1]), 1e-12)
         curvature = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / speed**3
-        return cls(xy, s, yaw, curvature, cfg, fixes_xy=pts)
-
-    # ------------------------------------------------------------------ queries
-
-    def __len__(self) -> int:
-        return len(self.s)
-
-    def nearest_index(self, point: Any, hint: int | None = None) -> int:
-        """Index of the resampled point nearest ``point`` (x, y) [m].
-
-        With ``hint`` (the previous match) only the window [s − window_back, s + window_ahead]
-        around it is searched, so the match follows the path instead of jumping to a parallel
-        row or a crossing turn; without it, the whole path (KD-tree).
-        """
-        p = np.asarray(point, dtype=float)[:2]
-        if hint is None:
-            return int(self._tree.query(p)[1])
-        res = self.cfg.resolution
-        lo = max(int(hint) - int(self.cfg.window_back / res) - 1, 0)
-        hi = min(int(hint) + int(self.cfg.window_ahead / res) + 2, len(self.s))
-        seg = self.xy[lo:hi]
-        return lo + int(np.argmin(np.sum((seg - p) ** 2, axis=1)))
-
-    def project(self, point: Any, hint: int | None = None) -> Projection:
-        """Foot point, arc length, signed lateral error (+ left) and path heading for ``point``."""
-        p = np.asarray(point, dtype=float)[:2]
-        i = self.nearest_index(p, hint)
-        best: tuple[float, float, np.ndarray, int] | None = None
-        for a in (i - 1, i):  # the two segments touching the nearest sample
-            if a < 0 or a + 1 >= len(self.s):
-                continue
-            pa, pb = self.xy[a], self.xy[a + 1]
-            d = pb - pa
-            L2 = float(d @ d)
-            t = 0.0 if L2 == 0.0 else min(max(float((p - pa) @ d) / L2, 0.0), 1.0)
-            foot = pa + t * d
-            dist2 = float(np.sum((p - foot) ** 2))
-            if best is None or dist2 < best[0]:
-                best = (dist2, self.s[a] + t * (self.s[a + 1] - self.s[a]), foot, a)
-        if best is None:  # single-point path cannot happen (≥ 2 samples), kept for safety
-            return Projection(i, float(self.s[i]), self.xy[i].copy(), 0.0, float(self.yaw[i]))
-        _, s, foot, a = best
-        heading = float(self.heading_at(s))
-        tangent = np.array([math.cos(heading), math.sin(heading)])
-        r = p - foot
-        lateral = float(tangent[0] * r[1] - tangent[1] * r[0])
-        return Projection(int(i), float(s), foot, lateral, heading)
-
-    def _lerp(self, sq: np.ndarray, *cols: np.ndarray) -> list[np.ndarray]:
-        """Linear interpolation of ``cols`` at arc lengths ``sq`` (clamped). The samples are
-        uniform (``resolution`` apart but the last), so the segment index is O(1), not a search."""
-        i = np.clip(np.floor(sq / self.cfg.resolution).astype(np.int64), 0, len(self.s) - 2)
-        s0, s1 = self.s[i], self.s[i + 1]
-        t = np.clip((sq - s0) / (s1 - s0), 0.0, 1.0)
-        return [c[i] + t * (c[i + 1] - c[i]) for c in cols]
-
-    def point_at(self, s: Any) -> np.ndarray:
-        """Point(s) at arc length ``s`` [m], clamped to [0, length]; (2,) or (K, 2)."""
-        sq = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
-        x, y = self._lerp(sq, self._x, self._y)
-        return np.stack([x, y], axis=-1)
-
-    def heading_at(self, s: Any) -> Any:
-        """Tangent heading at arc length ``s`` [rad] (interpolated without wrap jumps)."""
-        sq = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
-        c, sn = self._lerp(sq, self._tx, self._ty)
-        return np.arctan2(sn, c)
-
-    def curvature_at(self, s: Any) -> Any:
-        """Signed curvature at arc length ``s`` [1/m] (+ = turning left)."""
-        return self._lerp(np.clip(np.asarray(s, dtype=float), 0.0, self.length), self.curvature)[0]
-
-    def heading_error(self, yaw: float, s: float) -> float:
-        """yaw − path heading at s, wrapped to (−π, π] [rad]."""
-        return float(wrap_angle(yaw - self.heading_at(s)))
-
-    def lookahead_point(self, s: float, distance: float) -> np.ndarray:
-        """The path point ``distance`` [m] further along than arc length ``s`` (the end if past it)."""
-        return self.point_at(float(s) + float(distance))
-
-    def lateral_errors(self, points: Any) -> np.ndarray:
-        """Unsigned distance from each of (K, 2) points to the path polyline [m] (vectorized)."""
-        pts = np.atleast_2d(np.asarray(points, dtype=float))
-        _, idx = self._tree.query(pts)
-        out = np.full(len(pts), np.inf)
-        for off in (-1, 0):  # the two segments touching the nearest sample
-            a = np.clip(idx + off, 0, len(self.s) - 2)
-            pa, pb = self.xy[a], self.xy[a + 1]
-            d = pb - pa
-            L2 = np.maximum(np.sum(d * d, axis=1), 1e-18)
-            t = np.clip(np.sum((pts - pa) * d, axis=1) / L2, 0.0, 1.0)
-            out = np.minimum(out, np.hypot(*(pts - (pa + t[:, None] * d)).T))
-        return out
+        return cls(xy=xy, s=s, yaw=yaw, curvature=curvature, cfg=cfg, fixes_xy=pts)

@@ -2,8 +2,9 @@
 
 The desired path is sampled every ``spacing`` = 0.05 m of arc length; at each sample the
 lateral error is the Euclidean distance to the driven path taken as a polyline (distance to
-the nearest segment, not the nearest logged vertex). Samples inherit the route's row/turn
-label so the paper's rows-vs-turns split falls out of the same array.
+the nearest segment, not the nearest logged vertex: :meth:`optnav.geometry.Polyline.distance`).
+Samples inherit the route's row/turn label so the paper's rows-vs-turns split falls out of
+the same array.
 
 All inputs and outputs here are SI (metres); :func:`trajectory_metrics` reports centimetres
 in keys ending ``_cm`` (the edge). Functions take plain arrays so studies can reuse them
@@ -17,7 +18,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+from optnav.geometry import Polyline, arc_length
 
 SAMPLE_SPACING = 0.05  # [m] the paper's sampling of the desired path
 COVERAGE_TOLERANCE = 0.40  # [m] a desired sample counts as driven when within this distance
@@ -31,15 +33,6 @@ def path_length(xy: np.ndarray) -> float:
     if len(xy) < 2:
         return 0.0
     return float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
-
-
-def arc_length(xy: np.ndarray) -> np.ndarray:
-    """Cumulative arc length (N,) of a polyline (N, 2) [m], starting at 0."""
-    xy = np.asarray(xy, dtype=float)
-    s = np.zeros(len(xy))
-    if len(xy) > 1:
-        s[1:] = np.cumsum(np.hypot(*np.diff(xy, axis=0).T))
-    return s
 
 
 def resample_path(xy: np.ndarray, spacing: float = SAMPLE_SPACING) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -62,56 +55,6 @@ def resample_path(xy: np.ndarray, spacing: float = SAMPLE_SPACING) -> tuple[np.n
     samples = np.column_stack([np.interp(s, s_in, xy[:, 0]), np.interp(s, s_in, xy[:, 1])])
     src = np.clip(np.searchsorted(s_in, s, side="right") - 1, 0, len(xy) - 1)
     return samples, s, src
-
-
-def _segment_distance(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from points q (..., 2) to segments a→b (..., 2), broadcast."""
-    ab = b - a
-    denom = np.einsum("...i,...i->...", ab, ab)
-    t = np.einsum("...i,...i->...", q - a, ab) / np.where(denom > 0.0, denom, 1.0)
-    t = np.clip(t, 0.0, 1.0)
-    p = a + t[..., None] * ab
-    return np.hypot(q[..., 0] - p[..., 0], q[..., 1] - p[..., 1])
-
-
-def polyline_distance(points: np.ndarray, polyline: np.ndarray, k: int = 8) -> np.ndarray:
-    """Distance [m] from each of ``points`` (K, 2) to the polyline (N, 2).
-
-    A cKDTree on the polyline's vertices gives the ``k`` nearest vertices; the segments
-    on either side of each are projected onto exactly. A query is provably exact when the
-    k-th neighbour is further than (best distance + half the longest segment); the few
-    that are not (sparse or jumping polylines) are redone with a ball query.
-    """
-    q = np.asarray(points, dtype=float).reshape(-1, 2)
-    line = np.asarray(polyline, dtype=float)
-    if line.ndim != 2 or line.shape[1] != 2 or len(line) == 0:
-        raise ValueError(f"polyline must be an (N, 2) array with N >= 1, got shape {line.shape}")
-    if not np.all(np.isfinite(line)):
-        raise ValueError("polyline contains NaN or inf")
-    n = len(line)
-    if len(q) == 0:
-        return np.zeros(0)
-    if n == 1:
-        return np.hypot(*(q - line[0]).T)
-    tree = cKDTree(line)
-    kk = min(k, n)
-    dk, idx = tree.query(q, k=kk)
-    if kk == 1:
-        dk, idx = dk[:, None], idx[:, None]
-    # segment j joins vertices j and j+1; vertex i touches segments i-1 and i
-    seg = np.concatenate([idx - 1, idx], axis=1)
-    seg = np.clip(seg, 0, n - 2)
-    d = _segment_distance(q[:, None, :], line[seg], line[seg + 1]).min(axis=1)
-
-    half_max_seg = 0.5 * float(np.max(np.hypot(*np.diff(line, axis=0).T)))
-    unsure = np.flatnonzero((dk[:, -1] <= d + half_max_seg) & (kk < n))
-    for i in unsure:
-        verts = np.asarray(tree.query_ball_point(q[i], d[i] + half_max_seg + 1e-12), dtype=int)
-        if len(verts) == 0:
-            continue
-        s2 = np.clip(np.concatenate([verts - 1, verts]), 0, n - 2)
-        d[i] = min(d[i], float(_segment_distance(q[i][None, :], line[s2], line[s2 + 1]).min()))
-    return d
 
 
 @dataclass(frozen=True)
@@ -139,7 +82,7 @@ def lateral_errors(
     """
     desired_xy = np.asarray(desired_xy, dtype=float)
     samples, s, src = resample_path(desired_xy, spacing)
-    err = polyline_distance(samples, driven_xy)
+    err = Polyline(driven_xy).distance(samples)
     turn = np.zeros(len(s), bool) if is_turn is None else np.asarray(is_turn, bool)[src]
     pidx = np.full(len(s), -1, int) if path_index is None else np.asarray(path_index, int)[src]
     return LateralErrors(xy=samples, s=s, error=err, is_turn=turn, path_index=pidx)
@@ -177,7 +120,7 @@ def trajectory_metrics(
     rows_mean, rows_max = _stats_cm(e[~le.is_turn])
     turns_mean, turns_max = _stats_cm(e[le.is_turn])
     coverage = float(np.mean(e <= coverage_tolerance))
-    end_dist = float(polyline_distance(desired_xy[-1:], driven_xy)[0])
+    end_dist = float(Polyline(driven_xy).distance(desired_xy[-1:])[0])
     end_reached = end_dist <= end_tolerance
     out = {
         "lateral_error_mean_cm": mean,

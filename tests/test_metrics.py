@@ -5,10 +5,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from optnav.geometry import Polyline
 from optnav.metrics import (
     lateral_errors,
     path_length,
-    polyline_distance,
     resample_path,
     trajectory_metrics,
 )
@@ -87,7 +87,7 @@ def test_coverage_and_completion_for_unfinished_run():
 
 def test_bad_input_is_refused():
     with pytest.raises(ValueError):
-        polyline_distance(np.zeros((3, 2)), np.zeros((0, 2)))
+        Polyline(np.zeros((0, 2))).distance(np.zeros((3, 2)))
     with pytest.raises(ValueError):
         resample_path(np.zeros((4, 3)))
 
@@ -100,7 +100,7 @@ def test_bad_input_is_refused():
 def test_polyline_distance_matches_brute_force(pts, line):
     q = np.array(pts, float)
     p = np.array(line, float)
-    d = polyline_distance(q, p, k=2)  # small k exercises the exactness fallback
+    d = Polyline(p).distance(q, k=2)  # small k exercises the exactness fallback
     if len(p) == 1:
         ref = np.hypot(*(q - p[0]).T)
     else:

@@ -50,7 +50,7 @@ def test_recorded_waypoints_trace_the_route(flat_run, tmp_path):
     np.testing.assert_allclose(df["lat"], [f.lat for f in wp], atol=1e-9)
     np.testing.assert_array_equal(df["fix_quality"], [f.quality for f in wp])
     xy = flat_run.field.geo.to_local_array(df[["lat", "lon"]].to_numpy())
-    _, lateral = flat_run.route.nearest(xy)
+    lateral = flat_run.route.project(xy).lateral
     rtk = df["fix_quality"].to_numpy() == 4
     # RTK fixes: the configured sigma per axis around the driven (≈ desired) line
     sigma = flat_run.scenario.sensors.gps.sigma_fix

@@ -189,10 +189,12 @@ def test_to_latlon_and_nearest_offset():
     # a known lateral offset on a row segment is measured as that offset
     k = np.flatnonzero(~r.is_turn)[500:5000:97]
     left = np.column_stack([-np.sin(r.yaw[k]), np.cos(r.yaw[k])])
-    idx, off = r.nearest(r.xy[k] + 0.12 * left)
+    pr = r.project(r.xy[k] + 0.12 * left)
+    idx, off = pr.index, pr.lateral
     np.testing.assert_allclose(off, 0.12, atol=1e-9)
     assert np.abs(idx - k).max() <= 1
-    i1, o1 = r.nearest(r.xy[k[0]] - 0.05 * left[0])
+    pr1 = r.project(r.xy[k[0]] - 0.05 * left[0])
+    i1, o1 = pr1.index, pr1.lateral
     assert i1 == k[0] and o1 == pytest.approx(-0.05)
 
 

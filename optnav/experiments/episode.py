@@ -38,6 +38,7 @@ import numpy as np
 import pandas as pd
 
 from optnav.config import ConfigError
+from optnav.geometry import Polyline
 from optnav.messages import Action, EpisodeContext, GPSFix, Observation, TrueState
 from optnav.metrics import trajectory_metrics
 
@@ -117,18 +118,16 @@ def _frame_fn(camera):
 class _EndGate:
     """Detects the robot crossing the end of the route, cheaply (a few float ops per tick).
 
-    Progress along the route is the nearest route sample within a window ahead of the last
+    Progress along the route is its nearest sample within ``window`` metres ahead of the last
     one (never backwards), refreshed every ``stride`` ticks, so a route that passes near its
     own end earlier (coverage routes come back past the start) cannot trigger the gate early.
     """
 
     def __init__(self, route, stride: int = 5, window: float = 2.5) -> None:
         xy = np.asarray(route.xy, dtype=float)
-        self.xy = xy
-        self.n = len(xy)
-        self.s = np.asarray(route.s, dtype=float)
-        res = (self.s[-1] - self.s[0]) / max(self.n - 1, 1)
-        self.w = max(2, int(math.ceil(window / max(res, 1e-9))))
+        self.line = Polyline(xy, route.s)
+        self.s = self.line.s
+        self.window = (0.0, window)
         self.idx = 0
         self.stride = stride
         self.count = 0
@@ -138,10 +137,7 @@ class _EndGate:
         self.open = self.s[-1] - self.s[0] <= END_WINDOW
 
     def _advance(self, x: float, y: float) -> None:
-        i = self.idx
-        win = self.xy[i : i + self.w]
-        d2 = (win[:, 0] - x) ** 2 + (win[:, 1] - y) ** 2
-        i += int(np.argmin(d2))
+        i = self.line.project((x, y), hint=self.idx, window=self.window).index
         self.idx = i
         self.open = self.s[-1] - self.s[i] <= END_WINDOW
 

@@ -19,11 +19,13 @@ import numpy as np
 from pydantic import Field
 
 from optnav.config import ConfigError, Section
+from optnav.geometry import Polyline
 from optnav.messages import Action, EpisodeContext, GPSFix, Observation
 from optnav.planners.pid import PID, PIDConfig
 from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig
 
 WAYPOINT_COLUMNS = ("time", "lat", "lon", "fix_quality")
+SEARCH_AHEAD = 1.0  # [m] of route ahead of the last match searched for the nearest sample (≫ one tick of travel)
 
 
 class ReferenceDriverConfig(Section):
@@ -64,6 +66,7 @@ class ReferenceDriver:
         route = ctx.route
         self.dt = ctx.dt
         self.xy = np.ascontiguousarray(route.xy, dtype=float)
+        self.line = Polyline(self.xy, route.s)
         self.n = len(self.xy)
         self.res = float(route.s[-1] - route.s[0]) / max(self.n - 1, 1)
         # target speed = the slowest reference speed within brake_distance ahead
@@ -90,16 +93,9 @@ class ReferenceDriver:
         self.waypoints = []
 
     def _nearest(self, x: float, y: float) -> int:
-        """Forward hill-climb on the route index (the robot never drives backwards)."""
-        xs, ys, i, n = self.xs, self.ys, self.idx, self.n
-        di = (xs[i] - x) ** 2 + (ys[i] - y) ** 2
-        while i + 1 < n:
-            dn = (xs[i + 1] - x) ** 2 + (ys[i + 1] - y) ** 2
-            if dn > di:
-                break
-            i, di = i + 1, dn
-        self.idx = i
-        return i
+        """The route sample nearest the robot, searched ahead of the last one only (the robot never drives backwards)."""
+        self.idx = self.line.project((x, y), hint=self.idx, window=(0.0, SEARCH_AHEAD)).index
+        return self.idx
 
     def step(self, obs: Observation) -> Action:
         tr = obs.truth

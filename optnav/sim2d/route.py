@@ -49,11 +49,10 @@ from dataclasses import dataclass, field as dc_field
 from typing import Protocol, Sequence
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from optnav.config import ConfigError
 from optnav.geo import GeoReference
-from optnav.geometry import wrap_angle
+from optnav.geometry import Path, wrap_angle
 from optnav.sim2d.field import Field, field_geometry
 from optnav.sim2d.config import FieldConfig, RouteConfig
 
@@ -180,14 +179,13 @@ class RouteSegment:
     turn_type: str = ""  # turns: 'u' or 'bulb'
 
 
-@dataclass(frozen=True, eq=False)
-class Route:
-    """A sampled coverage route in the world frame (arrays of N samples)."""
+@dataclass(frozen=True, eq=False, kw_only=True)
+class Route(Path):
+    """A sampled coverage route in the world frame: a :class:`optnav.geometry.Path` (``xy``
+    (N, 2) [m], ``s`` (N,) arc length from the start [m], ``yaw`` (N,) [rad] unwrapped
+    (continuous), ``curvature`` (N,) signed [1/m], left positive, and their queries) with
+    what the coverage adds, per sample and per segment."""
 
-    xy: np.ndarray  # (N, 2) [m]
-    yaw: np.ndarray  # (N,) [rad], unwrapped (continuous)
-    s: np.ndarray  # (N,) arc length from the start [m]
-    curvature: np.ndarray  # (N,) signed [1/m], left positive
     is_turn: np.ndarray  # (N,) bool
     path_index: np.ndarray  # (N,) int, -1 in turns
     segment: np.ndarray  # (N,) int index into ``segments``
@@ -198,34 +196,11 @@ class Route:
     resolution: float  # actual sample spacing along s [m]
     turn_radius: float
     knots: np.ndarray = dc_field(default_factory=lambda: np.zeros(0))  # s [m] of joints between arcs/straights/rows
-    _tree: list = dc_field(default_factory=list, repr=False)  # lazily built cKDTree
-
-    @property
-    def length(self) -> float:
-        return float(self.s[-1])
-
-    def __len__(self) -> int:
-        return int(self.s.size)
 
     def to_latlon(self) -> np.ndarray:
         """(N, 2) [lat, lon] in degrees of every sample (pyproj)."""
         lat, lon = self.geo.to_latlon(self.xy[:, 0], self.xy[:, 1])
         return np.column_stack([lat, lon])
-
-    def nearest(self, xy) -> tuple[np.ndarray, np.ndarray]:
-        """Nearest sample index and signed lateral offset [m] (+ left of the route direction).
-
-        ``xy`` is (2,) or (K, 2) in the world frame. Where the route crosses itself (the long
-        return across the headland) the nearest sample may belong to either branch.
-        """
-        if not self._tree:
-            self._tree.append(cKDTree(self.xy))
-        p = np.asarray(xy, float)
-        _, idx = self._tree[0].query(p)
-        rel = p - self.xy[idx]
-        yaw = self.yaw[idx]
-        lat = -np.sin(yaw) * rel[..., 0] + np.cos(yaw) * rel[..., 1]
-        return idx, lat
 
     def row_mask(self, path: int) -> np.ndarray:
         """Bool (N,) of the samples on path ``path``'s row segment."""

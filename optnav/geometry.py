@@ -125,10 +125,7 @@ class Polyline:
 
     def distance(self, points: Any, k: int = 8) -> np.ndarray:
         """Distance [m] from each of ``points`` (K, 2) to the polyline (to its segments, not its vertices)."""
-        q = np.asarray(points, dtype=float).reshape(-1, 2)
-        if len(q) == 0:
-            return np.zeros(0)
-        return self._closest(q, k)[2]
+        return self._closest(np.asarray(points, dtype=float).reshape(-1, 2), k)[2]
 
     def project(self, point: Any, hint: int | None = None, window: tuple[float, float] | None = None) -> Projection:
         """The foot point of ``point`` (2,) — or of each of K points (K, 2), vectorised — on the polyline.
@@ -161,7 +158,7 @@ class Polyline:
         """
         line, n = self.xy, len(self.xy)
         rows = np.arange(len(q))
-        if n == 1:
+        if n == 1 or len(q) == 0:
             zero = np.zeros(len(q), dtype=np.int64)
             return zero, np.zeros(len(q)), np.hypot(*(q - line[0]).T), zero
         kk = min(k, n)

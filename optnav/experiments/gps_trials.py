@@ -40,10 +40,7 @@ PAPER_LATERAL_CM = 8.3  # Mwitta & Rains (2024): GPS + pure pursuit, mean latera
 
 def _route_labels(route, xy: np.ndarray) -> np.ndarray:
     """is_turn of the route point nearest each of (K, 2) points."""
-    from scipy.spatial import cKDTree
-
-    _, idx = cKDTree(np.asarray(route.xy)).query(xy)
-    return np.asarray(route.is_turn, bool)[idx]
+    return np.asarray(route.is_turn, bool)[route.project(xy).index]
 
 
 def trial_extras(result, path: GlobalPath) -> dict[str, Any]:

@@ -57,7 +57,8 @@ def test_turn_mask_dilates_curved_stretches():
 @given(st.floats(0.5, 19.5), st.floats(-0.4, 0.4))
 def test_projection_on_a_straight(x, offset):
     ref = PathReference.from_route(straight_route(20.0))
-    _, s, lat = ref.project(np.array([x, offset]))
+    pr = ref.project(np.array([x, offset]))
+    s, lat = pr.s, pr.lateral
     assert s == pytest.approx(x, abs=1e-9)
     assert lat == pytest.approx(offset, abs=1e-9)  # left of the path is positive
 
@@ -74,8 +75,9 @@ def test_projection_with_hint_does_not_jump_to_the_parallel_row():
     yaw = np.arctan2(*np.gradient(xy, axis=0)[:, ::-1].T)
     ref = PathReference.from_arrays(xy, yaw, s, np.zeros(len(s)), np.full(len(s), 0.5))
     p = np.array([2.0, 1.0])  # 1.0 m left of the first row, 0.94 m right of the return row
-    _, s_free, _ = ref.project(p)
-    i0, s_hint, lat = ref.project(p, hint=60, window=100)
+    s_free = ref.project(p).s
+    pr = ref.project(p, hint=60, window=(3.0, 3.0))  # 100 samples either side
+    s_hint, lat = pr.s, pr.lateral
     assert s_free > 15.0  # the global nearest point is on the way back
     assert s_hint == pytest.approx(2.0, abs=1e-6) and lat == pytest.approx(1.0, abs=1e-6)
 

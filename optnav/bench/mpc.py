@@ -87,7 +87,7 @@ def closed_loop(
     max_time: float | None = None,
 ) -> dict[str, np.ndarray]:
     """Drive the kinematic plant with the tracker until the route ends; returns per-step logs."""
-    state = np.array([ref.x[0], ref.y[0], ref.yaw[0], 0.0, 0.0]) if x0 is None else np.asarray(x0, float).copy()
+    state = np.array([ref.xy[0, 0], ref.xy[0, 1], ref.yaw[0], 0.0, 0.0]) if x0 is None else np.asarray(x0, float).copy()
     tracker.reset(ref)
     t_end = max_time if max_time is not None else 2.0 * ref.length / max(float(np.min(ref.speed)), 0.1) + 10.0
     log: dict[str, list[float]] = {k: [] for k in ("t", "x", "y", "yaw", "v", "steer", "solve_ms", "lateral", "s", "source")}

@@ -3,7 +3,7 @@
 A tracker here takes a plain reference (arrays of x, y, yaw, s, curvature, speed in the world
 frame), so it does not depend on how the global path was made. Each control tick:
 
-1. project the robot onto the reference (windowed nearest point, so it never jumps rows) and
+1. project the robot onto the reference (tracked within a window of the last match, so it never jumps rows) and
    express its yaw next to the unwrapped path heading (no 2π jumps from the estimator);
 2. sample reference states at the arc lengths the previous plan predicts (s_k = s₀ + Σ v_k dt,
    advancing at least at half the reference speed so a stopped robot still sees the path ahead);
@@ -25,6 +25,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from optnav.geometry import Path
 from optnav.models.vehicle import VehicleParams
 from optnav.planners.mpc.config import MPCConfig
 from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig
@@ -36,17 +37,14 @@ STOP_MARGIN = 0.5  # [m] the end-of-path speed profile reaches zero this far pas
 PROGRESS_FLOOR = 0.5  # reference points advance at least at this fraction of the reference speed
 
 
-@dataclass(frozen=True)
-class PathReference:
-    """A reference path sampled densely: world-frame x, y [m], yaw [rad], arc length s [m],
-    curvature κ [1/m], speed [m/s]; optional signed corridor limits (left > 0) of the lateral
-    offset [m] (±inf where there is no corridor, e.g. in headland turns)."""
+@dataclass(frozen=True, eq=False, kw_only=True)
+class PathReference(Path):
+    """A reference path sampled densely: a :class:`optnav.geometry.Path` (world-frame ``xy``
+    [m], ``yaw`` [rad] unwrapped, arc length ``s`` [m], curvature κ [1/m], and its
+    projection) with the reference ``speed`` [m/s] and optional signed corridor limits
+    (left > 0) of the lateral offset [m] (±inf where there is no corridor, e.g. in headland
+    turns)."""
 
-    x: np.ndarray
-    y: np.ndarray
-    yaw: np.ndarray  # unwrapped
-    s: np.ndarray
-    curvature: np.ndarray
     speed: np.ndarray
     corridor_left: np.ndarray | None = None
     corridor_right: np.ndarray | None = None
@@ -79,58 +77,26 @@ class PathReference:
         cl = None if corridor_left is None else np.asarray(corridor_left, dtype=float).reshape(-1)
         cr = None if corridor_right is None else np.asarray(corridor_right, dtype=float).reshape(-1)
         it = None if is_turn is None else np.asarray(is_turn, dtype=bool).reshape(-1)
-        return cls(xy[:, 0].copy(), xy[:, 1].copy(), np.unwrap(arrs[0]), arrs[1], arrs[2], arrs[3], cl, cr, it)
+        return cls(xy=xy.copy(), s=arrs[1], yaw=np.unwrap(arrs[0]), curvature=arrs[2], speed=arrs[3],
+                   corridor_left=cl, corridor_right=cr, is_turn=it)
 
     @classmethod
     def from_route(cls, route: Any, corridor_half_width: float | None = None) -> "PathReference":
-        """From anything with ``xy, yaw, s, curvature, speed`` (and optional ``is_turn``) arrays,
-        e.g. ``optnav.sim2d.route.Route``. ``corridor_half_width`` [m]: symmetric corridor in
+        """From a route: ``xy, yaw, s, curvature, speed, is_turn`` arrays, e.g.
+        :class:`optnav.sim2d.route.Route`. ``corridor_half_width`` [m]: symmetric corridor in
         rows (where ``is_turn`` is False)."""
-        is_turn = getattr(route, "is_turn", None)
         cl = cr = None
         if corridor_half_width is not None:
-            turn = np.zeros(len(route.s), bool) if is_turn is None else np.asarray(is_turn, bool)
+            turn = np.asarray(route.is_turn, bool)
             cl = np.where(turn, np.inf, corridor_half_width)
             cr = np.where(turn, -np.inf, -corridor_half_width)
-        return cls.from_arrays(route.xy, route.yaw, route.s, route.curvature, route.speed, cl, cr, is_turn)
-
-    @property
-    def length(self) -> float:
-        return float(self.s[-1] - self.s[0])
-
-    def project(self, xy: np.ndarray, hint: int | None = None, window: int = 200) -> tuple[int, float, float]:
-        """Nearest reference segment to point ``xy`` → (segment index, arc length s, signed
-        lateral offset [m], left positive). Searches ±``window`` samples around ``hint``."""
-        n = len(self.s)
-        lo, hi = (0, n - 1) if hint is None else (max(0, hint - window), min(n - 1, hint + window))
-        if hi <= lo:
-            lo, hi = max(0, hi - 1), max(1, hi)
-        px, py = self.x[lo : hi + 1], self.y[lo : hi + 1]
-        ax, ay = px[:-1], py[:-1]
-        dx, dy = px[1:] - ax, py[1:] - ay
-        seg2 = np.maximum(dx * dx + dy * dy, 1e-12)
-        t = np.clip(((xy[0] - ax) * dx + (xy[1] - ay) * dy) / seg2, 0.0, 1.0)
-        cx, cy = ax + t * dx, ay + t * dy
-        d2 = (xy[0] - cx) ** 2 + (xy[1] - cy) ** 2
-        j = int(np.argmin(d2))
-        i = lo + j
-        s = float(self.s[i] + t[j] * (self.s[i + 1] - self.s[i]))
-        seg = math.sqrt(seg2[j])
-        lat = (dx[j] * (xy[1] - ay[j]) - dy[j] * (xy[0] - ax[j])) / seg
-        return i, s, float(lat)
+        return cls.from_arrays(route.xy, route.yaw, route.s, route.curvature, route.speed, cl, cr, route.is_turn)
 
     def sample(self, s: np.ndarray) -> np.ndarray:
         """Reference states at arc lengths ``s`` (clamped to the path) → (K, 6) columns
         x, y, yaw, speed, curvature, δ_ref placeholder (filled by the tracker)."""
-        s = np.clip(s, self.s[0], self.s[-1])
-        out = np.empty((len(s), 6))
-        out[:, 0] = np.interp(s, self.s, self.x)
-        out[:, 1] = np.interp(s, self.s, self.y)
-        out[:, 2] = np.interp(s, self.s, self.yaw)
-        out[:, 3] = np.interp(s, self.s, self.speed)
-        out[:, 4] = np.interp(s, self.s, self.curvature)
-        out[:, 5] = 0.0
-        return out
+        cols = self.along(s, *self._columns[:2], self.yaw, self.speed, self.curvature)
+        return np.column_stack([*cols, np.zeros(len(cols[0]))])
 
     def corridor(self, s: np.ndarray) -> np.ndarray | None:
         """(K, 2) signed lateral limits (left, right) at arc lengths ``s``; None if no corridor."""
@@ -293,7 +259,7 @@ class RecedingHorizonTracker:
         assert ref is not None
         v_cap = min(cfg.v_max, self.vehicle.max_speed)
         k = np.arange(n + 1)
-        v_ref0 = min(float(np.interp(s0, ref.s, ref.speed)), v_cap)
+        v_ref0 = min(float(ref.along(s0, ref.speed)[0]), v_cap)
         if self._plan is not None:
             v_pred = np.clip(self._plan[0][:, 3], 0.0, v_cap)
         else:
@@ -301,7 +267,7 @@ class RecedingHorizonTracker:
         # the reference keeps moving at ≥ PROGRESS_FLOOR × its own speed even when the plan is slow,
         # so a stopped robot still sees the path ahead (no standstill deadlock in tight turns)
         s_ref = s0 + v_ref0 * h * k
-        v_ref = np.minimum(np.interp(s_ref, ref.s, ref.speed), v_cap)
+        v_ref = np.minimum(ref.along(s_ref, ref.speed)[0], v_cap)
         v_pred = np.maximum(v_pred, PROGRESS_FLOOR * v_ref)
         s = s0 + np.concatenate([[0.0], np.cumsum(0.5 * (v_pred[:-1] + v_pred[1:]) * h)])
         r = ref.sample(s)
@@ -320,7 +286,7 @@ class RecedingHorizonTracker:
         assert ref is not None
         ld = self.pp.lookahead_distance(float(state[3]))
         goal_s = min(s0 + ld, ref.s[-1])
-        goal = np.array([np.interp(goal_s, ref.s, ref.x), np.interp(goal_s, ref.s, ref.y)])
+        goal = ref.point_at(goal_s)
         out = self.pp.command(state[:3], goal, dt_ctrl)
         return out.steer, out.speed
 
@@ -330,11 +296,11 @@ class RecedingHorizonTracker:
             raise ValueError("RecedingHorizonTracker.command: no reference set (call reset(ref) first)")
         state = np.asarray(state, dtype=float)
         ref, cfg, h = self.ref, self.cfg, self.solver.dt
-        i, s0, lat = self.ref.project(state[:2], self._hint)
-        self._hint = i
+        proj = self.ref.project(state[:2], self._hint)
+        self._hint, s0, lat = proj.index, proj.s, proj.lateral
         # express the robot's yaw next to the (unwrapped) path heading: estimators wrap at ±π,
         # the plan and the reference must not see that 2π jump
-        yaw_ref = float(np.interp(s0, ref.s, ref.yaw))
+        yaw_ref = float(ref.along(s0, ref.yaw)[0])
         state = state.copy()
         state[2] += 2.0 * math.pi * round((yaw_ref - state[2]) / (2.0 * math.pi))
         done = self.stop_at_end and s0 >= ref.s[-1] - 0.05  # reached the end (the runner or navigator stops)

@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from optnav.geometry import Polyline
+
 PAPER_ROWS_CM = 4.8
 
 
@@ -30,18 +32,8 @@ def row_reference(route) -> np.ndarray:
 
 def signed_offsets(reference: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(s along ``reference`` [m], signed lateral offset [m], + = left) of each point."""
-    from scipy.spatial import cKDTree
-
-    ref = np.asarray(reference, dtype=float)
-    seg = np.diff(ref, axis=0)
-    s_ref = np.concatenate([[0.0], np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))])
-    tang = np.vstack([seg, seg[-1:]])
-    tang /= np.maximum(np.linalg.norm(tang, axis=1, keepdims=True), 1e-12)
-    _, j = cKDTree(ref).query(points)
-    d = points - ref[j]
-    along = np.einsum("ij,ij->i", d, tang[j])
-    lateral = tang[j, 0] * d[:, 1] - tang[j, 1] * d[:, 0]
-    return s_ref[j] + along, lateral
+    pr = Polyline(reference).project(np.asarray(points, dtype=float).reshape(-1, 2))
+    return pr.s, pr.lateral
 
 
 def row_lateral_errors(result, reference: np.ndarray | None = None):

@@ -23,13 +23,10 @@ from typing import Sequence
 import numpy as np
 
 from optnav.estimation.config import ProcessNoiseConfig
+from optnav.geometry import wrap_angle
 
 X, Y, YAW, V, W, A = range(6)
 N_STATE = 6
-
-
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 class EKF:
@@ -64,7 +61,7 @@ class EKF:
         F[V, A] = dt
         x[X] += x[V] * c * dt
         x[Y] += x[V] * s * dt
-        x[YAW] = _wrap(x[YAW] + x[W] * dt)
+        x[YAW] = wrap_angle(x[YAW] + x[W] * dt)
         x[V] += x[A] * dt
         self.P = F @ self.P @ F.T + np.diag(self.q2 * dt)
         self.t = float(t)
@@ -97,7 +94,7 @@ class EKF:
             return False, d
         K = self.P @ H.T @ S_inv
         self.x = self.x + K @ nu
-        self.x[YAW] = _wrap(self.x[YAW])
+        self.x[YAW] = wrap_angle(self.x[YAW])
         IKH = np.eye(N_STATE) - K @ H
         self.P = IKH @ self.P @ IKH.T + K @ R @ K.T
         self.accepted += 1
@@ -115,7 +112,7 @@ class EKF:
         for i, zi, si in zip(idx, z, sigma):
             nu = float(zi) - x[i]
             if i == YAW:
-                nu = _wrap(nu)
+                nu = wrap_angle(nu)
             S = P[i, i] + si * si
             d = abs(nu) / math.sqrt(S) if S > 0.0 else math.inf
             d_max = max(d_max, d)
@@ -129,7 +126,7 @@ class EKF:
             P += P.T
             P *= 0.5  # keep it symmetric against round-off
             self.accepted += 1
-        x[YAW] = _wrap(x[YAW])
+        x[YAW] = wrap_angle(x[YAW])
         return ok_all, d_max
 
     def update_position(self, xy: Sequence[float], sigma: float, antenna_x: float = 0.0, gate: float = math.inf) -> tuple[bool, float]:

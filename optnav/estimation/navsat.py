@@ -24,6 +24,7 @@ import numpy as np
 from pyproj import Proj, Transformer
 
 from optnav.geo import utm_crs_for
+from optnav.geometry import wrap_angle
 
 
 class NavSatTransform:
@@ -58,7 +59,7 @@ class NavSatTransform:
         self._utm0 = np.array([e, n], dtype=float)
         xw, yw, yaw_w = (float(v) for v in np.asarray(world_pose, dtype=float)[:3])
         grid_yaw = heading_true + self.convergence
-        self.theta = math.atan2(math.sin(yaw_w - grid_yaw), math.cos(yaw_w - grid_yaw))
+        self.theta = wrap_angle(yaw_w - grid_yaw)
         self._world0 = np.array([xw + antenna_x * math.cos(yaw_w), yw + antenna_x * math.sin(yaw_w)])
         c, s = math.cos(self.theta), math.sin(self.theta)
         self._R = np.array([[c, -s], [s, c]])
@@ -95,8 +96,7 @@ class NavSatTransform:
 
     def world_yaw_to_true(self, yaw_world: float) -> float:
         """World-frame yaw → true (ENU) yaw at the datum [rad]."""
-        a = yaw_world - self.theta - self.convergence
-        return math.atan2(math.sin(a), math.cos(a))
+        return wrap_angle(yaw_world - self.theta - self.convergence)
 
     def pose_to(self, frame: Any, pose: Any) -> np.ndarray:
         """World pose (x, y, yaw) → the same pose in another lat/lon-anchored ``frame``

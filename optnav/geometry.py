@@ -15,9 +15,10 @@ travel.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -33,7 +34,7 @@ def wrap_angle(a: Any) -> Any:
     Sterbenz's lemma), so wrapping adds no round-off to a filter state that is wrapped every
     tick.
     """
-    if isinstance(a, (float, int)):  # np.float64 is a float
+    if isinstance(a, numbers.Real):  # float, int and NumPy scalars
         r = math.fmod(a, TWO_PI)
         if r > math.pi:
             return r - TWO_PI
@@ -91,7 +92,7 @@ class Polyline:
     xy: np.ndarray
     s: np.ndarray | None = None
 
-    window = (1.0, 3.0)  # default tracking window: metres of arc length (behind, ahead) of the hint
+    window: ClassVar[tuple[float, float]] = (1.0, 3.0)  # default tracking window: [m] of arc length (behind, ahead) of the hint
 
     def __post_init__(self) -> None:
         xy = np.asarray(self.xy, dtype=float)
@@ -194,7 +195,12 @@ class Polyline:
 
     def _track(self, p: np.ndarray, hint: int, window: tuple[float, float]) -> Projection:
         """One point, searched near ``hint``: the nearest sample within the window, then the
-        closer foot on its two segments (cheap per control tick: one windowed argmin)."""
+        closer foot on its two segments (cheap per control tick: one windowed argmin).
+
+        The two feet use 2-vector dot products (``@``), not the batch's einsum: the two round
+        differently in the last bit, and the GPS tracker has always used these, which its
+        closed loop would amplify into different runs.
+        """
         n = len(self.s)
         s_hint = self.s[min(max(hint, 0), n - 1)]
         lo = int(np.searchsorted(self.s, s_hint - window[0], side="left"))

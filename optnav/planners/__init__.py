@@ -1,6 +1,5 @@
 """Planners and trackers, importable without the simulator."""
 
-from optnav.geometry import Projection
 from optnav.planners.global_path import GlobalPath, GlobalPathConfig, read_gpx
 from optnav.planners.pid import PID, PIDConfig
 from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig, PurePursuitOutput, pure_pursuit_steer, speed_law
@@ -10,7 +9,6 @@ __all__ = [
     "GlobalPathConfig",
     "PID",
     "PIDConfig",
-    "Projection",
     "PurePursuit",
     "PurePursuitConfig",
     "PurePursuitOutput",

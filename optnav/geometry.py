@@ -147,6 +147,35 @@ class Polyline:
             raise ValueError("a hint tracks one point; project several points without one")
         return self._project_many(q.reshape(-1, 2))
 
+    def nearest(self, point: Any, hint: int, window: tuple[float, float] | None = None) -> int:
+        """Index of the sample nearest ``point`` (2,) among those within ``window`` = (behind,
+        ahead) metres of arc length of sample ``hint`` (default :attr:`window`): the first
+        stage of a tracked :meth:`project`, for callers that need only the index."""
+        behind, ahead = self.window if window is None else window
+        s_hint = self.s[min(max(int(hint), 0), len(self.s) - 1)]
+        lo = int(np.searchsorted(self.s, s_hint - behind, side="left"))
+        hi = max(int(np.searchsorted(self.s, s_hint + ahead, side="right")), lo + 1)
+        near = self.xy[lo:hi]
+        return lo + int(np.argmin(np.sum((near - np.asarray(point, dtype=float)[:2]) ** 2, axis=1)))
+
+    def advance(self, x: float, y: float, hint: int) -> int:
+        """Index of the first sample at or after ``hint`` where the distance to (x, y) stops
+        decreasing: progress along the polyline for a point that never goes back (a driver on
+        its own route), in a few float operations per call instead of a windowed search."""
+        xs, ys = self._coords
+        i, n = int(hint), len(xs)
+        di = (xs[i] - x) ** 2 + (ys[i] - y) ** 2
+        while i + 1 < n:
+            dn = (xs[i + 1] - x) ** 2 + (ys[i + 1] - y) ** 2
+            if dn > di:
+                break
+            i, di = i + 1, dn
+        return i
+
+    @cached_property
+    def _coords(self) -> tuple[list[float], list[float]]:
+        return self.xy[:, 0].tolist(), self.xy[:, 1].tolist()
+
     # ------------------------------------------------------------------ the searches
 
     def _closest(self, q: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -202,11 +231,7 @@ class Polyline:
         closed loop would amplify into different runs.
         """
         n = len(self.s)
-        s_hint = self.s[min(max(hint, 0), n - 1)]
-        lo = int(np.searchsorted(self.s, s_hint - window[0], side="left"))
-        hi = max(int(np.searchsorted(self.s, s_hint + window[1], side="right")), lo + 1)
-        near = self.xy[lo:hi]
-        i = lo + int(np.argmin(np.sum((near - p) ** 2, axis=1)))
+        i = self.nearest(p, hint, window)
         best: tuple[float, float, np.ndarray, int] | None = None
         for a in (i - 1, i):  # the two segments touching the nearest sample
             if a < 0 or a + 1 >= n:

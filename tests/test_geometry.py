@@ -168,3 +168,18 @@ def test_path_values_along_arc_length_are_clamped():
     np.testing.assert_allclose(path.lookahead_point(0.0, 1e3), xy[-1])
     with pytest.raises(ValueError, match="curvature has 3 samples"):
         Path(xy, yaw=np.zeros(len(s)), curvature=np.zeros(3))
+
+
+def test_nearest_and_advance_track_progress_without_jumping_to_a_parallel_branch():
+    # a hairpin: out along y = 0, back along y = 1; a point near the start of the way back
+    s = np.linspace(0.0, 10.0, 101)
+    out = np.c_[s, np.zeros_like(s)]
+    back = np.c_[s[::-1], np.ones_like(s)]
+    line = Polyline(np.vstack([out, back]))
+    p = (2.0, 0.45)  # nearer the outward branch at x = 2 than the return branch
+    i = line.nearest(p, hint=15, window=(1.0, 3.0))
+    assert i == 20  # the outward sample at x = 2.0, not the returning one
+    assert line.advance(2.0, 0.45, 0) == 20  # walks forward to the same sample
+    assert line.advance(2.0, 0.45, 25) == 25  # never goes back
+    j = line.nearest((7.0, 0.9), hint=128, window=(1.0, 3.0))  # sample 128 is x = 7.3 on the way back
+    assert line.xy[j, 1] == 1.0 and abs(line.xy[j, 0] - 7.0) < 1e-9  # the return branch when tracking it

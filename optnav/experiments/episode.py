@@ -119,7 +119,7 @@ class _EndGate:
         self.open = self.s[-1] - self.s[0] <= END_WINDOW
 
     def _advance(self, x: float, y: float) -> None:
-        i = self.line.project((x, y), hint=self.idx, window=self.window).index
+        i = self.line.nearest((x, y), self.idx, self.window)
         self.idx = i
         self.open = self.s[-1] - self.s[i] <= END_WINDOW
 

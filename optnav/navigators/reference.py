@@ -20,7 +20,6 @@ from optnav.messages import Action, EpisodeContext, GPSFix, Observation
 from optnav.planners.pid import PID, PIDConfig
 from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig
 
-SEARCH_AHEAD = 1.0  # [m] of route ahead of the last match searched for the nearest sample (≫ one tick of travel)
 
 
 class ReferenceDriverConfig(Section):
@@ -89,7 +88,7 @@ class ReferenceDriver:
 
     def _nearest(self, x: float, y: float) -> int:
         """The route sample nearest the robot, searched ahead of the last one only (the robot never drives backwards)."""
-        self.idx = self.line.project((x, y), hint=self.idx, window=(0.0, SEARCH_AHEAD)).index
+        self.idx = self.line.advance(x, y, self.idx)
         return self.idx
 
     def step(self, obs: Observation) -> Action:

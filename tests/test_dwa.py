@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 from optnav.config import ConfigError, validate
 from optnav.models.bicycle import rollout
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.dwa.planner import DWA, arc_at, distance_field, field_shape, footprint_distance, steer_from_omega
+from optnav.planners.dwa.clearance import distance_field, field_shape, footprint_distance
+from optnav.planners.dwa.planner import DWA, arc_at, steer_from_omega
 from optnav.planners.dwa.config import DWAConfig
 from optnav.planners.dwa.reference import arc_pose as reference_arc
 from optnav.planners.dwa.reference import reference_evaluate

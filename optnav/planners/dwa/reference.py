@@ -13,7 +13,8 @@ import numpy as np
 
 from optnav.geometry import wrap_angle
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.dwa.planner import Footprint, distance_field, grid_fractions, window_bounds
+from optnav.planners.dwa.clearance import Footprint, distance_field
+from optnav.planners.dwa.planner import grid_fractions, window_bounds
 from optnav.planners.dwa.config import DWAConfig
 
 

@@ -15,7 +15,7 @@ A sweep file (TOML) looks like::
     [random]                         # ... or a seeded random design (not both)
     n = 20
     seed = 0
-    params."dwa.alpha" = { low = 0.1, high = 1.0 }
+    params."dwa.critics.heading.weight" = { low = 0.1, high = 1.0 }
     params."perception.mode" = { choices = ["unet", "oracle"] }
 
     [variants.nmpc]                  # optional named methods, crossed with the design

@@ -7,22 +7,84 @@ is allowed, before anything runs.
 
 from __future__ import annotations
 
+import argparse
+import math
 import tomllib
+import typing
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
+
+MAX_NESTING = 32
+"""Deepest nesting of tables and arrays a scenario or sweep file may have (optnav's own need 6)."""
+
+# how ``scenario.json`` spells the non-finite floats (JSON has none), read back as floats
+_JSON_FLOATS = {"Infinity": math.inf, "-Infinity": -math.inf, "NaN": math.nan}
 
 
 class ConfigError(ValueError):
     """A configuration value (or file) that cannot be used. ``str()`` is one line."""
 
 
+def _accepts(annotation: Any, kind: type) -> bool:
+    """Whether a field annotated ``annotation`` takes a ``kind`` (``float | None`` takes float)."""
+    return annotation is kind or kind in typing.get_args(annotation) or typing.get_origin(annotation) is kind
+
+
 class Section(BaseModel):
-    """Base of every configuration section: frozen, strict about unknown keys."""
+    """Base of every configuration section: frozen, strict about unknown keys and about types.
+
+    Strict: a string is never read as a number (``row_length = "10"``), a boolean never as a
+    number (``n_plots = true``), a float never as an integer; an integer is a float. TOML and
+    JSON have no tuples, so a list is a tuple key's value, and JSON has no inf, so the
+    ``"Infinity"`` that ``scenario.json`` holds is read back as inf (nothing else is).
+    """
 
     # inf is a legal value (e.g. a disabled gate); dump it as "Infinity" so scenario.json reads back
-    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True, ser_json_inf_nan="strings")
+    model_config = ConfigDict(
+        frozen=True, extra="forbid", validate_default=True, ser_json_inf_nan="strings", strict=True
+    )
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _toml_and_json_spellings(cls, v: Any, info: Any) -> Any:
+        ann = cls.model_fields[info.field_name].annotation
+        if isinstance(v, list) and _accepts(ann, tuple):
+            return tuple(v)
+        if isinstance(v, str) and v in _JSON_FLOATS and _accepts(ann, float):
+            return _JSON_FLOATS[v]
+        return v
+
+
+_EXPECTED = {
+    "float_type": "a number", "int_type": "an integer", "bool_type": "true or false", "string_type": "text",
+    "tuple_type": "a list", "list_type": "a list", "dict_type": "a table", "model_type": "a table",
+}
+
+
+def _kind_of(value: Any) -> str:
+    if isinstance(value, bool):
+        return f"the boolean {str(value).lower()}"
+    if isinstance(value, str):
+        return f"the text {value!r} (a number is written without quotes)" if _is_number_text(value) else f"the text {value!r}"
+    if isinstance(value, float):
+        return f"the float {value!r}"
+    if isinstance(value, int):
+        return f"the integer {value}"
+    if isinstance(value, Mapping):
+        return "a table"
+    if isinstance(value, (list, tuple)):
+        return "a list"
+    return type(value).__name__
+
+
+def _is_number_text(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _format_error(err: dict[str, Any], prefix: str = "") -> str:
@@ -35,6 +97,9 @@ def _format_error(err: dict[str, Any], prefix: str = "") -> str:
     if kind == "missing":
         return f"missing required key '{key}'"
     value = err.get("input")
+    if kind in _EXPECTED:
+        msg = f"expected {_EXPECTED[kind]}, got {_kind_of(value)}"
+        return f"key '{key}': {msg}" if key else msg
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, ") :]
     if key:
@@ -53,16 +118,60 @@ def validate(model: type[Section], data: Mapping[str, Any], prefix: str = "") ->
         raise ConfigError(_format_error(first, prefix) + tail) from None
 
 
-def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file into a dict; a missing or malformed file is a :class:`ConfigError`."""
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"scenario file '{p}' does not exist")
+def nesting(value: Any) -> int:
+    """How deeply tables and arrays nest in ``value`` (a scalar: 0); iterative, any depth."""
+    deepest, stack = 0, [(value, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, Mapping):
+            children = node.values()
+        elif isinstance(node, (list, tuple)):
+            children = node
+        else:
+            continue
+        deepest = max(deepest, depth + 1)
+        stack.extend((c, depth + 1) for c in children)
+    return deepest
+
+
+def _parse_toml(text: str, what: str) -> dict[str, Any]:
+    """``tomllib.loads`` with its failures as one-line :class:`ConfigError` (``what`` names the source)."""
     try:
-        with p.open("rb") as fh:
-            return tomllib.load(fh)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"scenario file '{p}' is not valid TOML: {exc}") from None
+        raise ConfigError(f"{what} is not valid TOML: {exc}") from None
+    except RecursionError:  # tomllib recurses once per level of nesting
+        raise ConfigError(_too_deep(what, None)) from None
+    if nesting(data) > MAX_NESTING:
+        raise ConfigError(_too_deep(what, nesting(data)))
+    return data
+
+
+def _too_deep(what: str, depth: int | None) -> str:
+    levels = f"{depth} levels deep" if depth is not None else "too deeply to parse"
+    return f"{what} is nested {levels}; at most {MAX_NESTING} levels of tables and arrays are allowed"
+
+
+def load_toml(path: str | Path, what: str = "scenario file") -> dict[str, Any]:
+    """Read a UTF-8 TOML file into a dict; a missing, unreadable, non-UTF-8, malformed or too
+    deeply nested file is a :class:`ConfigError` naming it (``what``: "scenario file", "sweep file")."""
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{what} '{p}' is a folder, not a TOML file")
+    if not p.is_file():
+        raise ConfigError(f"{what} '{p}' does not exist")
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{what} '{p}' cannot be read: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise ConfigError(
+            f"{what} '{p}' is not UTF-8 text (byte 0x{raw[exc.start]:02x} on line {line}); TOML files must be UTF-8"
+        ) from None
+    return _parse_toml(text, f"{what} '{p}'")
 
 
 def parse_override(item: str) -> tuple[list[str], Any]:
@@ -73,10 +182,15 @@ def parse_override(item: str) -> tuple[list[str], Any]:
     key = key.strip()
     if not key or any(not part for part in key.split(".")):
         raise ConfigError(f"--set '{item}': empty key")
+    label = f"--set '{item}'" if len(item) <= 80 else f"--set '{item[:60]}…'"
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw.strip()  # bare words are strings: --set controller.kind=nmpc
+    except RecursionError:
+        raise ConfigError(_too_deep(f"{label}: the value", None)) from None
+    if nesting(value) > MAX_NESTING:
+        raise ConfigError(_too_deep(f"{label}: the value", nesting(value)))
     return key.split("."), value
 
 
@@ -97,6 +211,13 @@ def set_dotted(data: dict[str, Any], key: str, value: Any, label: str | None = N
     parts = key.split(".")
     if any(not p for p in parts):
         raise ConfigError(f"{label}: empty part in dotted key")
+    if isinstance(value, Mapping):
+        # A table would replace the whole section: every key it leaves out would silently go
+        # back to its default (and the base scenario's values with them). Keys are set one by one.
+        raise ConfigError(
+            f"{label}: a table would replace the whole '{key}' section, resetting every key it omits; "
+            f"set keys one at a time ({key}.KEY=VALUE)"
+        )
     node = data
     for part in parts[:-1]:
         nxt = node.setdefault(part, {})
@@ -115,3 +236,29 @@ def deep_merge(base: Mapping[str, Any], top: Mapping[str, Any]) -> dict[str, Any
         else:
             out[k] = v
     return out
+
+
+# ---- command-line numbers -------------------------------------------------------------------
+
+
+def bounded(kind: type, *, ge: float | None = None, gt: float | None = None, le: float | None = None) -> Callable[[str], Any]:
+    """An argparse ``type=`` for a number in a range, checked as a config key is: a value outside
+    it (or not finite) is refused with the range in the message, e.g. ``--batch 0`` →
+    ``argument --batch: 0 is out of range; allowed 1 to 4,096``."""
+    parts = [f"≥ {ge:,}" if ge is not None else None, f"> {gt:,}" if gt is not None else None, f"≤ {le:,}" if le is not None else None]
+    allowed = f"{ge:,} to {le:,}" if ge is not None and le is not None and gt is None else " and ".join(p for p in parts if p)
+    word = "an integer" if kind is int else "a number"
+
+    def parse(text: str) -> Any:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {word}; allowed {allowed}") from None
+        if kind is float and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text!r} is not a finite number; allowed {allowed}")
+        if (ge is not None and value < ge) or (gt is not None and value <= gt) or (le is not None and value > le):
+            raise argparse.ArgumentTypeError(f"{text} is out of range; allowed {allowed}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in its own messages
+    return parse

@@ -65,6 +65,47 @@ def write_text(path: str | Path, text: str) -> Path:
     return Path(path)
 
 
+# ---- where output may go --------------------------------------------------------------------
+
+
+def _nearest_existing(p: Path) -> Path:
+    return next((a for a in (p, *p.absolute().parents) if a.exists()), Path("/"))
+
+
+def _check_writable(folder: Path, label: str, p: Path) -> None:
+    # a probe file, removed at once: permissions, read-only mounts and root all answer truthfully
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".optnav-probe-")
+    except OSError as exc:
+        raise ConfigError(f"{label} '{p}': cannot write in '{folder}' ({exc.strerror})") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def check_out_dir(path: str | Path, label: str = "--out") -> None:
+    """Refuse (ConfigError naming ``label``) a results folder that cannot be made or written:
+    an existing file, a path under a file, a folder without write access. Creates nothing."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ConfigError(f"{label} '{p}' is a file, not a directory")
+    where = _nearest_existing(p)
+    if not where.is_dir():
+        raise ConfigError(f"{label} '{p}': '{where}' is a file, not a directory")
+    _check_writable(where, label, p)
+
+
+def check_out_file(path: str | Path, label: str = "--out") -> None:
+    """Refuse (ConfigError naming ``label``) an output file that cannot be written: a folder,
+    a path under a file, a folder without write access. Creates nothing."""
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{label} '{p}' is a folder; give a file name")
+    where = _nearest_existing(p.parent)
+    if not where.is_dir():
+        raise ConfigError(f"{label} '{p}': '{where}' is a file, not a directory")
+    _check_writable(where, label, p)
+
+
 # ---- JSON -----------------------------------------------------------------------------------
 
 

@@ -26,12 +26,9 @@ class GeoReference:
     _inv: Transformer = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        crs = (
-            f"+proj=tmerc +lat_0={self.lat0!r} +lon_0={self.lon0!r} +k=1 "
-            "+x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
-        )
-        object.__setattr__(self, "_fwd", Transformer.from_crs("EPSG:4326", crs, always_xy=True))
-        object.__setattr__(self, "_inv", Transformer.from_crs(crs, "EPSG:4326", always_xy=True))
+        fwd, inv = _transformers(float(self.lat0), float(self.lon0))
+        object.__setattr__(self, "_fwd", fwd)
+        object.__setattr__(self, "_inv", inv)
 
     def to_local(self, lat, lon):
         """lat/lon [deg] → (x east, y north) [m]. Scalars or arrays."""
@@ -47,6 +44,15 @@ class GeoReference:
         """(N, 2) [lat, lon] → (N, 2) [x, y]."""
         x, y = self.to_local(latlon[:, 0], latlon[:, 1])
         return np.column_stack([x, y])
+
+
+@lru_cache(maxsize=64)
+def _transformers(lat0: float, lon0: float) -> tuple[Transformer, Transformer]:
+    """(lat/lon → local, local → lat/lon) at the origin, built once per origin: building one
+    takes ≈ 30 ms, which dominated validating a sweep's design points (every point builds
+    its field's georeference)."""
+    crs = f"+proj=tmerc +lat_0={lat0!r} +lon_0={lon0!r} +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
+    return (Transformer.from_crs("EPSG:4326", crs, always_xy=True), Transformer.from_crs(crs, "EPSG:4326", always_xy=True))
 
 
 def utm_crs_for(lat: float, lon: float) -> CRS:

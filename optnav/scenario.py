@@ -31,9 +31,15 @@ from optnav.sim2d.config import SensorsConfig
 from optnav.sim2d.config import TerrainConfig
 
 
+MAX_SIM_TIME = 86_400.0
+"""Longest simulated run [s]: one day (the 48-plot route takes ≈ 2.5 h; the log holds 20 rows/s)."""
+
+
 class SimConfig(Section):
     control_hz: float = Field(20.0, gt=0.0, le=1000.0, description="control and EKF rate [Hz] (paper: 20)")
-    max_time: float | None = Field(None, gt=0.0, description="stop after this much simulated time [s] (None = route length based)")
+    max_time: float | None = Field(
+        None, gt=0.0, le=MAX_SIM_TIME, description="stop after this much simulated time [s] (None = route length based; at most one day)"
+    )
     progress: bool = Field(True, description="show a progress bar on long runs")
 
 
@@ -124,6 +130,12 @@ class Scenario(Section):
         from optnav.sim2d.route import check_layout
 
         check_layout(self.field, self.route, self.vehicle)
+        return self
+
+    @model_validator(mode="after")
+    def _sizes(self) -> "Scenario":
+        # sizes that depend on two sections (the layout's are in check_layout)
+        self.dwa.check_size(self.vehicle.max_speed)
         return self
 
 

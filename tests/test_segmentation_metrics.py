@@ -49,3 +49,50 @@ def test_f1_iou_relation(pred, truth):
     assert s["f1"] == pytest.approx(2 * s["iou"] / (1 + s["iou"]), abs=1e-12)
     assert all(0.0 <= v <= 1.0 for v in s.values())
     assert s["iou"] <= min(s["precision"], s["recall"]) + 1e-12
+
+
+def test_false_positives_and_false_negatives_are_not_interchangeable():
+    """Counts where FP ≠ FN: swapping them (or the prediction and the truth) must change the scores."""
+    truth = np.array([[1, 1, 1, 1], [0, 0, 0, 0]], bool)
+    pred = np.array([[1, 1, 1, 0], [1, 1, 0, 0]], bool)
+    c = confusion(pred, truth)
+    assert c == {"tp": 3, "fp": 2, "fn": 1, "tn": 2}
+    s = scores(c)
+    assert s["precision"] == pytest.approx(3 / 5)  # TP / (TP + FP)
+    assert s["recall"] == pytest.approx(3 / 4)  # TP / (TP + FN)
+    assert s["iou"] == pytest.approx(3 / 6)
+    assert s["f1"] == pytest.approx(2 * 0.6 * 0.75 / 1.35)
+    assert s["pixel_accuracy"] == pytest.approx(5 / 8)
+    swapped = scores({**c, "fp": c["fn"], "fn": c["fp"]})
+    assert swapped["precision"] == pytest.approx(3 / 4) and swapped["recall"] == pytest.approx(3 / 5)
+    assert confusion(truth, pred) == {"tp": 3, "fp": 1, "fn": 2, "tn": 2}  # argument order matters
+
+
+def test_evaluation_passes_the_prediction_first(monkeypatch):
+    """``optnav perception eval`` scores prediction against truth, not the reverse: a network that
+    calls every pixel path has recall 1 and precision = the path's share of the image."""
+    import optnav.perception.datasets as datasets
+    import optnav.perception.unet as unet
+    from optnav.perception.evaluate import evaluate_synthetic
+
+    h, w = 8, 6
+    masks = np.zeros((2, h, w), bool)
+    masks[:, :, 2:4] = True  # the path: a third of every image
+    images = np.zeros((2, h, w, 3), np.uint8)
+
+    class AllPath:
+        view, input_size = "birdseye", (w, h)
+
+        def __init__(self, weights):
+            pass
+
+        def predict(self, x):
+            x = np.asarray(x)
+            return np.ones(x.shape[:-1], np.float32)
+
+    monkeypatch.setattr(unet, "Segmenter", AllPath)
+    monkeypatch.setattr(datasets, "load_synthetic", lambda root, view: datasets.ImageSet(images, masks, ["a", "b"], view))
+    res = evaluate_synthetic("unused", "unused")
+    assert res["recall"] == 1.0
+    assert res["precision"] == pytest.approx(1 / 3)
+    assert res["pixel_accuracy"] == pytest.approx(1 / 3)

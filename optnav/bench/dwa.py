@@ -20,19 +20,23 @@ from typing import Any
 
 import numpy as np
 
+from optnav.config import bounded
+from optnav.planners.dwa.config import MAX_CANDIDATES
+
+MAX_OBSTACLES = 8192  # boundary points of the scene (the perception gives at most 64)
 TARGETS_MS = {2000: 2.0, 20000: 15.0}  # the targets at 200 points, 2 s horizon, this 2-core CPU
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--samples", type=int, default=2000, help="candidates N = v × δ grid (default 2000)")
-    parser.add_argument("--obstacles", type=int, default=200, help="boundary points M (default 200)")
-    parser.add_argument("--horizon", type=float, default=2.0, help="rollout horizon [s] (default 2)")
-    parser.add_argument("--clearance-ds", type=float, default=None, help="clearance sample arc-length step [m] (default: DWAConfig's)")
+    parser.add_argument("--samples", type=bounded(int, ge=1, le=MAX_CANDIDATES), default=2000, help=f"candidates N = v × δ grid (default 2000, at most {MAX_CANDIDATES:,})")
+    parser.add_argument("--obstacles", type=bounded(int, ge=0, le=MAX_OBSTACLES), default=200, help=f"boundary points M (default 200, at most {MAX_OBSTACLES:,})")
+    parser.add_argument("--horizon", type=bounded(float, gt=0.0, le=20.0), default=2.0, help="rollout horizon [s] (default 2, ≤ 20)")
+    parser.add_argument("--clearance-ds", type=bounded(float, gt=0.001, le=5.0), default=None, help="clearance sample arc-length step [m] (default: DWAConfig's)")
     parser.add_argument("--footprint", choices=("rectangle", "circles"), default="rectangle")
     parser.add_argument("--mode", choices=("points", "field"), default="points", help="obstacle representation")
-    parser.add_argument("--pad", type=int, default=None, help="obstacle pad size (default: M rounded up to 32)")
-    parser.add_argument("--repeats", type=int, default=200, help="timed planning steps (default 200)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--pad", type=bounded(int, ge=1, le=MAX_OBSTACLES), default=None, help="obstacle pad size (default: M rounded up to 32)")
+    parser.add_argument("--repeats", type=bounded(int, ge=1, le=100_000), default=200, help="timed planning steps (default 200)")
+    parser.add_argument("--seed", type=bounded(int, ge=0, le=2**32 - 1), default=0)
     parser.add_argument("--reference", action="store_true", help="also time one call of the NumPy reference")
 
 
@@ -58,10 +62,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from optnav.planners.dwa.planner import DWA
     from optnav.planners.dwa.config import DWAConfig
 
-    if args.samples < 1 or args.obstacles < 0 or args.repeats < 1:
-        raise ConfigError("--samples and --repeats must be >= 1 and --obstacles >= 0")
     vehicle = VehicleParams()
     pad = args.pad or max(32, -(-args.obstacles // 32) * 32)
+    if pad < args.obstacles:
+        raise ConfigError(f"--pad {pad} is smaller than --obstacles {args.obstacles}")
     upd: dict[str, Any] = {"horizon": args.horizon, "obstacle_pad": pad, "footprint": args.footprint,
                            "obstacle_mode": args.mode}
     if args.clearance_ds is not None:
@@ -71,6 +75,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from optnav.config import validate
 
     cfg = validate(DWAConfig, {**DWAConfig().with_samples(args.samples).model_dump(), **upd}, prefix="dwa")
+    try:
+        cfg.check_size(vehicle.max_speed)  # before the scene is drawn
+    except ValueError as exc:
+        raise ConfigError(f"--samples {args.samples} / --obstacles {args.obstacles} / --horizon {args.horizon}: {exc}") from None
     dwa = DWA(cfg, vehicle)
     rng = np.random.default_rng(args.seed)
 

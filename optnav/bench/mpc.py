@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from optnav.config import bounded
 from optnav.models.bicycle import extended_rhs, rk4_step
 from optnav.models.vehicle import VehicleParams
 from optnav.planners.mpc.config import NMPC_SOLVERS, SOLVERS, MPCConfig
@@ -114,11 +115,11 @@ def closed_loop(
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--solver", choices=BENCH_SOLVERS, default="fatrop", help="NMPC solver or ltv_mpc")
-    parser.add_argument("--horizon", type=int, default=30, help="prediction steps N")
-    parser.add_argument("--dt", type=float, default=0.1, help="prediction step [s]")
-    parser.add_argument("--control-dt", type=float, default=None, help="control period [s] (default: = --dt)")
-    parser.add_argument("--rows", type=int, default=4, help="rows in the synthetic route")
-    parser.add_argument("--row-length", type=float, default=20.0, help="row length [m]")
+    parser.add_argument("--horizon", type=bounded(int, ge=2, le=400), default=30, help="prediction steps N (2 to 400, as mpc.horizon)")
+    parser.add_argument("--dt", type=bounded(float, gt=0.005, le=2.0), default=0.1, help="prediction step [s] (> 0.005, ≤ 2, as mpc.dt)")
+    parser.add_argument("--control-dt", type=bounded(float, gt=0.0, le=2.0), default=None, help="control period [s] (default: = --dt; ≤ 2)")
+    parser.add_argument("--rows", type=bounded(int, ge=1, le=50), default=4, help="rows in the synthetic route (1 to 50)")
+    parser.add_argument("--row-length", type=bounded(float, ge=1.0, le=500.0), default=20.0, help="row length [m] (1 to 500)")
     parser.add_argument("--corridor", action="store_true", help="add the row-corridor constraint")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override an mpc.* key, e.g. --set w_lateral=80")
 

@@ -14,14 +14,16 @@ from typing import Any
 
 import numpy as np
 
+from optnav.config import bounded
+
 TARGET_FPS = 30.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--frames", type=int, default=100, help="timed frames (default 100)")
-    parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (default 1: on this shared 2-core CPU two threads were several times slower)")
+    parser.add_argument("--frames", type=bounded(int, ge=1, le=100_000), default=100, help="timed frames (default 100)")
+    parser.add_argument("--threads", type=bounded(int, ge=1, le=256), default=1, help="torch intra-op threads (default 1: on this shared 2-core CPU two threads were several times slower)")
     parser.add_argument("--weights", default=None, help="checkpoint (default: the shipped synthetic one)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=bounded(int, ge=0, le=2**31 - 1), default=0)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -31,8 +33,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from optnav.sim2d.datasets import make_sample
     from optnav.perception.pipeline import PathPerception
 
-    if args.frames < 1:
-        raise ConfigError(f"--frames = {args.frames}: must be >= 1")
     cam = CameraConfig()
     try:
         pipe = PathPerception(cam, PerceptionConfig(), weights=args.weights, threads=args.threads)

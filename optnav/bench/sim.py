@@ -13,13 +13,15 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from optnav.config import bounded
+
 TARGET_RTF = 500.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--row-length", type=float, default=50.0, help="row length [m] (default 50)")
-    parser.add_argument("--repeats", type=int, default=3, help="timed episodes; the best is reported (default 3)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--row-length", type=bounded(float, gt=1.0, le=2000.0), default=50.0, help="row length [m] (default 50, ≤ 2000)")
+    parser.add_argument("--repeats", type=bounded(int, ge=1, le=100), default=3, help="timed episodes; the best is reported (default 3)")
+    parser.add_argument("--seed", type=bounded(int, ge=0, le=2**31 - 1), default=0)
     parser.add_argument("--profile", action="store_true", help="also print the top cProfile entries to stderr")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
 
@@ -94,10 +96,6 @@ def _load_average() -> float | None:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from optnav.experiments.episode import run_episode
 
-    if args.repeats < 1:
-        from optnav.config import ConfigError
-
-        raise ConfigError(f"--repeats = {args.repeats}: must be >= 1")
     scenario = bench_scenario(args.row_length, args.seed, args.set)
     run_episode(scenario, progress=False)  # warm-up
     best = None

@@ -51,21 +51,10 @@ def _load(args) -> Any:
     return load_scenario(args.scenario, overrides)
 
 
-def _check_out_dir(out: Path) -> None:
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out '{out}' exists and is not a directory")
-    parent = out if out.exists() else next((p for p in out.parents if p.exists()), Path("."))
-    import os
-
-    if not parent.is_dir():
-        raise ConfigError(f"--out '{out}': '{parent}' is a file, not a directory")
-    if not os.access(parent, os.W_OK):
-        raise ConfigError(f"--out '{out}': '{parent}' is not writable")
-
-
 def cmd_run(args) -> int:
     from optnav.navigators import CONTROLLERS, resolve
-    from optnav.experiments import get_experiment
+    from optnav.experiments import check_waypoints, get_experiment
+    from optnav.files import check_out_dir
 
     scenario = _load(args)
     experiment = get_experiment(scenario.experiment.kind)
@@ -75,8 +64,9 @@ def cmd_run(args) -> int:
         from optnav.files import read_waypoints_csv
 
         waypoints = read_waypoints_csv(args.waypoints)
+        check_waypoints(scenario, waypoints, f"--waypoints '{args.waypoints}'")
     out = Path(args.out)
-    _check_out_dir(out)
+    check_out_dir(out, "--out")
 
     progress = scenario.sim.progress and not args.no_progress
     kwargs = {"waypoints": waypoints} if waypoints is not None else {}

@@ -13,9 +13,12 @@ import json
 import sys
 from pathlib import Path
 
-from optnav.config import ConfigError
+from optnav.config import ConfigError, bounded
 
 from optnav.perception.config import CRDLD_ROOT, DEFAULT_WEIGHTS
+
+MIN_SIZE, MAX_SIZE = 16, 2048  # network input side [px]
+SEED = bounded(int, ge=0, le=2**31 - 1)
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -23,12 +26,16 @@ def _size(text: str) -> tuple[int, int]:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"size '{text}': expected WIDTHxHEIGHT, e.g. 128x128") from None
+    if not (MIN_SIZE <= w <= MAX_SIZE and MIN_SIZE <= h <= MAX_SIZE):
+        raise argparse.ArgumentTypeError(f"size '{text}': width and height must each lie in {MIN_SIZE} to {MAX_SIZE} px")
     return w, h
 
 
 def cmd_dataset(args) -> int:
+    from optnav.files import check_out_dir
     from optnav.sim2d.datasets import write_synthetic
 
+    check_out_dir(args.out, "--out")
     try:
         out = write_synthetic(Path(args.out), args.n, seed=args.seed, split=args.split, progress=not args.quiet)
     except ValueError as exc:
@@ -49,6 +56,15 @@ def _load_sets(args):
 
 
 def cmd_train(args) -> int:
+    from optnav.files import check_out_file
+
+    # every argument before the data is read and an epoch is spent
+    check_out_file(args.out, "--out")
+    if args.history:
+        check_out_file(args.history, "--history")
+    m = 2**args.depth
+    if args.dataset == "crdld" and (args.size[0] % m or args.size[1] % m):
+        raise ConfigError(f"--size {args.size[0]}x{args.size[1]}: width and height must be multiples of 2^--depth = {m}")
     from optnav.perception.train import train
 
     try:
@@ -77,6 +93,9 @@ def cmd_eval(args) -> int:
             res = evaluate_synthetic(Path(args.dir), weights, limit=args.limit)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
+    if res.get("skipped_unreadable"):
+        shown = ", ".join(res["unreadable_files"][:3]) + (", …" if res["skipped_unreadable"] > 3 else "")
+        print(f"optnav: warning: skipped {res['skipped_unreadable']} unreadable file(s) of '{args.dir}': {shown}", file=sys.stderr)
     if args.json:
         print(json.dumps(res))
     else:
@@ -93,10 +112,10 @@ def register(subparsers) -> None:
 
     d = sub.add_parser("dataset", help="write synthetic camera image/mask pairs with metadata")
     d.add_argument("--out", required=True, help="output folder")
-    d.add_argument("--n", type=int, required=True, help="number of samples")
+    d.add_argument("--n", type=bounded(int, ge=1, le=100_000), required=True, help="number of samples (at most 100,000)")
     d.add_argument("--split", default="all", choices=["train", "heldout", "all"],
                    help="conditions: train (mild shadows, sparse weeds), heldout (strongest shadows, densest weeds), all")
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--seed", type=SEED, default=0)
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=cmd_dataset)
 
@@ -105,15 +124,15 @@ def register(subparsers) -> None:
     t.add_argument("--data", help="synthetic train folder, or the CRDLD root (default ../shared/data/crdld)")
     t.add_argument("--val", help="synthetic validation folder")
     t.add_argument("--out", required=True, help="checkpoint file to write")
-    t.add_argument("--depth", type=int, default=3)
-    t.add_argument("--width", type=int, default=8)
-    t.add_argument("--epochs", type=int, default=30)
-    t.add_argument("--batch", type=int, default=16)
-    t.add_argument("--lr", type=float, default=3e-3)
-    t.add_argument("--patience", type=int, default=5)
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--threads", type=int, default=1, help="torch threads (default 1; 2 thrash on a shared 2-core CPU)")
-    t.add_argument("--max-minutes", type=float, default=20.0)
+    t.add_argument("--depth", type=bounded(int, ge=1, le=6), default=3, help="U-Net stages (1 to 6)")
+    t.add_argument("--width", type=bounded(int, ge=1, le=256), default=8, help="channels of the first stage (1 to 256)")
+    t.add_argument("--epochs", type=bounded(int, ge=1, le=10_000), default=30)
+    t.add_argument("--batch", type=bounded(int, ge=1, le=4096), default=16)
+    t.add_argument("--lr", type=bounded(float, gt=0.0, le=1.0), default=3e-3, help="peak learning rate (> 0, ≤ 1)")
+    t.add_argument("--patience", type=bounded(int, ge=1, le=10_000), default=5, help="epochs without a better validation IoU before stopping")
+    t.add_argument("--seed", type=SEED, default=0)
+    t.add_argument("--threads", type=bounded(int, ge=1, le=256), default=1, help="torch threads (default 1; 2 thrash on a shared 2-core CPU)")
+    t.add_argument("--max-minutes", type=bounded(float, gt=0.0, le=10_080.0), default=20.0, help="stop after this wall time [min] (≤ one week)")
     t.add_argument("--size", type=_size, default=(128, 128), help="CRDLD network input WIDTHxHEIGHT (default 128x128)")
     t.add_argument("--history", help="write the per-epoch history JSON here")
     t.add_argument("--quiet", action="store_true")
@@ -123,6 +142,6 @@ def register(subparsers) -> None:
     e.add_argument("dir", help="dataset folder (synthetic, or a CRDLD split with image/ and label/)")
     e.add_argument("--dataset", default="synthetic", choices=["synthetic", "crdld"])
     e.add_argument("--weights", help="checkpoint (default: the shipped one for --dataset)")
-    e.add_argument("--limit", type=int, help="evaluate only the first N images")
+    e.add_argument("--limit", type=bounded(int, ge=1, le=10_000_000), help="evaluate only the first N images (N ≥ 1)")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_eval)

@@ -17,11 +17,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> int:
     from optnav.sweep.report import plot_dir
 
+    from optnav.config import ConfigError
+
     try:
         paths = plot_dir(args.dir, metrics=args.metric, runs=not args.no_runs)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"optnav plot: {exc}", file=sys.stderr)
-        return 2
+    except (ValueError, FileNotFoundError) as exc:  # one line `optnav: error: …`, exit 2, like every command
+        raise ConfigError(str(exc)) from None
     for p in paths:
         print(p)
     print(f"{len(paths)} files in {Path(args.dir) / 'figures'}")

@@ -6,12 +6,16 @@ import argparse
 import json
 import sys
 
+from optnav.config import ConfigError, bounded
+
+MAX_WORKERS = 256  # processes of the embedded LocalCluster on this one machine
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("sweep", help="sweep file (TOML): base scenario, [set], [grid] or [random], [variants], seeds")
     p.add_argument("--out", required=True, help="results folder (restart into the same folder to resume)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address of an existing cluster (default: embedded LocalCluster)")
-    p.add_argument("--workers", type=int, default=2, metavar="N", help="worker processes of the embedded LocalCluster (default 2)")
+    p.add_argument("--workers", type=bounded(int, ge=1, le=MAX_WORKERS), default=2, metavar="N", help=f"worker processes of the embedded LocalCluster (default 2, at most {MAX_WORKERS})")
     p.add_argument("--retry-failed", action="store_true", help="run again the runs recorded as failed")
     p.add_argument("--force", action="store_true", help="allow a results folder of a sweep with another base/[set]")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -20,24 +24,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from optnav.config import ConfigError
+    """Bad input raises :class:`ConfigError`: one line ``optnav: error: …``, exit 2 (``optnav.cli.main``)."""
+    from optnav.files import check_out_dir
     from optnav.sweep.engine import run_sweep
 
     if args.dry_run:
         return dry_run(args.sweep)
-    try:
-        table, summary = run_sweep(
-            args.sweep,
-            args.out,
-            scheduler=args.scheduler,
-            workers=args.workers,
-            retry_failed=args.retry_failed,
-            force=args.force,
-            progress=not args.no_progress,
-        )
-    except ConfigError as exc:
-        print(f"optnav sweep: {exc}", file=sys.stderr)
-        return 2
+    check_out_dir(args.out, "--out")
+    table, summary = run_sweep(
+        args.sweep,
+        args.out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        retry_failed=args.retry_failed,
+        force=args.force,
+        progress=not args.no_progress,
+    )
     print(summary.line())
     print(f"wall time {summary.wall_s:.1f} s, {summary.runs_per_min:.1f} runs/min ({summary.workers} workers, {summary.scheduler})")
     failed = table[table["status"] != "ok"] if len(table) else table
@@ -54,16 +56,11 @@ def main(args: argparse.Namespace) -> int:
 
 def dry_run(path: str) -> int:
     """Validate the sweep and every design point's scenario; print the runs without running them."""
-    from optnav.config import ConfigError
     from optnav.sweep.design import load_sweep, validate_points
 
-    try:
-        cfg, root = load_sweep(path)
-        specs = cfg.runs(root)
-        validate_points(cfg, specs)
-    except ConfigError as exc:
-        print(f"optnav sweep: {exc}", file=sys.stderr)
-        return 2
+    cfg, root = load_sweep(path)
+    specs = cfg.runs(root)
+    validate_points(cfg, specs)
     points = len({(s.variant, json.dumps(s.values, sort_keys=True, default=str)) for s in specs})
     print(f"sweep '{cfg.name}': {len(specs)} runs = {points} design points x {len(cfg.seeds)} seeds; all valid")
     for s in specs:
@@ -89,7 +86,7 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-if __name__ == "__main__":  # python -m optnav.cli.sweep SWEEP.toml --out DIR
-    parser = argparse.ArgumentParser(prog="optnav sweep")
-    add_arguments(parser)
-    sys.exit(main(parser.parse_args()))
+if __name__ == "__main__":  # python -m optnav.cli.sweep SWEEP.toml --out DIR (same as `optnav sweep`)
+    from optnav.cli import main as optnav_main
+
+    sys.exit(optnav_main(["sweep", *sys.argv[1:]]))

@@ -57,6 +57,7 @@ class GPSNavigator:
     name = "gps"
     needs_camera = False
     waypoints = None  # not a recorder
+    follows_waypoints = True  # reset() builds the path from ctx.waypoints
 
     def __init__(self, scenario) -> None:
         self.scenario = scenario

@@ -72,6 +72,7 @@ class HybridNavigator:
 
     name = "hybrid"
     needs_camera = True
+    follows_waypoints = True  # the recorded GPS path is the global plan
 
     def __init__(self, scenario) -> None:
         self.scenario = scenario

@@ -95,6 +95,7 @@ class MPCNavigator:
 
     needs_camera = False
     waypoints = None  # not a recorder
+    follows_waypoints = True  # tracks the recorded GPS path
 
     def __init__(self, scenario: Any, method: str = "nmpc") -> None:
         self.scenario = scenario
@@ -252,3 +253,6 @@ def NMPCNavigator(scenario: Any) -> MPCNavigator:
 def LTVMPCNavigator(scenario: Any) -> MPCNavigator:
     """Controller factory ``"ltv_mpc"``."""
     return MPCNavigator(scenario, "ltv_mpc")
+
+
+NMPCNavigator.follows_waypoints = LTVMPCNavigator.follows_waypoints = True  # type: ignore[attr-defined]

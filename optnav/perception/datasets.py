@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field as dc_field
 from pathlib import Path
 
 import cv2
@@ -35,32 +35,92 @@ class ImageSet:
     names: list[str]
     view: str  # 'birdseye' or 'image'
     skipped: int = 0  # samples whose mask could not be derived
+    unreadable: list[str] = dc_field(default_factory=list)  # files skipped as truncated or undecodable
 
     def __len__(self) -> int:
         return int(self.images.shape[0])
 
 
+# how each image file ends when it is whole: a file cut short decodes half grey without an error
+_END_MARKERS = {".png": b"IEND\xaeB`\x82", ".jpg": b"\xff\xd9"}
+
+
+def read_image(path: Path, flags: int) -> tuple[np.ndarray | None, str]:
+    """Decode ``path`` (PNG or JPEG) with OpenCV, or (None, why) for a missing, truncated or
+    undecodable file — checked before decoding, so the codec never prints its own warning."""
+    if not Path(path).is_file():
+        return None, "missing"
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        return None, f"unreadable: {exc.strerror}"
+    end = _END_MARKERS.get(Path(path).suffix.lower())
+    if end is not None and not data.rstrip(b"\0\r\n ").endswith(end):
+        return None, "truncated"
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), flags)
+    return (img, "") if img is not None else (None, "not a decodable image")
+
+
+def path_mask(mask: np.ndarray, name: str) -> np.ndarray:
+    """Boolean path mask of a stored label: 0/255 (optnav's) and 0/1 masks are both read, any
+    other values are refused (a 0/1 mask thresholded at 127 would be all background)."""
+    values = np.unique(mask)
+    if values.size and values.max() <= 1:
+        return mask == 1
+    if np.isin(values, (0, 255)).all():
+        return mask == 255
+    shown = ", ".join(str(int(v)) for v in values[:6]) + (", …" if values.size > 6 else "")
+    raise ValueError(f"mask '{name}' holds the values {shown}; a path mask must be 0/255 or 0/1")
+
+
+def _dataset_info(root: Path) -> dict:
+    info_p = root / "dataset.json"
+    if not info_p.is_file():
+        raise ValueError(f"'{root}' is not a synthetic dataset (no dataset.json); make one with `optnav perception dataset`")
+    try:
+        info = json.loads(info_p.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"'{info_p}' is not valid JSON ({exc}); rewrite it with `optnav perception dataset`") from None
+    if not isinstance(info, dict) or not isinstance(info.get("camera"), dict):
+        raise ValueError(f"'{info_p}' has no 'camera' table; rewrite it with `optnav perception dataset`")
+    n = info.get("n")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"'{info_p}': n = {n!r} must be the number of samples (an integer ≥ 1)")
+    return info
+
+
 def load_synthetic(root: Path, view: str = "birdseye", perception: PerceptionConfig | None = None) -> ImageSet:
-    """Load a synthetic set; ``view='birdseye'`` warps image and mask with the camera model."""
+    """Load a synthetic set; ``view='birdseye'`` warps image and mask with the camera model.
+
+    Refused (ValueError, one line): no or malformed ``dataset.json``, a folder holding another
+    number of images than its ``n``, a missing, truncated or unreadable sample, a mask that is
+    not 0/255 or 0/1."""
+    from optnav.config import validate
     from optnav.perception.birdseye import BirdsEyeView
     from optnav.models.camera import CameraModel
 
     root = Path(root)
-    info_p = root / "dataset.json"
-    if not info_p.is_file():
-        raise ValueError(f"'{root}' is not a synthetic dataset (no dataset.json); make one with `optnav perception dataset`")
-    info = json.loads(info_p.read_text())
-    cam_cfg = CameraConfig(**info["camera"])
+    info = _dataset_info(root)
+    cam_cfg = validate(CameraConfig, info["camera"], prefix=f"{root / 'dataset.json'}: camera")
     names = sorted(p.stem for p in (root / "images").glob("*.png"))
     if not names:
         raise ValueError(f"'{root}/images' holds no .png images")
+    if len(names) != info["n"]:
+        raise ValueError(
+            f"'{root}/images' holds {len(names)} images but its dataset.json says n = {info['n']}; "
+            "the folder holds another set's files or lost some (rewrite it with `optnav perception dataset`)"
+        )
     bev = BirdsEyeView.from_config(CameraModel.from_config(cam_cfg), perception or PerceptionConfig()) if view == "birdseye" else None
     imgs, masks = [], []
     for nm in names:
-        im = cv2.imread(str(root / "images" / f"{nm}.png"), cv2.IMREAD_COLOR)
-        mk = cv2.imread(str(root / "masks" / f"{nm}.png"), cv2.IMREAD_GRAYSCALE)
+        im, why_im = read_image(root / "images" / f"{nm}.png", cv2.IMREAD_COLOR)
+        mk, why_mk = read_image(root / "masks" / f"{nm}.png", cv2.IMREAD_GRAYSCALE)
         if im is None or mk is None:
-            raise ValueError(f"sample '{nm}' in '{root}' is missing or unreadable")
+            which, why = ("image", why_im) if im is None else ("mask", why_mk)
+            raise ValueError(f"sample '{nm}' in '{root}': its {which} is {why}")
+        if mk.shape != im.shape[:2]:
+            raise ValueError(f"sample '{nm}' in '{root}': mask {mk.shape[1]}x{mk.shape[0]} differs from image {im.shape[1]}x{im.shape[0]}")
+        mk = path_mask(mk, f"{root / 'masks' / nm}.png").astype(np.uint8) * 255
         im = cv2.cvtColor(im, cv2.COLOR_BGR2RGB)
         if bev is not None:
             im, mk = bev.warp(im), bev.warp(mk, nearest=True)
@@ -191,7 +251,8 @@ def load_crdld(split_dir: Path, size: tuple[int, int] = (128, 128), limit: int |
     """Load a CRDLD split folder (``image/`` + ``label/``) at ``size`` = (width, height).
 
     Labels are thresholded at 127, resized (nearest) to the image, and turned into derived
-    path masks; samples whose mask cannot be derived are skipped and counted in ``skipped``.
+    path masks; samples whose mask cannot be derived are skipped and counted in ``skipped``,
+    truncated or undecodable files are skipped and listed in ``unreadable``.
     """
     split_dir = Path(split_dir)
     img_dir, lab_dir = split_dir / "image", split_dir / "label"
@@ -203,12 +264,12 @@ def load_crdld(split_dir: Path, size: tuple[int, int] = (128, 128), limit: int |
     if not names:
         raise ValueError(f"'{img_dir}' holds no .jpg images")
     imgs, masks, keep, infos = [], [], [], []
-    skipped = 0
+    skipped, unreadable = 0, []
     for nm in names:
-        im = cv2.imread(str(img_dir / f"{nm}.jpg"), cv2.IMREAD_COLOR)
-        lab = cv2.imread(str(lab_dir / f"{nm}.jpg"), cv2.IMREAD_GRAYSCALE)
-        if im is None or lab is None:
-            skipped += 1
+        im, why_im = read_image(img_dir / f"{nm}.jpg", cv2.IMREAD_COLOR)
+        lab, why_lab = read_image(lab_dir / f"{nm}.jpg", cv2.IMREAD_GRAYSCALE)
+        if im is None or lab is None:  # skipped and counted: one bad file of hundreds is not the set's end
+            unreadable.append(f"{'image' if im is None else 'label'}/{nm}.jpg ({why_im or why_lab})")
             continue
         h, w = im.shape[:2]
         lab = cv2.resize(lab, (w, h), interpolation=cv2.INTER_NEAREST) > 127
@@ -224,5 +285,5 @@ def load_crdld(split_dir: Path, size: tuple[int, int] = (128, 128), limit: int |
         keep.append(nm)
     if not keep:
         raise ValueError(f"no usable CRDLD samples in '{split_dir}'")
-    out = ImageSet(np.stack(imgs), np.stack(masks), keep, "image", skipped)
+    out = ImageSet(np.stack(imgs), np.stack(masks), keep, "image", skipped, unreadable)
     return (out, infos) if with_info else out

@@ -87,6 +87,8 @@ def evaluate_crdld(split_dir: Path, weights: Path, limit: int | None = None) -> 
         images=int(len(data.images)),
         no_path_frames=int(no_path),
         skipped_no_label_mask=int(data.skipped),
+        skipped_unreadable=len(data.unreadable),
+        unreadable_files=list(data.unreadable),
         masks="derived from labelled row centre lines",
     )
     return res

@@ -62,6 +62,9 @@ def to_tensor(images: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(a.transpose(0, 3, 1, 2))).float().div_(255.0)
 
 
+CHECKPOINT_KEYS = ("format", "depth", "width", "state")  # what load_checkpoint needs ("meta" is optional)
+
+
 def save_checkpoint(path: Path, model: UNet, meta: dict) -> None:
     """Weights in float16 (small file) + architecture + metadata."""
     state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
@@ -79,10 +82,17 @@ def load_checkpoint(path: str | Path) -> tuple[UNet, dict]:
         raise ValueError(f"weights file '{p}' is not a readable checkpoint ({type(exc).__name__})") from None
     if not isinstance(ck, dict) or ck.get("format") != "optnav-unet-1":
         raise ValueError(f"weights file '{p}' is not an optnav U-Net checkpoint")
-    model = UNet(int(ck["depth"]), int(ck["width"]))
+    missing = [k for k in CHECKPOINT_KEYS if k not in ck]
+    if missing:
+        raise ValueError(f"weights file '{p}' lacks {', '.join(repr(k) for k in missing)} (an incomplete optnav U-Net checkpoint)")
+    if not isinstance(ck["state"], dict) or not isinstance(ck.get("meta", {}), dict):
+        raise ValueError(f"weights file '{p}': 'state' and 'meta' must be tables (a damaged optnav U-Net checkpoint)")
+    if any(isinstance(ck[k], bool) or not isinstance(ck[k], int) for k in ("depth", "width")):
+        raise ValueError(f"weights file '{p}': depth = {ck['depth']!r} and width = {ck['width']!r} must be integers")
+    model = UNet(ck["depth"], ck["width"])
     try:
         model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ck["state"].items()})
-    except RuntimeError as exc:
+    except (RuntimeError, AttributeError) as exc:
         raise ValueError(f"weights file '{p}' does not match its U-Net architecture: {str(exc).splitlines()[0]}") from None
     model.eval()
     return model, dict(ck.get("meta", {}))

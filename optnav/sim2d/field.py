@@ -42,6 +42,37 @@ ROW_LINE_STEP = 0.25
 MAX_OFFSET_CURVATURE = 0.5
 _TABLE_STEP = 0.01  # x-grid of the arc-length tables [m]
 
+# What a field may hold, so a layout that would not fit in memory is refused at load instead of
+# allocating gigabytes: the paper's 48-plot field has 5.8 km of rows, 58,000 plants, 46,000 weeds.
+MAX_ROW_KM = 1000.0  # total row length [km] (row_lines: 4 M points)
+MAX_PLANTS = 2_000_000
+MAX_WEEDS = 2_000_000  # expected count, weed_density × path area
+
+
+def check_size(cfg: FieldConfig) -> None:
+    """Refuse (ConfigError, bound in the message) a field whose rows, plants or weeds exceed the
+    bounds above; from the configuration alone, before anything is allocated."""
+    n_rows = cfg.n_plots * cfg.rows_per_plot
+    row_km = n_rows * cfg.row_length / 1000.0
+    if row_km > MAX_ROW_KM:
+        raise ConfigError(
+            f"keys 'field.n_plots' × 'field.rows_per_plot' × 'field.row_length' = {cfg.n_plots} × {cfg.rows_per_plot} "
+            f"× {cfg.row_length:g} m = {row_km:,.0f} km of rows; at most {MAX_ROW_KM:,.0f} km are allowed"
+        )
+    plants = 1000.0 * row_km / cfg.plant_spacing
+    if plants > MAX_PLANTS:
+        raise ConfigError(
+            f"key 'field.plant_spacing' = {cfg.plant_spacing:g} m: {row_km:,.1f} km of rows would hold {plants:,.0f} plants; "
+            f"at most {MAX_PLANTS:,} are allowed (widen the spacing or shrink the field)"
+        )
+    width = (n_rows - 1) * cfg.row_spacing + (cfg.n_plots - 1) * cfg.plot_gap
+    weeds = cfg.weed_density * width * cfg.row_length
+    if weeds > MAX_WEEDS:
+        raise ConfigError(
+            f"key 'field.weed_density' = {cfg.weed_density:g} /m²: {width * cfg.row_length:,.0f} m² of paths would hold "
+            f"{weeds:,.0f} weeds; at most {MAX_WEEDS:,} are allowed"
+        )
+
 
 def _rot(h: float) -> np.ndarray:
     c, s = math.cos(h), math.sin(h)
@@ -105,6 +136,16 @@ class Field:
         a = np.asarray(xy, float)
         lat, lon = self.geo.to_latlon(a[..., 0], a[..., 1])
         return np.stack([np.asarray(lat), np.asarray(lon)], axis=-1)
+
+    def distance_from(self, latlon) -> np.ndarray:
+        """(N,) distance [m] of (N, 2) [lat, lon] [deg] points outside the field's bounds
+        (headlands included; 0 inside), in the local frame."""
+        a = np.asarray(latlon, float).reshape(-1, 2)
+        x, y = (np.asarray(v, float) for v in self.geo.to_local(a[:, 0], a[:, 1]))
+        xmin, ymin, xmax, ymax = self.bounds
+        dx = np.maximum.reduce([xmin - x, np.zeros_like(x), x - xmax])
+        dy = np.maximum.reduce([ymin - y, np.zeros_like(y), y - ymax])
+        return np.hypot(dx, dy)
 
     # --------------------------------------------------- analytic row geometry
     def _bend(self, x):
@@ -245,8 +286,10 @@ def field_geometry(cfg: FieldConfig) -> Field:
     """The rows, paths, headlands and georeference of ``cfg`` — no plants or weeds (no randomness).
 
     Cheap (milliseconds); use it to validate a layout at load time. Raises ConfigError when
-    the bend is too strong for the rows to stay parallel across the field's width.
+    the bend is too strong for the rows to stay parallel across the field's width, or the
+    field is too large to hold (:func:`check_size`).
     """
+    check_size(cfg)
     offsets = _row_offsets(cfg)
     n_rows = offsets.size
     width = float(offsets[-1])

@@ -227,7 +227,29 @@ def check_layout(field_cfg: FieldConfig, route_cfg: RouteConfig, vehicle=None) -
     The same checks :func:`coverage_route` makes, from the configuration alone (milliseconds),
     so a scenario can be refused at load time. Returns the visiting order.
     """
-    return _checked_order(field_geometry(field_cfg), route_cfg, vehicle)
+    field = field_geometry(field_cfg)
+    order = _checked_order(field, route_cfg, vehicle)
+    check_route_size(field, route_cfg, order)
+    return order
+
+
+MAX_ROUTE_SAMPLES = 5_000_000
+"""Route samples a scenario may ask for (150 km at the paper's 3 cm; the 48-plot field: 230,000)."""
+
+
+def check_route_size(field: Field, route_cfg: RouteConfig, order: Sequence[int]) -> None:
+    """Refuse (ConfigError, bound in the message) a route of more than :data:`MAX_ROUTE_SAMPLES`
+    samples, estimated from the rows and turns of ``order`` before any is generated."""
+    q = np.asarray(field.path_offsets)[list(order)]
+    R = float(route_cfg.turn_radius)
+    turns = np.abs(np.diff(q)) + (math.pi - 2.0) * R + 2.0 * route_cfg.row_entry  # arc–straight–arc, entries
+    length = len(q) * field.row_length + float(turns.sum())
+    n = length / route_cfg.resolution
+    if n > MAX_ROUTE_SAMPLES:
+        raise ConfigError(
+            f"key 'route.resolution' = {route_cfg.resolution:g} m: the {length / 1000:,.1f} km route would have "
+            f"{n:,.0f} samples; at most {MAX_ROUTE_SAMPLES:,} are allowed (coarsen route.resolution or cover fewer paths)"
+        )
 
 
 def _checked_order(field: Field, route_cfg: RouteConfig, vehicle) -> list[int]:

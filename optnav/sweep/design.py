@@ -45,6 +45,9 @@ from optnav.config import ConfigError, Section, load_toml, validate
 from optnav.config import set_dotted as _set_dotted
 
 MAX_SEED = 2**31 - 1
+MAX_RUNS = 50_000
+"""Runs a sweep may have (design points × seeds × variants): validating a design point takes ≈ 1 ms,
+a run seconds to minutes, so 50,000 is ≈ 1 min of validation and days of work on a cluster."""
 
 
 def flatten_keys(data: Mapping[str, Any], prefix: str = "", stop_at_lists: bool = False) -> dict[str, Any]:
@@ -57,6 +60,13 @@ def flatten_keys(data: Mapping[str, Any], prefix: str = "", stop_at_lists: bool 
         else:
             out[key] = v
     return out
+
+
+def _value_key(x: Any) -> str:
+    """What makes two design values the same: numbers by value (2 == 2.0), the rest by JSON text."""
+    if isinstance(x, (int, float)) and not isinstance(x, bool):
+        return f"number {float(x)!r}"
+    return json.dumps(x, sort_keys=True, default=str)
 
 
 def set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
@@ -100,7 +110,7 @@ class RandomParam(Section):
 
 
 class RandomDesign(Section):
-    n: int = Field(..., ge=1, le=1_000_000, description="number of design points")
+    n: int = Field(..., ge=1, le=MAX_RUNS, description="number of design points")
     seed: int = Field(0, ge=0, le=MAX_SEED, description="seed of the design draw (not of the runs)")
     params: dict[str, RandomParam] = Field(..., min_length=1, description="dotted scenario key → distribution")
 
@@ -144,9 +154,11 @@ class SweepConfig(Section):
         if isinstance(v, bool):
             raise ValueError("seeds must be a count or a list of integers")
         if isinstance(v, int):
-            if v < 1:
-                raise ValueError(f"a seed count must be >= 1, got {v}")
+            if not 1 <= v <= MAX_RUNS:
+                raise ValueError(f"a seed count must be 1 to {MAX_RUNS:,}: at most {MAX_RUNS:,} runs are allowed")
             return list(range(v))
+        if isinstance(v, list) and len(v) > MAX_RUNS:
+            raise ValueError(f"at most {MAX_RUNS:,} seeds are allowed, got {len(v):,}")
         return v
 
     @field_validator("seeds")
@@ -179,8 +191,14 @@ class SweepConfig(Section):
         for k, vals in v.items():
             if not vals:
                 raise ValueError(f"grid key '{k}' has no values")
-            if len({json.dumps(x, sort_keys=True, default=str) for x in vals}) != len(vals):
-                raise ValueError(f"grid key '{k}' repeats a value")
+            seen: dict[str, Any] = {}
+            for x in vals:
+                if _value_key(x) in seen:
+                    # refused, not merged: the user asked for a number of runs and would get fewer
+                    same = seen[_value_key(x)]
+                    twice = f"{x!r} twice" if repr(same) == repr(x) else f"{same!r} and {x!r}, the same value,"
+                    raise ValueError(f"grid key '{k}' lists {twice} (each run would be made twice); give each value once")
+                seen[_value_key(x)] = x
         return v
 
     @field_validator("random", mode="before")
@@ -204,6 +222,11 @@ class SweepConfig(Section):
     def _design(self) -> "SweepConfig":
         if self.grid and self.random is not None:
             raise ValueError("give either [grid] or [random], not both")
+        sizes = [len(v) for v in self.grid.values()] if self.random is None else [self.random.n]
+        sizes += [len(self.seeds)] + ([len(self.variants)] if self.variants else [])
+        if math.prod(sizes) > MAX_RUNS:  # before any run is built: a design of millions would hang
+            parts = [f"{n:,} {w}" for n, w in zip(sizes, self._size_words())]
+            raise ValueError(f"the sweep has {' × '.join(parts)} = {math.prod(sizes):,} runs; at most {MAX_RUNS:,} are allowed")
         swept = set(self.grid) | (set(self.random.params) if self.random else set())
         fixed = set(self.set)
         both = sorted(swept & fixed)
@@ -218,6 +241,10 @@ class SweepConfig(Section):
         if self.base is None and (not self.variants or any("base" not in o for o in self.variants.values())):
             raise ValueError("needs a base scenario (top-level base, or base in every variant)")
         return self
+
+    def _size_words(self) -> list[str]:
+        words = [f"values of '{k}'" for k in self.grid] if self.random is None else ["random.n points"]
+        return words + ["seeds"] + (["variants"] if self.variants else [])
 
     # ---- the design -------------------------------------------------------------------------
 
@@ -321,7 +348,7 @@ def validate_points(cfg: SweepConfig, specs: list[RunSpec]) -> None:
 def load_sweep(path: str | Path) -> tuple[SweepConfig, Path]:
     """Read and validate a sweep TOML; returns the config and the file's folder (for relative bases)."""
     p = Path(path)
-    data = load_toml(p)
+    data = load_toml(p, what="sweep file")
     return validate(SweepConfig, data, prefix=""), p.resolve().parent
 
 

@@ -132,6 +132,25 @@ def execute_run(spec: RunSpec, run_fn: RunFn | None, artifacts_root: str | None)
 # ---- the cluster ----------------------------------------------------------------------------
 
 
+CONNECT_TIMEOUT_S = 5.0
+"""How long to wait for an existing scheduler to answer before refusing its address."""
+
+
+def connect(scheduler: str) -> Any:
+    """A ``Client`` to the scheduler at ``scheduler``; a malformed or unreachable address is a
+    one-line :class:`ConfigError` after at most :data:`CONNECT_TIMEOUT_S`."""
+    from distributed import Client
+
+    try:
+        return Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
+    except (OSError, ValueError, TypeError) as exc:  # timeouts are OSErrors; bad addresses ValueErrors
+        why = " ".join(str(exc).split()) or type(exc).__name__
+        raise ConfigError(
+            f"--scheduler '{scheduler}': no Dask scheduler there ({why}); give a running scheduler's address, "
+            "e.g. tcp://HOST:8786"
+        ) from None
+
+
 class _Cluster:
     """A ``Client`` to an existing scheduler, or to an embedded ``LocalCluster`` we own."""
 
@@ -140,7 +159,7 @@ class _Cluster:
 
         self.cluster = None
         if scheduler:
-            self.client = Client(scheduler, timeout="30s")
+            self.client = connect(scheduler)
         else:
             self.cluster = LocalCluster(
                 n_workers=workers,
@@ -238,6 +257,8 @@ def run_sweep(
     out = Path(out_dir)
     specs = sweep.runs(root)
     validate_points(sweep, specs)  # every point's scenario, before any run
+    if scheduler:
+        connect(scheduler).close()  # a bad address is refused before anything is written
     out.mkdir(parents=True, exist_ok=True)
     _check_folder(out, sweep, force)
     runs_dir = out / RUNS_DIR

@@ -42,6 +42,11 @@ class DWACriticsConfig(Section):
     velocity: VelocityCriticConfig = VelocityCriticConfig()
 
 
+MAX_CANDIDATES = 1_000_000  # (v, δ) pairs per plan (the README's heaviest bench: 20,000)
+MAX_DISTANCES = 20_000_000  # footprint-to-point distances per plan (default window: 435,000)
+MAX_FIELD_CELLS = 4_000_000  # distance-field grid (default: 24,000)
+
+
 class DWAConfig(Section):
     """Window resolution, horizon, critics and footprint of :class:`optnav.planners.dwa.planner.DWA`.
 
@@ -98,6 +103,30 @@ class DWAConfig(Section):
     def n_arc_samples(self, vehicle_max_speed: float) -> int:
         """Clearance samples per curvature: s_j = j·ds, j = 0 … J, J·ds ≥ v_cap·T (the longest arc)."""
         return math.ceil(self.speed_cap(vehicle_max_speed) * self.horizon / self.clearance_ds - 1e-9) + 1
+
+    def check_size(self, vehicle_max_speed: float) -> None:
+        """Refuse (ValueError, bound in the message) a window whose arrays would not fit: more than
+        :data:`MAX_CANDIDATES` (v, δ) pairs, or more than :data:`MAX_DISTANCES` footprint-to-obstacle
+        distances per plan (steering samples × arc samples × obstacle pad), or a distance field of
+        more than :data:`MAX_FIELD_CELLS` cells."""
+        if self.n_candidates > MAX_CANDIDATES:
+            raise ValueError(
+                f"dwa.v_samples × dwa.steer_samples = {self.v_samples} × {self.steer_samples} = {self.n_candidates:,} "
+                f"candidates; at most {MAX_CANDIDATES:,} are allowed"
+            )
+        arcs = self.n_arc_samples(vehicle_max_speed)
+        pairs = self.steer_samples * arcs * self.obstacle_pad
+        if self.obstacle_mode == "points" and pairs > MAX_DISTANCES:
+            raise ValueError(
+                f"dwa.steer_samples × arc samples × dwa.obstacle_pad = {self.steer_samples} × {arcs} × {self.obstacle_pad} "
+                f"= {pairs:,} distances per plan; at most {MAX_DISTANCES:,} are allowed"
+            )
+        x0, x1, y0, y1 = self.field_extent
+        cells = (x1 - x0) * (y1 - y0) / self.field_resolution**2
+        if self.obstacle_mode == "field" and cells > MAX_FIELD_CELLS:
+            raise ValueError(
+                f"dwa.field_extent / dwa.field_resolution = {cells:,.0f} distance-field cells; at most {MAX_FIELD_CELLS:,} are allowed"
+            )
 
     def with_samples(self, n: int) -> "DWAConfig":
         """Copy whose grid has exactly ``n`` candidates (v_samples = the largest divisor of n ≤ √n / 2)."""

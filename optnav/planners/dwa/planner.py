@@ -268,6 +268,7 @@ class DWA:
     def __init__(self, cfg: DWAConfig | None = None, vehicle: VehicleParams | None = None) -> None:
         self.cfg = cfg or DWAConfig()
         self.vehicle = vehicle or VehicleParams()
+        self.cfg.check_size(self.vehicle.max_speed)  # before any array is allocated
         self.footprint = Footprint.from_vehicle(self.vehicle, self.cfg.footprint_circles)
         self.trace_count = {"evaluate": 0, "plan": 0}
         self._s = arc_lengths(self.cfg, self.vehicle).astype(np.float32)

@@ -1,0 +1,106 @@
+"""Run the bad-input campaign (``tests/bad_input_cases.py``) as subprocesses against a source tree
+and print one markdown row per case: exit code, stderr lines, what it said, whether it wrote.
+
+    python tests/bad_input_campaign.py --tree /work/main --json before.json      # the old behaviour
+    python tests/bad_input_campaign.py --tree . --json after.json
+    python tests/bad_input_campaign.py --table before.json after.json            # before → after
+
+Each command runs with an 8 GiB address-space limit (the huge-size cases would otherwise take
+the machine's memory) and its case's timeout; a killed run is reported as such.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bad_input_cases import CASES, make_fixtures, substitute, tree  # noqa: E402
+
+LIMIT_AS = 8 * 2**30
+
+
+def _limit() -> None:
+    resource.setrlimit(resource.RLIMIT_AS, (LIMIT_AS, LIMIT_AS))
+
+
+def run_case(case, fx, tmp: Path, tree_src: str) -> dict:
+    out = tmp / f"out-{case.id}"
+    argv = substitute(case.argv, fx, out)
+    before = tree(tmp)
+    env = {**os.environ, "PYTHONPATH": tree_src}
+    env.pop("PYTHONWARNINGS", None)
+    t0 = time.perf_counter()
+    try:
+        p = subprocess.run([sys.executable, "-m", "optnav.cli", *argv], capture_output=True, text=True,
+                           env=env, timeout=case.timeout, preexec_fn=_limit, cwd=tmp)
+        rc, err, out_text = p.returncode, p.stderr, p.stdout
+    except subprocess.TimeoutExpired as exc:
+        rc, err, out_text = "timeout", (exc.stderr or b"").decode(errors="replace") if isinstance(exc.stderr, bytes) else (exc.stderr or ""), ""
+    wall = time.perf_counter() - t0
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    after = tree(tmp)
+    written = sorted(set(after) - set(before)) + sorted(k for k in before if k in after and after[k] != before[k])
+    for p_ in sorted(tmp.glob(f"out-{case.id}*")):  # clean up for the next case
+        import shutil
+
+        shutil.rmtree(p_, ignore_errors=True) if p_.is_dir() else p_.unlink()
+    return {
+        "id": case.id, "cls": case.cls, "rc": rc, "wall_s": round(wall, 1), "stderr_lines": len(lines),
+        "traceback": "Traceback" in err, "first": lines[0][:300] if lines else "", "last": lines[-1][:300] if lines else "",
+        "stdout_tail": out_text.strip().splitlines()[-1][:200] if out_text.strip() else "", "written": written[:5],
+        "n_written": len(written),
+    }
+
+
+def summary(r: dict) -> str:
+    if r["rc"] == "timeout":
+        what = f"killed after {r['wall_s']:.0f} s"
+    elif r["traceback"]:
+        what = f"traceback ({r['stderr_lines']} lines): {r['last']}"
+    elif r["rc"] == 0:
+        what = "accepted, exit 0" + (f": {r['stdout_tail']}" if r["stdout_tail"] else "")
+    else:
+        what = r["first"] if r["stderr_lines"] <= 1 else f"{r['stderr_lines']} lines: {r['first']}"
+    wrote = f"; wrote {r['n_written']} file(s)" if r["n_written"] else ""
+    return f"{r['rc']} — {what}{wrote}".replace("|", "\\|")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--tree", help="source tree to put on PYTHONPATH")
+    ap.add_argument("--json", help="write the results here")
+    ap.add_argument("--only", action="append", help="case id (repeatable)")
+    ap.add_argument("--table", nargs=2, metavar=("BEFORE", "AFTER"), help="print the before → after table")
+    a = ap.parse_args()
+    if a.table:
+        before = {r["id"]: r for r in json.loads(Path(a.table[0]).read_text())}
+        after = {r["id"]: r for r in json.loads(Path(a.table[1]).read_text())}
+        print("| case | before | after |\n|---|---|---|")
+        for c in CASES:
+            b, f = before.get(c.id), after.get(c.id)
+            print(f"| `{c.id}` | {summary(b) if b else '–'} | {summary(f) if f else '–'} |")
+        return 0
+    cases = [c for c in CASES if not a.only or c.id in a.only]
+    results = []
+    with tempfile.TemporaryDirectory(prefix="optnav-campaign-") as td:
+        tmp = Path(td)
+        fx = make_fixtures(tmp, {n for c in cases for n in c.needs})
+        for c in cases:
+            r = run_case(c, fx, tmp, str(Path(a.tree).resolve()))
+            print(f"{c.id:36s} {summary(r)[:160]}", flush=True)
+            results.append(r)
+    if a.json:
+        Path(a.json).write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,265 @@
+"""The bad-input campaign of issue 15 as data: every case is a command line that must be refused
+with exit code 2 and one line ``optnav: error: …`` naming the key or option, before anything
+is written. Used by ``tests/test_bad_input.py`` (in-process) and by
+``tests/bad_input_campaign.py`` (subprocess, the before → after table).
+
+``make_fixtures(tmp)`` writes the input files the cases read; placeholders ``{name}`` in a
+case's argv are replaced by ``str(fixtures[name])``. ``OUT`` is the folder/file a case would
+write to: it must not exist afterwards.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+CRDLD_VAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "crdld" / "val"
+
+
+@dataclass(frozen=True)
+class Case:
+    id: str
+    cls: str  # the class of case (one parametrised test each)
+    argv: tuple[str, ...]
+    needle: str  # the key / option the one-line message must name
+    needs: tuple[str, ...] = ()  # fixtures beyond the cheap ones ("dataset", "crdld", "torch")
+    timeout: float = 120.0  # subprocess limit for the campaign's "before" runs
+    expect: str = "refuse"  # or "accept": the input is fine once read right (tested on its own)
+
+
+def _c(id, cls, argv, needle, needs=(), timeout=120.0, expect="refuse"):
+    return Case(id, cls, tuple(argv), needle, tuple(needs), timeout, expect)
+
+
+RUN = ("run", "default", "--out", "{OUT}", "--no-progress")
+SHOW = ("scenarios", "--show", "default")
+BIG_FIELD = ("--set", "field.n_plots=500", "--set", "field.rows_per_plot=64", "--set", "field.row_length=2000")
+MID_FIELD = ("--set", "field.n_plots=48", "--set", "field.row_length=500", "--set", "route.n_paths=191")
+
+CASES: list[Case] = [
+    # ---- scenario keys: strict types (no str → number, bool → int coercion) ------------------------
+    _c("set-str-as-number", "types", [*RUN, "--set", 'field.row_length="10"'], "field.row_length"),
+    _c("toml-str-as-number", "types", ["run", "{str_number_toml}", "--out", "{OUT}"], "field.row_length"),
+    _c("set-bool-as-int", "types", [*RUN, "--set", "field.n_plots=true", "--set", "route.n_paths=2"], "field.n_plots"),
+    _c("set-bool-as-float", "types", [*RUN, "--set", "terrain.roughness=true"], "terrain.roughness"),
+    _c("set-int-as-bool", "types", [*RUN, "--set", "sim.progress=1"], "sim.progress"),
+    _c("set-float-as-int", "types", [*RUN, "--set", "field.n_plots=2.0"], "field.n_plots"),
+    _c("set-str-in-tuple", "types", [*RUN, "--set", 'ekf.gps.fix_qualities=["4"]'], "ekf.gps.fix_qualities"),
+    _c("set-section-empty-table", "types", [*RUN, "--set", "field={}"], "field"),
+    _c("set-section-table", "types", [*RUN, "--set", "field={row_length=50}"], "field"),
+    _c("set-max-time-inf", "types", [*RUN, "--set", "sim.max_time=inf"], "sim.max_time"),
+    _c("set-max-time-nan", "types", [*RUN, "--set", "sim.max_time=nan"], "sim.max_time"),
+    _c("seed-too-big", "types", [*RUN, "--seed", "99999999999"], "seed"),
+    # ---- scenario / sweep files: encoding and nesting ---------------------------------------------
+    _c("toml-not-utf8", "files", ["run", "{latin1_toml}", "--out", "{OUT}"], "UTF-8"),
+    _c("toml-deep-arrays", "files", ["run", "{deep_array_toml}", "--out", "{OUT}"], "nested"),
+    _c("toml-deep-tables", "files", ["run", "{deep_table_toml}", "--out", "{OUT}"], "nested"),
+    _c("set-deep-value", "files", [*RUN, "--set", "x=" + "[" * 3000 + "]" * 3000], "nested"),
+    _c("toml-is-a-folder", "files", ["run", "{folder_toml}", "--out", "{OUT}"], "folder_toml.toml"),
+    _c("sweep-not-utf8", "files", ["sweep", "{latin1_toml}", "--out", "{OUT}", "--no-progress"], "UTF-8"),
+    # ---- sizes a scenario or sweep gives (bound in the message) -----------------------------------
+    _c("field-too-large", "sizes", [*RUN, *BIG_FIELD], "field.n_plots", timeout=60),
+    _c("route-samples", "sizes", [*RUN, *MID_FIELD, "--set", "route.resolution=0.002"], "route.resolution", timeout=60),
+    _c("plants", "sizes", [*RUN, *MID_FIELD, "--set", "field.plant_spacing=0.011"], "field.plant_spacing", timeout=60),
+    _c("weeds", "sizes", [*RUN, *MID_FIELD, "--set", "field.weed_density=200"], "field.weed_density", timeout=60),
+    _c("dwa-candidates", "sizes", [*RUN, "--set", "dwa.v_samples=4096", "--set", "dwa.steer_samples=65536"], "dwa.steer_samples"),
+    _c("sweep-seeds-huge", "sizes", ["sweep", "{sweep_seeds_toml}", "--out", "{OUT}", "--no-progress"], "seeds", timeout=60),
+    _c("sweep-random-huge", "sizes", ["sweep", "{sweep_random_toml}", "--out", "{OUT}", "--no-progress"], "random.n", timeout=60),
+    _c("sweep-grid-huge", "sizes", ["sweep", "{sweep_grid_toml}", "--out", "{OUT}", "--no-progress"], "runs", timeout=60),
+    _c("sweep-grid-duplicate", "sizes", ["sweep", "{sweep_dup_toml}", "--out", "{OUT}", "--no-progress"], "pure_pursuit.lookahead"),
+    _c("sweep-workers-0", "sizes", ["sweep", "{sweep_ok_toml}", "--out", "{OUT}", "--workers", "0"], "--workers"),
+    _c("sweep-workers-huge", "sizes", ["sweep", "{sweep_ok_toml}", "--out", "{OUT}", "--workers", "100000"], "--workers", timeout=60),
+    # ---- optnav run --waypoints ---------------------------------------------------------------------
+    _c("waypoints-vision", "waypoints", ["run", "paper-vision", "--out", "{OUT}", "--waypoints", "{good_csv}", "--no-progress"], "--waypoints"),
+    _c("waypoints-unused", "waypoints", [*RUN, "--waypoints", "{good_csv}"], "--waypoints"),
+    _c("waypoints-far", "waypoints", ["run", "paper-gps", "--out", "{OUT}", "--waypoints", "{far_csv}", "--no-progress",
+                                      "--set", "experiment.trials=1", "--set", "route.n_paths=1"], "km", timeout=60),
+    # ---- optnav sweep: --out and --scheduler --------------------------------------------------------
+    _c("sweep-out-is-file", "sweep", ["sweep", "{sweep_ok_toml}", "--out", "{a_file}", "--no-progress"], "--out"),
+    _c("sweep-out-under-file", "sweep", ["sweep", "{sweep_ok_toml}", "--out", "{a_file}/sub", "--no-progress"], "--out"),
+    _c("sweep-out-read-only", "sweep", ["sweep", "{sweep_ok_toml}", "--out", "{read_only}/out", "--no-progress"], "--out"),
+    _c("sweep-scheduler-malformed", "sweep", ["sweep", "{sweep_ok_toml}", "--out", "{OUT}", "--scheduler", "tcp://no port here", "--no-progress"], "--scheduler", timeout=60),
+    _c("sweep-scheduler-unreachable", "sweep", ["sweep", "{sweep_ok_toml}", "--out", "{OUT}", "--scheduler", "tcp://127.0.0.1:9", "--no-progress"], "--scheduler", timeout=60),
+    _c("run-out-under-file", "sweep", [*RUN[:3], "{a_file}/sub"], "--out"),
+    # ---- optnav perception train ---------------------------------------------------------------------
+    _c("train-batch-0", "train", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{OUT}.pt", "--batch", "0", "--quiet"], "--batch", ("dataset",)),
+    _c("train-threads-0", "train", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{OUT}.pt", "--threads", "0", "--quiet"], "--threads", ("dataset",)),
+    _c("train-size-0x0", "train", ["perception", "train", "--dataset", "crdld", "--out", "{OUT}.pt", "--size", "0x0", "--quiet"], "--size"),
+    _c("train-size-odd", "train", ["perception", "train", "--dataset", "crdld", "--out", "{OUT}.pt", "--size", "100x100", "--depth", "4", "--quiet"], "--size"),
+    _c("train-patience-negative", "train", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{OUT}.pt", "--patience", "-1", "--quiet", "--epochs", "1"], "--patience", ("dataset",)),
+    _c("train-epochs-0", "train", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{OUT}.pt", "--epochs", "0", "--quiet"], "--epochs", ("dataset",)),
+    _c("train-lr-0", "train", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{OUT}.pt", "--lr", "0", "--quiet", "--epochs", "1"], "--lr", ("dataset",)),
+    _c("train-out-unwritable", "train", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{a_file}/w.pt", "--quiet", "--epochs", "1"], "--out", ("dataset",)),
+    _c("train-out-is-folder", "train", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{a_folder}", "--quiet", "--epochs", "1"], "--out", ("dataset",)),
+    _c("dataset-n-huge", "train", ["perception", "dataset", "--out", "{OUT}", "--n", "1000000000", "--quiet"], "--n", timeout=30),
+    # ---- optnav perception eval: the data it reads ---------------------------------------------------
+    _c("eval-bad-dataset-json", "eval", ["perception", "eval", "{bad_json_dataset}"], "dataset.json", ("dataset",)),
+    _c("eval-checkpoint-missing-keys", "eval", ["perception", "eval", "{dataset}", "--weights", "{keyless_ckpt}"], "keyless.pt", ("dataset", "torch")),
+    _c("eval-limit-negative", "eval", ["perception", "eval", "{dataset}", "--limit", "-1"], "--limit", ("dataset",)),
+    _c("eval-limit-0", "eval", ["perception", "eval", "{dataset}", "--limit", "0"], "--limit", ("dataset",)),
+    _c("eval-mask-grey", "eval", ["perception", "eval", "{grey_mask_dataset}"], "mask", ("dataset",)),
+    _c("eval-mask-0-1", "eval", ["perception", "eval", "{mixed_mask_dataset}"], "mask", ("dataset",), expect="accept"),
+    _c("eval-truncated-jpeg", "eval", ["perception", "eval", "{truncated_crdld}", "--dataset", "crdld"], "truncated", ("crdld",), expect="accept"),
+    _c("eval-more-images", "eval", ["perception", "eval", "{extra_images_dataset}"], "dataset.json", ("dataset",)),
+    # ---- optnav bench: every size bounded -----------------------------------------------------------
+    _c("bench-mpc-rows-0", "bench", ["bench", "mpc", "--rows", "0"], "--rows"),
+    _c("bench-mpc-control-dt-negative", "bench", ["bench", "mpc", "--control-dt", "-1"], "--control-dt", timeout=30),
+    _c("bench-mpc-horizon-0", "bench", ["bench", "mpc", "--horizon", "0"], "--horizon"),
+    _c("bench-mpc-row-length-huge", "bench", ["bench", "mpc", "--row-length", "1e9"], "--row-length", timeout=30),
+    _c("bench-perception-threads-negative", "bench", ["bench", "perception", "--threads", "-1"], "--threads"),
+    _c("bench-perception-frames-huge", "bench", ["bench", "perception", "--frames", "1000000000"], "--frames", timeout=30),
+    _c("bench-dwa-obstacles-huge", "bench", ["bench", "dwa", "--obstacles", "1000000000"], "--obstacles", timeout=60),
+    _c("bench-dwa-samples-huge", "bench", ["bench", "dwa", "--samples", "1000000000"], "--samples", timeout=60),
+    _c("bench-dwa-horizon-negative", "bench", ["bench", "dwa", "--horizon", "-1"], "--horizon"),
+    _c("bench-sim-row-length-negative", "bench", ["bench", "sim", "--row-length", "-5"], "--row-length"),
+    _c("bench-sim-repeats-0", "bench", ["bench", "sim", "--repeats", "0"], "--repeats"),
+]
+
+
+# ---------------------------------------------------------------------------------------- fixtures
+
+
+def _write_csv(path: Path, latlon: np.ndarray) -> Path:
+    lines = ["time,lat,lon,fix_quality"]
+    lines += [f"{0.1 * i:.3f},{la:.10f},{lo:.10f},4" for i, (la, lo) in enumerate(latlon)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _sweep(path: Path, body: str) -> Path:
+    path.write_text('name = "bad"\nbase = "default"\n' + body)
+    return path
+
+
+def make_fixtures(tmp: Path, needs: set[str] | None = None) -> dict[str, Path]:
+    """Write every input file the cases read under ``tmp``; ``needs`` adds the costly ones
+    ("dataset": a 3-sample synthetic set, "crdld": a CRDLD-layout folder, "torch": a checkpoint)."""
+    tmp = Path(tmp)
+    tmp.mkdir(parents=True, exist_ok=True)
+    needs = set(needs or ())
+    fx: dict[str, Path] = {}
+
+    from optnav.scenario import load_scenario
+    from optnav.sim2d.field import field_geometry
+
+    geo_field = field_geometry(load_scenario("paper-gps").field)
+    xy = np.column_stack([np.linspace(0.0, 20.0, 200), np.full(200, float(geo_field.path_offsets[0]))])
+    latlon = geo_field.latlon_of(geo_field.to_world(xy))
+    fx["good_csv"] = _write_csv(tmp / "good.csv", latlon)
+    fx["far_csv"] = _write_csv(tmp / "far.csv", latlon + np.array([-18.0, 0.0]))  # ≈ 2,000 km south
+
+    fx["str_number_toml"] = tmp / "str_number.toml"
+    fx["str_number_toml"].write_text('base = "default"\n[field]\nrow_length = "10"\n')
+    fx["latin1_toml"] = tmp / "latin1.toml"
+    fx["latin1_toml"].write_bytes('name = "Tifton café"\n'.encode("latin-1"))
+    fx["deep_array_toml"] = tmp / "deep_array.toml"
+    fx["deep_array_toml"].write_text("x = " + "[" * 5000 + "]" * 5000 + "\n")
+    fx["deep_table_toml"] = tmp / "deep_table.toml"
+    fx["deep_table_toml"].write_text("x = " + "{a = " * 3000 + "1" + "}" * 3000 + "\n")
+    fx["folder_toml"] = tmp / "folder_toml.toml"
+    fx["folder_toml"].mkdir(exist_ok=True)
+
+    fx["sweep_ok_toml"] = _sweep(tmp / "sweep_ok.toml", 'seeds = 1\n[set]\n"route.n_paths" = 1\n"field.row_length" = 5\n')
+    fx["sweep_seeds_toml"] = _sweep(tmp / "sweep_seeds.toml", "seeds = 100000000\n")
+    fx["sweep_random_toml"] = _sweep(
+        tmp / "sweep_random.toml", 'seeds = 1\n[random]\nn = 1000000\nparams."pure_pursuit.lookahead" = {low = 0.5, high = 2.0}\n'
+    )
+    fx["sweep_grid_toml"] = _sweep(
+        tmp / "sweep_grid.toml",
+        "seeds = 100\n[grid]\n" + "\n".join(f'"dwa.critics.{c}.weight" = {[round(float(x), 3) for x in np.linspace(0.1, 5, 40)]}'
+                                            for c in ("heading", "clearance", "velocity")) + "\n",
+    )
+    fx["sweep_dup_toml"] = _sweep(tmp / "sweep_dup.toml", 'seeds = 1\n[grid]\n"pure_pursuit.lookahead" = [2, 2.0]\n')
+
+    fx["a_file"] = tmp / "a_file"
+    fx["a_file"].write_text("not a folder\n")
+    fx["a_folder"] = tmp / "a_folder"
+    fx["a_folder"].mkdir(exist_ok=True)
+    fx["read_only"] = Path("/sys")  # read-only even for root here (tests skip where it is not)
+
+    if needs & {"dataset", "torch"}:
+        fx.update(_datasets(tmp))
+    if "crdld" in needs:
+        fx["truncated_crdld"] = _truncated_crdld(tmp)
+    return fx
+
+
+def _datasets(tmp: Path) -> dict[str, Path]:
+    import cv2
+    import torch
+
+    from optnav.sim2d.datasets import write_synthetic
+
+    fx: dict[str, Path] = {}
+    ds = tmp / "dataset"
+    if not (ds / "dataset.json").exists():
+        write_synthetic(ds, 3, seed=0, split="train", progress=False)
+    fx["dataset"] = ds
+
+    bad = tmp / "bad_json_dataset"
+    if not bad.exists():
+        shutil.copytree(ds, bad)
+    (bad / "dataset.json").write_text('{"kind": "optnav-synthetic", "n": 3, "camera": {"width": 320,')
+    fx["bad_json_dataset"] = bad
+
+    mixed = tmp / "mixed_mask_dataset"  # masks as 0/1 beside masks as 0/255: which is "path"?
+    if not mixed.exists():
+        shutil.copytree(ds, mixed)
+        first = sorted((mixed / "masks").glob("*.png"))[0]
+        m = cv2.imread(str(first), cv2.IMREAD_GRAYSCALE)
+        cv2.imwrite(str(first), (m > 127).astype(np.uint8))
+    fx["mixed_mask_dataset"] = mixed
+
+    grey = tmp / "grey_mask_dataset"  # a mask with grey levels (anti-aliased, or a JPEG): not 0/255 nor 0/1
+    if not grey.exists():
+        shutil.copytree(ds, grey)
+        first = sorted((grey / "masks").glob("*.png"))[0]
+        m = cv2.imread(str(first), cv2.IMREAD_GRAYSCALE)
+        cv2.imwrite(str(first), cv2.GaussianBlur(m, (9, 9), 3))
+    fx["grey_mask_dataset"] = grey
+
+    extra = tmp / "extra_images_dataset"  # dataset.json says 3, the folder holds 4
+    if not extra.exists():
+        shutil.copytree(ds, extra)
+        for sub in ("images", "masks", "meta"):
+            src = sorted((extra / sub).iterdir())[0]
+            shutil.copy(src, src.with_name("999999" + src.suffix))
+    fx["extra_images_dataset"] = extra
+
+    ck = tmp / "keyless.pt"
+    torch.save({"format": "optnav-unet-1", "depth": 3}, ck)  # no width, no state
+    fx["keyless_ckpt"] = ck
+    return fx
+
+
+def _truncated_crdld(tmp: Path) -> Path:
+    root = tmp / "truncated_crdld"
+    for sub in ("image", "label"):
+        (root / sub).mkdir(parents=True, exist_ok=True)
+    for name in ("0", "1", "3"):
+        for sub in ("image", "label"):
+            shutil.copy(CRDLD_VAL / sub / f"{name}.jpg", root / sub / f"{name}.jpg")
+    data = (root / "image" / "1.jpg").read_bytes()
+    (root / "image" / "1.jpg").write_bytes(data[: len(data) // 2])  # cut mid-scan: decodes half grey
+    return root
+
+
+def substitute(argv: tuple[str, ...], fx: dict[str, Path], out: Path) -> list[str]:
+    """``argv`` with ``{name}`` placeholders filled from the fixtures and ``{OUT}``."""
+    names = {k: str(v) for k, v in fx.items()}
+    names["OUT"] = str(out)
+    return [re.sub(r"\{(\w+)\}", lambda m: names.get(m.group(1), m.group(0)), a) for a in argv]
+
+
+def tree(path: Path) -> dict[str, tuple[int, float]]:
+    """Every file under ``path`` with its size and mtime (to check that nothing changed)."""
+    return {str(p.relative_to(path)): (p.stat().st_size, p.stat().st_mtime) for p in sorted(Path(path).rglob("*")) if p.is_file()}
+
+
+def jsonable_case(c: Case) -> str:
+    return json.dumps({"id": c.id, "argv": list(c.argv)})

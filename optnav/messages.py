@@ -126,9 +126,10 @@ class Controller(Protocol):
     Members with defaults (inherited by subclassing ``Controller``; a class that only matches
     structurally must define them): ``name`` (in the run's metrics; default the class name),
     ``needs_camera`` (default False), ``waypoints`` (the GPS fixes a recording controller
-    kept, written to ``waypoints.csv``; default None: not a recorder), ``follows_waypoints``
-    (whether ``reset`` follows ``ctx.waypoints``, a recorded path; default False, and
-    ``optnav run --waypoints`` is refused for a controller that does not). A ~20-line controller
+    kept, written to ``waypoints.csv``; default None: not a recorder). An optional attribute,
+    not part of the protocol: ``follows_waypoints = True`` on a controller (or its factory)
+    whose ``reset`` follows ``ctx.waypoints`` (a recorded path); ``optnav run --waypoints`` is
+    refused for one without it. A ~20-line controller
     (``examples/straight_line_controller.py``)::
 
         import math
@@ -157,7 +158,6 @@ class Controller(Protocol):
 
     needs_camera: bool = False
     waypoints: list[GPSFix] | None = None
-    follows_waypoints: bool = False
 
     @property
     def name(self) -> str:

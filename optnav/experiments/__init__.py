@@ -29,7 +29,8 @@ def run_experiment(scenario, out_dir: Path, progress: bool = False) -> dict[str,
 def check_waypoints(scenario, waypoints, source: str = "--waypoints") -> None:
     """Refuse (ConfigError naming ``source``) a recording that ``scenario`` would not follow — its
     experiment takes none, or (``single``) its controller follows none — or one that lies more
-    than :data:`MAX_RECORDING_OFFSET` from its field. ``waypoints``: a table with lat, lon [deg]."""
+    than :data:`MAX_RECORDING_OFFSET` from its field (after the path builder's own checks).
+    ``waypoints``: a table with lat, lon [deg]."""
     from optnav.navigators import CONTROLLERS, resolve
     from optnav.sim2d.field import field_geometry
 
@@ -43,7 +44,10 @@ def check_waypoints(scenario, waypoints, source: str = "--waypoints") -> None:
                 f"{source}: controller '{ctrl}' of scenario '{scenario.name}' follows no recorded path "
                 "(the GPS ones do: gps, hybrid, nmpc, ltv_mpc)"
             )
+    from optnav.planners.global_path import GlobalPath
+
     field = field_geometry(scenario.field)
+    GlobalPath.from_waypoints(waypoints, field.geo, scenario.navigation.path)  # the recording's own faults first
     latlon = np.column_stack([np.asarray(waypoints["lat"], float), np.asarray(waypoints["lon"], float)])
     off = field.distance_from(latlon)
     i = int(np.argmax(off))

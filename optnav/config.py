@@ -97,6 +97,8 @@ def _format_error(err: dict[str, Any], prefix: str = "") -> str:
     if kind == "missing":
         return f"missing required key '{key}'"
     value = err.get("input")
+    if isinstance(value, float) and math.isnan(value) and kind != "finite_number":
+        return f"key '{key}' = nan: not a number" if key else "nan is not a number"
     if kind in _EXPECTED:
         msg = f"expected {_EXPECTED[kind]}, got {_kind_of(value)}"
         return f"key '{key}': {msg}" if key else msg
@@ -245,8 +247,8 @@ def bounded(kind: type, *, ge: float | None = None, gt: float | None = None, le:
     """An argparse ``type=`` for a number in a range, checked as a config key is: a value outside
     it (or not finite) is refused with the range in the message, e.g. ``--batch 0`` →
     ``argument --batch: 0 is out of range; allowed 1 to 4,096``."""
-    parts = [f"≥ {ge:,}" if ge is not None else None, f"> {gt:,}" if gt is not None else None, f"≤ {le:,}" if le is not None else None]
-    allowed = f"{ge:,} to {le:,}" if ge is not None and le is not None and gt is None else " and ".join(p for p in parts if p)
+    parts = [f"≥ {ge:,g}" if ge is not None else None, f"> {gt:,g}" if gt is not None else None, f"≤ {le:,g}" if le is not None else None]
+    allowed = f"{ge:,g} to {le:,g}" if ge is not None and le is not None and gt is None else " and ".join(p for p in parts if p)
     word = "an integer" if kind is int else "a number"
 
     def parse(text: str) -> Any:

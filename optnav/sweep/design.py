@@ -196,8 +196,8 @@ class SweepConfig(Section):
                 if _value_key(x) in seen:
                     # refused, not merged: the user asked for a number of runs and would get fewer
                     same = seen[_value_key(x)]
-                    twice = f"{x!r} twice" if repr(same) == repr(x) else f"{same!r} and {x!r}, the same value,"
-                    raise ValueError(f"grid key '{k}' lists {twice} (each run would be made twice); give each value once")
+                    twice = f"{x!r} twice" if repr(same) == repr(x) else f"{same!r} and {x!r} (the same value)"
+                    raise ValueError(f"grid key '{k}' lists {twice}: each run would be made twice; give each value once")
                 seen[_value_key(x)] = x
         return v
 

@@ -144,8 +144,9 @@ def _parse_toml(text: str, what: str) -> dict[str, Any]:
         raise ConfigError(f"{what} is not valid TOML: {exc}") from None
     except RecursionError:  # tomllib recurses once per level of nesting
         raise ConfigError(_too_deep(what, None)) from None
-    if nesting(data) > MAX_NESTING:
-        raise ConfigError(_too_deep(what, nesting(data)))
+    depth = nesting(data)
+    if depth > MAX_NESTING:
+        raise ConfigError(_too_deep(what, depth))
     return data
 
 
@@ -191,8 +192,9 @@ def parse_override(item: str) -> tuple[list[str], Any]:
         value = raw.strip()  # bare words are strings: --set controller.kind=nmpc
     except RecursionError:
         raise ConfigError(_too_deep(f"{label}: the value", None)) from None
-    if nesting(value) > MAX_NESTING:
-        raise ConfigError(_too_deep(f"{label}: the value", nesting(value)))
+    depth = nesting(value)
+    if depth > MAX_NESTING:
+        raise ConfigError(_too_deep(f"{label}: the value", depth))
     return key.split("."), value
 
 

@@ -103,7 +103,10 @@ def test_waypoints_refused(case, fx, capfd):
 
 
 @pytest.mark.parametrize("case", _cases("sweep"))
-def test_out_and_scheduler(case, fx, capfd):
+def test_out_and_scheduler(case, fx, capfd, monkeypatch):
+    import optnav.sweep.engine as engine
+
+    monkeypatch.setattr(engine, "CONNECT_TIMEOUT_S", 1.0)  # the unreachable one waits this long
     _refused(case, fx, capfd)
 
 

@@ -15,9 +15,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from optnav.sweep.report import plot_dir
-
     from optnav.config import ConfigError
+    from optnav.sweep.report import plot_dir
 
     try:
         paths = plot_dir(args.dir, metrics=args.metric, runs=not args.no_runs)

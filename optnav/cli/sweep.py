@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from optnav.config import ConfigError, bounded
+from optnav.config import bounded
 
 MAX_WORKERS = 256  # processes of the embedded LocalCluster on this one machine
 

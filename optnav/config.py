@@ -249,8 +249,12 @@ def bounded(kind: type, *, ge: float | None = None, gt: float | None = None, le:
     """An argparse ``type=`` for a number in a range, checked as a config key is: a value outside
     it (or not finite) is refused with the range in the message, e.g. ``--batch 0`` →
     ``argument --batch: 0 is out of range; allowed 1 to 4,096``."""
-    parts = [f"≥ {ge:,g}" if ge is not None else None, f"> {gt:,g}" if gt is not None else None, f"≤ {le:,g}" if le is not None else None]
-    allowed = f"{ge:,g} to {le:,g}" if ge is not None and le is not None and gt is None else " and ".join(p for p in parts if p)
+    def num(v: float) -> str:
+        return f"{int(v):,}" if float(v).is_integer() else f"{v:,g}"
+
+    parts = [f"≥ {num(ge)}" if ge is not None else None, f"> {num(gt)}" if gt is not None else None,
+             f"≤ {num(le)}" if le is not None else None]
+    allowed = f"{num(ge)} to {num(le)}" if ge is not None and le is not None and gt is None else " and ".join(p for p in parts if p)
     word = "an integer" if kind is int else "a number"
 
     def parse(text: str) -> Any:

@@ -20,7 +20,8 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	@# The paper's main result: GPS global path + shipped U-Net + DWA over the full route.
 	@# One trial by default (a few minutes); `make demo TRIALS=4` for the paper's four.
-	$(BIN)/optnav run paper-hybrid --out $(OUT) --set experiment.trials=$(TRIALS)
+	@# --force: a second `make demo` replaces the first (kept until the new run has finished)
+	$(BIN)/optnav run paper-hybrid --out $(OUT) --force --set experiment.trials=$(TRIALS)
 
 test: $(STAMP)
 	@# the layer contract first (pyproject.toml [tool.importlinter]): a wrong-way import fails fast

@@ -9,15 +9,22 @@
 Every writer in the package, here and elsewhere (sweep tables, figures), writes through
 :func:`atomic_path`: a temporary file in the target directory, flushed to disk, then
 ``os.replace``, so an interrupted run never leaves a half-written file in place of a good one.
+Files are created with the permissions the umask gives (0644 under the usual 022), as
+``open()`` would. A whole folder is written the same way with :func:`staged_dir`, and a folder
+that only one process may write at a time is held with :func:`exclusive_lock`.
 """
 
 from __future__ import annotations
 
 import csv
+import errno
 import json
 import math
 import os
-import tempfile
+import secrets
+import shutil
+import socket
+import time
 import xml.etree.ElementTree as ET
 from contextlib import contextmanager
 from pathlib import Path
@@ -36,6 +43,40 @@ WAYPOINT_COLUMNS = ("time", "lat", "lon", "fix_quality")
 # ---- the atomic writer ----------------------------------------------------------------------
 
 
+def _create_fresh(parent: Path, prefix: str, suffix: str, folder: bool = False) -> Path:
+    """Create a new empty file (or folder) ``parent/<prefix><random><suffix>`` and return it.
+
+    Not :func:`tempfile.mkstemp`/``mkdtemp``: those create 0600/0700 whatever the umask, and
+    every artefact is made this way, so a results folder would be unreadable to the group.
+    ``os.open``/``os.mkdir`` with 0666/0777 let the kernel apply the umask, as ``open()`` does.
+    """
+    for _ in range(100):
+        p = parent / f"{prefix}{secrets.token_hex(4)}{suffix}"
+        try:
+            if folder:
+                os.mkdir(p, 0o777)
+            else:
+                os.close(os.open(p, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            return p
+        except FileExistsError:
+            continue
+    raise FileExistsError(errno.EEXIST, f"no free temporary name '{prefix}*{suffix}' in '{parent}'")
+
+
+def _fsync_dir(path: Path) -> None:
+    """Make a rename inside ``path`` durable (a no-op where folders cannot be opened)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
 @contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path next to ``path``; when the block succeeds it replaces ``path`` atomically.
@@ -43,12 +84,11 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     The temporary file is ``.<stem>.<random><suffix>.tmp`` in ``path``'s directory (created if
     missing), so a reader globbing ``*<suffix>`` never sees it and a crash leaves only a
     ``.*.tmp`` file behind. It is fsynced before the rename: the new file is whole on disk.
+    Its permissions are those the umask gives a new file (0644 under umask 022).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f"{path.suffix}.tmp")
-    os.close(fd)
-    tmp_path = Path(tmp)
+    tmp_path = _create_fresh(path.parent, f".{path.stem}.", f"{path.suffix}.tmp")
     try:
         yield tmp_path
         with open(tmp_path, "rb") as fh:
@@ -56,6 +96,102 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         os.replace(tmp_path, path)
     finally:
         tmp_path.unlink(missing_ok=True)
+
+
+# ---- whole folders: staged, then moved into place; locked while written ---------------------
+
+STAGE_MARK = ".staged-"  # a staged folder is .<name>.staged-<random>.tmp beside its target
+
+
+class FolderLocked(ConfigError):
+    """Another live process holds the lock (:func:`exclusive_lock`); the message names its pid."""
+
+
+def stale_stages(target: str | Path) -> list[Path]:
+    """The staged folders of ``target`` left by runs that were killed (:func:`staged_dir`).
+
+    Only meaningful while holding ``target``'s lock: then no live writer owns any of them.
+    """
+    target = Path(target)
+    if not target.parent.is_dir():
+        return []
+    return sorted(p for p in target.parent.glob(f".{target.name}{STAGE_MARK}*.tmp") if p.is_dir())
+
+
+@contextmanager
+def staged_dir(target: str | Path, replace: bool = False) -> Iterator[Path]:
+    """Yield a fresh empty folder beside ``target``; when the block succeeds it becomes ``target``.
+
+    The folder is ``.<name>.staged-<random>.tmp`` in ``target``'s parent (same file system, so
+    the move is a rename). A missing or empty ``target`` is taken over; one with files is
+    replaced only with ``replace`` — moved aside, the new folder renamed in, the old one then
+    deleted — so the earlier folder survives anything that goes wrong before the end. If the
+    block raises (KeyboardInterrupt included), the staged folder is deleted and ``target`` is
+    untouched; a SIGKILL leaves it behind (:func:`stale_stages`).
+    """
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    stage = _create_fresh(target.parent, f".{target.name}{STAGE_MARK}", ".tmp", folder=True)
+    try:
+        yield stage
+        try:
+            os.rename(stage, target)  # POSIX: succeeds onto a missing or empty folder
+        except OSError as exc:
+            if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST) or not replace:
+                raise
+            # moved aside (not deleted) first: a crash between the renames leaves it, hidden, beside
+            old = target.parent / f".{target.name}.replaced-{secrets.token_hex(4)}"
+            os.rename(target, old)
+            os.rename(stage, target)
+            shutil.rmtree(old, ignore_errors=True)
+        _fsync_dir(target.parent)
+    finally:
+        if stage.exists():
+            shutil.rmtree(stage, ignore_errors=True)
+
+
+def _lock_holder(fd: int) -> str:
+    try:
+        os.lseek(fd, 0, os.SEEK_SET)
+        info = json.loads(os.read(fd, 4096).decode() or "{}")
+    except (OSError, ValueError):
+        info = {}
+    if not info.get("pid"):
+        return "a process that has not yet written its pid"
+    since = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(float(info.get("since", 0))))
+    return f"pid {info['pid']} on {info.get('host', '?')} since {since}"
+
+
+@contextmanager
+def exclusive_lock(path: str | Path, what: str) -> Iterator[None]:
+    """Hold an exclusive lock on the file ``path`` (created if missing) for the block.
+
+    A real lock (``fcntl.flock``), not the file's existence: the kernel releases it when the
+    holder exits in any way, SIGKILL included, so a lock file left behind never blocks anyone.
+    The holder's pid, host and start time are written into the file while it is held. If
+    another process holds it, :class:`FolderLocked` (a :class:`ConfigError`) is raised at once
+    with ``what`` and the holder: ``"<what> is in use by pid 123 on host since …"``.
+    The descriptor is not inherited by child processes (PEP 446). Advisory, and only as
+    reliable as ``flock`` on the file system (local disks; not every network file system).
+    """
+    import fcntl
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise FolderLocked(f"{what} is in use by {_lock_holder(fd)} (lock file '{path}')") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "since": time.time()}).encode())
+        try:
+            yield
+        finally:
+            os.ftruncate(fd, 0)  # released: no pid to mislead a reader
+    finally:
+        os.close(fd)  # drops the lock
 
 
 def write_text(path: str | Path, text: str) -> Path:

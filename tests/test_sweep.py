@@ -236,10 +236,10 @@ def test_consolidate_ignores_partial_temp_files_and_keeps_the_newest_part(tmp_pa
     pd.DataFrame([{**base, "run_id": "a", "status": "failed", "finished_at": 1.0}]).to_parquet(runs / "a.parquet")
     pd.DataFrame([{**base, "run_id": "b", "status": "ok", "finished_at": 2.0, "metric.x": 3.0}]).to_parquet(runs / "b.parquet")
     (runs / ".c.123.tmp").write_bytes(b"PAR1 half a file")
-    (runs / "d.parquet").write_bytes(b"not parquet")  # damaged outside the engine: dropped, to be rerun
+    (runs / "d.parquet").write_bytes(b"not parquet")  # damaged outside the engine: skipped (to be rerun), kept
     df = consolidate(tmp_path)
     assert sorted(df["run_id"]) == ["a", "b"]
-    assert not (runs / "d.parquet").exists()
+    assert (runs / "d.parquet").read_bytes() == b"not parquet"  # reading never deletes (issue 15)
     assert load_results(tmp_path)["metric.x"].dropna().tolist() == [3.0]
 
 

@@ -65,10 +65,10 @@ def _check_out_dir(out: Path) -> None:
 
 def cmd_run(args) -> int:
     from optnav.navigators import CONTROLLERS, resolve
-    from optnav.experiments import get_experiment
+    from optnav.experiments import check_out_folder, get_experiment, run_experiment
 
     scenario = _load(args)
-    experiment = get_experiment(scenario.experiment.kind)
+    get_experiment(scenario.experiment.kind)
     resolve(CONTROLLERS, scenario.controller.kind, "controller")  # import errors before any output
     waypoints = None
     if args.waypoints is not None:
@@ -77,10 +77,11 @@ def cmd_run(args) -> int:
         waypoints = read_waypoints_csv(args.waypoints)
     out = Path(args.out)
     _check_out_dir(out)
+    check_out_folder(out, args.force)
 
     progress = scenario.sim.progress and not args.no_progress
-    kwargs = {"waypoints": waypoints} if waypoints is not None else {}
-    metrics = experiment(scenario, out, progress, **kwargs)
+    # all or nothing: written beside --out and moved into place at the end (optnav.experiments)
+    metrics = run_experiment(scenario, out, progress, waypoints=waypoints, force=args.force)
     _print_summary(scenario, out, metrics)
     return 0
 
@@ -216,7 +217,8 @@ def build_parser() -> argparse.ArgumentParser:
         "reference driver, DIR/waypoints.csv.",
     )
     p.add_argument("scenario", help="built-in scenario name (see `optnav scenarios`) or path to a .toml file")
-    p.add_argument("--out", required=True, metavar="DIR", help="results folder (created; files inside are replaced atomically)")
+    p.add_argument("--out", required=True, metavar="DIR", help="results folder: new or empty (the run is written beside it and moved into place when it finishes)")
+    p.add_argument("--force", action="store_true", help="replace an earlier run in --out (kept until the new run has finished)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override any key, e.g. --set field.row_length=8 (repeatable)")
     p.add_argument("--seed", type=int, default=None, help="override the scenario seed")
     p.add_argument("--waypoints", default=None, metavar="CSV", help="recorded waypoint file (time,lat,lon,fix_quality) for GPS navigators")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from optnav.config import ConfigError
 
-from optnav.perception.config import CRDLD_ROOT, DEFAULT_WEIGHTS
+from optnav.perception.config import CHECKPOINTS, CRDLD_ROOT, DEFAULT_WEIGHTS
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -48,9 +48,20 @@ def _load_sets(args):
     return load_synthetic(Path(args.data)), load_synthetic(Path(args.val))
 
 
+def check_checkpoint_out(out: Path, force: bool) -> None:
+    """Refuse a training ``--out`` inside the shipped checkpoints folder unless ``force``: the
+    scenarios and `perception eval` load those files, and training writes its best epoch there."""
+    if out.resolve().parent == CHECKPOINTS.resolve() and not force:
+        raise ConfigError(
+            f"--out '{out}' is in the shipped checkpoints folder ({CHECKPOINTS}); train into results/… "
+            "and install the file with cp once it is evaluated, or --force to write there"
+        )
+
+
 def cmd_train(args) -> int:
     from optnav.perception.train import train
 
+    check_checkpoint_out(Path(args.out), args.force)  # before any data is read
     try:
         tr, va = _load_sets(args)
         meta = {"dataset": args.dataset, "command": "optnav perception " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else ""}
@@ -61,7 +72,9 @@ def cmd_train(args) -> int:
         raise ConfigError(str(exc)) from None
     res.update(train_images=len(tr), val_images=len(va), skipped=tr.skipped + va.skipped, out=str(args.out))
     if args.history:
-        Path(args.history).write_text(json.dumps(res, indent=1))
+        from optnav.files import write_json
+
+        write_json(Path(args.history), res)
     print(json.dumps({k: v for k, v in res.items() if k != "history"}))
     return 0
 
@@ -104,7 +117,8 @@ def register(subparsers) -> None:
     t.add_argument("--dataset", default="synthetic", choices=["synthetic", "crdld"])
     t.add_argument("--data", help="synthetic train folder, or the CRDLD root (default ../shared/data/crdld)")
     t.add_argument("--val", help="synthetic validation folder")
-    t.add_argument("--out", required=True, help="checkpoint file to write")
+    t.add_argument("--out", required=True, help="checkpoint file to write (e.g. results/perception/unet.pt; not the shipped ones)")
+    t.add_argument("--force", action="store_true", help="allow --out in the shipped checkpoints folder (optnav/perception/checkpoints/)")
     t.add_argument("--depth", type=int, default=3)
     t.add_argument("--width", type=int, default=8)
     t.add_argument("--epochs", type=int, default=30)

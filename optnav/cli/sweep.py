@@ -10,7 +10,8 @@ import sys
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("sweep", help="sweep file (TOML): base scenario, [set], [grid] or [random], [variants], seeds")
     p.add_argument("--out", required=True, help="results folder (restart into the same folder to resume)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address of an existing cluster (default: embedded LocalCluster)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address of an existing, trusted cluster: it runs what it is sent (default: embedded LocalCluster on 127.0.0.1)")
+    p.add_argument("--dashboard", action="store_true", help="serve the embedded cluster's Dask dashboard on 127.0.0.1 (link printed); off by default")
     p.add_argument("--workers", type=int, default=2, metavar="N", help="worker processes of the embedded LocalCluster (default 2)")
     p.add_argument("--retry-failed", action="store_true", help="run again the runs recorded as failed")
     p.add_argument("--force", action="store_true", help="allow a results folder of a sweep with another base/[set]")
@@ -34,6 +35,7 @@ def main(args: argparse.Namespace) -> int:
             retry_failed=args.retry_failed,
             force=args.force,
             progress=not args.no_progress,
+            dashboard=args.dashboard,
         )
     except ConfigError as exc:
         print(f"optnav sweep: {exc}", file=sys.stderr)

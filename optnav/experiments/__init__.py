@@ -1,11 +1,26 @@
-"""The experiments ``optnav run`` runs, by ``scenario.experiment.kind`` (the table: :data:`optnav.scenario.EXPERIMENTS`)."""
+"""The experiments ``optnav run`` runs, by ``scenario.experiment.kind`` (the table: :data:`optnav.scenario.EXPERIMENTS`).
+
+:func:`run_experiment` is how a run reaches its folder, whichever the experiment: all or
+nothing. The experiment writes into a fresh folder beside ``out_dir``
+(:func:`optnav.files.staged_dir`), which becomes ``out_dir`` only when the experiment has
+finished. A run that fails, is interrupted or is killed leaves the earlier ``out_dir`` exactly
+as it was, and no file of a new run ever sits beside an old run's metrics (stale ``trial_*`` or
+``recording/`` of a longer earlier run included). A folder holding another run is refused
+unless ``force``; one holding anything else is refused always (``force`` never deletes files
+that are not a run). Two runs into one folder: the second is refused with the first one's pid.
+"""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 from typing import Any
 
+from optnav.config import ConfigError
+from optnav.files import exclusive_lock, stale_stages, staged_dir
 from optnav.scenario import EXPERIMENTS
+
+RUN_MARKER = "metrics.json"  # every experiment writes it last, at the top of its folder
 
 
 def get_experiment(kind: str):
@@ -14,6 +29,44 @@ def get_experiment(kind: str):
     return resolve(EXPERIMENTS, kind, "experiment")
 
 
-def run_experiment(scenario, out_dir: Path, progress: bool = False) -> dict[str, Any]:
-    """Run ``scenario.experiment.kind`` for ``scenario``, writing into ``out_dir``."""
-    return get_experiment(scenario.experiment.kind)(scenario, Path(out_dir), progress)
+def check_out_folder(out_dir: str | Path, force: bool = False) -> None:
+    """Refuse (:class:`ConfigError`) an ``out_dir`` that holds a run, unless ``force``, or holds
+    anything that is not a run; a missing or empty folder is fine."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out '{out}' exists and is not a directory")
+    entries = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
+    if not entries:
+        return
+    if RUN_MARKER not in entries:
+        shown = ", ".join(entries[:3]) + (", …" if len(entries) > 3 else "")
+        raise ConfigError(
+            f"--out '{out}' holds files that are not an optnav run ({shown}); "
+            "choose a new or empty folder (--force replaces only an earlier run)"
+        )
+    if not force:
+        raise ConfigError(
+            f"--out '{out}' holds an earlier run ({RUN_MARKER}, {len(entries)} entries); "
+            "choose another folder, or --force to replace it (the new run replaces it only when it finishes)"
+        )
+
+
+def run_experiment(scenario, out_dir: str | Path, progress: bool = False, *, waypoints=None, force: bool = False) -> dict[str, Any]:
+    """Run ``scenario.experiment.kind`` for ``scenario`` into ``out_dir``, all or nothing; returns its metrics.
+
+    ``force`` replaces a folder that holds an earlier run (see the module docstring). The
+    folder is locked for the run (``.<name>.lock`` beside it); stale staged folders of killed
+    runs into the same folder are deleted under that lock.
+    """
+    out = Path(out_dir)
+    experiment = get_experiment(scenario.experiment.kind)
+    kwargs = {"waypoints": waypoints} if waypoints is not None else {}
+    check_out_folder(out, force)  # before the lock file is made: a refused run writes nothing
+    real = out.resolve()  # a symlinked --out: stage and rename beside the folder it names
+    with exclusive_lock(real.parent / f".{real.name}.lock", f"--out '{out}'"):
+        check_out_folder(out, force)  # again: another run may have finished into it meanwhile
+        for stale in stale_stages(real):  # under the lock no live run owns them
+            shutil.rmtree(stale, ignore_errors=True)
+        with staged_dir(real, replace=force) as stage:
+            metrics = experiment(scenario, stage, progress, **kwargs)
+    return metrics

@@ -112,7 +112,7 @@ def run(scenario, out_dir: Path, progress: bool = False) -> dict[str, Any]:
         "row_fraction_driven_min": float(min(r["row_fraction_driven"] for r in runs)),
         "stop_reasons": [r["stop_reason"] for r in runs],
         "runs": runs,
-        "figures": [str(p) for p in figs],
+        "figures": [p.name for p in figs],  # inside the run folder (it is written elsewhere, then moved)
         "seed": scenario.seed,
     }
     write_json(out_dir / "metrics.json", metrics)

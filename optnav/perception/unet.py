@@ -15,6 +15,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from optnav.files import atomic_path
+
 
 def _block(cin: int, cout: int) -> nn.Sequential:
     return nn.Sequential(
@@ -63,9 +65,11 @@ def to_tensor(images: np.ndarray) -> torch.Tensor:
 
 
 def save_checkpoint(path: Path, model: UNet, meta: dict) -> None:
-    """Weights in float16 (small file) + architecture + metadata."""
+    """Weights in float16 (small file) + architecture + metadata, written atomically: a training
+    killed mid-save leaves the previous best checkpoint whole (:func:`optnav.files.atomic_path`)."""
     state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
-    torch.save({"format": "optnav-unet-1", "depth": model.depth, "width": model.width, "state": state, "meta": meta}, path)
+    with atomic_path(path) as tmp:
+        torch.save({"format": "optnav-unet-1", "depth": model.depth, "width": model.width, "state": state, "meta": meta}, tmp)
 
 
 def load_checkpoint(path: str | Path) -> tuple[UNet, dict]:

@@ -18,6 +18,13 @@ Per run, ``DIR/artifacts/<run_id>/`` keeps the experiment's output (logs, metric
 design point (``run_spec.json``) and its printed output (``run.log``). Sweeps set
 ``experiment.trials = 1`` (a run is one trial) and ``experiment.plots = false`` (no per-run
 figures) unless the sweep file sets them.
+
+One sweep at a time per folder: ``DIR/.sweep.lock`` is held (``fcntl.flock``) while a sweep
+runs, so a second sweep into the same folder is refused with the first one's pid; the kernel
+drops the lock when its holder dies, SIGKILL included. The embedded cluster listens on
+127.0.0.1 only, and its dashboard is off unless asked for (``dashboard=True``), then on
+127.0.0.1 too. An external ``scheduler`` must be a cluster you trust: Dask runs the pickled
+functions it is sent, so whoever controls the scheduler or its workers runs code as you.
 """
 
 from __future__ import annotations
@@ -41,7 +48,7 @@ from typing import Any, Callable, Iterator, Mapping
 import pandas as pd
 
 from optnav.config import ConfigError
-from optnav.files import write_text
+from optnav.files import exclusive_lock, write_text
 from optnav.sweep.design import RunSpec, SweepConfig, load_sweep, validate_points
 from optnav.sweep.table import METRIC_PREFIX, RESULTS_FILE, RUNS_DIR, consolidate, flatten_metrics, row_for, write_part
 
@@ -50,6 +57,7 @@ RunFn = Callable[[Any, Path], Mapping[str, Any]]
 
 ARTIFACTS_DIR = "artifacts"
 SUMMARY_FILE = "sweep.json"
+LOCK_FILE = ".sweep.lock"
 RUN_SPEC_FILE = "run_spec.json"
 RUN_LOG_FILE = "run.log"
 
@@ -133,12 +141,18 @@ def execute_run(spec: RunSpec, run_fn: RunFn | None, artifacts_root: str | None)
 
 
 class _Cluster:
-    """A ``Client`` to an existing scheduler, or to an embedded ``LocalCluster`` we own."""
+    """A ``Client`` to an existing scheduler, or to an embedded ``LocalCluster`` we own.
 
-    def __init__(self, scheduler: str | None, workers: int):
+    The embedded one binds the scheduler, workers and HTTP server to 127.0.0.1 (nothing on
+    the network: the dashboard has no authentication and Dask executes what it is sent); the
+    dashboard pages are served only with ``dashboard`` (link in :attr:`dashboard_link`).
+    """
+
+    def __init__(self, scheduler: str | None, workers: int, dashboard: bool = False):
         from distributed import Client, LocalCluster
 
         self.cluster = None
+        self.dashboard_link: str | None = None
         if scheduler:
             self.client = Client(scheduler, timeout="30s")
         else:
@@ -146,10 +160,15 @@ class _Cluster:
                 n_workers=workers,
                 threads_per_worker=1,
                 processes=True,
-                dashboard_address=":0",  # a free port: no clash with other clusters on this host
+                host="127.0.0.1",
+                # a free port on loopback (":0" alone would listen on every interface)
+                dashboard_address="127.0.0.1:0",
+                scheduler_kwargs={"dashboard": dashboard},  # off: only Dask's health/metrics routes
                 silence_logs=logging.ERROR,
             )
             self.client = Client(self.cluster)
+            if dashboard:
+                self.dashboard_link = self.cluster.dashboard_link
         self.address = self.client.scheduler.address
 
     def close(self) -> None:
@@ -220,6 +239,7 @@ def run_sweep(
     progress: bool = True,
     root: Path | None = None,
     max_runs: int | None = None,
+    dashboard: bool = False,
 ) -> tuple[pd.DataFrame, SweepSummary]:
     """Run a sweep into ``out_dir``; returns the consolidated table and a summary.
 
@@ -227,10 +247,10 @@ def run_sweep(
     replaces the real experiment (tests, custom studies); it must be importable by workers.
     Runs already in ``out_dir`` are skipped (failed ones too, unless ``retry_failed``).
     ``max_runs`` stops submitting after that many new runs (for staged sweeps).
+    ``dashboard`` serves the embedded cluster's Dask dashboard on 127.0.0.1 (its link is
+    printed). A sweep already running into ``out_dir`` makes this one raise
+    :class:`~optnav.files.FolderLocked` (a ``ConfigError``) naming its pid.
     """
-    from distributed import as_completed
-    from tqdm import tqdm
-
     if not isinstance(sweep, SweepConfig):
         sweep, root = load_sweep(sweep)
     if workers < 1:
@@ -239,10 +259,24 @@ def run_sweep(
     specs = sweep.runs(root)
     validate_points(sweep, specs)  # every point's scenario, before any run
     out.mkdir(parents=True, exist_ok=True)
+    with exclusive_lock(out / LOCK_FILE, f"sweep folder '{out}'"):
+        return _run_locked(sweep, out, specs, scheduler=scheduler, workers=workers, run_fn=run_fn,
+                           retry_failed=retry_failed, force=force, progress=progress, max_runs=max_runs,
+                           dashboard=dashboard)
+
+
+def _run_locked(
+    sweep: SweepConfig, out: Path, specs: list[RunSpec], *, scheduler: str | None, workers: int,
+    run_fn: RunFn | None, retry_failed: bool, force: bool, progress: bool, max_runs: int | None, dashboard: bool,
+) -> tuple[pd.DataFrame, SweepSummary]:
+    """:func:`run_sweep` once ``out``'s lock is held."""
+    from distributed import as_completed
+    from tqdm import tqdm
+
     _check_folder(out, sweep, force)
     runs_dir = out / RUNS_DIR
     runs_dir.mkdir(exist_ok=True)
-    for stale in runs_dir.glob(".*.tmp"):  # left by a kill mid-write
+    for stale in runs_dir.glob(".*.tmp"):  # left by a kill mid-write (under the lock: no live writer)
         stale.unlink(missing_ok=True)
 
     done = consolidate(out, specs)
@@ -261,8 +295,10 @@ def run_sweep(
     address = scheduler or "embedded LocalCluster"
     n_workers = workers
     if todo:
-        cluster = _Cluster(scheduler, workers)
+        cluster = _Cluster(scheduler, workers, dashboard)
         address = scheduler or f"LocalCluster {cluster.address}"
+        if cluster.dashboard_link:
+            print(f"Dask dashboard (this machine only): {cluster.dashboard_link}", file=sys.stderr)
         n_workers = len(cluster.client.scheduler_info().get("workers", {})) or workers
         try:
             by_key = {}
@@ -290,7 +326,7 @@ def run_sweep(
         finally:
             cluster.close()
     wall = time.perf_counter() - t0
-    table = consolidate(out, specs)
+    table = consolidate(out, specs, report=False)  # skipped files were reported at the start
     n_run = n_ok + n_failed
     summary = SweepSummary(
         name=sweep.name,

@@ -5,12 +5,19 @@ Layout of ``DIR``: each finished run's row is its own Parquet part ``DIR/runs/<r
 ``DIR/results.parquet``. A row holds the meta columns (:data:`META_COLUMNS`), every swept value
 under its dotted key, and every scalar metric as ``metric.<dotted key>``
 (:func:`flatten_metrics`).
+
+Reading never deletes: a file in ``runs/`` that is not a readable part of one run (a stray
+Parquet file, a damaged part, anything else) is reported with a warning line and skipped;
+the sweep then runs that point again and its new part replaces a damaged one.
+:func:`load_results` (what ``optnav plot`` reads) writes nothing either.
 """
 
 from __future__ import annotations
 
 import functools
+import io
 import json
+import logging
 import math
 import time
 import warnings
@@ -26,6 +33,9 @@ RUNS_DIR = "runs"
 RESULTS_FILE = "results.parquet"
 META_COLUMNS = ["run_id", "index", "variant", "seed", "status", "error", "wall_s", "worker", "finished_at", "code_version"]
 METRIC_PREFIX = "metric."
+PART_COLUMNS = ("run_id", "status", "finished_at")  # what every part written by write_part holds
+
+log = logging.getLogger(__name__)
 
 
 def flatten_metrics(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -110,15 +120,40 @@ def _clean_column(col: pd.Series) -> pd.Series:
     return col.map(lambda v: None if v is None or (isinstance(v, float) and math.isnan(v)) else str(v))
 
 
-def read_parts(runs_dir: Path) -> pd.DataFrame:
-    """All finished runs in ``runs_dir`` (one row per run_id; a rerun's newer part wins)."""
-    files = sorted(runs_dir.glob("*.parquet")) if runs_dir.is_dir() else []
+def _part_problem(path: Path) -> tuple[pd.DataFrame | None, str | None]:
+    """``(row, None)`` for a part written by :func:`write_part`, else ``(None, why not)``."""
+    if not path.is_file() or path.suffix != ".parquet":
+        return None, "not a run part (expected <run_id>.parquet)"
+    try:
+        df = pd.read_parquet(path)
+    except Exception as exc:  # pyarrow raises several types for a damaged file
+        return None, f"not readable as Parquet ({type(exc).__name__}); the run counts as not done"
+    missing = [c for c in PART_COLUMNS if c not in df.columns]
+    if missing:
+        return None, f"not a run part (no column {', '.join(missing)})"
+    if len(df) != 1 or str(df["run_id"].iloc[0]) != path.stem:
+        return None, f"not a run part (holds {len(df)} row(s), run_id {df['run_id'].iloc[0] if len(df) else None!r})"
+    return df, None
+
+
+def read_parts(runs_dir: Path, report: bool = True) -> pd.DataFrame:
+    """All finished runs in ``runs_dir`` (one row per run_id; a rerun's newer part wins).
+
+    Files that are not a readable part are skipped and, with ``report``, each gets a warning
+    line (logger ``optnav.sweep.table``); nothing is deleted. Hidden ``.*.tmp`` files are
+    writes in progress (or left by a kill) and are passed over silently.
+    """
+    files = sorted(runs_dir.iterdir()) if runs_dir.is_dir() else []
     frames = []
     for f in files:
-        try:
-            frames.append(pd.read_parquet(f))
-        except Exception:  # a part damaged outside the engine: treat the run as not done
-            f.unlink(missing_ok=True)
+        if f.name.startswith(".") and f.name.endswith(".tmp"):
+            continue
+        df, why = _part_problem(f)
+        if df is None:
+            if report:
+                log.warning("optnav: warning: skipped '%s': %s", f, why)
+            continue
+        frames.append(df)
     if not frames:
         return pd.DataFrame(columns=META_COLUMNS)
     with warnings.catch_warnings():  # all-NA columns (e.g. error of an ok run) are fine to concat
@@ -128,13 +163,8 @@ def read_parts(runs_dir: Path) -> pd.DataFrame:
     return df
 
 
-def consolidate(out_dir: Path, specs: Iterable[RunSpec] | None = None) -> pd.DataFrame:
-    """Rebuild ``out_dir/results.parquet`` from the part files (atomically); returns the table.
-
-    Rows are in design order; columns: meta, swept keys, metrics (``metric.*``, sorted).
-    """
-    out_dir = Path(out_dir)
-    df = read_parts(out_dir / RUNS_DIR)
+def _assemble(df: pd.DataFrame, specs: Iterable[RunSpec] | None) -> pd.DataFrame:
+    """The parts as the table: design order; columns meta, swept keys, metrics (sorted)."""
     if specs is not None and len(df):
         order = {s.run_id: s.index for s in specs}
         df["index"] = df["run_id"].map(order).fillna(df["index"]).astype(int)
@@ -142,20 +172,45 @@ def consolidate(out_dir: Path, specs: Iterable[RunSpec] | None = None) -> pd.Dat
     metrics = sorted(c for c in df.columns if c.startswith(METRIC_PREFIX))
     others = [c for c in df.columns if c not in META_COLUMNS and c not in metrics]
     df = df[[c for c in META_COLUMNS if c in df.columns] + others + metrics]
-    df = df.apply(_clean_column)
+    return df.apply(_clean_column)
+
+
+def consolidate(out_dir: Path, specs: Iterable[RunSpec] | None = None, report: bool = True) -> pd.DataFrame:
+    """Rebuild ``out_dir/results.parquet`` from the part files (atomically); returns the table.
+
+    Rows are in design order; columns: meta, swept keys, metrics (``metric.*``, sorted).
+    ``report``: warn about files in ``runs/`` that are skipped (:func:`read_parts`).
+    """
+    out_dir = Path(out_dir)
+    df = _assemble(read_parts(out_dir / RUNS_DIR, report), specs)
     with atomic_path(out_dir / RESULTS_FILE) as tmp:
         df.to_parquet(tmp, index=False)
     return pd.read_parquet(out_dir / RESULTS_FILE)  # the table exactly as a reader will see it
 
 
+def _in_memory(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` through Parquet without touching the disk: the table as :func:`consolidate` gives it."""
+    buf = io.BytesIO()
+    df.to_parquet(buf, index=False)
+    buf.seek(0)
+    return pd.read_parquet(buf)
+
+
 def load_results(out_dir: str | Path) -> pd.DataFrame:
-    """The consolidated table of a sweep folder (rebuilt from the parts if they are newer)."""
+    """The consolidated table of a sweep folder, read only (nothing in the folder is written).
+
+    ``results.parquet`` when it is newer than every part; else (or if it cannot be read) the
+    table is rebuilt from the parts in memory, as :func:`consolidate` would write it.
+    """
     out_dir = Path(out_dir)
     res = out_dir / RESULTS_FILE
     runs = out_dir / RUNS_DIR
     parts = list(runs.glob("*.parquet")) if runs.is_dir() else []
-    if not res.exists() or any(p.stat().st_mtime > res.stat().st_mtime for p in parts):
-        if not parts and not res.exists():
-            raise FileNotFoundError(f"'{out_dir}' holds no sweep results ({RESULTS_FILE} or {RUNS_DIR}/)")
-        return consolidate(out_dir)
-    return pd.read_parquet(res)
+    if not parts and not res.exists():
+        raise FileNotFoundError(f"'{out_dir}' holds no sweep results ({RESULTS_FILE} or {RUNS_DIR}/)")
+    if res.exists() and not any(p.stat().st_mtime > res.stat().st_mtime for p in parts):
+        try:
+            return pd.read_parquet(res)
+        except Exception as exc:  # damaged outside the engine: the parts still hold every run
+            log.warning("optnav: warning: '%s' is unreadable (%s); rebuilt from %s/", res, type(exc).__name__, RUNS_DIR)
+    return _in_memory(_assemble(read_parts(runs), None))

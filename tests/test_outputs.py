@@ -129,6 +129,16 @@ def test_force_never_clears_a_folder_that_is_not_a_run(capsys, tmp_path):
     assert leftovers(out) == []
 
 
+@pytest.mark.parametrize("out", [".", ".."])
+def test_the_current_folder_is_never_an_out(capsys, monkeypatch, tmp_path, out):
+    here = tmp_path / "here"
+    here.mkdir()
+    monkeypatch.chdir(here)
+    code, err = _in_process(capsys, "run", "default", "--out", out, *SHORT, "--force")
+    _one_line_error(code, err, "is the current folder or holds it")
+    assert list(tmp_path.iterdir()) == [here] and list(here.iterdir()) == []
+
+
 class Boom(RuntimeError):
     pass
 

@@ -65,7 +65,7 @@ def _check_out_dir(out: Path) -> None:
 
 def cmd_run(args) -> int:
     from optnav.navigators import CONTROLLERS, resolve
-    from optnav.experiments import check_out_folder, get_experiment, run_experiment
+    from optnav.experiments import get_experiment, run_experiment
 
     scenario = _load(args)
     get_experiment(scenario.experiment.kind)
@@ -77,7 +77,6 @@ def cmd_run(args) -> int:
         waypoints = read_waypoints_csv(args.waypoints)
     out = Path(args.out)
     _check_out_dir(out)
-    check_out_folder(out, args.force)
 
     progress = scenario.sim.progress and not args.no_progress
     # all or nothing: written beside --out and moved into place at the end (optnav.experiments)

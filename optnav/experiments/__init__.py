@@ -35,6 +35,9 @@ def check_out_folder(out_dir: str | Path, force: bool = False) -> None:
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out '{out}' exists and is not a directory")
+    here = Path.cwd().resolve()
+    if out.resolve() == here or out.resolve() in here.parents:  # the run replaces its folder whole
+        raise ConfigError(f"--out '{out}' is the current folder or holds it; choose a folder inside it, e.g. --out results/run")
     entries = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
     if not entries:
         return

@@ -68,6 +68,14 @@ WHEEL, CHASSIS, PLANT = 1, 2, 3
 _SHAPE_STEER_STEP = math.radians(1.0)  # re-turn the front tyre footprints after this much steering
 
 
+def friction_circle(fy: float, limit: float, fx: float) -> float:
+    """Lateral tyre force ``fy`` [N] clipped to what traction ``fx`` leaves of the axle's
+    friction limit ``limit`` = μN [N]: |fy| ≤ √(limit² − fx²) (0 when traction takes it all)."""
+    lim = limit * limit - fx * fx
+    lim = math.sqrt(lim) if lim > 0.0 else 0.0
+    return lim if fy > lim else (-lim if fy < -lim else fy)
+
+
 class World:
     """Top-down rigid-body world of one rover on a field.
 
@@ -386,21 +394,8 @@ class World:
             r1 = (a11 * q2 - a21 * q1) / det
             fyf = -kf * (cd * (v1 + b * r1) - sd * u)
             fyr = -kr * (v1 - a * r1)
-            # friction circle: what traction leaves of μN
-            fxa = fx_fl + fx_fr
-            lim = fy_lim_f * fy_lim_f - fxa * fxa
-            lim = math.sqrt(lim) if lim > 0.0 else 0.0
-            if fyf > lim:
-                fyf = lim
-            elif fyf < -lim:
-                fyf = -lim
-            fxa = fx_rl + fx_rr
-            lim = fy_lim_r * fy_lim_r - fxa * fxa
-            lim = math.sqrt(lim) if lim > 0.0 else 0.0
-            if fyr > lim:
-                fyr = lim
-            elif fyr < -lim:
-                fyr = -lim
+            fyf = friction_circle(fyf, fy_lim_f, fx_fl + fx_fr)
+            fyr = friction_circle(fyr, fy_lim_r, fx_rl + fx_rr)
             fx_b -= sd * fyf
             fy_b += cd * fyf + fyr
             mz += b * cd * fyf - a * fyr

@@ -2,7 +2,7 @@
 
 Sub-commands: ``run`` (one scenario → results folder), ``scenarios`` (list / show built-ins),
 ``bench`` (speed benchmarks), plus those registered by later modules (``perception``,
-``sweep``, ``plot``) when present. Bad input — unknown key, wrong type, out-of-range value,
+``sweep``, ``tune``, ``plot``) when present. Bad input — unknown key, wrong type, out-of-range value,
 unknown scenario, missing or malformed TOML / waypoint file — prints exactly one line
 ``optnav: error: ...`` on stderr and exits with code 2, before anything is written.
 """
@@ -23,7 +23,7 @@ EXIT_BAD_INPUT = 2
 
 # optional sub-command modules: each has register(subparsers) adding its own parser(s),
 # whose handler is set with parser.set_defaults(func=callable(args) -> int | None)
-PLUGINS = ("optnav.cli.perception", "optnav.cli.sweep", "optnav.cli.plot")
+PLUGINS = ("optnav.cli.perception", "optnav.cli.sweep", "optnav.cli.tune", "optnav.cli.plot")
 
 
 class _Parser(argparse.ArgumentParser):

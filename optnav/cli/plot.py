@@ -1,5 +1,5 @@
-"""``optnav plot DIR``: the standard figures of a sweep folder (PDF + PNG in DIR/figures/);
-the figures themselves are :func:`optnav.sweep.report.plot_dir`."""
+"""``optnav plot DIR``: the standard figures of a sweep or tuning-study folder (PDF + PNG in
+DIR/figures/); the figures themselves are :func:`optnav.sweep.report.plot_dir`."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("dir", help="a sweep results folder (written by `optnav sweep`)")
+    p.add_argument("dir", help="a sweep results folder (`optnav sweep`) or a study folder (`optnav tune`)")
     p.add_argument("--metric", action="append", default=None, help="metric to plot (repeatable; default: lateral errors and crop contacts)")
     p.add_argument("--no-runs", action="store_true", help="only the table figures (skip trajectories / lateral error along the path)")
 

@@ -36,7 +36,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 from pydantic import Field, field_validator, model_validator
@@ -62,6 +62,19 @@ def flatten_keys(data: Mapping[str, Any], prefix: str = "", stop_at_lists: bool 
 def set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
     """Set ``data["a"]["b"] = value`` for ``key = "a.b"`` (creating sections as needed)."""
     _set_dotted(data, key, value, label=f"sweep key '{key}'")
+
+
+def flatten_params(node: Mapping[str, Any], leaf_fields: Any, prefix: str = "") -> dict[str, Any]:
+    """``{"a": {"b": {"low": 1}}, "c.d": {...}}`` → ``{"a.b": {"low": 1}, "c.d": {...}}``: the tables
+    holding any of ``leaf_fields`` are the leaves (distributions), the path above them is the key."""
+    out: dict[str, Any] = {}
+    for k, sub in node.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(sub, Mapping) and not (set(sub) & set(leaf_fields)):
+            out.update(flatten_params(sub, leaf_fields, key))
+        else:
+            out[key] = sub
+    return out
 
 
 class RandomParam(Section):
@@ -115,25 +128,30 @@ class RunSpec:
     values: dict[str, Any]
     seed: int
     scenario: dict[str, Any]  # raw (unvalidated) scenario dict, JSON-able
+    trial: int | None = None  # the tuning candidate it belongs to (optnav.sweep.tune); None in a sweep
 
 
-def run_id_for(variant: str | None, values: Mapping[str, Any], seed: int) -> str:
-    """Stable 16-hex id of a design point + seed (independent of design order and Python run)."""
-    key = json.dumps({"variant": variant, "values": dict(values), "seed": int(seed)}, sort_keys=True, default=str)
+def run_id_for(variant: str | None, values: Mapping[str, Any], seed: int, trial: int | None = None) -> str:
+    """Stable 16-hex id of a design point + seed (independent of design order and Python run);
+    a tuning candidate's runs also hash its ``trial`` number (two candidates may draw the same values)."""
+    key: dict[str, Any] = {"variant": variant, "values": dict(values), "seed": int(seed)}
+    if trial is not None:
+        key["trial"] = int(trial)
+    key = json.dumps(key, sort_keys=True, default=str)
     return hashlib.sha1(key.encode()).hexdigest()[:16]
 
 
-class SweepConfig(Section):
-    """A validated sweep description; see the module docstring for the file format."""
+class RunSet(Section):
+    """What every run of a sweep or a tuning study shares: the base scenario, [set], the seeds."""
+
+    KIND: ClassVar[str] = "sweep"  # how messages name the study ...
+    POINT: ClassVar[str] = "design point"  # ... and one point of it
 
     name: str = Field("sweep", min_length=1)
     description: str = ""
     base: str | None = Field(None, min_length=1, description="base scenario: built-in name or .toml path (or one per variant)")
     seeds: list[int] = Field(..., min_length=1, description="run seeds (or a count n → 0..n-1)")
     set: dict[str, Any] = Field(default_factory=dict, description="dotted key → value for every run")
-    grid: dict[str, list[Any]] = Field(default_factory=dict, description="dotted key → values (full factorial)")
-    random: RandomDesign | None = None
-    variants: dict[str, dict[str, Any]] = Field(default_factory=dict, description="named override sets (methods)")
     keep_artifacts: bool = Field(True, description="keep each run's output folder under DIR/artifacts/")
     one_trial_per_run: bool = Field(True, description="set experiment.trials = 1 unless the sweep sets it")
     run_plots: bool = Field(False, description="let each run draw its own figures (experiment.plots); off: cheaper runs")
@@ -159,14 +177,38 @@ class SweepConfig(Section):
             raise ValueError("seeds must not repeat")
         return v
 
-    @field_validator("set", "variants", mode="before")
+    @field_validator("set", mode="before")
     @classmethod
-    def _flatten_set(cls, v: Any, info: Any) -> Any:
+    def _flatten_set(cls, v: Any) -> Any:
+        return flatten_keys(v) if isinstance(v, Mapping) else v
+
+    def overridden(self, base_dict: Mapping[str, Any], overrides: Mapping[str, Any], seed: int) -> dict[str, Any]:
+        """Raw scenario dict of one run: base ← [set] ← ``overrides`` ← seed (one trial, no figures unless set)."""
+        data = json.loads(json.dumps(base_dict))  # deep copy, and proves it is JSON-able
+        merged: dict[str, Any] = {**self.set, **overrides}
+        if self.one_trial_per_run and "experiment.trials" not in merged:
+            merged["experiment.trials"] = 1
+        if "experiment.plots" not in merged:
+            merged["experiment.plots"] = bool(self.run_plots)
+        for key, value in merged.items():
+            set_dotted(data, key, value)
+        data["seed"] = int(seed)
+        return data
+
+
+class SweepConfig(RunSet):
+    """A validated sweep description; see the module docstring for the file format."""
+
+    grid: dict[str, list[Any]] = Field(default_factory=dict, description="dotted key → values (full factorial)")
+    random: RandomDesign | None = None
+    variants: dict[str, dict[str, Any]] = Field(default_factory=dict, description="named override sets (methods)")
+
+    @field_validator("variants", mode="before")
+    @classmethod
+    def _flatten_variants(cls, v: Any) -> Any:
         if not isinstance(v, Mapping):
             return v
-        if info.field_name == "variants":
-            return {name: flatten_keys(o) if isinstance(o, Mapping) else o for name, o in v.items()}
-        return flatten_keys(v)
+        return {name: flatten_keys(o) if isinstance(o, Mapping) else o for name, o in v.items()}
 
     @field_validator("grid", mode="before")
     @classmethod
@@ -187,17 +229,8 @@ class SweepConfig(Section):
     @classmethod
     def _flatten_random(cls, v: Any) -> Any:
         if isinstance(v, Mapping) and isinstance(v.get("params"), Mapping):
-            params = {}
             # params."a.b" = {low=..}: the leaf tables are the distributions, the path is the key
-            def walk(node: Mapping[str, Any], prefix: str) -> None:
-                for k, sub in node.items():
-                    key = f"{prefix}.{k}" if prefix else k
-                    if isinstance(sub, Mapping) and not (set(sub) & set(RandomParam.model_fields)):
-                        walk(sub, key)
-                    else:
-                        params[key] = sub
-            walk(v["params"], "")
-            return {**v, "params": params}
+            return {**v, "params": flatten_params(v["params"], RandomParam.model_fields)}
         return v
 
     @model_validator(mode="after")
@@ -244,19 +277,11 @@ class SweepConfig(Section):
 
     def scenario_dict(self, base_dict: Mapping[str, Any], variant: str | None, values: Mapping[str, Any], seed: int) -> dict[str, Any]:
         """Raw scenario dict of one run: base ← [set] ← variant ← design values ← seed."""
-        data = json.loads(json.dumps(base_dict))  # deep copy, and proves it is JSON-able
-        overrides: dict[str, Any] = dict(self.set)
+        overrides: dict[str, Any] = {}
         if variant is not None:
             overrides.update({k: v for k, v in self.variants[variant].items() if k != "base"})
         overrides.update(values)
-        if self.one_trial_per_run and "experiment.trials" not in overrides:
-            overrides["experiment.trials"] = 1
-        if "experiment.plots" not in overrides:
-            overrides["experiment.plots"] = bool(self.run_plots)
-        for key, value in overrides.items():
-            set_dotted(data, key, value)
-        data["seed"] = int(seed)
-        return data
+        return self.overridden(base_dict, overrides, seed)
 
     def base_name(self, variant: str | None) -> str:
         """The base scenario of ``variant`` (its own ``base``, else the sweep's)."""
@@ -296,7 +321,7 @@ class SweepConfig(Section):
         return hashlib.sha1(key.encode()).hexdigest()[:16]
 
 
-def validate_points(cfg: SweepConfig, specs: list[RunSpec]) -> None:
+def validate_points(cfg: RunSet, specs: list[RunSpec]) -> None:
     """Build and validate the scenario of every design point (each distinct variant + values).
 
     Raises :class:`ConfigError` naming the point, before any run starts.
@@ -315,7 +340,7 @@ def validate_points(cfg: SweepConfig, specs: list[RunSpec]) -> None:
             where = ", ".join(f"{k}={v!r}" for k, v in spec.values.items())
             if spec.variant is not None:
                 where = f"variant '{spec.variant}'" + (f", {where}" if where else "")
-            raise ConfigError(f"sweep '{cfg.name}' design point [{where or 'base'}]: {exc}") from None
+            raise ConfigError(f"{cfg.KIND} '{cfg.name}' {cfg.POINT} [{where or 'base'}]: {exc}") from None
 
 
 def load_sweep(path: str | Path) -> tuple[SweepConfig, Path]:

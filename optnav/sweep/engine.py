@@ -132,7 +132,7 @@ def execute_run(spec: RunSpec, run_fn: RunFn | None, artifacts_root: str | None)
 # ---- the cluster ----------------------------------------------------------------------------
 
 
-class _Cluster:
+class Cluster:
     """A ``Client`` to an existing scheduler, or to an embedded ``LocalCluster`` we own."""
 
     def __init__(self, scheduler: str | None, workers: int):
@@ -152,12 +152,42 @@ class _Cluster:
             self.client = Client(self.cluster)
         self.address = self.client.scheduler.address
 
+    @property
+    def n_workers(self) -> int:
+        return len(self.client.scheduler_info().get("workers", {}))
+
+    def submit(self, spec: RunSpec, run_fn: RunFn | None, artifacts: str | None):
+        """Start one run on a worker (:func:`execute_run`); returns its future."""
+        return self.client.submit(execute_run, spec, run_fn, artifacts, key=f"run-{spec.run_id}", pure=False)
+
     def close(self) -> None:
         try:
             self.client.close()
         finally:
             if self.cluster is not None:
                 self.cluster.close()
+
+
+def record(runs_dir: Path, spec: RunSpec, fut: Any) -> dict[str, Any]:
+    """The finished run's table row, written at once to its part in ``runs_dir`` (a worker that
+    died is a failed run)."""
+    try:
+        result = fut.result()
+    except Exception as exc:  # the worker died (KilledWorker, ...)
+        result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "wall_s": math.nan}
+    row = row_for(spec, result)
+    write_part(runs_dir, row)
+    fut.release()
+    return row
+
+
+def prepare_runs_dir(out: Path) -> Path:
+    """``out/runs/``, created, without the temp files a kill mid-write left behind."""
+    runs_dir = out / RUNS_DIR
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    for stale in runs_dir.glob(".*.tmp"):
+        stale.unlink(missing_ok=True)
+    return runs_dir
 
 
 # ---- the sweep ------------------------------------------------------------------------------
@@ -240,10 +270,7 @@ def run_sweep(
     validate_points(sweep, specs)  # every point's scenario, before any run
     out.mkdir(parents=True, exist_ok=True)
     _check_folder(out, sweep, force)
-    runs_dir = out / RUNS_DIR
-    runs_dir.mkdir(exist_ok=True)
-    for stale in runs_dir.glob(".*.tmp"):  # left by a kill mid-write
-        stale.unlink(missing_ok=True)
+    runs_dir = prepare_runs_dir(out)
 
     done = consolidate(out, specs)
     done_ok = set(done.loc[done["status"] == "ok", "run_id"]) if len(done) else set()
@@ -261,32 +288,26 @@ def run_sweep(
     address = scheduler or "embedded LocalCluster"
     n_workers = workers
     if todo:
-        cluster = _Cluster(scheduler, workers)
+        cluster = Cluster(scheduler, workers)
         address = scheduler or f"LocalCluster {cluster.address}"
-        n_workers = len(cluster.client.scheduler_info().get("workers", {})) or workers
+        n_workers = cluster.n_workers or workers
         try:
             by_key = {}
             futures = []
             for spec in todo:
-                fut = cluster.client.submit(execute_run, spec, run_fn, artifacts, key=f"run-{spec.run_id}", pure=False)
+                fut = cluster.submit(spec, run_fn, artifacts)
                 by_key[fut.key] = spec
                 futures.append(fut)
             bar = tqdm(total=len(todo), desc=sweep.name, unit="run", disable=not progress, dynamic_ncols=True, file=sys.stderr)
             with bar:
                 for fut in as_completed(futures):
-                    spec = by_key[fut.key]
-                    try:
-                        result = fut.result()
-                    except Exception as exc:  # the worker died (KilledWorker, ...)
-                        result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "wall_s": math.nan}
-                    write_part(runs_dir, row_for(spec, result))
-                    if result.get("status") == "ok":
+                    row = record(runs_dir, by_key[fut.key], fut)
+                    if row["status"] == "ok":
                         n_ok += 1
                     else:
                         n_failed += 1
                     bar.set_postfix(done=n_ok + n_failed, failed=n_failed, refresh=False)
                     bar.update(1)
-                    fut.release()
         finally:
             cluster.close()
     wall = time.perf_counter() - t0

@@ -23,6 +23,7 @@ from optnav.files import read_log_metadata
 from optnav.sweep.design import SweepConfig, load_sweep
 from optnav.sweep.engine import ARTIFACTS_DIR, RUN_SPEC_FILE, SUMMARY_FILE, run_sweep
 from optnav.sweep.table import META_COLUMNS, METRIC_PREFIX, load_results
+from optnav.sweep.tune import is_tune_dir, plot_tune
 
 STUDIES_DIR = Path(__file__).resolve().parents[2] / "studies"
 MAIN_METRICS = ("lateral_error_mean_cm", "lateral_error_rows_mean_cm", "lateral_error_turns_mean_cm", "crop_contacts", "route_completed")
@@ -149,9 +150,12 @@ def plot_dir(out_dir: str | Path, metrics: list[str] | None = None, runs: bool =
     method, or per value of a second key), a heat map over the first two numeric swept keys
     (per method), a box plot per method (variant or categorical key). With ``runs``, from the
     runs' artefacts when a sweep has methods: the lateral error along the path per method and
-    the trajectories over the field, for the first seed.
+    the trajectories over the field, for the first seed. A tuning study's folder (``optnav tune``)
+    gets its own figures instead (:func:`optnav.sweep.tune.plot_tune`).
     """
     out_dir = Path(out_dir)
+    if is_tune_dir(out_dir):
+        return plot_tune(out_dir)
     table = load_results(out_dir)
     if not len(table) or not (table["status"] == "ok").any():
         raise ValueError(f"'{out_dir}' has no successful runs to plot")

@@ -2,7 +2,8 @@
 
 Layout of ``DIR``: each finished run's row is its own Parquet part ``DIR/runs/<run_id>.parquet``
 (written atomically, so a part is whole or absent); :func:`consolidate` gathers the parts into
-``DIR/results.parquet``. A row holds the meta columns (:data:`META_COLUMNS`), every swept value
+``DIR/results.parquet``. A row holds the meta columns (:data:`META_COLUMNS`; ``trial`` only in a
+tuning study's table), every swept value
 under its dotted key, and every scalar metric as ``metric.<dotted key>``
 (:func:`flatten_metrics`).
 """
@@ -24,7 +25,7 @@ from optnav.sweep.design import RunSpec
 
 RUNS_DIR = "runs"
 RESULTS_FILE = "results.parquet"
-META_COLUMNS = ["run_id", "index", "variant", "seed", "status", "error", "wall_s", "worker", "finished_at", "code_version"]
+META_COLUMNS = ["run_id", "index", "trial", "variant", "seed", "status", "error", "wall_s", "worker", "finished_at", "code_version"]
 METRIC_PREFIX = "metric."
 
 
@@ -85,6 +86,8 @@ def row_for(spec: RunSpec, result: Mapping[str, Any]) -> dict[str, Any]:
         "finished_at": time.time(),
         "code_version": code_version(),
     }
+    if spec.trial is not None:  # a tuning candidate's run (optnav.sweep.tune)
+        row["trial"] = spec.trial
     row.update({k: _cell(v) for k, v in spec.values.items()})
     row.update({k: _cell(v) for k, v in result.items() if k.startswith(METRIC_PREFIX)})
     return row

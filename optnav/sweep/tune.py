@@ -1,0 +1,919 @@
+"""Optimisation on the sweep engine: ``optnav tune STUDY.toml --out DIR`` (Optuna, ask/tell).
+
+A study file (TOML) is a sweep's base, [set] and seeds, with a search space instead of a grid::
+
+    name = "tune_pure_pursuit"
+    base = "paper-gps"                   # built-in scenario name or a .toml path (relative to this file)
+    seeds = 3                            # every candidate runs on these seeds (common random numbers)
+    n_trials = 6                         # candidates to evaluate; each is len(seeds) runs
+    sampler = "tpe"                      # tpe | gp | cmaes | random, seeded with sampler_seed
+    sampler_seed = 0
+    n_startup = 3                        # random candidates before the model takes over (tpe, gp)
+    parallel = 1                         # candidates in flight at once (default: enough for the workers)
+
+    [set]                                # overrides applied to every run
+    "route.n_paths" = 3
+
+    [space]                              # dotted scenario key → distribution
+    "pure_pursuit.lookahead" = { low = 0.4, high = 1.8 }
+    "pure_pursuit.speed_gain" = { low = 0.06, high = 0.3, log = true }
+    "dwa.v_samples" = { low = 5, high = 21, integer = true }
+    "mpc.solver" = { choices = ["fatrop", "rti"] }
+
+    [objective]                          # or [[objective]] twice: a Pareto front of two
+    metric = "lateral_error_mean_cm"     # a metric key the runs report (dotted for nested ones)
+    direction = "minimize"
+    aggregate = "mean"                   # over the seeds: mean | median | worst
+    # target = 8.3                       # value = |aggregate − target| (calibration to a number)
+
+    [[constraints]]                      # every seed's run must have min <= metric <= max
+    metric = "route_completed"
+    min = 1
+
+Every candidate's scenario is built the way a sweep builds a design point
+(:meth:`~optnav.sweep.design.RunSet.overridden`), and the space's corners and every choice are
+validated before anything runs (:func:`~optnav.sweep.design.validate_points`). Candidates run
+through the sweep engine's Dask client (:class:`~optnav.sweep.engine.Cluster`,
+:func:`~optnav.sweep.engine.execute_run`); each run is a sweep row in ``DIR/runs/`` with the
+candidate's ``trial`` number (:func:`~optnav.sweep.engine.record`), and when a candidate's runs
+are all in, their aggregate is told to the study. The study is Optuna's journal
+``DIR/study.journal``; ``DIR/trials.csv`` lists the candidates and ``DIR/tune.json`` the study and
+its result.
+
+Killed (SIGKILL) and started again with the same ``--out``, a study goes on where it was: a
+candidate that was asked but not told is evaluated again with the same parameters, running only
+its seeds whose rows are not in ``DIR/runs/`` (told at once when all are there), so no run is
+lost or repeated and ``n_trials`` counts the candidates evaluated. The sampler is re-seeded from
+``sampler_seed`` and the candidate's number before every ask, so with ``parallel = 1`` a resumed
+study asks exactly the candidates an uninterrupted one would. A run that fails makes its
+candidate a failed trial (with the run's error) and the study goes on.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+import math
+import sys
+import time
+import warnings
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Literal, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+from pydantic import Field, field_validator, model_validator
+
+from optnav.config import ConfigError, Section, load_toml, validate
+from optnav.files import atomic_path, write_json
+from optnav.sweep.design import MAX_SEED, RandomParam, RunSet, RunSpec, base_dict_for, flatten_keys, flatten_params, run_id_for, validate_points
+from optnav.sweep.engine import ARTIFACTS_DIR, SUMMARY_FILE, Cluster, RunFn, prepare_runs_dir, record
+from optnav.sweep.table import METRIC_PREFIX, RUNS_DIR, consolidate, read_parts
+
+STUDY_FILE = "study.journal"
+TUNE_FILE = "tune.json"
+TRIALS_FILE = "trials"  # .csv and .md
+SAMPLERS = ("tpe", "gp", "cmaes", "random")
+DEFAULT_STARTUP = {"tpe": 10, "gp": 10, "cmaes": 1, "random": 0}  # Optuna's own defaults
+ABANDONED = "abandoned"  # user attr of a trial killed before its parameters were all drawn
+
+
+# ---- the study file -------------------------------------------------------------------------
+
+
+class SearchParam(RandomParam):
+    """One searched key: a float or integer range (optionally log or stepped) or ``choices``."""
+
+    step: float | None = Field(None, gt=0, description="grid step of the range (not with log)")
+
+    @model_validator(mode="after")
+    def _searchable(self) -> "SearchParam":
+        if self.choices is not None:
+            if len({json.dumps(c, sort_keys=True) for c in self.choices}) < 2:
+                raise ValueError("needs at least two different choices (a single value belongs in [set])")
+            bad = [c for c in self.choices if c is not None and not isinstance(c, (bool, int, float, str))]
+            if bad:
+                raise ValueError(f"choices must be numbers, strings or booleans, got {bad[0]!r}")
+            return self
+        if self.low is not None and self.low == self.high:
+            raise ValueError(f"empty range: low = high = {self.low} (a single value belongs in [set])")
+        if self.integer and not (float(self.low).is_integer() and float(self.high).is_integer()):
+            raise ValueError(f"an integer range needs integer bounds, got low={self.low}, high={self.high}")
+        if self.step is not None and self.log:
+            raise ValueError("give step or log, not both")
+        return self
+
+    def distribution(self) -> Any:
+        """The Optuna distribution of this key."""
+        from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
+
+        if self.choices is not None:
+            return CategoricalDistribution(self.choices)
+        if self.integer:
+            return IntDistribution(int(self.low), int(self.high), log=self.log, step=int(self.step or 1))
+        return FloatDistribution(float(self.low), float(self.high), log=self.log, step=self.step)
+
+    def contains(self, v: Any) -> bool:
+        """Whether ``v`` is a value of this key's space."""
+        if self.choices is not None:
+            return any(json.dumps(v) == json.dumps(c) for c in self.choices)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not self.low <= v <= self.high:
+            return False
+        return float(v).is_integer() if self.integer else True
+
+    def probe_values(self) -> list[Any]:
+        """Values every scenario must accept: the range's ends, or every choice."""
+        if self.choices is not None:
+            return list(self.choices)
+        return [int(self.low), int(self.high)] if self.integer else [float(self.low), float(self.high)]
+
+    def describe(self) -> str:
+        if self.choices is not None:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        kind = "int" if self.integer else "float"
+        extra = " log" if self.log else (f" step {self.step:g}" if self.step else "")
+        return f"{kind} [{self.low:g}, {self.high:g}]{extra}"
+
+
+def _numbers(xs: Sequence[Any]) -> np.ndarray:
+    return np.asarray([float(x) for x in xs], dtype=float)
+
+
+class Objective(Section):
+    """What a candidate is scored by: a metric aggregated over its seeds, or its distance to a target."""
+
+    metric: str = Field(..., min_length=1, description="metric key the runs report (dotted for nested ones)")
+    direction: Literal["minimize", "maximize"] = "minimize"
+    aggregate: Literal["mean", "median", "worst"] = Field("mean", description="over the seeds; worst = the seed least in the direction's favour")
+    target: float | None = Field(None, description="score |aggregate − target| instead (minimised): calibration to a number")
+
+    @model_validator(mode="after")
+    def _target(self) -> "Objective":
+        if self.target is not None:
+            if not math.isfinite(self.target):
+                raise ValueError(f"target must be finite, got {self.target}")
+            if self.direction != "minimize":
+                raise ValueError("an objective with a target is a distance to it: direction must be 'minimize'")
+        return self
+
+    @property
+    def column(self) -> str:
+        return METRIC_PREFIX + self.metric
+
+    def value(self, xs: Sequence[Any]) -> float:
+        """The candidate's value from its runs' metric values (one per seed)."""
+        x = _numbers(xs)
+        if self.target is not None:
+            if self.aggregate == "worst":
+                return float(np.max(np.abs(x - self.target)))
+            agg = np.mean(x) if self.aggregate == "mean" else np.median(x)
+            return float(abs(agg - self.target))
+        if self.aggregate == "mean":
+            return float(np.mean(x))
+        if self.aggregate == "median":
+            return float(np.median(x))
+        return float(np.max(x) if self.direction == "minimize" else np.min(x))
+
+    def describe(self) -> str:
+        over = f"{self.aggregate} over seeds of {self.metric}"
+        if self.target is not None:
+            return f"minimize |{over} − {self.target:g}|" if self.aggregate != "worst" else f"minimize the worst seed's |{self.metric} − {self.target:g}|"
+        return f"{self.direction} {over}"
+
+
+class Constraint(Section):
+    """A bound every seed's run must meet: ``min <= metric <= max`` (booleans count as 0 / 1)."""
+
+    metric: str = Field(..., min_length=1, description="metric key the runs report")
+    min: float | None = Field(None, description="lower bound (inclusive)")
+    max: float | None = Field(None, description="upper bound (inclusive)")
+
+    @model_validator(mode="after")
+    def _bounds(self) -> "Constraint":
+        if self.min is None and self.max is None:
+            raise ValueError(f"constraint on '{self.metric}' needs min or max")
+        if self.min is not None and self.max is not None and self.min > self.max:
+            raise ValueError(f"constraint on '{self.metric}' needs min <= max, got min={self.min}, max={self.max}")
+        return self
+
+    @property
+    def column(self) -> str:
+        return METRIC_PREFIX + self.metric
+
+    @property
+    def name(self) -> str:
+        lo = f"{self.min:g} <= " if self.min is not None else ""
+        hi = f" <= {self.max:g}" if self.max is not None else ""
+        return f"{lo}{self.metric}{hi}"
+
+    def violation(self, xs: Sequence[Any]) -> float:
+        """Worst excess over the seeds (<= 0: every run meets the bound), as Optuna's constraints."""
+        x = _numbers(xs)
+        worst = -math.inf
+        if self.max is not None:
+            worst = max(worst, float(np.max(x - self.max)))
+        if self.min is not None:
+            worst = max(worst, float(np.max(self.min - x)))
+        return worst
+
+
+class TuneConfig(RunSet):
+    """A validated tuning study; see the module docstring for the file format."""
+
+    KIND = "study"
+    POINT = "candidate"
+
+    name: str = Field("tune", min_length=1)
+    base: str = Field(..., min_length=1, description="base scenario: built-in name or .toml path")
+    n_trials: int = Field(..., ge=1, le=100_000, description="candidates to evaluate (each on every seed)")
+    sampler: Literal["tpe", "gp", "cmaes", "random"] = Field("tpe", description="Optuna sampler")
+    sampler_seed: int = Field(0, ge=0, le=MAX_SEED, description="seed of the sampler (not of the runs)")
+    n_startup: int | None = Field(None, ge=0, le=100_000, description="random candidates before the model (tpe, gp, cmaes); None: Optuna's default")
+    parallel: int | None = Field(None, ge=1, le=1024, description="candidates in flight at once (None: enough to keep the workers busy)")
+    space: dict[str, SearchParam] = Field(..., min_length=1, description="dotted scenario key → distribution")
+    objective: list[Objective] = Field(..., min_length=1, max_length=2, description="one objective, or two for a Pareto front")
+    constraints: list[Constraint] = Field(default_factory=list, description="bounds every seed's run must meet")
+    start_from_base: bool = Field(False, description="evaluate the base scenario's own values of the searched keys (the current tuning) first")
+    enqueue: list[dict[str, Any]] = Field(default_factory=list, description="candidates to evaluate first (every searched key → a value)")
+
+    @field_validator("space", mode="before")
+    @classmethod
+    def _flatten_space(cls, v: Any) -> Any:
+        return flatten_params(v, SearchParam.model_fields) if isinstance(v, Mapping) else v
+
+    @field_validator("objective", mode="before")
+    @classmethod
+    def _one_or_two(cls, v: Any) -> Any:
+        return [v] if isinstance(v, Mapping) else v
+
+    @field_validator("enqueue", mode="before")
+    @classmethod
+    def _flatten_enqueue(cls, v: Any) -> Any:
+        return [flatten_keys(p) if isinstance(p, Mapping) else p for p in v] if isinstance(v, list) else v
+
+    @model_validator(mode="after")
+    def _study(self) -> "TuneConfig":
+        both = sorted(set(self.space) & set(self.set))
+        if both:
+            raise ValueError(f"key '{both[0]}' is both searched in [space] and fixed in [set]")
+        for i, point in enumerate(self.enqueue):
+            if set(point) != set(self.space):
+                odd = sorted(set(point) ^ set(self.space))[0]
+                raise ValueError(f"enqueue[{i}] must give every searched key and no other; '{odd}' is {'not searched' if odd in point else 'missing'}")
+            for key, v in point.items():
+                if not self.space[key].contains(v):
+                    raise ValueError(f"enqueue[{i}]: {key} = {v!r} is outside its space ({self.space[key].describe()})")
+        if self.sampler == "cmaes":
+            import importlib.util
+
+            if len(self.objective) > 1:
+                raise ValueError("sampler 'cmaes' optimises one objective; use 'tpe' or 'gp' for two")
+            if importlib.util.find_spec("cmaes") is None:
+                raise ValueError("sampler 'cmaes' needs the Python package 'cmaes', which is not installed; use 'tpe', 'gp' or 'random'")
+        return self
+
+    @property
+    def directions(self) -> list[str]:
+        return [o.direction for o in self.objective]
+
+    @property
+    def value_columns(self) -> list[str]:
+        """Columns of the trials table holding the objective values."""
+        return ["value"] if len(self.objective) == 1 else [f"value_{i}" for i in range(len(self.objective))]
+
+    @property
+    def startup(self) -> int:
+        """Candidates drawn at random (independently of any result) before the sampler's model;
+        enqueued candidates count among them (as Optuna counts them)."""
+        return self.n_trials if self.sampler == "random" else (DEFAULT_STARTUP[self.sampler] if self.n_startup is None else self.n_startup)
+
+    def first_points(self, base_dict: Mapping[str, Any]) -> list[dict[str, Any]]:
+        """Candidates evaluated before the sampler's own: the base's values (``start_from_base``), then ``enqueue``."""
+        points = []
+        if self.start_from_base:
+            from optnav.scenario import scenario_from_dict
+
+            scenario = scenario_from_dict(self.overridden(base_dict, {}, self.seeds[0]))
+            point = {key: _dotted_value(scenario, key) for key in self.space}
+            for key, v in point.items():
+                if not self.space[key].contains(v):
+                    raise ConfigError(f"study '{self.name}': start_from_base: the base's {key} = {v!r} is outside its space ({self.space[key].describe()})")
+            points.append(point)
+        return points + [dict(p) for p in self.enqueue]
+
+    def distributions(self) -> dict[str, Any]:
+        return {k: p.distribution() for k, p in self.space.items()}
+
+    def candidate_specs(self, trial: int, params: Mapping[str, Any], base_dict: Mapping[str, Any]) -> list[RunSpec]:
+        """The runs of candidate ``trial``: its parameters on every seed (same seeds for every candidate)."""
+        k = len(self.seeds)
+        return [
+            RunSpec(
+                index=trial * k + j,
+                run_id=run_id_for(None, params, seed, trial=trial),
+                variant=None,
+                values=dict(params),
+                seed=seed,
+                scenario=self.overridden(base_dict, params, seed),
+                trial=trial,
+            )
+            for j, seed in enumerate(self.seeds)
+        ]
+
+    def probe_points(self) -> list[dict[str, Any]]:
+        """Points every key's values are checked at before a run: all lows, all highs, and each
+        key's other end / other choices with the rest at their lows."""
+        lows = {k: p.probe_values()[0] for k, p in self.space.items()}
+        points = [lows, {k: p.probe_values()[-1] for k, p in self.space.items()}]
+        for k, p in self.space.items():
+            points += [{**lows, k: v} for v in p.probe_values()[1:]]
+        unique = {json.dumps(pt, sort_keys=True): pt for pt in points}
+        return list(unique.values())
+
+    def fingerprint(self) -> str:
+        """Hash of what decides the candidates and their values (not n_trials, parallel, descriptions):
+        a study folder belongs to one fingerprint."""
+        key = self.model_dump(mode="json", exclude={"n_trials", "parallel", "description", "keep_artifacts", "run_plots"})
+        return hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _dotted_value(model: Any, key: str) -> Any:
+    for part in key.split("."):
+        model = model[part] if isinstance(model, Mapping) else getattr(model, part)
+    return model
+
+
+def load_tune(path: str | Path) -> tuple[TuneConfig, Path]:
+    """Read and validate a study TOML; returns the config and the file's folder (for relative bases)."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"study file '{p}' does not exist")
+    return validate(TuneConfig, load_toml(p), prefix=""), p.resolve().parent
+
+
+def validate_space(cfg: TuneConfig, base_dict: Mapping[str, Any]) -> None:
+    """Build and validate the scenario at the space's probe points; :class:`ConfigError` names the key."""
+    specs = [cfg.candidate_specs(0, pt, base_dict)[0] for pt in cfg.probe_points()]
+    validate_points(cfg, specs)
+
+
+# ---- Optuna ---------------------------------------------------------------------------------
+
+
+def _quiet_optuna() -> Any:
+    import logging
+
+    # GPSampler's notice that it optimises its acquisition sequentially without `greenlet`
+    logging.getLogger("optuna._gp.batched_lbfgsb").setLevel(logging.ERROR)
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)  # no line per told trial
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+    return optuna
+
+
+def make_sampler(cfg: TuneConfig, seed: int) -> Any:
+    """The study's sampler, seeded with ``seed``."""
+    optuna = _quiet_optuna()
+    n = cfg.startup
+    if cfg.sampler == "random":
+        return optuna.samplers.RandomSampler(seed=seed)
+    if cfg.sampler == "tpe":
+        return optuna.samplers.TPESampler(seed=seed, n_startup_trials=n, multivariate=True, constant_liar=True)
+    if cfg.sampler == "gp":
+        return optuna.samplers.GPSampler(seed=seed, n_startup_trials=n)
+    return optuna.samplers.CmaEsSampler(seed=seed, n_startup_trials=n)
+
+
+def candidate_seed(cfg: TuneConfig, number: int) -> int:
+    """The sampler's seed for candidate ``number`` (so a resumed study draws what an uninterrupted one would)."""
+    return int(np.random.SeedSequence([cfg.sampler_seed, number]).generate_state(1)[0])
+
+
+def queue_first(study: Any, cfg: TuneConfig, base_dict: Mapping[str, Any]) -> None:
+    """Put :meth:`TuneConfig.first_points` in the study's queue (each once, also across restarts)."""
+    for point in cfg.first_points(base_dict):
+        study.enqueue_trial(point, skip_if_exists=True)
+
+
+def ask(study: Any, cfg: TuneConfig, dists: Mapping[str, Any]) -> Any:
+    """Ask the next candidate with the sampler re-seeded for its number."""
+    study.sampler = make_sampler(cfg, candidate_seed(cfg, len(study.get_trials(deepcopy=False))))
+    return study.ask(dict(dists))
+
+
+def _repair_journal(path: Path) -> None:
+    """Drop a last line a kill left half-written (it was never acknowledged; Optuna would refuse
+    the whole journal once another line followed it)."""
+    if not path.exists() or path.stat().st_size == 0:
+        return
+    data = path.read_bytes()
+    if not data.endswith(b"\n"):
+        with open(path, "r+b") as fh:
+            fh.truncate(data.rfind(b"\n") + 1)
+
+
+def open_study(out_dir: Path, cfg: TuneConfig, create: bool = True) -> Any:
+    """The study in ``out_dir/study.journal`` (created with ``create``)."""
+    optuna = _quiet_optuna()
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend, JournalFileSymlinkLock
+
+    path = out_dir / STUDY_FILE
+    if not create and not path.exists():
+        raise FileNotFoundError(f"'{out_dir}' holds no study ({STUDY_FILE})")
+    _repair_journal(path)
+    # a kill while the lock was held leaves it behind: break it after 5 s, not Optuna's 30
+    storage = JournalStorage(JournalFileBackend(str(path), lock_obj=JournalFileSymlinkLock(str(path), grace_period=5)))
+    if not create:
+        return optuna.load_study(study_name=cfg.name, storage=storage)
+    return optuna.create_study(storage=storage, study_name=cfg.name, directions=cfg.directions, load_if_exists=True)
+
+
+# ---- scoring a candidate --------------------------------------------------------------------
+
+
+def _metrics_of(row: Mapping[str, Any]) -> list[str]:
+    return sorted(k[len(METRIC_PREFIX) :] for k, v in row.items() if k.startswith(METRIC_PREFIX) and not _missing(v))
+
+
+def _missing(v: Any) -> bool:
+    return v is None or (isinstance(v, float) and math.isnan(v))
+
+
+def check_metrics(cfg: TuneConfig, row: Mapping[str, Any]) -> None:
+    """Refuse an objective or constraint naming a metric the (first successful) run did not report."""
+    reported = _metrics_of(row)
+    wanted = [("objective", o.metric) for o in cfg.objective] + [("constraint", c.metric) for c in cfg.constraints]
+    for what, m in wanted:
+        v = row.get(METRIC_PREFIX + m)
+        if _missing(v):
+            close = difflib.get_close_matches(m, reported, n=3)
+            hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else f"; they report {len(reported)} metrics, e.g. {', '.join(reported[:6])}"
+            raise ConfigError(f"study '{cfg.name}': {what} metric '{m}' is not reported by the runs{hint}")
+        if isinstance(v, str):
+            raise ConfigError(f"study '{cfg.name}': {what} metric '{m}' is not a number (the runs report {v!r})")
+
+
+def score(cfg: TuneConfig, rows: Sequence[Mapping[str, Any]]) -> tuple[list[float] | None, dict[str, float], str | None]:
+    """(objective values, constraint violations, error) of a candidate from its runs' rows;
+    values ``None`` with the error when a run failed or lacks a metric."""
+    failed = [r for r in rows if r.get("status") != "ok"]
+    if failed:
+        return None, {}, f"run {failed[0]['run_id']} (seed {failed[0]['seed']}) failed: {failed[0].get('error')}"
+    for o in [*cfg.objective, *cfg.constraints]:
+        lacking = [r for r in rows if _missing(r.get(o.column)) or isinstance(r.get(o.column), str)]
+        if lacking:
+            return None, {}, f"run {lacking[0]['run_id']} (seed {lacking[0]['seed']}) reports no number for '{o.metric}'"
+    values = [o.value([r[o.column] for r in rows]) for o in cfg.objective]
+    if not all(math.isfinite(v) for v in values):
+        return None, {}, f"objective value is not finite: {values}"
+    violations = {c.name: c.violation([r[c.column] for r in rows]) for c in cfg.constraints}
+    return values, violations, None
+
+
+def score_table(cfg: TuneConfig, table: pd.DataFrame, by: Sequence[str] | None = None) -> pd.DataFrame:
+    """Score the points of a sweep table (e.g. the grid a study replaces) with the study's objective
+    and constraints: one row per point of ``by`` (default: the space's keys) with ``value``(s),
+    ``feasible`` and ``runs``, best first."""
+    by = list(by or cfg.space)
+    out = []
+    for key, g in table.groupby(by, sort=False, dropna=False):
+        rows = g.to_dict("records")
+        values, violations, error = score(cfg, rows)
+        point = dict(zip(by, key if isinstance(key, tuple) else (key,)))
+        vals = dict(zip(cfg.value_columns, values)) if values is not None else {c: math.nan for c in cfg.value_columns}
+        out.append({**point, **vals, "feasible": values is not None and all(v <= 0 for v in violations.values()), "runs": len(rows), "error": error})
+    df = pd.DataFrame(out)
+    sign = 1.0 if cfg.objective[0].direction == "minimize" else -1.0
+    return df.assign(_k=sign * df[cfg.value_columns[0]]).sort_values(["feasible", "_k"], ascending=[False, True]).drop(columns="_k").reset_index(drop=True)
+
+
+# ---- the study folder -----------------------------------------------------------------------
+
+
+@dataclass
+class _Candidate:
+    trial: Any  # optuna.trial.Trial
+    number: int
+    params: dict[str, Any]
+    specs: list[RunSpec]
+    rows: dict[str, dict[str, Any]] = field(default_factory=dict)
+    submitted: int = 0  # runs of this candidate sent to the cluster in this session
+    reused: int = 0  # runs found done in DIR/runs/ at the start
+
+    @property
+    def missing(self) -> list[RunSpec]:
+        return [s for s in self.specs if s.run_id not in self.rows]
+
+
+@dataclass
+class TuneSummary:
+    name: str
+    out_dir: str
+    n_trials: int  # requested
+    n_evaluated: int  # candidates told (this and earlier sessions)
+    n_complete: int
+    n_failed: int
+    n_infeasible: int
+    n_runs: int  # runs of the evaluated candidates
+    n_runs_new: int  # runs started in this session
+    n_runs_reused: int  # runs of interrupted candidates found done and not repeated
+    wall_s: float
+    runs_per_min: float
+    scheduler: str
+    workers: int
+    fingerprint: str
+    best: list[dict[str, Any]] = field(default_factory=list)  # the best candidate, or the Pareto front
+
+    def line(self) -> str:
+        head = (
+            f"study '{self.name}': {self.n_evaluated}/{self.n_trials} candidates ({self.n_complete} complete, "
+            f"{self.n_failed} failed, {self.n_infeasible} infeasible) = {self.n_runs} runs "
+            f"({self.n_runs_new} new, {self.n_runs_reused} reused) in {self.wall_s:.1f} s — {self.runs_per_min:.1f} runs/min"
+        )
+        if not self.best:
+            return head + "; no feasible candidate yet"
+        if len(self.best) == 1:
+            b = self.best[0]
+            params = ", ".join(f"{k}={_fmt(v)}" for k, v in b["params"].items())
+            return head + f"; best {_fmt(b['values'][0])} (candidate {b['trial']}: {params})"
+        return head + f"; Pareto front of {len(self.best)} candidates"
+
+
+def _fmt(v: Any) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else repr(v)
+
+
+def _check_folder(out: Path, cfg: TuneConfig) -> None:
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out '{out}' exists and is not a directory")
+    if (out / SUMMARY_FILE).exists():
+        raise ConfigError(f"'{out}' holds a sweep's results ({SUMMARY_FILE}); use another --out for a study")
+    prev = out / TUNE_FILE
+    if prev.exists():
+        try:
+            old = json.loads(prev.read_text()).get("fingerprint")
+        except (OSError, json.JSONDecodeError):
+            old = None
+        if old and old != cfg.fingerprint():
+            raise ConfigError(
+                f"'{out}' holds a study with another base, [set], seeds, space, objective or sampler "
+                f"(fingerprint {old} ≠ {cfg.fingerprint()}); use another --out"
+            )
+    elif (out / RUNS_DIR).is_dir() and any((out / RUNS_DIR).glob("*.parquet")):
+        raise ConfigError(f"'{out}' holds runs of something other than a study ({RUNS_DIR}/ without {TUNE_FILE}); use another --out")
+
+
+def _counted(ft: Any) -> bool:
+    return ft.state.is_finished() and not ft.user_attrs.get(ABANDONED)
+
+
+def trials_frame(study: Any, cfg: TuneConfig) -> pd.DataFrame:
+    """One row per evaluated or running candidate: ``trial``, ``state``, value column(s), ``feasible``,
+    each searched key, ``runs`` (cumulative runs when it was told), ``best_so_far`` (one objective)
+    or ``pareto`` (two), ``error``."""
+    from optuna.trial import TrialState
+
+    k = len(cfg.seeds)
+    front = {t.number for t in study.best_trials} if len(cfg.objective) > 1 and any(t.state == TrialState.COMPLETE for t in study.get_trials(deepcopy=False)) else set()
+    rows = []
+    for ft in sorted(study.get_trials(deepcopy=False), key=lambda t: t.number):
+        if ft.user_attrs.get(ABANDONED) or ft.state == TrialState.WAITING:
+            continue
+        complete = ft.state == TrialState.COMPLETE
+        row: dict[str, Any] = {"trial": ft.number, "state": ft.state.name}
+        for i, c in enumerate(cfg.value_columns):
+            row[c] = ft.values[i] if complete else math.nan
+        row["feasible"] = bool(complete and all(v <= 0 for v in ft.constraints.values()))
+        for c, v in ft.constraints.items():
+            row[f"constraint: {c}"] = v
+        row.update({key: ft.params.get(key) for key in cfg.space})
+        row["error"] = ft.user_attrs.get("error")
+        row["finished"] = ft.datetime_complete.timestamp() if ft.datetime_complete else math.nan
+        rows.append(row)
+    df = pd.DataFrame(rows)
+    if not len(df):
+        return df
+    # runs spent when each candidate was told, in the order they were told (≠ trial order when parallel)
+    df["runs"] = df["finished"].rank(method="first") * k
+    if len(cfg.objective) == 1:
+        sign = 1.0 if cfg.objective[0].direction == "minimize" else -1.0
+        told = df[df["finished"].notna()].sort_values("finished")
+        best = np.minimum.accumulate(np.where(told["feasible"], sign * told["value"], math.inf))
+        df["best_so_far"] = pd.Series(np.where(np.isfinite(best), sign * best, math.nan), index=told.index)
+    else:
+        df["pareto"] = df["trial"].isin(front)
+    return df.drop(columns="finished")
+
+
+def _best(study: Any, cfg: TuneConfig) -> list[dict[str, Any]]:
+    from optuna.trial import TrialState
+
+    if not any(t.state == TrialState.COMPLETE for t in study.get_trials(deepcopy=False)):
+        return []
+    try:
+        best = study.best_trials if len(cfg.objective) > 1 else [study.best_trial]
+    except ValueError:  # no feasible candidate
+        return []
+    return [{"trial": t.number, "values": list(t.values), "params": dict(t.params)} for t in sorted(best, key=lambda t: t.number)]
+
+
+def _write_trials(out: Path, df: pd.DataFrame) -> None:
+    if not len(df):
+        return
+    with atomic_path(out / f"{TRIALS_FILE}.csv") as tmp:
+        df.to_csv(tmp, index=False)
+    with atomic_path(out / f"{TRIALS_FILE}.md") as tmp:
+        tmp.write_text(df.astype(object).where(df.notna(), None).to_markdown(index=False, floatfmt=".4g", missingval="—") + "\n")
+
+
+def run_tune(
+    study_cfg: TuneConfig | str | Path,
+    out_dir: str | Path,
+    *,
+    scheduler: str | None = None,
+    workers: int = 2,
+    n_trials: int | None = None,
+    run_fn: RunFn | None = None,
+    progress: bool = True,
+    root: Path | None = None,
+    max_runs: int | None = None,
+) -> tuple[pd.DataFrame, TuneSummary]:
+    """Run (or resume) a study into ``out_dir``; returns the trials table and a summary.
+
+    ``study_cfg`` is a :class:`TuneConfig` or a path to its TOML; ``n_trials`` overrides its
+    budget. ``run_fn(scenario, out_dir)`` replaces the real experiment (tests); it must be
+    importable by the workers. ``max_runs`` stops starting runs after that many (an interruption
+    at a run boundary, for tests and staged studies); what was asked and not told is resumed by
+    the next call.
+    """
+    from distributed import as_completed
+    from optuna.trial import Trial, TrialState
+    from tqdm import tqdm
+
+    if not isinstance(study_cfg, TuneConfig):
+        study_cfg, root = load_tune(study_cfg)
+    cfg = study_cfg
+    if n_trials is not None:
+        cfg = validate(TuneConfig, {**cfg.model_dump(mode="json"), "n_trials": n_trials}, prefix="")
+    if workers < 1:
+        raise ConfigError(f"--workers = {workers}: need at least 1")
+    out = Path(out_dir)
+    base_dict = base_dict_for(cfg.base, root)
+    validate_space(cfg, base_dict)  # every key's range and choices, before anything is written
+    _check_folder(out, cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    info: dict[str, Any] = {"fingerprint": cfg.fingerprint(), "study": cfg.model_dump(mode="json"), "root": str(root) if root else None}
+    write_json(out / TUNE_FILE, {**_previous(out), **info})
+    runs_dir = prepare_runs_dir(out)
+    study = open_study(out, cfg)
+    queue_first(study, cfg, base_dict)
+    dists = cfg.distributions()
+    k = len(cfg.seeds)
+
+    # what an interrupted session left: told candidates count, asked-but-not-told ones run again
+    done_rows = {r["run_id"]: r for r in read_parts(runs_dir).to_dict("records")}
+    n_told = 0
+    stale: list[_Candidate] = []
+    for ft in study.get_trials(deepcopy=False):
+        if ft.state == TrialState.RUNNING:
+            trial = Trial(study, ft._trial_id)
+            if set(ft.params) != set(cfg.space):  # killed inside ask: never ran, not counted
+                trial.set_user_attr(ABANDONED, True)
+                study.tell(trial, state=TrialState.FAIL)
+                continue
+            c = _Candidate(trial, ft.number, dict(ft.params), cfg.candidate_specs(ft.number, ft.params, base_dict))
+            c.rows = {s.run_id: done_rows[s.run_id] for s in c.specs if s.run_id in done_rows}
+            c.reused = len(c.rows)
+            stale.append(c)
+        elif _counted(ft):
+            n_told += 1
+
+    artifacts = str((out / ARTIFACTS_DIR).resolve()) if cfg.keep_artifacts else None
+    t0 = time.perf_counter()
+    n_new = n_reused = 0
+    metrics_checked = any(r.get("status") == "ok" for r in done_rows.values()) and _check_first(cfg, done_rows)
+    address, n_workers = scheduler or "embedded LocalCluster", workers
+    budget = math.inf if max_runs is None else int(max_runs)
+
+    def tell(c: _Candidate) -> None:
+        nonlocal n_told, n_reused
+        rows = [c.rows[s.run_id] for s in c.specs]
+        values, violations, error = score(cfg, rows)
+        c.trial.set_user_attr("run_ids", [s.run_id for s in c.specs])
+        if values is None:
+            c.trial.set_user_attr("error", error)
+            study.tell(c.trial, state=TrialState.FAIL)
+        else:
+            for name, v in violations.items():
+                c.trial.set_constraint(name, v)
+            study.tell(c.trial, values if len(values) > 1 else values[0])
+        n_told += 1
+        n_reused += c.reused
+
+    for c in [c for c in stale if not c.missing]:  # every run done before the kill: tell, run nothing
+        tell(c)
+        stale.remove(c)
+
+    cluster = None
+    active: dict[int, _Candidate] = {}
+    owner: dict[str, tuple[_Candidate, RunSpec]] = {}
+    todo_runs = sum(len(c.missing) for c in stale) + max(0, cfg.n_trials - n_told - len(stale)) * k
+    bar = tqdm(total=min(todo_runs, budget), desc=cfg.name, unit="run", disable=not progress, dynamic_ncols=True, file=sys.stderr)
+    try:
+        if n_told < cfg.n_trials and budget > 0:
+            cluster = Cluster(scheduler, workers)
+            address = scheduler or f"LocalCluster {cluster.address}"
+            n_workers = cluster.n_workers or workers
+            parallel = cfg.parallel or max(1, math.ceil(n_workers / k))
+            ac = as_completed()
+
+            def fill() -> None:
+                nonlocal budget, n_new
+                while budget > 0 and len(active) < parallel:
+                    if stale:
+                        c = stale.pop(0)
+                    elif n_told + len(active) < cfg.n_trials:
+                        trial = ask(study, cfg, dists)
+                        c = _Candidate(trial, trial.number, dict(trial.params), cfg.candidate_specs(trial.number, trial.params, base_dict))
+                    else:
+                        return
+                    active[c.number] = c
+                    for spec in c.missing:
+                        if budget <= 0:
+                            break
+                        fut = cluster.submit(spec, run_fn, artifacts)
+                        owner[fut.key] = (c, spec)
+                        ac.add(fut)
+                        budget -= 1
+                        n_new += 1
+                        c.submitted += 1
+
+            fill()
+            for fut in ac:
+                c, spec = owner.pop(fut.key)
+                row = record(runs_dir, spec, fut)
+                c.rows[spec.run_id] = row
+                bar.update(1)
+                if not metrics_checked and row["status"] == "ok":
+                    check_metrics(cfg, row)  # a misspelt metric stops the study at its first result
+                    metrics_checked = True
+                if not c.missing:
+                    tell(c)
+                    del active[c.number]
+                    best = _best(study, cfg)
+                    if len(best) == 1:
+                        bar.set_postfix(best=_fmt(best[0]["values"][0]), refresh=False)
+                    fill()
+    finally:
+        bar.close()
+        if cluster is not None:
+            cluster.close()
+    wall = time.perf_counter() - t0
+
+    consolidate(out)
+    trials = trials_frame(study, cfg)
+    _write_trials(out, trials)
+    told = [t for t in study.get_trials(deepcopy=False) if _counted(t)]
+    complete = [t for t in told if t.state == TrialState.COMPLETE]
+    summary = TuneSummary(
+        name=cfg.name,
+        out_dir=str(out),
+        n_trials=cfg.n_trials,
+        n_evaluated=len(told),
+        n_complete=len(complete),
+        n_failed=len(told) - len(complete),
+        n_infeasible=sum(1 for t in complete if any(v > 0 for v in t.constraints.values())),
+        n_runs=len(told) * k,
+        n_runs_new=n_new,
+        n_runs_reused=n_reused,
+        wall_s=wall,
+        runs_per_min=60.0 * n_new / wall if wall > 0 and n_new else 0.0,
+        scheduler=address,
+        workers=n_workers,
+        fingerprint=cfg.fingerprint(),
+        best=_best(study, cfg),
+    )
+    write_json(out / TUNE_FILE, {**info, "summary": asdict(summary)})
+    return trials, summary
+
+
+def _previous(out: Path) -> dict[str, Any]:
+    try:
+        return json.loads((out / TUNE_FILE).read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+
+
+def _check_first(cfg: TuneConfig, rows: Mapping[str, Mapping[str, Any]]) -> bool:
+    first = next(r for r in rows.values() if r.get("status") == "ok")
+    check_metrics(cfg, first)
+    return True
+
+
+# ---- without running ------------------------------------------------------------------------
+
+
+def first_candidates(cfg: TuneConfig, base_dict: Mapping[str, Any], n: int | None = None) -> list[dict[str, Any]]:
+    """The first candidates the study will ask (the queued ones, then those drawn before any
+    result: ``cfg.startup`` in all, at most ``n``), from an in-memory study seeded as :func:`run_tune`."""
+    optuna = _quiet_optuna()
+    queued = len(cfg.first_points(base_dict))
+    count = min(cfg.n_trials, max(queued, cfg.startup or 1) if n is None else n)
+    study = optuna.create_study(directions=cfg.directions)
+    queue_first(study, cfg, base_dict)
+    dists = cfg.distributions()
+    return [dict(ask(study, cfg, dists).params) for _ in range(count)]
+
+
+def describe(cfg: TuneConfig) -> list[str]:
+    """Lines that say what the study searches and how it scores (for ``--dry-run``)."""
+    k = len(cfg.seeds)
+    width = max(len(key) for key in cfg.space)
+    queued = ["the base's values"] * cfg.start_from_base + [f"{len(cfg.enqueue)} enqueued"] * bool(cfg.enqueue)
+    if cfg.sampler == "random":
+        startup = f"; {' and '.join(queued)} first" if queued else ""
+    else:
+        startup = f"; {cfg.startup} candidates before the model: " + (", ".join(queued) + ", then random" if queued else "random")
+    lines = [
+        f"study '{cfg.name}' on '{cfg.base}': {cfg.n_trials} candidates x {k} seeds {cfg.seeds} = {cfg.n_trials * k} runs; "
+        f"sampler {cfg.sampler} (seed {cfg.sampler_seed}{startup})",
+        "space:",
+        *[f"  {key:{width}s}  {p.describe()}" for key, p in cfg.space.items()],
+        *[f"objective: {o.describe()}" for o in cfg.objective],
+        *[f"constraint: {c.name} (every seed)" for c in cfg.constraints],
+    ]
+    return lines
+
+
+# ---- figures --------------------------------------------------------------------------------
+
+
+def is_tune_dir(out_dir: str | Path) -> bool:
+    return (Path(out_dir) / TUNE_FILE).exists()
+
+
+def stored_config(out_dir: str | Path) -> TuneConfig:
+    """The study a folder was run with (from ``DIR/tune.json``)."""
+    info = json.loads((Path(out_dir) / TUNE_FILE).read_text())
+    return validate(TuneConfig, info["study"], prefix="")
+
+
+def importances(study: Any, cfg: TuneConfig) -> dict[str, dict[str, float]]:
+    """Parameter importances (Optuna's default evaluator, PED-ANOVA) per objective column;
+    empty when the study has too few complete candidates or one parameter."""
+    from optuna.importance import get_param_importances
+
+    if len(cfg.space) < 2:
+        return {}
+    out: dict[str, dict[str, float]] = {}
+    for i, col in enumerate(cfg.value_columns):
+        try:
+            target: Callable[[Any], float] | None = (lambda t, i=i: t.values[i]) if len(cfg.objective) > 1 else None
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                out[col] = dict(get_param_importances(study, target=target))
+        except (ValueError, RuntimeError, ZeroDivisionError):  # too few trials for the evaluator
+            continue
+    return out
+
+
+def plot_tune(out_dir: str | Path, reference: Mapping[str, float] | None = None) -> list[Path]:
+    """The figures of a study folder into ``DIR/figures/``: optimisation history with the
+    best-so-far (per objective), the Pareto front (two objectives), parameter importances and
+    slice plots. ``reference``: labelled values drawn as lines on the history (e.g. a grid's best)."""
+    from optnav import figures
+
+    out = Path(out_dir)
+    cfg = stored_config(out)
+    study = open_study(out, cfg, create=False)
+    df = trials_frame(study, cfg)
+    if not len(df) or not (df["state"] == "COMPLETE").any():
+        raise ValueError(f"'{out}' has no complete candidates to plot")
+    fig_dir = out / "figures"
+    written: list[Path] = []
+    labels = [_objective_label(o) for o in cfg.objective]
+    log_keys = {k: bool(p.log) for k, p in cfg.space.items()}
+    for col, lab in zip(cfg.value_columns, labels):
+        best = "best_so_far" if len(cfg.objective) == 1 else None
+        fig = figures.optimisation_history(df, value=col, best=best, x="runs", ylabel=lab, reference=reference if col == cfg.value_columns[0] else None)
+        written += figures.save(fig, fig_dir / f"history_{col}")
+        written += figures.save(figures.slice_plots(df, list(cfg.space), value=col, log=log_keys, ylabel=lab), fig_dir / f"slices_{col}")
+    if len(cfg.objective) == 2:
+        fig = figures.pareto_front(df, x=cfg.value_columns[0], y=cfg.value_columns[1], xlabel=labels[0], ylabel=labels[1])
+        written += figures.save(fig, fig_dir / "pareto_front")
+    for col, imp in importances(study, cfg).items():
+        written += figures.save(figures.param_importances(imp, title=labels[cfg.value_columns.index(col)]), fig_dir / f"importances_{col}")
+    return written
+
+
+def _objective_label(o: Objective) -> str:
+    from optnav.figures import label
+
+    name = label(o.column)
+    if o.target is not None:
+        return f"|{name} − {o.target:g}|, {o.aggregate}"
+    return f"{name}, {o.aggregate} over seeds"

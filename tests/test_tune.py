@@ -147,8 +147,7 @@ def test_a_failing_run_does_not_stop_the_study(cluster, tmp_path):
 def _each_run_once(out: Path, cfg: TuneConfig) -> pd.DataFrame:
     table = pd.read_parquet(out / RESULTS_FILE)
     assert len(table) == cfg.n_trials * len(cfg.seeds) and table["run_id"].is_unique
-    assert not table.duplicated(["trial", "seed"]).any()
-    assert sorted(table["trial"].unique()) == list(range(cfg.n_trials))
+    assert not table.duplicated(["trial", "seed"]).any() and table["trial"].nunique() == cfg.n_trials
     assert len(list((out / RUNS_DIR).glob("*.parquet"))) == len(table)
     return table
 
@@ -218,7 +217,7 @@ def test_sigkill_then_restart_has_each_run_exactly_once(tmp_path):
     trials, summary = run_tune(cfg, out, run_fn=sweep_toys.toy_run, workers=2, progress=False)
     assert summary.n_evaluated == 8 and summary.n_runs_new == 16 - n_done  # what was done is not repeated
     _each_run_once(out, cfg)
-    assert (trials["state"] == "COMPLETE").all() and list(trials["trial"]) == list(range(8))
+    assert (trials["state"] == "COMPLETE").all() and len(trials) == 8  # (a kill inside an ask leaves a gap in the numbers)
 
 
 # ---- bad input ------------------------------------------------------------------------------

@@ -43,9 +43,10 @@ its result.
 Killed (SIGKILL) and started again with the same ``--out``, a study goes on where it was: a
 candidate that was asked but not told is evaluated again with the same parameters, running only
 its seeds whose rows are not in ``DIR/runs/`` (told at once when all are there), so no run is
-lost or repeated and ``n_trials`` counts the candidates evaluated. The sampler is re-seeded from
-``sampler_seed`` and the candidate's number before every ask, so with ``parallel = 1`` a resumed
-study asks exactly the candidates an uninterrupted one would. A run that fails makes its
+lost or repeated and ``n_trials`` counts the candidates evaluated (a candidate killed inside its
+ask, before its parameters were drawn, never ran: it is marked abandoned and not counted). The
+sampler is re-seeded from ``sampler_seed`` and the candidate's index before every ask, so with
+``parallel = 1`` a resumed study asks exactly the candidates an uninterrupted one would. A run that fails makes its
 candidate a failed trial (with the run's error) and the study goes on.
 """
 
@@ -387,9 +388,9 @@ def make_sampler(cfg: TuneConfig, seed: int) -> Any:
     return optuna.samplers.CmaEsSampler(seed=seed, n_startup_trials=n)
 
 
-def candidate_seed(cfg: TuneConfig, number: int) -> int:
-    """The sampler's seed for candidate ``number`` (so a resumed study draws what an uninterrupted one would)."""
-    return int(np.random.SeedSequence([cfg.sampler_seed, number]).generate_state(1)[0])
+def candidate_seed(cfg: TuneConfig, index: int) -> int:
+    """The sampler's seed for the ``index``-th candidate (so a resumed study draws what an uninterrupted one would)."""
+    return int(np.random.SeedSequence([cfg.sampler_seed, index]).generate_state(1)[0])
 
 
 def queue_first(study: Any, cfg: TuneConfig, base_dict: Mapping[str, Any]) -> None:
@@ -399,8 +400,13 @@ def queue_first(study: Any, cfg: TuneConfig, base_dict: Mapping[str, Any]) -> No
 
 
 def ask(study: Any, cfg: TuneConfig, dists: Mapping[str, Any]) -> Any:
-    """Ask the next candidate with the sampler re-seeded for its number."""
-    study.sampler = make_sampler(cfg, candidate_seed(cfg, len(study.get_trials(deepcopy=False))))
+    """Ask the next candidate with the sampler re-seeded for its index: the candidates asked before
+    it, not counting queued ones nor one a kill cut inside its ask (which only leaves a gap in the
+    trial numbers)."""
+    from optuna.trial import TrialState
+
+    index = sum(1 for t in study.get_trials(deepcopy=False) if t.state != TrialState.WAITING and not t.user_attrs.get(ABANDONED))
+    study.sampler = make_sampler(cfg, candidate_seed(cfg, index))
     return study.ask(dict(dists))
 
 
@@ -501,7 +507,6 @@ class _Candidate:
     params: dict[str, Any]
     specs: list[RunSpec]
     rows: dict[str, dict[str, Any]] = field(default_factory=dict)
-    submitted: int = 0  # runs of this candidate sent to the cluster in this session
     reused: int = 0  # runs found done in DIR/runs/ at the start
 
     @property
@@ -680,7 +685,7 @@ def run_tune(
     stale: list[_Candidate] = []
     for ft in study.get_trials(deepcopy=False):
         if ft.state == TrialState.RUNNING:
-            trial = Trial(study, ft._trial_id)
+            trial = Trial(study, ft._trial_id)  # a handle on the stored trial (Optuna has no public getter)
             if set(ft.params) != set(cfg.space):  # killed inside ask: never ran, not counted
                 trial.set_user_attr(ABANDONED, True)
                 study.tell(trial, state=TrialState.FAIL)
@@ -750,7 +755,6 @@ def run_tune(
                         ac.add(fut)
                         budget -= 1
                         n_new += 1
-                        c.submitted += 1
 
             fill()
             for fut in ac:

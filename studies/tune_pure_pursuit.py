@@ -1,0 +1,90 @@
+"""Optimisation vs grid on the pure pursuit gains: the 60-run grid of sweep_pure_pursuit.toml and
+the 18-run study of tune_pure_pursuit.toml (same space, seeds and objective), scored alike.
+
+    .venv/bin/python studies/tune_pure_pursuit.py [--out DIR] [--workers N] [--scheduler ADDR]
+
+Writes ``DIR/grid/`` (the sweep), ``DIR/tune/`` (the study as shipped: paper-gps's gains first),
+``DIR/tune_blackbox/`` (the same study without them: 3 random candidates, then the GP, run on to
+``--blackbox-trials`` candidates),
+``DIR/table.csv/.md`` (best value of each and the runs each needed) and each study's figures, the
+history with the grid's best as a line. Folders already there are resumed, not rerun.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from optnav.sweep.report import STUDIES_DIR, load_study, markdown, write_table
+from optnav.sweep.engine import run_sweep
+from optnav.sweep.tune import load_tune, plot_tune, run_tune, score_table
+
+
+BUDGET = 20  # runs: the issue's bar for the study (the grid spends 60)
+
+
+def runs_to_reach(trials: pd.DataFrame, value: float) -> float | None:
+    """Runs the study had spent when its best-so-far first reached ``value`` (None: never)."""
+    hit = trials[trials["best_so_far"] <= value]
+    return float(hit["runs"].min()) if len(hit) else None
+
+
+def best_within(trials: pd.DataFrame, runs: int) -> float:
+    """The study's best value after at most ``runs`` runs."""
+    return float(trials.loc[trials["runs"] <= runs, "best_so_far"].min())
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="studies/tune_pure_pursuit.py", description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="results/studies/tune_pure_pursuit")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--scheduler", default=None)
+    p.add_argument("--blackbox-trials", type=int, default=9, help="candidates of the study without paper-gps's gains")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    common = {"scheduler": args.scheduler, "workers": args.workers, "progress": not args.no_progress}
+
+    grid_cfg, grid_root = load_study("sweep_pure_pursuit.toml")
+    grid, gs = run_sweep(grid_cfg, out / "grid", root=grid_root, **common)
+    print(gs.line())
+    tune_cfg, tune_root = load_tune(STUDIES_DIR / "tune_pure_pursuit.toml")
+    studies = {
+        "tune": tune_cfg,
+        "tune_blackbox": tune_cfg.model_copy(update={"start_from_base": False, "n_trials": args.blackbox_trials}),
+    }
+    scored = score_table(tune_cfg, grid)  # the grid's points under the study's own objective and constraints
+    best = scored.iloc[0]
+    rows = [{
+        "method": "grid (sweep_pure_pursuit.toml)",
+        "runs": len(grid),
+        "best value [cm]": best["value"],
+        f"best within {BUDGET} runs [cm]": None,
+        "at lookahead / speed_gain": f"{best['pure_pursuit.lookahead']:.4g} / {best['pure_pursuit.speed_gain']:.4g}",
+        "runs to reach the grid's best": None,
+    }]
+    for folder, cfg in studies.items():
+        trials, ts = run_tune(cfg, out / folder, root=tune_root, **common)
+        print(ts.line())
+        b = ts.best[0]
+        rows.append({
+            "method": f"optnav tune ({folder})",
+            "runs": ts.n_runs,
+            "best value [cm]": b["values"][0],
+            f"best within {BUDGET} runs [cm]": best_within(trials, BUDGET),
+            "at lookahead / speed_gain": f"{b['params']['pure_pursuit.lookahead']:.4g} / {b['params']['pure_pursuit.speed_gain']:.4g}",
+            "runs to reach the grid's best": runs_to_reach(trials, best["value"]),
+        })
+        plot_tune(out / folder, reference={f"grid's best ({len(grid)} runs)": float(best["value"])})
+    table = pd.DataFrame(rows)
+    write_table(table, out / "table", floatfmt=".4f")
+    write_table(scored, out / "grid_scored", floatfmt=".4f")
+    print(markdown(table, floatfmt=".4f"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

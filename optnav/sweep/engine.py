@@ -6,6 +6,8 @@ code path (a ``Client``). Each finished run is written by the client to its own 
 results table (:mod:`optnav.sweep.table`), consolidated into ``DIR/results.parquet`` at the
 end and on every start. A sweep that is killed and started again skips the runs whose part
 exists, so every run is in the table exactly once. A run that raises is recorded with ``status = "failed"`` and its error.
+A tuning study (:mod:`optnav.sweep.tune`) runs its candidates through the same pieces:
+:class:`Cluster` (``submit``), :func:`execute_run`, :func:`record` and :func:`prepare_runs_dir`.
 
 Workers stay alive across runs and execute :func:`execute_run`, whose experiment lookup and
 scenario build are cached per worker process (``functools.lru_cache``); the planners cache

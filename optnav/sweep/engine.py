@@ -6,6 +6,8 @@ code path (a ``Client``). Each finished run is written by the client to its own 
 results table (:mod:`optnav.sweep.table`), consolidated into ``DIR/results.parquet`` at the
 end and on every start. A sweep that is killed and started again skips the runs whose part
 exists, so every run is in the table exactly once. A run that raises is recorded with ``status = "failed"`` and its error.
+A tuning study (:mod:`optnav.sweep.tune`) runs its candidates through the same pieces:
+:class:`Cluster` (``submit``), :func:`execute_run`, :func:`record` and :func:`prepare_runs_dir`.
 
 Workers stay alive across runs and execute :func:`execute_run`, whose experiment lookup and
 scenario build are cached per worker process (``functools.lru_cache``); the planners cache
@@ -159,7 +161,7 @@ def connect(scheduler: str) -> Any:
         ) from None
 
 
-class _Cluster:
+class Cluster:
     """A ``Client`` to an existing scheduler, or to an embedded ``LocalCluster`` we own.
 
     The embedded one binds the scheduler, workers and HTTP server to 127.0.0.1 (nothing on
@@ -190,12 +192,42 @@ class _Cluster:
                 self.dashboard_link = self.cluster.dashboard_link
         self.address = self.client.scheduler.address
 
+    @property
+    def n_workers(self) -> int:
+        return len(self.client.scheduler_info().get("workers", {}))
+
+    def submit(self, spec: RunSpec, run_fn: RunFn | None, artifacts: str | None):
+        """Start one run on a worker (:func:`execute_run`); returns its future."""
+        return self.client.submit(execute_run, spec, run_fn, artifacts, key=f"run-{spec.run_id}", pure=False)
+
     def close(self) -> None:
         try:
             self.client.close()
         finally:
             if self.cluster is not None:
                 self.cluster.close()
+
+
+def record(runs_dir: Path, spec: RunSpec, fut: Any) -> dict[str, Any]:
+    """The finished run's table row, written at once to its part in ``runs_dir`` (a worker that
+    died is a failed run)."""
+    try:
+        result = fut.result()
+    except Exception as exc:  # the worker died (KilledWorker, ...)
+        result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "wall_s": math.nan}
+    row = row_for(spec, result)
+    write_part(runs_dir, row)
+    fut.release()
+    return row
+
+
+def prepare_runs_dir(out: Path) -> Path:
+    """``out/runs/``, created, without the temp files a kill mid-write left behind."""
+    runs_dir = out / RUNS_DIR
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    for stale in runs_dir.glob(".*.tmp"):
+        stale.unlink(missing_ok=True)
+    return runs_dir
 
 
 # ---- the sweep ------------------------------------------------------------------------------
@@ -295,10 +327,7 @@ def _run_locked(
     from tqdm import tqdm
 
     _check_folder(out, sweep, force)
-    runs_dir = out / RUNS_DIR
-    runs_dir.mkdir(exist_ok=True)
-    for stale in runs_dir.glob(".*.tmp"):  # left by a kill mid-write (under the lock: no live writer)
-        stale.unlink(missing_ok=True)
+    runs_dir = prepare_runs_dir(out)  # under the lock: no live writer owns a temp file
 
     done = consolidate(out, specs)
     done_ok = set(done.loc[done["status"] == "ok", "run_id"]) if len(done) else set()
@@ -316,34 +345,28 @@ def _run_locked(
     address = scheduler or "embedded LocalCluster"
     n_workers = workers
     if todo:
-        cluster = _Cluster(scheduler, workers, dashboard)
+        cluster = Cluster(scheduler, workers, dashboard)
         address = scheduler or f"LocalCluster {cluster.address}"
         if cluster.dashboard_link:
             print(f"Dask dashboard (this machine only): {cluster.dashboard_link}", file=sys.stderr)
-        n_workers = len(cluster.client.scheduler_info().get("workers", {})) or workers
+        n_workers = cluster.n_workers or workers
         try:
             by_key = {}
             futures = []
             for spec in todo:
-                fut = cluster.client.submit(execute_run, spec, run_fn, artifacts, key=f"run-{spec.run_id}", pure=False)
+                fut = cluster.submit(spec, run_fn, artifacts)
                 by_key[fut.key] = spec
                 futures.append(fut)
             bar = tqdm(total=len(todo), desc=sweep.name, unit="run", disable=not progress, dynamic_ncols=True, file=sys.stderr)
             with bar:
                 for fut in as_completed(futures):
-                    spec = by_key[fut.key]
-                    try:
-                        result = fut.result()
-                    except Exception as exc:  # the worker died (KilledWorker, ...)
-                        result = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "wall_s": math.nan}
-                    write_part(runs_dir, row_for(spec, result))
-                    if result.get("status") == "ok":
+                    row = record(runs_dir, by_key[fut.key], fut)
+                    if row["status"] == "ok":
                         n_ok += 1
                     else:
                         n_failed += 1
                     bar.set_postfix(done=n_ok + n_failed, failed=n_failed, refresh=False)
                     bar.update(1)
-                    fut.release()
         finally:
             cluster.close()
     wall = time.perf_counter() - t0

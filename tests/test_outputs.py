@@ -451,9 +451,9 @@ def _http_status(port: int, path: str) -> int:
 def test_the_embedded_cluster_listens_on_loopback_only(dashboard):
     import psutil
 
-    from optnav.sweep.engine import _Cluster
+    from optnav.sweep.engine import Cluster
 
-    cluster = _Cluster(None, 1, dashboard=dashboard)
+    cluster = Cluster(None, 1, dashboard=dashboard)
     try:
         pids = [os.getpid()] + [p.pid for p in psutil.Process().children(recursive=True)]
         socks = _listening(pids)

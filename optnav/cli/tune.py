@@ -6,13 +6,16 @@ from __future__ import annotations
 import argparse
 import sys
 
+from optnav.cli.sweep import MAX_WORKERS
+from optnav.config import bounded
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("study", help="study file (TOML): base scenario, [set], seeds, [space], [objective], [[constraints]], sampler")
     p.add_argument("--out", default=None, metavar="DIR", help="study folder (restart into the same folder to resume); not needed with --dry-run")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address of an existing cluster (default: embedded LocalCluster)")
-    p.add_argument("--workers", type=int, default=2, metavar="N", help="worker processes of the embedded LocalCluster (default 2)")
-    p.add_argument("--n-trials", type=int, default=None, metavar="N", help="candidates to evaluate (overrides the study's n_trials; a larger one continues a finished study)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address of an existing, trusted cluster: it runs what it is sent (default: embedded LocalCluster on 127.0.0.1)")
+    p.add_argument("--workers", type=bounded(int, ge=1, le=MAX_WORKERS), default=2, metavar="N", help=f"worker processes of the embedded LocalCluster (default 2, at most {MAX_WORKERS})")
+    p.add_argument("--n-trials", type=bounded(int, ge=1, le=100_000), default=None, metavar="N", help="candidates to evaluate (overrides the study's n_trials; a larger one continues a finished study)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--plot", action="store_true", help="make the study's figures afterwards (as `optnav plot DIR`)")
     p.add_argument("--dry-run", action="store_true", help="validate the study, list the space and the first candidates; run nothing")
@@ -26,6 +29,9 @@ def main(args: argparse.Namespace) -> int:
         return dry_run(args.study, args.n_trials)
     if not args.out:
         raise ConfigError("tune: --out DIR is required (unless --dry-run)")
+    from optnav.files import check_out_dir
+
+    check_out_dir(args.out, "--out")
     trials, summary = run_tune(
         args.study, args.out, scheduler=args.scheduler, workers=args.workers, n_trials=args.n_trials, progress=not args.no_progress
     )

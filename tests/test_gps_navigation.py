@@ -47,8 +47,8 @@ def test_navigators_take_the_robot_facts_from_the_vehicle():
     sc = load_scenario("paper-gps", ["vehicle.antenna_x=0.3", "vehicle.encoder_ticks_per_rev=1024"])
     loc = make_localizer(sc)
     assert loc.antenna_x == 0.3 and loc.odometry.ticks_per_rev == 1024
-    pid = speed_pid(sc.pid, 0.1, i_band=0.7)
-    assert pid.cfg.dt == 0.1 and pid.cfg.i_band == 0.7 and pid.cfg.kp == sc.pid.kp
+    pid = speed_pid(sc.pid, 0.1, i_converge_tau=0.7)
+    assert pid.cfg.dt == 0.1 and pid.cfg.i_converge_tau == 0.7 and pid.cfg.kp == sc.pid.kp
     for old in ("sensors.gps.antenna_x=0.3", "sensors.encoders.ticks_per_rev=1024"):
         with pytest.raises(ConfigError, match="unknown key"):
             load_scenario("paper-gps", [old])

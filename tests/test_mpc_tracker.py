@@ -181,19 +181,18 @@ def test_nmpc_episode_in_the_world_finishes():
 
 def test_speed_pid_integrates_over_the_reanchored_error():
     """Regression (tracker-comparison study, seed 0 trial 2): the re-anchored plan asks the
-    PID for at most speed_reanchor + a_max·dt above the measured speed; the PID's integral
-    band must cover that, or a robot stalled in a gully never gets more torque."""
+    PID for at most speed_reanchor + a_max·dt above the measured speed; a robot stalled in a
+    gully holds that error, and the PID must keep integrating it (no integral band)."""
     base = Scenario()
     sc = base.model_copy(update={"mpc": base.mpc.model_copy(update={"localization": "truth"})})
     nav = MPCNavigator(sc, "ltv_mpc")
     dt = 0.05
     nav.reset(EpisodeContext(scenario=sc, field=None, route=straight_route(), geo=None, dt=dt, seed=0))
     err = sc.mpc.speed_reanchor + sc.vehicle.max_accel * dt
-    assert nav.pid.cfg.i_band > err
-    nav.pid.step(err, 0.0, dt)
-    u1 = nav.pid.step(err, 0.0, dt)
-    u2 = nav.pid.step(err, 0.0, dt)
-    assert u2 > u1  # integrating
+    u = np.array([nav.pid.step(err, 0.0, dt) for _ in range(40)])
+    rising = u < 1.0
+    assert rising[:10].all() and not rising[-5:].any()  # it integrates until the motor is at full effort
+    np.testing.assert_allclose(np.diff(u[:10]), [sc.pid.ki * err * dt] * 9, rtol=1e-9, atol=1e-12)
 
 
 def test_stall_is_logged_and_speed_setpoint_never_reverses():

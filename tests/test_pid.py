@@ -57,6 +57,29 @@ def test_anti_windup_bounds_the_integral_under_saturation():
     assert abs(integ[199]) < 0.1 * no_aw_integral
 
 
+def test_a_robot_held_back_by_a_constant_force_reaches_the_set_speed():
+    """A resisting force far beyond what the feed-forward knows (a gully at full lock): the
+    error stays large for seconds, and the integral must act on it (it did not while it was
+    limited to |e| < 0.15 m/s: the robot crawled at 2 cm/s with the motor at 0.72)."""
+    v, u, integ = motor_model(0.5, steps=600, load=250.0)
+    assert abs(v[-1] - 0.5) < 0.005
+    assert u[-1] > 0.9  # nearly full effort: F u = b v + rolling + 250 N
+    assert np.argmax(v > 0.45) * 0.05 < 8.0  # out within seconds, not minutes
+    assert integ[-1] > 1.0
+
+
+def test_the_integral_holds_while_the_error_is_shrinking():
+    # a set-point step is carried by the feed-forward and P: the integral stays small, so no overshoot
+    v, _, integ = motor_model(0.8, steps=40)
+    assert np.abs(integ).max() < 0.02
+    # an error that is held (the robot does not move; u stays below saturation) is integrated at Ki
+    pid = PID()
+    u = [pid.step(0.3, 0.0, 0.05) for _ in range(21)]
+    assert max(u) < 1.0
+    assert pid.integral == pytest.approx(20 * 0.05 * 0.3, rel=1e-9)  # tick k integrates the error of k − 1
+    assert u[-1] - u[0] == pytest.approx(PIDConfig().ki * 20 * 0.05 * 0.3, rel=1e-9)
+
+
 def test_derivative_is_filtered():
     cfg_f = PIDConfig(kd=0.2, tau_d=0.2)
     cfg_raw = PIDConfig(kd=0.2, tau_d=0.0)

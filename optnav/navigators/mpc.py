@@ -37,7 +37,6 @@ from optnav.planners.pid import PIDConfig
 from optnav.planners.pure_pursuit import PurePursuitConfig
 from optnav.planners.mpc.receding_horizon import PathReference, RecedingHorizonTracker
 
-PID_BAND_MARGIN = 1.2  # integral band of the speed PID, × the largest error the re-anchored plan asks for
 STALL_TIME = 3.0  # [s] set-point ≥ STALL_SPEED with the robot below it this long → logged event
 STALL_SPEED = 0.1  # [m/s]
 
@@ -132,14 +131,9 @@ class MPCNavigator:
         self.geo = ctx.geo
         # The re-anchored speed plan asks the PID for at most speed_reanchor + a_max·dt above
         # the measured speed, so a stalled robot (climbing out of a gully) sees an error of
-        # about that size for as long as it is stuck. The PID's integral separation
-        # (i_band, meant for pure pursuit's set-point jumps) must not freeze the integrator
-        # on that error, or the motor settles below what the climb needs and the robot stays
-        # stuck with every solve "solved" (tracker-comparison study, seed 0, trial 2).
-        band = self.pid_cfg.i_band
-        if self.cfg.output == "pid":
-            band = max(band, PID_BAND_MARGIN * (self.cfg.speed_reanchor + self.vehicle.max_accel * ctx.dt))
-        self.pid = speed_pid(self.pid_cfg, ctx.dt, i_band=band)
+        # about that size for as long as it is stuck: the PID integrates such a persisting
+        # error (optnav.planners.pid), so the motor builds what the climb needs.
+        self.pid = speed_pid(self.pid_cfg, ctx.dt)
         self.steer_est = 0.0
         self.steer_cmd = 0.0
         self.v_set: float | None = None

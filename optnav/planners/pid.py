@@ -4,12 +4,24 @@
     u = u_ff(v_target) + Kp e + Ki ∫e dt + Kd de/dt,   u_ff(v) = u0·sign(v) + k_ff v
 
 The motor command u is dimensionless in [u_min, u_max] (−1 … 1 = full reverse … full
-forward). Anti-windup, two parts: the integrator only grows while the output is not
-saturated in the same direction (conditional integration), and only while |e| < ``i_band``
-(integral separation), so a large step — accelerating from rest, braking for a turn — does
-not wind it up: the feed-forward carries the transient and the integral trims the steady
-state (load, slope, rolling resistance). The derivative acts on the measurement (no kick on
-set-point steps) through a first-order low-pass with time constant ``tau_d``.
+forward). The integral acts on an error that the other terms are not removing, and only
+then (conditional integration, two conditions, both judged per tick):
+
+- **anti-windup (clamping)**: not while the output is saturated in the direction of the
+  error — more integral could not move the motor further;
+- **convergence hold**: not while the error is already shrinking with a time constant shorter
+  than ``i_converge_tau`` (|e| e-folds faster than that: the feed-forward and the
+  proportional term are carrying a transient — accelerating from rest, braking for a
+  turn). Whether the error was shrinking is only known after the command acted, so tick
+  k decides on the error of tick k − 1 from the speed change measured since (filtered
+  derivative): a set-point jump is not integrated on the tick it happens.
+
+An error that persists — a load, a slope, a robot held at full lock in a gully — is
+integrated at the full rate Ki however large it is, until the output saturates; an earlier
+version integrated only while |e| < 0.15 m/s (integral separation), so a robot held back
+by more than the feed-forward knows never built the effort to get out. The derivative acts
+on the measurement (no kick on set-point steps) through a first-order low-pass with time
+constant ``tau_d``.
 """
 
 from __future__ import annotations
@@ -28,7 +40,11 @@ class PIDConfig(Section):
     tau_d: float = Field(0.1, ge=0.0, le=10.0, description="derivative low-pass time constant [s]")
     k_ff: float = Field(0.5, ge=0.0, le=100.0, description="feed-forward command per m/s [1/(m/s)]")
     u0: float = Field(0.09, ge=0.0, le=1.0, description="feed-forward static command (rolling resistance) [-]")
-    i_band: float = Field(0.15, gt=0.0, description="integrate only while |speed error| is below this [m/s] (inf = always)")
+    i_converge_tau: float = Field(
+        1.0, gt=0.0, le=100.0,
+        description="the integral holds while the speed error shrinks with a time constant shorter than this [s] "
+        "(the other terms are removing it); it integrates an error that persists or grows",
+    )
     u_min: float = Field(-1.0, ge=-1.0, le=0.0)
     u_max: float = Field(1.0, gt=0.0, le=1.0)
     dt: float = Field(0.05, gt=0.0, le=1.0, description="loop period [s] (paper: 50 ms)")
@@ -45,6 +61,7 @@ class PID:
         self.integral = 0.0
         self._d_filt = 0.0
         self._prev_meas: float | None = None
+        self._pending: tuple[float, float] | None = None  # (e, dt) of the last tick, not yet integrated
 
     def feedforward(self, v_target: float) -> float:
         c = self.cfg
@@ -64,9 +81,14 @@ class PID:
         a = h / (c.tau_d + h) if c.tau_d > 0 else 1.0
         self._d_filt += a * (raw_d - self._d_filt)
 
+        if self._pending is not None:
+            e_prev, h_prev = self._pending
+            # d_filt ≈ −dv/dt since that error: it was shrinking faster than |e|/tau if e·(−v̇) < −e²/tau
+            converging = e_prev * self._d_filt < -(e_prev * e_prev) / c.i_converge_tau
+            if not converging:
+                self.integral += e_prev * h_prev
         u_unsat = self.feedforward(v_target) + c.kp * e + c.ki * self.integral + c.kd * self._d_filt
         u = min(max(u_unsat, c.u_min), c.u_max)
         saturated_same_way = (u_unsat > c.u_max and e > 0) or (u_unsat < c.u_min and e < 0)
-        if not saturated_same_way and abs(e) < c.i_band:
-            self.integral += e * h
+        self._pending = None if saturated_same_way else (e, h)
         return u

@@ -111,16 +111,11 @@ class Scenario(Section):
 
     @model_validator(mode="after")
     def _drivable(self) -> "Scenario":
-        r_min = self.vehicle.min_turn_radius
-        if self.route.turn_radius < r_min:
-            raise ValueError(
-                f"route.turn_radius = {self.route.turn_radius} m is tighter than the vehicle's minimum "
-                f"turning radius L/tan(max_steer) = {r_min:.3f} m"
-            )
         if self.route.speed > self.vehicle.max_speed or self.route.turn_speed > self.vehicle.max_speed:
             raise ValueError(f"route speeds must not exceed vehicle.max_speed = {self.vehicle.max_speed} m/s")
-        # The route's own checks (paths exist, rows bend no tighter than the turns, turns
-        # fit the headland) run from the configuration alone, in milliseconds.
+        # The route's own checks (the vehicle fits: turn radius, row gap, row length; paths
+        # exist, rows bend no tighter than the turns, turns fit the headland) run from the
+        # configuration alone, in milliseconds.
         from optnav.sim2d.route import check_layout
 
         check_layout(self.field, self.route, self.vehicle)

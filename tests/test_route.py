@@ -15,6 +15,7 @@ from optnav.sim2d.config import FieldConfig, RouteConfig
 from optnav.sim2d.route import check_layout, coverage_order, coverage_route, turn_depth
 
 VEH = VehicleParams()  # min turning radius 0.894 m
+NARROW = VehicleParams(track_width=0.3, width=0.35, wheel_width=0.05)  # same turns, fits 0.5 m rows (0.47 m with plants)
 
 
 def field9(**kw):
@@ -130,7 +131,7 @@ def test_route_drivable_and_inside_headland(spacing, radius, skip, heading, entr
     f = generate_field(FieldConfig(n_plots=1, rows_per_plot=7, row_spacing=spacing, row_length=4.0,
                                    row_heading_deg=heading, headland_width=hw, weed_density=0.0), 0)
     rc = RouteConfig(skip=skip, turn_radius=radius, row_entry=entry)
-    r = coverage_route(f, rc, VEH)
+    r = coverage_route(f, rc, NARROW)
     assert sorted(r.order) == list(range(6))
     check_drivable(r, radius, rc.resolution)
     turn = r.xy[r.is_turn]
@@ -229,3 +230,43 @@ def test_route_keeps_clear_of_the_plants():
     d, _ = cKDTree(f.plants).query(r.xy)
     assert d[~r.is_turn].min() > 0.97 / 2 - 5 * 0.01
     assert d[r.is_turn].min() > 0.04  # turns start right at the row ends, beyond the last seed
+
+
+def test_a_rover_wider_than_the_row_gap_is_refused_naming_the_keys():
+    # 0.55 m track + 0.08 m tyres + 2 × 0.06 m canopy = 0.75 m: rows 0.75 m apart leave no room
+    fc = FieldConfig(n_plots=1, rows_per_plot=3, row_length=10.0, row_spacing=0.75)
+    msg = (r"key 'field.row_spacing' = 0.75: the rover does not fit between the rows: vehicle.track_width \+ "
+           r"vehicle.wheel_width \+ 2 × field.plant_radius = 0.55 \+ 0.08 \+ 2 × 0.06 = 0.750 m")
+    with pytest.raises(ConfigError, match=msg):
+        check_layout(fc, RouteConfig(), VEH)
+    with pytest.raises(ConfigError, match="field.row_spacing"):  # the route builder refuses it too
+        coverage_route(generate_field(fc, 0), RouteConfig(), VEH)
+    check_layout(fc.model_copy(update={"row_spacing": 0.76}), RouteConfig(), VEH)  # 5 mm either side: drivable
+    with pytest.raises(ConfigError, match=r"2 × field.plant_radius = 0.55 \+ 0.08 \+ 2 × 0.18 = 0.990 m"):  # bigger plants
+        check_layout(fc.model_copy(update={"row_spacing": 0.97, "plant_radius": 0.18}), RouteConfig(), VEH)
+    check_layout(fc.model_copy(update={"row_spacing": 0.5}), RouteConfig(), NARROW)  # a narrower rover fits
+
+
+def test_rows_shorter_than_the_vehicle_are_refused():
+    long_rover = VehicleParams(length=2.5)
+    fc = FieldConfig(n_plots=1, rows_per_plot=3, row_length=2.0)
+    with pytest.raises(ConfigError, match=r"key 'field.row_length' = 2.0: the rows are shorter than the vehicle \(vehicle.length = 2.5 m\)"):
+        check_layout(fc, RouteConfig(), long_rover)
+    check_layout(fc.model_copy(update={"row_length": 2.5}), RouteConfig(), long_rover)
+
+
+@pytest.mark.parametrize(
+    "sets, needle",
+    [
+        (["field.row_spacing=0.7"], "key 'field.row_spacing' = 0.7: the rover does not fit between the rows"),
+        (["vehicle.track_width=0.8", "vehicle.width=0.9"], "vehicle.track_width + vehicle.wheel_width + 2 × field.plant_radius = 0.8 + 0.08"),
+        (["field.row_length=2.0", "vehicle.length=3.0"], "key 'field.row_length' = 2.0: the rows are shorter than the vehicle"),
+        (["vehicle.max_steer_deg=20"], "key 'route.turn_radius' = 1.0: tighter than the vehicle's minimum turning radius"),
+    ],
+)
+def test_the_scenario_refuses_a_layout_the_rover_cannot_drive_at_load(sets, needle):
+    from optnav.scenario import load_scenario
+
+    with pytest.raises(ConfigError) as exc:
+        load_scenario("paper-gps", sets)
+    assert needle in str(exc.value) and "\n" not in str(exc.value)

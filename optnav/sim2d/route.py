@@ -202,19 +202,51 @@ def check_layout(field_cfg: FieldConfig, route_cfg: RouteConfig, vehicle=None) -
     """Refuse (ConfigError) a field + route that cannot be driven, without generating plants.
 
     The same checks :func:`coverage_route` makes, from the configuration alone (milliseconds),
-    so a scenario can be refused at load time. Returns the visiting order.
+    so a scenario can be refused at load time: the vehicle (if given) fits the layout (turns
+    no tighter than its steering allows, wheels plus plant canopy narrower than the rows, rows
+    no shorter than the vehicle), the paths exist, the rows bend no tighter than the turns,
+    the headland holds the deepest turn. Returns the visiting order.
     """
     return _checked_order(field_geometry(field_cfg), route_cfg, vehicle)
+
+
+def _check_vehicle_fits(field: Field, route_cfg: RouteConfig, vehicle) -> None:
+    """Refuse a rover that cannot drive this layout at all: turns tighter than its steering
+    allows, wheels plus plant canopy wider than the narrowest row gap, rows shorter than it.
+
+    The wheels' outer edges sit (track_width + wheel_width) / 2 either side of the centre of a
+    path, the plants' canopy ``plant_radius`` inside each row line, so a rover exactly on the
+    centreline already touches when track_width + wheel_width + 2 plant_radius ≥ row_spacing
+    (the narrowest gap: plot gaps only widen it). The chassis is not checked: it may clear the
+    canopy (``physics.chassis_hits_plants``).
+    """
+    R = float(route_cfg.turn_radius)
+    if R < vehicle.min_turn_radius - 1e-12:
+        raise ConfigError(
+            f"key 'route.turn_radius' = {R}: tighter than the vehicle's minimum turning radius "
+            f"L/tan(max_steer) = vehicle.wheelbase / tan(vehicle.max_steer_deg) = {vehicle.wheelbase} / "
+            f"tan({vehicle.max_steer_deg}°) = {vehicle.min_turn_radius:.3f} m"
+        )
+    fc = field.cfg
+    span = vehicle.track_width + vehicle.wheel_width + 2.0 * fc.plant_radius
+    if span >= fc.row_spacing:
+        raise ConfigError(
+            f"key 'field.row_spacing' = {fc.row_spacing}: the rover does not fit between the rows: "
+            f"vehicle.track_width + vehicle.wheel_width + 2 × field.plant_radius = {vehicle.track_width} + "
+            f"{vehicle.wheel_width} + 2 × {fc.plant_radius} = {span:.3f} m, not less than the row spacing"
+        )
+    if fc.row_length < vehicle.length:
+        raise ConfigError(
+            f"key 'field.row_length' = {fc.row_length}: the rows are shorter than the vehicle "
+            f"(vehicle.length = {vehicle.length} m)"
+        )
 
 
 def _checked_order(field: Field, route_cfg: RouteConfig, vehicle) -> list[int]:
     cfg = route_cfg
     R = float(cfg.turn_radius)
-    if vehicle is not None and R < vehicle.min_turn_radius - 1e-12:
-        raise ConfigError(
-            f"key 'route.turn_radius' = {R}: tighter than the vehicle's minimum turning radius "
-            f"{vehicle.min_turn_radius:.3f} m"
-        )
+    if vehicle is not None:
+        _check_vehicle_fits(field, cfg, vehicle)
     total = field.n_paths
     n = cfg.n_paths if cfg.n_paths is not None else total - cfg.start_path
     if cfg.start_path >= total:
@@ -251,8 +283,8 @@ def _checked_order(field: Field, route_cfg: RouteConfig, vehicle) -> list[int]:
 def coverage_route(field: Field, route_cfg: RouteConfig, vehicle=None) -> Route:
     """The coverage route over ``field`` (see module doc). ``vehicle``: VehicleParams or None.
 
-    Raises ConfigError when the route cannot be driven: the turn radius is below the
-    vehicle's, the paths do not exist, the rows bend tighter than the turn radius, or the
+    Raises ConfigError when the route cannot be driven: the vehicle does not fit the layout
+    (see :func:`check_layout`), the paths do not exist, the rows bend tighter than the turn radius, or the
     headland is too narrow for the turns.
     """
     cfg = route_cfg

@@ -34,6 +34,12 @@ from optnav.sim2d.config import TerrainConfig
 class SimConfig(Section):
     control_hz: float = Field(20.0, gt=0.0, le=1000.0, description="control and EKF rate [Hz] (paper: 20)")
     max_time: float | None = Field(None, gt=0.0, description="stop after this much simulated time [s] (None = route length based)")
+    stuck_time: float | None = Field(
+        20.0, gt=0.0, le=86400.0,
+        description="progress checker: stop ('stuck: …') when the robot has not advanced sim.stuck_distance along the "
+        "route for this long [s] (None = off)",
+    )
+    stuck_distance: float = Field(0.25, gt=0.0, le=100.0, description="progress the checker requires within sim.stuck_time [m of route]")
     progress: bool = Field(True, description="show a progress bar on long runs")
 
 

@@ -203,3 +203,49 @@ def test_example_controller_holds_its_heading_and_stops_where_it_says(short_scen
     heading_err = np.remainder(r.log["yaw"].to_numpy() - r.route.yaw[0] + np.pi, 2 * np.pi) - np.pi
     assert np.abs(heading_err).max() < np.radians(3.0)
     assert r.log["driven_m"].iloc[-1] >= 4.0
+
+
+class _Stalled(Controller):
+    """Holds full left lock and no drive: the robot never moves (a stall at a headland)."""
+
+    mode = "crawl"
+
+    def reset(self, ctx):
+        pass
+
+    def step(self, obs):
+        return Action(motor=0.0, steer=0.6, info={"v_target": 0.5})
+
+
+def test_a_stalled_robot_stops_stuck_within_the_progress_window(short_scenario):
+    sc = load_scenario("default", SHORT + ["sim.stuck_time=4.0"])
+    r = run_episode(sc, controller=_Stalled())
+    assert r.stop_reason.startswith("stuck: less than 0.25 m of progress along the route in 4.0 s (sim.stuck_time)")
+    assert r.truncated and not r.terminated  # a limit put on the episode, like max_time (module doc)
+    assert r.metrics["sim_time_s"] == pytest.approx(4.0) and len(r.log) == 80  # long before max_time
+    end = r.final_state  # (it rolls a few cm on the rough ground's slope)
+    assert math.hypot(end.x - r.route.xy[0, 0], end.y - r.route.xy[0, 1]) < 0.25
+    for part in (f"at x = {end.x:.2f} m, y = {end.y:.2f} m", f"m of the route's {r.route.length:.1f} m",
+                 "mode 'crawl'", "commanding motor +0.00, steer +34.4°, v_target 0.50 m/s", f"speed {end.vx:.2f} m/s"):
+        assert part in r.stop_reason, part
+    along = float(r.stop_reason.split(" m of the route's")[0].rsplit(" ", 1)[1])
+    assert 0.0 <= along < 0.25
+    assert r.events[-1] == (4.0, f"stop: {r.stop_reason}")
+
+
+def test_progress_resets_the_window_and_the_checker_can_be_off(short_scenario):
+    # driving straight makes progress for the first metres of the row: no stall until it leaves the route
+    sc = load_scenario("default", SHORT + ["sim.stuck_time=3.0"])
+    moving = run_episode(sc, controller=_Straight(), max_time=6.0)
+    assert moving.stop_reason == "max_time"
+    none = short_scenario.model_copy(update={"sim": short_scenario.sim.model_copy(update={"stuck_time": None})})
+    still = run_episode(none, controller=_Stalled(), max_time=30.0)
+    assert still.stop_reason == "max_time" and still.metrics["sim_time_s"] == pytest.approx(30.0)
+
+
+@pytest.mark.parametrize("bad", ["sim.stuck_time=0", "sim.stuck_time=-5", "sim.stuck_distance=0", "sim.stuck_time=1e9"])
+def test_progress_checker_keys_are_validated(bad):
+    from optnav.config import ConfigError
+
+    with pytest.raises(ConfigError, match=bad.split("=")[0].replace(".", r"\.")):
+        load_scenario("default", [bad])

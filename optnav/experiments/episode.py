@@ -11,8 +11,15 @@ One control tick (period dt = 1 / ``sim.control_hz``, 50 ms in the paper), in th
 - **termination**, as Gymnasium defines it: :func:`_is_terminated` — the task ended (the
   controller says done: its route is finished or it stopped safely; the robot crossed the end
   of the route) — and :func:`_is_truncated` — cut short from outside the task (the state stopped
-  being finite; ``max_time``, default route length over its slowest reference speed × 3 + 20 s).
-  Each gives its reason (``metrics['stop_reason']``); a terminated tick wins over a truncated one.
+  being finite; no progress along the route, :class:`_ProgressChecker`; ``max_time``, default
+  route length over its slowest reference speed × 3 + 20 s). Each gives its reason
+  (``metrics['stop_reason']``); a terminated tick wins over a truncated one.
+
+  A stall (``stop_reason = "stuck: …"``) is a truncation: like the time limit it is a limit
+  put on the episode from outside — a window of time that passed without progress — not a
+  terminal state of the task. The stuck state is not absorbing (more time or more effort,
+  another controller, could go on from it), so in Gymnasium's terms the episode was cut
+  short rather than ended; a learner must bootstrap from it, not treat it as final.
 
 The controller follows :class:`optnav.messages.Controller`; the camera
 :class:`optnav.messages.Camera`. When a controller needs a camera and none is given, the runner
@@ -117,11 +124,13 @@ class _EndGate:
         yaw_end = float(route.yaw[-1])
         self.tx, self.ty = math.cos(yaw_end), math.sin(yaw_end)
         self.open = self.s[-1] - self.s[0] <= END_WINDOW
+        self.along = 0.0  # progress: arc length of the match from the route's start [m]
 
     def _advance(self, x: float, y: float) -> None:
         i = self.line.project((x, y), hint=self.idx, window=self.window).index
         self.idx = i
         self.open = self.s[-1] - self.s[i] <= END_WINDOW
+        self.along = float(self.s[i] - self.s[0])
 
     def reached(self, x: float, y: float) -> bool:
         self.count += 1
@@ -134,6 +143,43 @@ class _EndGate:
         along = dx * self.tx + dy * self.ty
         lateral = -dx * self.ty + dy * self.tx
         return along >= 0.0 and abs(lateral) <= END_LATERAL
+
+
+class _ProgressChecker:
+    """Nav2's progress checker (``nav2_controller::SimpleProgressChecker``), along the route:
+    the robot must advance ``distance`` metres of route arc length within every ``window``
+    seconds, or it is stuck. Progress is the end gate's forward-only match on the route
+    (:class:`_EndGate`), so driving in circles or away from the route is no progress."""
+
+    def __init__(self, window: float | None, distance: float) -> None:
+        self.window = math.inf if window is None else float(window)
+        self.distance = float(distance)
+        self.t_ref = 0.0  # when the robot last made progress [s]
+        self.s_ref = 0.0  # ... and where it was along the route then [m]
+
+    def stalled(self, t: float, s: float) -> float:
+        """Seconds without progress at time ``t`` [s] with the robot at arc length ``s`` [m]
+        if that is at least the window, else 0."""
+        if s >= self.s_ref + self.distance:
+            self.t_ref, self.s_ref = t, s
+            return 0.0
+        waited = t - self.t_ref
+        return waited if waited >= self.window - 1e-9 else 0.0
+
+
+def _stuck_reason(waited: float, checker: _ProgressChecker, truth: TrueState, gate: _EndGate, action: Action, mode) -> str:
+    """``stuck: …`` — where (x, y, arc length), in which mode, commanding what."""
+    s, total = gate.along, gate.s[-1] - gate.s[0]
+    where = f"at x = {truth.x:.2f} m, y = {truth.y:.2f} m, {s:.1f} m of the route's {total:.1f} m"
+    said = f"mode '{mode}', " if mode is not None else ""
+    cmd = f"commanding motor {action.motor:+.2f}, steer {math.degrees(action.steer):+.1f}°"
+    v_target = action.info.get("v_target") if action.info else None
+    if isinstance(v_target, (int, float)) and math.isfinite(v_target):
+        cmd += f", v_target {v_target:.2f} m/s"
+    return (
+        f"stuck: less than {checker.distance:g} m of progress along the route in {waited:.1f} s "
+        f"(sim.stuck_time) {where}, {said}{cmd}; speed {truth.vx:.2f} m/s"
+    )
 
 
 class _EpisodeLog:
@@ -222,13 +268,27 @@ def _is_terminated(action: Action, truth: TrueState, gate: _EndGate) -> str:
     return ""
 
 
-def _is_truncated(truth: TrueState, k: int, max_ticks: int) -> str:
-    """Cut short from outside the task after tick ``k``: the reason, else ""."""
+def _is_truncated(
+    truth: TrueState, k: int, max_ticks: int, dt: float, progress: _ProgressChecker, gate: _EndGate,
+    action: Action, controller=None,
+) -> str:
+    """Cut short from outside the task after tick ``k`` (period ``dt`` [s]): the reason, else ""."""
     if _nan_state(truth):
         return "state not finite"
+    waited = progress.stalled((k + 1) * dt, gate.along)
+    if waited:
+        return _stuck_reason(waited, progress, truth, gate, action, _mode(controller, action))
     if k + 1 >= max_ticks:
         return "max_time"
     return ""
+
+
+def _mode(controller, action: Action):
+    """The controller's mode for a message: its ``mode`` name if it has one, else ``info['mode']``."""
+    mode = getattr(controller, "mode", None)
+    if isinstance(mode, str):
+        return mode
+    return action.info.get("mode") if action.info else None
 
 
 def run_episode(
@@ -290,6 +350,7 @@ def run_episode(
     x0, y0 = float(route.xy[0, 0]), float(route.xy[0, 1])
     sim = _Simulation(world, sensors, camera, world.reset(pose=(x0, y0, float(route.yaw[0])), speed=0.0))
     gate = _EndGate(route)
+    progress_check = _ProgressChecker(scenario.sim.stuck_time, scenario.sim.stuck_distance)
     record = _EpisodeLog()
 
     bar = None
@@ -313,7 +374,7 @@ def run_episode(
             if not action.done:
                 sim.advance(action, dt)
             done = _is_terminated(action, sim.truth, gate)
-            cut = "" if done else _is_truncated(sim.truth, k, max_ticks)
+            cut = "" if done else _is_truncated(sim.truth, k, max_ticks, dt, progress_check, gate, action, controller)
             if done or cut:
                 stop_reason, terminated = done or cut, bool(done)
                 t_end = t if action.done or _nan_state(sim.truth) else (k + 1) * dt

@@ -124,13 +124,17 @@ class _EndGate:
         yaw_end = float(route.yaw[-1])
         self.tx, self.ty = math.cos(yaw_end), math.sin(yaw_end)
         self.open = self.s[-1] - self.s[0] <= END_WINDOW
-        self.along = 0.0  # progress: arc length of the match from the route's start [m]
+        self._along = (self.s - self.s[0]).tolist()
+
+    @property
+    def along(self) -> float:
+        """Progress: arc length of the current match from the route's start [m]."""
+        return self._along[self.idx]
 
     def _advance(self, x: float, y: float) -> None:
         i = self.line.project((x, y), hint=self.idx, window=self.window).index
         self.idx = i
         self.open = self.s[-1] - self.s[i] <= END_WINDOW
-        self.along = float(self.s[i] - self.s[0])
 
     def reached(self, x: float, y: float) -> bool:
         self.count += 1

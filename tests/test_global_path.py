@@ -105,7 +105,7 @@ def test_float_fixes_are_dropped_in_rows_and_kept_across_turns():
     qu = np.full(len(u), FIX_RTK)
     qu[125:165] = FIX_FLOAT
     pu = GlobalPath.from_latlon(latlon_of(u), GEO, GlobalPathConfig(), quality=qu)
-    bridged = GlobalPath.from_latlon(latlon_of(u), GEO, GlobalPathConfig(max_bridge_turn_deg=180.0), quality=qu)
+    bridged = GlobalPath.from_latlon(latlon_of(u), GEO, GlobalPathConfig(max_bridge_error=100.0), quality=qu)
     assert bridged.xy[:, 0].max() < 10.5  # a spline across the hole cuts the turn by > 0.5 m
     assert pu.xy[:, 0].max() > 10.8  # the kept (down-weighted) float fixes go round the apex
 

@@ -5,11 +5,19 @@
 paper's protocol that ``gps_trials``, ``hybrid_trials`` and ``tracker_comparison`` share:
 
 1. **record**: the reference driver covers the route once (seed ``scenario.seed``) and keeps
-   every GPS fix — the paper's manually driven recording run, with RTK fix throughout unless
+   every GPS fix — the paper's manually driven recording run, with what a real receiver
+   gives, multipath jumps and outages included, and RTK fix throughout unless
    ``navigation.record_rtk_fixed = false`` (:func:`record`) — into ``recording/``. Given
-   ``waypoints`` (a recorded file) skip it; they are refused before anything is written if no
-   path can be made of them;
-2. ``waypoints.csv``: the recording;
+   ``waypoints`` (a recorded file) skip it;
+2. **check** the recording before anyone drives it (:func:`check_recording`): the path
+   builder's screening (jumps rejected, holes judged, float stretches; a hole no spline can
+   be trusted across refuses the recording, :mod:`optnav.planners.recording`), then against
+   the scenario: a recording run that did not end at the route's end (stuck, or cut short:
+   :func:`check_recording_run`), a recording that does not start and end where the route
+   does, or one that lies outside the field (:func:`check_recording`) is refused
+   (ConfigError, one line) before any trial follows it — given waypoints before anything is
+   written. What was found goes to ``recording_check.json``;
+   ``waypoints.csv``: the recording;
 3. for each :class:`Arm` (a controller), trials 1 … N with seeds seed+1 … seed+N: new
    rough-ground, sensor-noise and plant-scatter draws on the same field layout, every arm the
    same ones. Each trial's metrics get :func:`trial_extras` (the paper's measure against the
@@ -28,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from optnav.config import ConfigError
 from optnav.experiments.episode import EpisodeResult, run_episode
 from optnav.files import write_json, write_log_parquet
 from optnav.figures.runs import plot_run
@@ -110,7 +119,9 @@ def recording_scenario(scenario):
     ``navigation.record_rtk_fixed`` (``sensors.gps.float_probability = 0``), else ``scenario``.
 
     A float stretch in a recording is a path offset of tens of centimetres that every trial
-    would then faithfully follow into the crop.
+    would then faithfully follow into the crop. Every other fault of the receiver stays on —
+    multipath jumps, outages, NaN fixes, wander — as a real recording run has them: the path
+    builder's screening rejects the jumps and refuses what it cannot bridge.
     """
     if not scenario.navigation.record_rtk_fixed:
         return scenario
@@ -121,6 +132,59 @@ def recording_scenario(scenario):
 def record(scenario, progress: bool = False) -> EpisodeResult:
     """The recording run: the reference driver over the route with seed ``scenario.seed``."""
     return run_episode(recording_scenario(scenario), controller="reference", seed=scenario.seed, progress=progress)
+
+
+RECORDING_END_TOLERANCE = 1.5  # [m] a recording must start and end this close to the route's start and end
+FIELD_MARGIN = 10.0  # [m] ... and lie within the field's bounds (headlands included) widened by this
+
+
+def check_recording_run(recording: EpisodeResult, what: str = "recording") -> None:
+    """Refuse (ConfigError, one line) a recording run that stopped other than at the route's
+    end (``stuck: …``, ``max_time``): no trial follows an incomplete recording."""
+    if recording.stop_reason != "route end reached":
+        raise ConfigError(
+            f"{what}: the recording run did not reach the route's end: it stopped after "
+            f"{recording.metrics.get('sim_time_s', float('nan')):.1f} s and "
+            f"{recording.metrics.get('distance_m', float('nan')):.1f} m with '{recording.stop_reason}'; "
+            "no trial follows an incomplete recording"
+        )
+
+
+def check_recording(path: GlobalPath, scenario, what: str = "recording") -> dict[str, Any]:
+    """Refuse (ConfigError, one line) a recording the trials cannot follow; returns what was checked.
+
+    ``path``: the recording in the field frame (its screening already ran: ``path.report``).
+    Refused: a fix outside the field's bounds + :data:`FIELD_MARGIN`; a recording that starts
+    or ends more than :data:`RECORDING_END_TOLERANCE` from the route's start or end (incomplete).
+    """
+    from optnav.sim2d.field import field_geometry
+    from optnav.sim2d.route import coverage_route
+
+    fld = field_geometry(scenario.field)
+    xmin, ymin, xmax, ymax = fld.bounds
+    xy = np.asarray(path.fixes_xy, dtype=float)
+    out = np.hypot(np.maximum(0.0, np.maximum(xmin - xy[:, 0], xy[:, 0] - xmax)),
+                   np.maximum(0.0, np.maximum(ymin - xy[:, 1], xy[:, 1] - ymax)))
+    k = int(np.argmax(out))
+    if out[k] > FIELD_MARGIN:
+        raise ConfigError(
+            f"{what}: {int((out > FIELD_MARGIN).sum())} of {len(xy)} fixes lie outside the field (the farthest "
+            f"{out[k]:,.0f} m beyond its bounds x {xmin:.1f} … {xmax:.1f} m, y {ymin:.1f} … {ymax:.1f} m, headlands included): "
+            f"a recording of another place? (the field is at field.origin_lat = {scenario.field.origin_lat}, "
+            f"field.origin_lon = {scenario.field.origin_lon})"
+        )
+    route = coverage_route(fld, scenario.route, scenario.vehicle)
+    start_off = float(np.hypot(*(path.xy[0] - route.xy[0])))
+    end_off = float(np.hypot(*(path.xy[-1] - route.xy[-1])))
+    for label, off, pt in (("starts", start_off, path.xy[0]), ("ends", end_off, path.xy[-1])):
+        if off > RECORDING_END_TOLERANCE:
+            near = route.project(np.asarray(pt)[None, :])
+            raise ConfigError(
+                f"{what}: incomplete: it {label} {off:.1f} m from the route's {'start' if label == 'starts' else 'end'} "
+                f"(nearest the route {float(near.s[0]):.1f} m into its {route.length:.1f} m; tolerance "
+                f"{RECORDING_END_TOLERANCE} m): the trials would not cover the route"
+            )
+    return {"start_offset_m": start_off, "end_offset_m": end_off, "outside_field_m": float(out[k])}
 
 
 def _route_labels(route, xy: np.ndarray) -> np.ndarray:
@@ -188,13 +252,18 @@ def record_then_trials(
     geo = field_geometry(scenario.field).geo  # every trial's field has this georeference
     if waypoints is not None:  # refuse a bad recording before anything is written
         path = GlobalPath.from_waypoints(waypoints, geo, scenario.navigation.path)
+        checked = check_recording(path, scenario, what="waypoints")
     out_dir.mkdir(parents=True, exist_ok=True)
     recording = None
     if waypoints is None:
         rec = record(scenario, progress)
-        recording = write_episode(rec, out_dir / "recording")
+        recording = write_episode(rec, out_dir / "recording")  # kept, refused or not: it shows what happened
         waypoints = rec.waypoints
-        path = GlobalPath.from_waypoints(waypoints, geo, scenario.navigation.path)
+        what = f"recording ({out_dir / 'recording'})"
+        check_recording_run(rec, what)
+        path = GlobalPath.from_waypoints(waypoints, geo, scenario.navigation.path, what=what)
+        checked = check_recording(path, scenario, what=what)
+    write_json(out_dir / "recording_check.json", {**(path.report.to_json() if path.report else {}), **checked})
     write_waypoints_csv(out_dir / "waypoints.csv", waypoints)
 
     def extras_of(arm: Arm) -> Extras:

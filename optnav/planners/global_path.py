@@ -2,15 +2,19 @@
 
 Pipeline (:meth:`GlobalPath.from_latlon`; the file readers end there too):
 
-1. validate: lat/lon finite and in range (UTM covers 80 °S … 84 °N); rows whose NMEA fix
-   quality is not in ``fix_qualities`` are dropped (0 no fix; 5 RTK float, whose
-   per-episode offset of tens of cm would otherwise be recorded as the path — the spline
-   bridges the gap from the RTK fixes either side, except across a turn, where the float
-   fixes are kept, down-weighted);
+1. validate: lat/lon finite and in range (UTM covers 80 °S … 84 °N); fixes of quality 0
+   (no fix) are dropped;
 2. lat/lon → UTM with pyproj. One zone is chosen for the whole recording, from the mean
    position of the fixes (``pyproj.database.query_utm_crs_info``), so a field that straddles a
    zone boundary is still one continuous metric frame (points just outside the zone are
    projected with that zone's central meridian, which is accurate to millimetres there);
+   then the recording is screened (:func:`optnav.planners.recording.screen`): multipath
+   jumps rejected by a speed-plausibility filter, fixes whose NMEA quality is not in
+   ``fix_qualities`` (5 RTK float, whose per-episode offset of tens of cm would otherwise be
+   recorded as the path) dropped where the spline can bridge them and kept, down-weighted,
+   where it cannot (a turn), every remaining hole judged — a recording with a hole no spline
+   can be trusted across (a turn or a change of rows inside it) is refused — and what was
+   found kept as the path's ``report``;
 3. drop duplicate and stationary fixes: a fix is kept only when it lies at least
    ``min_spacing`` metres (in UTM) from the last kept one;
 4. UTM → the local frame the planners work in. UTM grid north is not true north: at the
@@ -48,6 +52,7 @@ from optnav.files import read_gpx, read_waypoints_csv
 from optnav.geo import utm_crs_for
 from optnav import geometry
 from optnav.geometry import arc_length
+from optnav.planners.recording import RecordingReport, screen
 
 
 class GlobalPathConfig(Section):
@@ -66,10 +71,17 @@ class GlobalPathConfig(Section):
     fix_qualities: tuple[int, ...] = Field(
         (1, 2, 4), description="NMEA fix qualities kept (1 single, 2 DGPS, 4 RTK fixed; 5 RTK float is dropped by default)"
     )
-    max_gap: float = Field(0.5, gt=0.0, le=1000.0, description="holes left by dropped lower-quality fixes longer than this are checked for turns [m]")
-    max_bridge_turn_deg: float = Field(
-        20.0, ge=0.0, le=180.0, description="such a hole is bridged by the spline only if the track turns less than this across it [deg]"
+    max_gap: float = Field(0.5, gt=0.0, le=1000.0, description="holes between usable fixes longer than this are judged before the spline bridges them [m]")
+    max_fix_interval: float = Field(1.0, gt=0.0, le=3600.0, description="... and so are holes in time longer than this [s]")
+    max_bridge_error: float = Field(
+        0.1, gt=0.0, le=100.0,
+        description="a hole is bridged only if a smooth bridge could be off by at most this (sag of the arc joining its ends "
+        "with the headings either side); a recording with a worse hole is refused [m]",
     )
+    bridge_window: float = Field(0.5, gt=0.0, le=100.0, description="track either side of a hole that gives its headings (at least; half the hole if longer) [m]")
+    max_speed: float = Field(2.0, gt=0.0, le=100.0, description="jump test: fastest the recording robot can have moved between fixes [m/s]")
+    jump_sigma: float = Field(5.0, gt=0.0, le=100.0, description="jump test: allowance for fix noise, in stds of the two fixes' quality [-]")
+    stop_time: float = Field(10.0, gt=0.0, le=86400.0, description="stationary stretches this long are reported [s]")
 
 
 class LocalFrame(Protocol):
@@ -118,7 +130,8 @@ class GlobalPath(geometry.Path):
     length [m], ``yaw (N,)`` tangent heading [rad], ``curvature (N,)`` [1/m], and its
     queries) that also keeps where it came from: ``cfg``, ``latlon`` the cleaned fixes
     (M, 2) [deg] it was fitted to (None when built from x/y), ``fixes_xy`` the same fixes in
-    the local frame [m], ``quality`` their NMEA fix quality (None if unknown), ``utm_crs``.
+    the local frame [m], ``quality`` their NMEA fix quality (None if unknown), ``utm_crs``,
+    and ``report``, what screening the recording found (:class:`RecordingReport`).
     """
 
     cfg: GlobalPathConfig
@@ -126,6 +139,7 @@ class GlobalPath(geometry.Path):
     utm_crs: CRS | None = None
     fixes_xy: np.ndarray | None = None
     quality: np.ndarray | None = None
+    report: RecordingReport | None = None
 
     @property
     def window(self) -> tuple[float, float]:  # type: ignore[override]
@@ -153,13 +167,16 @@ class GlobalPath(geometry.Path):
         cfg: GlobalPathConfig | None = None,
         *,
         quality: Any = None,
+        time: Any = None,
         what: str = "waypoints",
     ) -> "GlobalPath":
         """Path from (N, 2) [lat, lon] fixes [deg], expressed in ``frame`` (see module doc).
 
         ``frame`` defaults to a :class:`optnav.geo.GeoReference` at the first usable fix.
         ``quality`` (N,) NMEA fix codes: 0 (no fix) is dropped, codes outside
-        ``cfg.fix_qualities`` too unless that leaves a hole longer than ``cfg.max_gap``.
+        ``cfg.fix_qualities`` too where the spline can bridge them. ``time`` (N,) [s]: the
+        fixes' times; with them multipath jumps are found and rejected (module doc).
+        Raises ConfigError for a recording that cannot be trusted (one line naming the stretch).
         """
         cfg = cfg or GlobalPathConfig()
         ll = np.asarray(latlon, dtype=float)
@@ -168,10 +185,20 @@ class GlobalPath(geometry.Path):
         q = np.full(len(ll), -1.0) if quality is None else np.asarray(quality, dtype=float)
         if q.shape != (len(ll),):
             raise ConfigError(f"{what}: fix_quality has {q.size} entries for {len(ll)} fixes")
-        ll, q = ll[q != 0], q[q != 0]  # quality 0 = no fix, whatever its lat/lon say
+        t = None if time is None else np.asarray(time, dtype=float)
+        if t is not None and t.shape != (len(ll),):
+            raise ConfigError(f"{what}: time has {t.size} entries for {len(ll)} fixes")
+        number = np.arange(len(ll))
+        fixed = q != 0  # quality 0 = no fix, whatever its lat/lon say
+        ll, q, number = ll[fixed], q[fixed], number[fixed]
         finite = np.isfinite(ll).all(axis=1)
         ll = cls._finite(ll, what, cfg.drop_nan)
-        q = q[finite]
+        q, number = q[finite], number[finite]
+        if t is not None:
+            t = t[fixed][finite]
+            if not np.isfinite(t).all():
+                i = int(np.flatnonzero(~np.isfinite(t))[0])
+                raise ConfigError(f"{what}: fix {int(number[i])} has a non-finite time {t[i]!r}")
         _check_latlon(ll, what)
         if len(ll) == 0:
             raise ConfigError(f"{what}: no usable fixes")
@@ -180,42 +207,15 @@ class GlobalPath(geometry.Path):
         to_utm = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
         e, n = to_utm.transform(ll[:, 1], ll[:, 0])
         utm = np.column_stack([e, n])
-        accepted = (q < 0) | np.isin(q, [float(c) for c in cfg.fix_qualities])  # -1: quality unknown
-        if not accepted.any():
-            raise ConfigError(
-                f"{what}: none of the {len(ll)} fixes has a fix_quality in {tuple(cfg.fix_qualities)} "
-                "(set navigation.path.fix_qualities to accept others)"
-            )
-        # a hole left by dropped lower-quality fixes is bridged by the spline when the RTK track
-        # runs straight through it (a row); where the track turns across a long hole (a float
-        # episode in a headland turn) the dropped fixes are kept, down-weighted: a spline
-        # cannot guess a U-turn from its ends
-        idx = np.flatnonzero(accepted)
-        hole = np.flatnonzero(np.hypot(*(utm[idx[1:]] - utm[idx[:-1]]).T) > cfg.max_gap)
-        for k in hole:
-            i0, i1 = idx[k], idx[k + 1]
-            b = utm[i0] - utm[idx[max(k - 5, 0)]]
-            a = utm[idx[min(k + 6, len(idx) - 1)]] - utm[i1]
-            turn = abs(math.atan2(b[0] * a[1] - b[1] * a[0], b @ a)) if (b @ b > 0 and a @ a > 0) else math.pi
-            if turn > math.radians(cfg.max_bridge_turn_deg):
-                accepted[i0 + 1 : i1] = True
+        accepted, report = screen(utm, q, t, number, cfg, what)
         ll, q, utm = ll[accepted], q[accepted], utm[accepted]
         keep = cls._usable(utm, cfg, what)
-        ll = ll[keep]
-        sigma = np.where(q[keep] == 4, cfg.sigma_rtk, np.where(q[keep] == 5, cfg.sigma_float, cfg.sigma_other))
-        weights = None if quality is None else (cfg.sigma_rtk / sigma) ** 2
         if frame is None:
             from optnav.geo import GeoReference
 
-            frame = GeoReference(float(ll[0, 0]), float(ll[0, 1]))
-        # UTM → geographic → local frame: exact, so meridian convergence and the UTM scale
-        # factor do not leak into the local frame (see the module docstring).
-        from_utm = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
-        lon_k, lat_k = from_utm.transform(utm[keep, 0], utm[keep, 1])
-        x, y = frame.to_local(np.asarray(lat_k), np.asarray(lon_k))
-        local = np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
-        path = cls._fit(local, cfg, weights)
-        return replace(path, latlon=ll, quality=None if quality is None else q[keep], utm_crs=crs)
+            frame = GeoReference(float(ll[keep][0, 0]), float(ll[keep][0, 1]))
+        path = cls._fit_utm(utm[keep], crs, frame, cfg, None if quality is None else q[keep])
+        return replace(path, latlon=ll[keep], utm_crs=crs, report=replace(report, n_used=int(len(keep))))
 
     @classmethod
     def from_waypoints_csv(
@@ -224,7 +224,8 @@ class GlobalPath(geometry.Path):
         """Path from the reference driver's CSV (``time,lat,lon,fix_quality``)."""
         t = read_waypoints_csv(path)
         return cls.from_latlon(
-            np.column_stack([t["lat"], t["lon"]]), frame, cfg, quality=t["fix_quality"], what=f"waypoint file '{path}'"
+            np.column_stack([t["lat"], t["lon"]]), frame, cfg, quality=t["fix_quality"], time=t["time"],
+            what=f"waypoint file '{path}'",
         )
 
     @classmethod
@@ -233,14 +234,18 @@ class GlobalPath(geometry.Path):
         return cls.from_latlon(read_gpx(path), frame, cfg, what=f"GPX file '{path}'")
 
     @classmethod
-    def from_waypoints(cls, table: Any, frame: LocalFrame | None = None, cfg: GlobalPathConfig | None = None) -> "GlobalPath":
+    def from_waypoints(
+        cls, table: Any, frame: LocalFrame | None = None, cfg: GlobalPathConfig | None = None, *, what: str = "waypoints"
+    ) -> "GlobalPath":
         """Path from an in-memory waypoint table: a list of :class:`~optnav.messages.GPSFix`, a
-        mapping / DataFrame with ``lat``, ``lon`` (and optional ``fix_quality``) columns, an
+        mapping / DataFrame with ``lat``, ``lon`` (and optional ``fix_quality``, ``time``) columns, an
         (N, 2) [lat, lon] array, or a CSV/GPX path."""
         if isinstance(table, (list, tuple)) and table and hasattr(table[0], "lat"):
             ll = np.array([[f.lat, f.lon] for f in table], dtype=float)
             q = np.array([getattr(f, "quality", -1) for f in table], dtype=float)
-            return cls.from_latlon(ll, frame, cfg, quality=q)
+            times = [getattr(f, "t", None) for f in table]
+            tt = None if any(x is None for x in times) else np.asarray(times, dtype=float)
+            return cls.from_latlon(ll, frame, cfg, quality=q, time=tt, what=what)
         if isinstance(table, (str, Path)):
             p = Path(table)
             return cls.from_gpx(p, frame, cfg) if p.suffix.lower() == ".gpx" else cls.from_waypoints_csv(p, frame, cfg)
@@ -249,15 +254,19 @@ class GlobalPath(geometry.Path):
             if "lat" not in keys or "lon" not in keys:
                 raise ConfigError(f"waypoint table has no lat/lon columns (has: {', '.join(map(str, keys))})")
             q = np.asarray(table["fix_quality"], dtype=float) if "fix_quality" in keys else None
+            tt = np.asarray(table["time"], dtype=float) if "time" in keys else None
             ll = np.column_stack([np.asarray(table["lat"], dtype=float), np.asarray(table["lon"], dtype=float)])
-            return cls.from_latlon(ll, frame, cfg, quality=q)
-        return cls.from_latlon(np.asarray(table, dtype=float), frame, cfg)
+            return cls.from_latlon(ll, frame, cfg, quality=q, time=tt, what=what)
+        return cls.from_latlon(np.asarray(table, dtype=float), frame, cfg, what=what)
 
     def in_frame(self, frame: LocalFrame) -> "GlobalPath":
-        """The same recording re-expressed in another local frame (refit from the fixes)."""
-        if self.latlon is None:
+        """The same recording re-expressed in another local frame (refit from the fixes it
+        was fitted to, in the same UTM zone; the screening is not repeated)."""
+        if self.latlon is None or self.utm_crs is None:
             raise ValueError("this path was built from x/y points; it has no lat/lon to re-project")
-        return GlobalPath.from_latlon(self.latlon, frame, self.cfg, quality=self.quality, what="waypoints")
+        e, n = Transformer.from_crs("EPSG:4326", self.utm_crs, always_xy=True).transform(self.latlon[:, 1], self.latlon[:, 0])
+        path = GlobalPath._fit_utm(np.column_stack([e, n]), self.utm_crs, frame, self.cfg, self.quality)
+        return replace(path, latlon=self.latlon, utm_crs=self.utm_crs, report=self.report)
 
     # ------------------------------------------------------------------ building blocks
 
@@ -288,9 +297,25 @@ class GlobalPath(geometry.Path):
         return keep
 
     @classmethod
+    def _fit_utm(cls, utm: np.ndarray, crs: CRS, frame: LocalFrame, cfg: GlobalPathConfig, quality: np.ndarray | None) -> "GlobalPath":
+        """Fit to (M, 2) UTM fixes [m] expressed in ``frame``, weighting each by its ``quality``."""
+        weights = None
+        if quality is not None:
+            sigma = np.where(quality == 4, cfg.sigma_rtk, np.where(quality == 5, cfg.sigma_float, cfg.sigma_other))
+            weights = (cfg.sigma_rtk / sigma) ** 2
+        # UTM → geographic → local frame: exact, so meridian convergence and the UTM scale
+        # factor do not leak into the local frame (see the module docstring).
+        from_utm = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+        lon_k, lat_k = from_utm.transform(utm[:, 0], utm[:, 1])
+        x, y = frame.to_local(np.asarray(lat_k), np.asarray(lon_k))
+        local = np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
+        path = cls._fit(local, cfg, weights)
+        return replace(path, quality=quality)
+
+    @classmethod
     def _fit(cls, pts: np.ndarray, cfg: GlobalPathConfig, weights: np.ndarray | None) -> "GlobalPath":
         chord = arc_length(pts)
-        if cfg.smoothing > 0.0:
+        if cfg.smoothing > 0.0 and len(pts) >= 5:  # (a smoothing spline needs 5 points; 4 are interpolated)
             # penalised spline: bandwidth b ≈ (λ h)^(1/4) for mean fix spacing h
             h = chord[-1] / (len(chord) - 1)
             lam = cfg.smoothing**4 / max(h, 1e-9)

@@ -238,3 +238,27 @@ def test_a_stalled_recording_run_is_refused_before_any_trial(tmp_path):
     assert "the recording run did not reach the route's end: it stopped after 5.0 s" in line
     assert "with 'stuck: less than 0.25 m of progress along the route in 5.0 s (sim.stuck_time) at x = " in line
     assert not (out / "waypoints.csv").exists() and not (out / "trial_1").exists()
+
+
+def test_every_hole_the_check_bridges_the_spline_gets_right():
+    """Holes of 0.3–2 m cut every 0.5 m along a noisy U-turn recording: each is either refused
+    or bridged by a path within 5 cm of the true track (the tyres have 11 cm either side)."""
+    from optnav.geometry import Polyline
+
+    xy, t = u_track()
+    truth, _ = u_track(noise=0.0)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(truth, axis=0).T))])
+    bridged = refused = 0
+    worst = 0.0
+    for c in (0.3, 0.8, 1.3, 2.0):
+        for s0 in np.arange(8.0, s[-1] - 8.0 - c, 0.5):  # from the row into the turn and out
+            hole = (s > s0) & (s < s0 + c)
+            try:
+                p = build(xy[~hole], t[~hole])
+            except ConfigError:
+                refused += 1
+                continue
+            bridged += 1
+            worst = max(worst, float(Polyline(p.xy).distance(truth[hole]).max()))
+    assert worst < 0.05
+    assert bridged > 20 and refused > 10  # both outcomes happen: the test can fail either way

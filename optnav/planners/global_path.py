@@ -72,7 +72,7 @@ class GlobalPathConfig(Section):
         (1, 2, 4), description="NMEA fix qualities kept (1 single, 2 DGPS, 4 RTK fixed; 5 RTK float is dropped by default)"
     )
     max_gap: float = Field(0.5, gt=0.0, le=1000.0, description="holes between usable fixes longer than this are judged before the spline bridges them [m]")
-    max_fix_interval: float = Field(1.0, gt=0.0, le=3600.0, description="... and so are holes in time longer than this [s]")
+    max_fix_interval: float = Field(1.0, gt=0.0, le=3600.0, description="holes in time longer than this between usable fixes are judged too [s]")
     max_bridge_error: float = Field(
         0.1, gt=0.0, le=100.0,
         description="a hole is bridged only if a smooth bridge could be off by at most this (sag of the arc joining its ends "

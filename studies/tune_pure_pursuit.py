@@ -20,7 +20,9 @@ import pandas as pd
 
 from optnav.sweep.report import STUDIES_DIR, load_study, markdown, write_table
 from optnav.sweep.engine import run_sweep
-from optnav.sweep.tune import load_tune, plot_tune, run_tune, score_table
+from optnav.sweep.report import plot_tune
+from optnav.sweep.study import load_tune, score_table
+from optnav.sweep.tune import run_tune
 
 
 BUDGET = 20  # runs: the bar for the study (the grid spends 60)

@@ -21,7 +21,8 @@ from optnav.config import ConfigError, validate
 from optnav.sweep.design import SweepConfig, base_dict_for
 from optnav.sweep.engine import run_sweep
 from optnav.sweep.table import RESULTS_FILE, RUNS_DIR
-from optnav.sweep.tune import STUDY_FILE, TUNE_FILE, TuneConfig, first_candidates, open_study, run_tune, score_table, validate_space
+from optnav.sweep.study import TuneConfig, score_table, validate_space
+from optnav.sweep.tune import STUDY_FILE, TUNE_FILE, first_candidates, open_study, run_tune
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
@@ -184,7 +185,8 @@ import sys
 sys.path.insert(0, {tests!r})
 import sweep_toys
 from optnav.config import validate
-from optnav.sweep.tune import TuneConfig, run_tune
+from optnav.sweep.study import TuneConfig
+from optnav.sweep.tune import run_tune
 run_tune(validate(TuneConfig, {cfg!r}), {out!r}, run_fn=sweep_toys.toy_run, workers=2, progress=False)
 """
 
@@ -378,7 +380,7 @@ def test_shipped_studies_validate(study, capsys):
 
 def test_tune_pure_pursuit_searches_the_grid_sweeps_box_with_its_seeds_and_set():
     from optnav.sweep.design import load_sweep
-    from optnav.sweep.tune import load_tune
+    from optnav.sweep.study import load_tune
 
     grid, _ = load_sweep(ROOT / "studies" / "sweep_pure_pursuit.toml")
     tune, _ = load_tune(ROOT / "studies" / "tune_pure_pursuit.toml")

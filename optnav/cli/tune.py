@@ -53,7 +53,8 @@ def dry_run(path: str, n_trials: int | None) -> int:
     """Validate the study and its space; print the space, the scoring and the first candidates."""
     from optnav.config import validate
     from optnav.sweep.design import base_dict_for
-    from optnav.sweep.tune import TuneConfig, describe, first_candidates, load_tune, validate_space
+    from optnav.sweep.study import TuneConfig, load_tune, validate_space
+    from optnav.sweep.tune import describe, first_candidates
 
     cfg, root = load_tune(path)
     if n_trials is not None:

@@ -24,7 +24,7 @@ A sweep file (TOML) looks like::
     base = "paper-vision"
 
 What every run shares (base, ``[set]``, seeds, how a run's scenario is built) is :class:`RunSet`,
-which a tuning study (:class:`optnav.sweep.tune.TuneConfig`) shares too. Every design point's
+which a tuning study (:class:`optnav.sweep.study.TuneConfig`) shares too. Every design point's
 scenario is built and validated before anything runs
 (:meth:`SweepConfig.validate_points`), so a misspelt key or an out-of-range value stops the
 sweep at once with a one-line :class:`~optnav.config.ConfigError`.

@@ -11,19 +11,22 @@ from __future__ import annotations
 
 import argparse
 import json
+import warnings
 import sys
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
 from optnav import figures
+from optnav.config import validate
 from optnav.files import read_log_metadata
 from optnav.sweep.design import SweepConfig, load_sweep
 from optnav.sweep.engine import ARTIFACTS_DIR, RUN_SPEC_FILE, SUMMARY_FILE, run_sweep
 from optnav.sweep.table import META_COLUMNS, METRIC_PREFIX, load_results
-from optnav.sweep.tune import is_tune_dir, plot_tune
+from optnav.sweep.study import Objective, TuneConfig
+from optnav.sweep.tune import TUNE_FILE, open_study, trials_frame
 
 STUDIES_DIR = Path(__file__).resolve().parents[2] / "studies"
 MAIN_METRICS = ("lateral_error_mean_cm", "lateral_error_rows_mean_cm", "lateral_error_turns_mean_cm", "crop_contacts", "route_completed")
@@ -151,7 +154,7 @@ def plot_dir(out_dir: str | Path, metrics: list[str] | None = None, runs: bool =
     (per method), a box plot per method (variant or categorical key). With ``runs``, from the
     runs' artefacts when a sweep has methods: the lateral error along the path per method and
     the trajectories over the field, for the first seed. A tuning study's folder (``optnav tune``)
-    gets its own figures instead (:func:`optnav.sweep.tune.plot_tune`).
+    gets its own figures instead (:func:`plot_tune`).
     """
     out_dir = Path(out_dir)
     if is_tune_dir(out_dir):
@@ -246,3 +249,73 @@ def fmt_mean_std(mean: Any, std: Any, digits: int = 1) -> str:
     if mean is None or pd.isna(mean):
         return "—"
     return f"{mean:.{digits}f} ± {std:.{digits}f}" if std is not None and not pd.isna(std) else f"{mean:.{digits}f}"
+
+
+# ---- a tuning study's figures --------------------------------------------------------------------------------
+
+
+def is_tune_dir(out_dir: str | Path) -> bool:
+    return (Path(out_dir) / TUNE_FILE).exists()
+
+
+def stored_config(out_dir: str | Path) -> TuneConfig:
+    """The study a folder was run with (from ``DIR/tune.json``)."""
+    info = json.loads((Path(out_dir) / TUNE_FILE).read_text())
+    return validate(TuneConfig, info["study"], prefix="")
+
+
+def importances(study: Any, cfg: TuneConfig) -> dict[str, dict[str, float]]:
+    """Parameter importances (Optuna's default evaluator, PED-ANOVA) per objective column;
+    empty when the study has too few complete candidates or one parameter."""
+    from optuna.importance import get_param_importances
+
+    if len(cfg.space) < 2:
+        return {}
+    out: dict[str, dict[str, float]] = {}
+    for i, col in enumerate(cfg.value_columns):
+        try:
+            target: Callable[[Any], float] | None = (lambda t, i=i: t.values[i]) if len(cfg.objective) > 1 else None
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                out[col] = dict(get_param_importances(study, target=target))
+        except (ValueError, RuntimeError, ZeroDivisionError):  # too few trials for the evaluator
+            continue
+    return out
+
+
+def plot_tune(out_dir: str | Path, reference: Mapping[str, float] | None = None) -> list[Path]:
+    """The figures of a study folder into ``DIR/figures/``: optimisation history with the
+    best-so-far (per objective), the Pareto front (two objectives), parameter importances and
+    slice plots. ``reference``: labelled values drawn as lines on the history (e.g. a grid's best)."""
+    from optnav import figures
+
+    out = Path(out_dir)
+    cfg = stored_config(out)
+    study = open_study(out, cfg, create=False)
+    df = trials_frame(study, cfg)
+    if not len(df) or not (df["state"] == "COMPLETE").any():
+        raise ValueError(f"'{out}' has no complete candidates to plot")
+    fig_dir = out / "figures"
+    written: list[Path] = []
+    labels = [_objective_label(o) for o in cfg.objective]
+    log_keys = {k: bool(p.log) for k, p in cfg.space.items()}
+    for col, lab in zip(cfg.value_columns, labels):
+        best = "best_so_far" if len(cfg.objective) == 1 else None
+        fig = figures.optimisation_history(df, value=col, best=best, x="runs", ylabel=lab, reference=reference if col == cfg.value_columns[0] else None)
+        written += figures.save(fig, fig_dir / f"history_{col}")
+        written += figures.save(figures.slice_plots(df, list(cfg.space), value=col, log=log_keys, ylabel=lab), fig_dir / f"slices_{col}")
+    if len(cfg.objective) == 2:
+        fig = figures.pareto_front(df, x=cfg.value_columns[0], y=cfg.value_columns[1], xlabel=labels[0], ylabel=labels[1])
+        written += figures.save(fig, fig_dir / "pareto_front")
+    for col, imp in importances(study, cfg).items():
+        written += figures.save(figures.param_importances(imp, title=labels[cfg.value_columns.index(col)]), fig_dir / f"importances_{col}")
+    return written
+
+
+def _objective_label(o: Objective) -> str:
+    from optnav.figures import label
+
+    name = label(o.column)
+    if o.target is not None:
+        return f"|{name} − {o.target:g}|, {o.aggregate}"
+    return f"{name}, {o.aggregate} over seeds"

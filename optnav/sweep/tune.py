@@ -1,6 +1,6 @@
 """Optimisation on the sweep engine: ``optnav tune STUDY.toml --out DIR`` (Optuna, ask/tell).
 
-A study file (TOML) is a sweep's base, [set] and seeds, with a search space instead of a grid::
+The study (:mod:`optnav.sweep.study`: its file, validation and scoring) is a sweep's base, [set] and seeds, with a search space instead of a grid::
 
     name = "tune_pure_pursuit"
     base = "paper-gps"                   # built-in scenario name or a .toml path (relative to this file)
@@ -52,8 +52,6 @@ candidate a failed trial (with the run's error) and the study goes on.
 
 from __future__ import annotations
 
-import difflib
-import hashlib
 import json
 import math
 import sys
@@ -61,303 +59,28 @@ import time
 import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Literal, Mapping, Sequence
+from typing import Any, Mapping
 
 import numpy as np
 import pandas as pd
-from pydantic import Field, field_validator, model_validator
 
-from optnav.config import ConfigError, Section, load_toml, validate
+from optnav.config import ConfigError, validate
 from optnav.files import atomic_path, write_json
-from optnav.sweep.design import MAX_SEED, RandomParam, RunSet, RunSpec, base_dict_for, flatten_keys, flatten_params, run_id_for, validate_points
+from optnav.sweep.design import RunSpec, base_dict_for
 from optnav.sweep.engine import ARTIFACTS_DIR, SUMMARY_FILE, Cluster, RunFn, prepare_runs_dir, record
-from optnav.sweep.table import METRIC_PREFIX, RUNS_DIR, consolidate, read_parts
+from optnav.sweep.study import (
+    TuneConfig,
+    load_tune,
+    validate_space,
+    check_metrics,
+    score,
+)
+from optnav.sweep.table import RUNS_DIR, consolidate, read_parts
 
 STUDY_FILE = "study.journal"
 TUNE_FILE = "tune.json"
 TRIALS_FILE = "trials"  # .csv and .md
-SAMPLERS = ("tpe", "gp", "cmaes", "random")
-DEFAULT_STARTUP = {"tpe": 10, "gp": 10, "cmaes": 1, "random": 0}  # Optuna's own defaults
 ABANDONED = "abandoned"  # user attr of a trial killed before its parameters were all drawn
-
-
-# ---- the study file -------------------------------------------------------------------------
-
-
-class SearchParam(RandomParam):
-    """One searched key: a float or integer range (optionally log or stepped) or ``choices``."""
-
-    step: float | None = Field(None, gt=0, description="grid step of the range (not with log)")
-
-    @model_validator(mode="after")
-    def _searchable(self) -> "SearchParam":
-        if self.choices is not None:
-            if len({json.dumps(c, sort_keys=True) for c in self.choices}) < 2:
-                raise ValueError("needs at least two different choices (a single value belongs in [set])")
-            bad = [c for c in self.choices if c is not None and not isinstance(c, (bool, int, float, str))]
-            if bad:
-                raise ValueError(f"choices must be numbers, strings or booleans, got {bad[0]!r}")
-            return self
-        if self.low is not None and self.low == self.high:
-            raise ValueError(f"empty range: low = high = {self.low} (a single value belongs in [set])")
-        if self.integer and not (float(self.low).is_integer() and float(self.high).is_integer()):
-            raise ValueError(f"an integer range needs integer bounds, got low={self.low}, high={self.high}")
-        if self.step is not None and self.log:
-            raise ValueError("give step or log, not both")
-        return self
-
-    def distribution(self) -> Any:
-        """The Optuna distribution of this key."""
-        from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
-
-        if self.choices is not None:
-            return CategoricalDistribution(self.choices)
-        if self.integer:
-            return IntDistribution(int(self.low), int(self.high), log=self.log, step=int(self.step or 1))
-        return FloatDistribution(float(self.low), float(self.high), log=self.log, step=self.step)
-
-    def contains(self, v: Any) -> bool:
-        """Whether ``v`` is a value of this key's space."""
-        if self.choices is not None:
-            return any(json.dumps(v) == json.dumps(c) for c in self.choices)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not self.low <= v <= self.high:
-            return False
-        return float(v).is_integer() if self.integer else True
-
-    def probe_values(self) -> list[Any]:
-        """Values every scenario must accept: the range's ends, or every choice."""
-        if self.choices is not None:
-            return list(self.choices)
-        return [int(self.low), int(self.high)] if self.integer else [float(self.low), float(self.high)]
-
-    def describe(self) -> str:
-        if self.choices is not None:
-            return "one of " + ", ".join(repr(c) for c in self.choices)
-        kind = "int" if self.integer else "float"
-        extra = " log" if self.log else (f" step {self.step:g}" if self.step else "")
-        return f"{kind} [{self.low:g}, {self.high:g}]{extra}"
-
-
-def _numbers(xs: Sequence[Any]) -> np.ndarray:
-    return np.asarray([float(x) for x in xs], dtype=float)
-
-
-class Objective(Section):
-    """What a candidate is scored by: a metric aggregated over its seeds, or its distance to a target."""
-
-    metric: str = Field(..., min_length=1, description="metric key the runs report (dotted for nested ones)")
-    direction: Literal["minimize", "maximize"] = "minimize"
-    aggregate: Literal["mean", "median", "worst"] = Field("mean", description="over the seeds; worst = the seed least in the direction's favour")
-    target: float | None = Field(None, description="score |aggregate − target| instead (minimised): calibration to a number")
-
-    @model_validator(mode="after")
-    def _target(self) -> "Objective":
-        if self.target is not None:
-            if not math.isfinite(self.target):
-                raise ValueError(f"target must be finite, got {self.target}")
-            if self.direction != "minimize":
-                raise ValueError("an objective with a target is a distance to it: direction must be 'minimize'")
-        return self
-
-    @property
-    def column(self) -> str:
-        return METRIC_PREFIX + self.metric
-
-    def value(self, xs: Sequence[Any]) -> float:
-        """The candidate's value from its runs' metric values (one per seed)."""
-        x = _numbers(xs)
-        if self.target is not None:
-            if self.aggregate == "worst":
-                return float(np.max(np.abs(x - self.target)))
-            agg = np.mean(x) if self.aggregate == "mean" else np.median(x)
-            return float(abs(agg - self.target))
-        if self.aggregate == "mean":
-            return float(np.mean(x))
-        if self.aggregate == "median":
-            return float(np.median(x))
-        return float(np.max(x) if self.direction == "minimize" else np.min(x))
-
-    def describe(self) -> str:
-        over = f"{self.aggregate} over seeds of {self.metric}"
-        if self.target is not None:
-            return f"minimize |{over} − {self.target:g}|" if self.aggregate != "worst" else f"minimize the worst seed's |{self.metric} − {self.target:g}|"
-        return f"{self.direction} {over}"
-
-
-class Constraint(Section):
-    """A bound every seed's run must meet: ``min <= metric <= max`` (booleans count as 0 / 1)."""
-
-    metric: str = Field(..., min_length=1, description="metric key the runs report")
-    min: float | None = Field(None, description="lower bound (inclusive)")
-    max: float | None = Field(None, description="upper bound (inclusive)")
-
-    @model_validator(mode="after")
-    def _bounds(self) -> "Constraint":
-        if self.min is None and self.max is None:
-            raise ValueError(f"constraint on '{self.metric}' needs min or max")
-        if self.min is not None and self.max is not None and self.min > self.max:
-            raise ValueError(f"constraint on '{self.metric}' needs min <= max, got min={self.min}, max={self.max}")
-        return self
-
-    @property
-    def column(self) -> str:
-        return METRIC_PREFIX + self.metric
-
-    @property
-    def name(self) -> str:
-        lo = f"{self.min:g} <= " if self.min is not None else ""
-        hi = f" <= {self.max:g}" if self.max is not None else ""
-        return f"{lo}{self.metric}{hi}"
-
-    def violation(self, xs: Sequence[Any]) -> float:
-        """Worst excess over the seeds (<= 0: every run meets the bound), as Optuna's constraints."""
-        x = _numbers(xs)
-        worst = -math.inf
-        if self.max is not None:
-            worst = max(worst, float(np.max(x - self.max)))
-        if self.min is not None:
-            worst = max(worst, float(np.max(self.min - x)))
-        return worst
-
-
-class TuneConfig(RunSet):
-    """A validated tuning study; see the module docstring for the file format."""
-
-    KIND = "study"
-    POINT = "candidate"
-
-    name: str = Field("tune", min_length=1)
-    base: str = Field(..., min_length=1, description="base scenario: built-in name or .toml path")
-    n_trials: int = Field(..., ge=1, le=100_000, description="candidates to evaluate (each on every seed)")
-    sampler: Literal["tpe", "gp", "cmaes", "random"] = Field("tpe", description="Optuna sampler")
-    sampler_seed: int = Field(0, ge=0, le=MAX_SEED, description="seed of the sampler (not of the runs)")
-    n_startup: int | None = Field(None, ge=0, le=100_000, description="random candidates before the model (tpe, gp, cmaes); None: Optuna's default")
-    parallel: int | None = Field(None, ge=1, le=1024, description="candidates in flight at once (None: enough to keep the workers busy)")
-    space: dict[str, SearchParam] = Field(..., min_length=1, description="dotted scenario key → distribution")
-    objective: list[Objective] = Field(..., min_length=1, max_length=2, description="one objective, or two for a Pareto front")
-    constraints: list[Constraint] = Field(default_factory=list, description="bounds every seed's run must meet")
-    start_from_base: bool = Field(False, description="evaluate the base scenario's own values of the searched keys (the current tuning) first")
-    enqueue: list[dict[str, Any]] = Field(default_factory=list, description="candidates to evaluate first (every searched key → a value)")
-
-    @field_validator("space", mode="before")
-    @classmethod
-    def _flatten_space(cls, v: Any) -> Any:
-        return flatten_params(v, SearchParam.model_fields) if isinstance(v, Mapping) else v
-
-    @field_validator("objective", mode="before")
-    @classmethod
-    def _one_or_two(cls, v: Any) -> Any:
-        return [v] if isinstance(v, Mapping) else v
-
-    @field_validator("enqueue", mode="before")
-    @classmethod
-    def _flatten_enqueue(cls, v: Any) -> Any:
-        return [flatten_keys(p) if isinstance(p, Mapping) else p for p in v] if isinstance(v, list) else v
-
-    @model_validator(mode="after")
-    def _study(self) -> "TuneConfig":
-        both = sorted(set(self.space) & set(self.set))
-        if both:
-            raise ValueError(f"key '{both[0]}' is both searched in [space] and fixed in [set]")
-        for i, point in enumerate(self.enqueue):
-            if set(point) != set(self.space):
-                odd = sorted(set(point) ^ set(self.space))[0]
-                raise ValueError(f"enqueue[{i}] must give every searched key and no other; '{odd}' is {'not searched' if odd in point else 'missing'}")
-            for key, v in point.items():
-                if not self.space[key].contains(v):
-                    raise ValueError(f"enqueue[{i}]: {key} = {v!r} is outside its space ({self.space[key].describe()})")
-        if self.sampler == "cmaes":
-            import importlib.util
-
-            if len(self.objective) > 1:
-                raise ValueError("sampler 'cmaes' optimises one objective; use 'tpe' or 'gp' for two")
-            if importlib.util.find_spec("cmaes") is None:
-                raise ValueError("sampler 'cmaes' needs the Python package 'cmaes', which is not installed; use 'tpe', 'gp' or 'random'")
-        return self
-
-    @property
-    def directions(self) -> list[str]:
-        return [o.direction for o in self.objective]
-
-    @property
-    def value_columns(self) -> list[str]:
-        """Columns of the trials table holding the objective values."""
-        return ["value"] if len(self.objective) == 1 else [f"value_{i}" for i in range(len(self.objective))]
-
-    @property
-    def startup(self) -> int:
-        """Candidates drawn at random (independently of any result) before the sampler's model;
-        enqueued candidates count among them (as Optuna counts them)."""
-        return self.n_trials if self.sampler == "random" else (DEFAULT_STARTUP[self.sampler] if self.n_startup is None else self.n_startup)
-
-    def first_points(self, base_dict: Mapping[str, Any]) -> list[dict[str, Any]]:
-        """Candidates evaluated before the sampler's own: the base's values (``start_from_base``), then ``enqueue``."""
-        points = []
-        if self.start_from_base:
-            from optnav.scenario import scenario_from_dict
-
-            scenario = scenario_from_dict(self.overridden(base_dict, {}, self.seeds[0]))
-            point = {key: _dotted_value(scenario, key) for key in self.space}
-            for key, v in point.items():
-                if not self.space[key].contains(v):
-                    raise ConfigError(f"study '{self.name}': start_from_base: the base's {key} = {v!r} is outside its space ({self.space[key].describe()})")
-            points.append(point)
-        return points + [dict(p) for p in self.enqueue]
-
-    def distributions(self) -> dict[str, Any]:
-        return {k: p.distribution() for k, p in self.space.items()}
-
-    def candidate_specs(self, trial: int, params: Mapping[str, Any], base_dict: Mapping[str, Any]) -> list[RunSpec]:
-        """The runs of candidate ``trial``: its parameters on every seed (same seeds for every candidate)."""
-        k = len(self.seeds)
-        return [
-            RunSpec(
-                index=trial * k + j,
-                run_id=run_id_for(None, params, seed, trial=trial),
-                variant=None,
-                values=dict(params),
-                seed=seed,
-                scenario=self.overridden(base_dict, params, seed),
-                trial=trial,
-            )
-            for j, seed in enumerate(self.seeds)
-        ]
-
-    def probe_points(self) -> list[dict[str, Any]]:
-        """Points every key's values are checked at before a run: all lows, all highs, and each
-        key's other end / other choices with the rest at their lows."""
-        lows = {k: p.probe_values()[0] for k, p in self.space.items()}
-        points = [lows, {k: p.probe_values()[-1] for k, p in self.space.items()}]
-        for k, p in self.space.items():
-            points += [{**lows, k: v} for v in p.probe_values()[1:]]
-        unique = {json.dumps(pt, sort_keys=True): pt for pt in points}
-        return list(unique.values())
-
-    def fingerprint(self) -> str:
-        """Hash of what decides the candidates and their values (not n_trials, parallel, descriptions):
-        a study folder belongs to one fingerprint."""
-        key = self.model_dump(mode="json", exclude={"n_trials", "parallel", "description", "keep_artifacts", "run_plots"})
-        return hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:16]
-
-
-def _dotted_value(model: Any, key: str) -> Any:
-    for part in key.split("."):
-        model = model[part] if isinstance(model, Mapping) else getattr(model, part)
-    return model
-
-
-def load_tune(path: str | Path) -> tuple[TuneConfig, Path]:
-    """Read and validate a study TOML; returns the config and the file's folder (for relative bases)."""
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"study file '{p}' does not exist")
-    return validate(TuneConfig, load_toml(p), prefix=""), p.resolve().parent
-
-
-def validate_space(cfg: TuneConfig, base_dict: Mapping[str, Any]) -> None:
-    """Build and validate the scenario at the space's probe points; :class:`ConfigError` names the key."""
-    specs = [cfg.candidate_specs(0, pt, base_dict)[0] for pt in cfg.probe_points()]
-    validate_points(cfg, specs)
 
 
 # ---- Optuna ---------------------------------------------------------------------------------
@@ -436,65 +159,6 @@ def open_study(out_dir: Path, cfg: TuneConfig, create: bool = True) -> Any:
     if not create:
         return optuna.load_study(study_name=cfg.name, storage=storage)
     return optuna.create_study(storage=storage, study_name=cfg.name, directions=cfg.directions, load_if_exists=True)
-
-
-# ---- scoring a candidate --------------------------------------------------------------------
-
-
-def _metrics_of(row: Mapping[str, Any]) -> list[str]:
-    return sorted(k[len(METRIC_PREFIX) :] for k, v in row.items() if k.startswith(METRIC_PREFIX) and not _missing(v))
-
-
-def _missing(v: Any) -> bool:
-    return v is None or (isinstance(v, float) and math.isnan(v))
-
-
-def check_metrics(cfg: TuneConfig, row: Mapping[str, Any]) -> None:
-    """Refuse an objective or constraint naming a metric the (first successful) run did not report."""
-    reported = _metrics_of(row)
-    wanted = [("objective", o.metric) for o in cfg.objective] + [("constraint", c.metric) for c in cfg.constraints]
-    for what, m in wanted:
-        v = row.get(METRIC_PREFIX + m)
-        if _missing(v):
-            close = difflib.get_close_matches(m, reported, n=3)
-            hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else f"; they report {len(reported)} metrics, e.g. {', '.join(reported[:6])}"
-            raise ConfigError(f"study '{cfg.name}': {what} metric '{m}' is not reported by the runs{hint}")
-        if isinstance(v, str):
-            raise ConfigError(f"study '{cfg.name}': {what} metric '{m}' is not a number (the runs report {v!r})")
-
-
-def score(cfg: TuneConfig, rows: Sequence[Mapping[str, Any]]) -> tuple[list[float] | None, dict[str, float], str | None]:
-    """(objective values, constraint violations, error) of a candidate from its runs' rows;
-    values ``None`` with the error when a run failed or lacks a metric."""
-    failed = [r for r in rows if r.get("status") != "ok"]
-    if failed:
-        return None, {}, f"run {failed[0]['run_id']} (seed {failed[0]['seed']}) failed: {failed[0].get('error')}"
-    for o in [*cfg.objective, *cfg.constraints]:
-        lacking = [r for r in rows if _missing(r.get(o.column)) or isinstance(r.get(o.column), str)]
-        if lacking:
-            return None, {}, f"run {lacking[0]['run_id']} (seed {lacking[0]['seed']}) reports no number for '{o.metric}'"
-    values = [o.value([r[o.column] for r in rows]) for o in cfg.objective]
-    if not all(math.isfinite(v) for v in values):
-        return None, {}, f"objective value is not finite: {values}"
-    violations = {c.name: c.violation([r[c.column] for r in rows]) for c in cfg.constraints}
-    return values, violations, None
-
-
-def score_table(cfg: TuneConfig, table: pd.DataFrame, by: Sequence[str] | None = None) -> pd.DataFrame:
-    """Score the points of a sweep table (e.g. the grid a study replaces) with the study's objective
-    and constraints: one row per point of ``by`` (default: the space's keys) with ``value``(s),
-    ``feasible`` and ``runs``, best first."""
-    by = list(by or cfg.space)
-    out = []
-    for key, g in table.groupby(by, sort=False, dropna=False):
-        rows = g.to_dict("records")
-        values, violations, error = score(cfg, rows)
-        point = dict(zip(by, key if isinstance(key, tuple) else (key,)))
-        vals = dict(zip(cfg.value_columns, values)) if values is not None else {c: math.nan for c in cfg.value_columns}
-        out.append({**point, **vals, "feasible": values is not None and all(v <= 0 for v in violations.values()), "runs": len(rows), "error": error})
-    df = pd.DataFrame(out)
-    sign = 1.0 if cfg.objective[0].direction == "minimize" else -1.0
-    return df.assign(_k=sign * df[cfg.value_columns[0]]).sort_values(["feasible", "_k"], ascending=[False, True]).drop(columns="_k").reset_index(drop=True)
 
 
 # ---- the study folder -----------------------------------------------------------------------
@@ -851,73 +515,3 @@ def describe(cfg: TuneConfig) -> list[str]:
         *[f"constraint: {c.name} (every seed)" for c in cfg.constraints],
     ]
     return lines
-
-
-# ---- figures --------------------------------------------------------------------------------
-
-
-def is_tune_dir(out_dir: str | Path) -> bool:
-    return (Path(out_dir) / TUNE_FILE).exists()
-
-
-def stored_config(out_dir: str | Path) -> TuneConfig:
-    """The study a folder was run with (from ``DIR/tune.json``)."""
-    info = json.loads((Path(out_dir) / TUNE_FILE).read_text())
-    return validate(TuneConfig, info["study"], prefix="")
-
-
-def importances(study: Any, cfg: TuneConfig) -> dict[str, dict[str, float]]:
-    """Parameter importances (Optuna's default evaluator, PED-ANOVA) per objective column;
-    empty when the study has too few complete candidates or one parameter."""
-    from optuna.importance import get_param_importances
-
-    if len(cfg.space) < 2:
-        return {}
-    out: dict[str, dict[str, float]] = {}
-    for i, col in enumerate(cfg.value_columns):
-        try:
-            target: Callable[[Any], float] | None = (lambda t, i=i: t.values[i]) if len(cfg.objective) > 1 else None
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                out[col] = dict(get_param_importances(study, target=target))
-        except (ValueError, RuntimeError, ZeroDivisionError):  # too few trials for the evaluator
-            continue
-    return out
-
-
-def plot_tune(out_dir: str | Path, reference: Mapping[str, float] | None = None) -> list[Path]:
-    """The figures of a study folder into ``DIR/figures/``: optimisation history with the
-    best-so-far (per objective), the Pareto front (two objectives), parameter importances and
-    slice plots. ``reference``: labelled values drawn as lines on the history (e.g. a grid's best)."""
-    from optnav import figures
-
-    out = Path(out_dir)
-    cfg = stored_config(out)
-    study = open_study(out, cfg, create=False)
-    df = trials_frame(study, cfg)
-    if not len(df) or not (df["state"] == "COMPLETE").any():
-        raise ValueError(f"'{out}' has no complete candidates to plot")
-    fig_dir = out / "figures"
-    written: list[Path] = []
-    labels = [_objective_label(o) for o in cfg.objective]
-    log_keys = {k: bool(p.log) for k, p in cfg.space.items()}
-    for col, lab in zip(cfg.value_columns, labels):
-        best = "best_so_far" if len(cfg.objective) == 1 else None
-        fig = figures.optimisation_history(df, value=col, best=best, x="runs", ylabel=lab, reference=reference if col == cfg.value_columns[0] else None)
-        written += figures.save(fig, fig_dir / f"history_{col}")
-        written += figures.save(figures.slice_plots(df, list(cfg.space), value=col, log=log_keys, ylabel=lab), fig_dir / f"slices_{col}")
-    if len(cfg.objective) == 2:
-        fig = figures.pareto_front(df, x=cfg.value_columns[0], y=cfg.value_columns[1], xlabel=labels[0], ylabel=labels[1])
-        written += figures.save(fig, fig_dir / "pareto_front")
-    for col, imp in importances(study, cfg).items():
-        written += figures.save(figures.param_importances(imp, title=labels[cfg.value_columns.index(col)]), fig_dir / f"importances_{col}")
-    return written
-
-
-def _objective_label(o: Objective) -> str:
-    from optnav.figures import label
-
-    name = label(o.column)
-    if o.target is not None:
-        return f"|{name} − {o.target:g}|, {o.aggregate}"
-    return f"{name}, {o.aggregate} over seeds"

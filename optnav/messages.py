@@ -129,30 +129,8 @@ class Controller(Protocol):
     kept, written to ``waypoints.csv``; default None: not a recorder). An optional attribute,
     not part of the protocol: ``follows_waypoints = True`` on a controller (or its factory)
     whose ``reset`` follows ``ctx.waypoints`` (a recorded path); ``optnav run --waypoints`` is
-    refused for one without it. A ~20-line controller
-    (``examples/straight_line_controller.py``)::
-
-        import math
-        from optnav.messages import Action, Controller, EpisodeContext, Observation
-
-        class StraightLine(Controller):  # hold the start heading, stop after `distance` m
-            name = "straight_line"
-
-            def __init__(self, distance: float = 5.0, motor: float = 0.3, gain: float = 1.5) -> None:
-                self.distance, self.motor, self.gain = distance, motor, gain
-
-            def reset(self, ctx: EpisodeContext) -> None:
-                (self.x0, self.y0), self.yaw0 = ctx.route.xy[0], float(ctx.route.yaw[0])
-
-            def step(self, obs: Observation) -> Action:
-                s = obs.truth  # a demonstration: a real controller estimates its pose
-                heading_err = math.remainder(self.yaw0 - s.yaw, math.tau)  # [rad], in [-π, π]
-                driven = math.hypot(s.x - self.x0, s.y - self.y0)  # [m] from the start
-                if driven >= self.distance:
-                    return Action(0.0, 0.0, {"driven_m": driven}, done=True, stop_reason="distance driven")
-                return Action(self.motor, self.gain * heading_err, {"driven_m": driven})
-
-    Run it with ``run_episode(scenario, controller=StraightLine())``, or register a factory
+    refused for one without it. A ~20-line controller that holds its start heading and stops after a
+    set distance is ``examples/straight_line_controller.py`` (run by the tests). Run it with ``run_episode(scenario, controller=StraightLine())``, or register a factory
     ``Factory(scenario) -> Controller`` in :data:`optnav.navigators.CONTROLLERS`.
     """
 

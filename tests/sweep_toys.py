@@ -63,3 +63,29 @@ def real_run_probe(scenario, out_dir: Path) -> dict:
         "pid": os.getpid(),
     }
     return metrics
+
+
+def kill_after_parts(code: str, env: dict, runs_dir: Path, at_least: int, timeout: float) -> int:
+    """Run ``python -c code`` in its own process group, SIGKILL the whole group (client,
+    scheduler, workers) once ``runs_dir`` holds ``at_least`` parts; returns the parts on disk."""
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", code], env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            done = list(runs_dir.glob("*.parquet")) if runs_dir.is_dir() else []
+            if len(done) >= at_least or proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, f"ended before the kill: {proc.stderr.read().decode()[-2000:]}"
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.stderr.close()
+    return len(list(runs_dir.glob("*.parquet")))

@@ -5,10 +5,8 @@ from __future__ import annotations
 import json
 import os
 import re
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -260,25 +258,7 @@ def test_sigkill_halfway_then_restart_has_each_run_exactly_once(tmp_path):
     cfg = {**TOY, "grid": {"vehicle.wheelbase": [0.55, 0.6, 0.65, 0.7, 0.75, 0.8], "field.row_spacing": [0.9, 1.0]}, "seeds": [0, 1]}
     n_total = 24
     env = {**os.environ, "OPTNAV_TOY_SLEEP": "0.25", "PYTHONPATH": str(TESTS)}
-    proc = subprocess.Popen(
-        [sys.executable, "-c", KILL_SWEEP.format(tests=str(TESTS), cfg=cfg, out=str(out))],
-        env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-    )
-    try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            done = list((out / RUNS_DIR).glob("*.parquet")) if (out / RUNS_DIR).is_dir() else []
-            if len(done) >= 6 or proc.poll() is not None:
-                break
-            time.sleep(0.05)
-        assert proc.poll() is None, f"sweep ended before the kill: {proc.stderr.read().decode()[-2000:]}"
-        os.killpg(proc.pid, signal.SIGKILL)  # the client, the scheduler and the workers at once
-        proc.wait(timeout=10)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.stderr.close()
-    n_done = len(list((out / RUNS_DIR).glob("*.parquet")))
+    n_done = sweep_toys.kill_after_parts(KILL_SWEEP.format(tests=str(TESTS), cfg=cfg, out=str(out)), env, out / RUNS_DIR, 6, 60)
     assert 6 <= n_done < n_total, n_done  # killed halfway
 
     table, summary = run_sweep(validate(SweepConfig, cfg), out, run_fn=sweep_toys.toy_run, workers=2, progress=False)

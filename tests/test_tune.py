@@ -6,10 +6,8 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -196,25 +194,7 @@ def test_sigkill_then_restart_has_each_run_exactly_once(tmp_path):
     raw = {**TOY, "sampler": "tpe", "n_trials": 8, "n_startup": 4}
     cfg = validate(TuneConfig, raw)
     env = {**os.environ, "OPTNAV_TOY_SLEEP": "0.25", "PYTHONPATH": os.pathsep.join([str(TESTS), str(ROOT)])}
-    proc = subprocess.Popen(
-        [sys.executable, "-c", KILL_TUNE.format(tests=str(TESTS), cfg=raw, out=str(out))],
-        env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-    )
-    try:
-        deadline = time.monotonic() + 90
-        while time.monotonic() < deadline:
-            done = list((out / RUNS_DIR).glob("*.parquet")) if (out / RUNS_DIR).is_dir() else []
-            if len(done) >= 5 or proc.poll() is not None:
-                break
-            time.sleep(0.05)
-        assert proc.poll() is None, f"study ended before the kill: {proc.stderr.read().decode()[-2000:]}"
-        os.killpg(proc.pid, signal.SIGKILL)  # the client, the scheduler and the workers at once
-        proc.wait(timeout=10)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.stderr.close()
-    n_done = len(list((out / RUNS_DIR).glob("*.parquet")))
+    n_done = sweep_toys.kill_after_parts(KILL_TUNE.format(tests=str(TESTS), cfg=raw, out=str(out)), env, out / RUNS_DIR, 5, 90)
     assert 5 <= n_done < 16, n_done
     trials, summary = run_tune(cfg, out, run_fn=sweep_toys.toy_run, workers=2, progress=False)
     assert summary.n_evaluated == 8 and summary.n_runs_new == 16 - n_done  # what was done is not repeated

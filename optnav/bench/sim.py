@@ -180,7 +180,7 @@ def run_camera(args: argparse.Namespace) -> dict[str, Any]:
     import cv2
     import numpy as np
 
-    from optnav.experiments.episode import derive_seed, run_episode
+    from optnav.experiments.episode import derive_seed, field_seed, run_episode
     from optnav.experiments.trials import record
     from optnav.navigators import make_controller
     from optnav.sim2d.camera import make_camera
@@ -193,7 +193,7 @@ def run_camera(args: argparse.Namespace) -> dict[str, Any]:
     scenario = hybrid_scenario(args.camera, args.row_length, args.seed, args.set)
     rec = record(scenario)
     seed = scenario.seed + 1  # the first trial's seed, as hybrid_trials
-    field = generate_field(scenario.field, seed)
+    field = generate_field(scenario.field, field_seed(scenario))  # the ground the episode drives (one field, many trials)
     best = None
     for rep in range(args.repeats + 1):  # the first is the warm-up (imports, jit, network load)
         ctl = make_controller(scenario.controller.kind, scenario)

@@ -186,3 +186,17 @@ def test_demo_scenario_twice_identical_metrics(tmp_path):
     meta = read_log_metadata(tmp_path / "a" / "log.parquet")
     assert meta["events"][-1][1] == "stop: route end reached"
     assert meta["scenario"]["name"] == "default"
+
+
+def test_run_without_out_writes_results_scenario_name(capsys, tmp_path, monkeypatch):
+    """`optnav run NAME` (the README's shorthand) writes to results/NAME; a TOML file to results/STEM."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "default", "--no-progress", *SHORT]) == 0
+    assert (tmp_path / "results" / "default" / "metrics.json").is_file()
+    toml = tmp_path / "mine.toml"
+    toml.write_text('base = "default"\nname = "mine"\n')
+    assert main(["run", str(toml), "--no-progress", *SHORT]) == 0
+    assert (tmp_path / "results" / "mine" / "metrics.json").is_file()
+    capsys.readouterr()
+    code, err = _in_process(capsys, "run", "default", "--no-progress", *SHORT)  # an earlier run is there
+    _assert_one_line_error(code, err, "--force")

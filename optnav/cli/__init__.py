@@ -121,7 +121,7 @@ def cmd_run(args) -> int:
 
         waypoints = read_waypoints_csv(args.waypoints)
         check_waypoints(scenario, waypoints, f"--waypoints '{args.waypoints}'")
-    out = Path(args.out)
+    out = Path(args.out) if args.out is not None else Path("results") / Path(args.scenario).stem  # README's shorthand
     check_out_dir(out, "--out")
 
     progress = scenario.sim.progress and not args.no_progress and log.isEnabledFor(logging.INFO)
@@ -269,7 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
         "reference driver, DIR/waypoints.csv.",
     )
     p.add_argument("scenario", help="built-in scenario name (see `optnav scenarios`) or path to a .toml file")
-    p.add_argument("--out", required=True, metavar="DIR", help="results folder: new or empty (the run is written beside it and moved into place when it finishes)")
+    p.add_argument("--out", default=None, metavar="DIR", help="results folder: new or empty (the run is written beside it and moved into place when it finishes; default results/SCENARIO, the name or the TOML file's stem)")
     p.add_argument("--force", action="store_true", help="replace an earlier run in --out (kept until the new run has finished)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override any key, e.g. --set field.row_length=8 (repeatable)")
     p.add_argument("--seed", type=int, default=None, help="override the scenario seed")

@@ -107,11 +107,6 @@ class SensorHold:
                 self.odo[:] = (odo.speed, odo.yaw_rate)
         return {"gps": self.gps.copy(), "imu": self.imu.copy(), "odometry": self.odo.copy()}
 
-    @property
-    def speed(self) -> float:
-        """Latest encoder speed [m/s] (what the speed loop measures)."""
-        return float(self.odo[0])
-
 
 def perception_vector(result) -> np.ndarray:
     """A :class:`optnav.perception.pipeline.PerceptionResult` → the ``perception`` entry."""

@@ -57,7 +57,7 @@ from optnav.envs.reward import Reward, StepInfo
 from optnav.experiments.episode import MAX_TIME, ROUTE_END, Episode
 from optnav.geometry import wrap_angle
 from optnav.messages import Action
-from optnav.navigators.common import make_localizer, make_perception, speed_pid, to_frame
+from optnav.navigators.common import make_localizer, make_perception, to_frame
 from optnav.scenario import Scenario, load_scenario
 
 ACTIONS = ("speed_steer", "motor_steer")
@@ -159,7 +159,6 @@ class RowFieldEnv(gym.Env):
         self.episode, self.episode_seed = ep, ep_seed
         self.route = ep.route
         self.sensors = SensorHold(sc, ep.field.geo)
-        self.pid = speed_pid(sc.pid, self.dt) if self.action_kind == "speed_steer" else None
         self.localizer = make_localizer(sc) if self.use_estimate else None
         self.perceive = make_perception(sc) if self.use_perception else None
         self._est_hint: int | None = None
@@ -229,12 +228,13 @@ class RowFieldEnv(gym.Env):
     # ------------------------------------------------------------------ parts
 
     def _actuate(self, a: np.ndarray) -> Action:
-        """The agent's action → the motor command and steering set-point of one tick."""
+        """The agent's action → one tick's :class:`Action`: a motor command, or a target speed that
+        the runner's speed loop (``Episode.apply``: the PID on the wheel encoders) tracks."""
         steer = float(a[1])
-        if self.pid is None:
+        if self.action_kind != "speed_steer":
             return Action(motor=float(a[0]), steer=steer)
         v_target = float(a[0])
-        return Action(motor=self.pid.step(v_target, self.sensors.speed, self.dt), steer=steer, info={"v_target": v_target})
+        return Action(speed=v_target, steer=steer, info={"v_target": v_target})
 
     def _observe(self, proj) -> dict[str, np.ndarray]:
         """Read the sensors at the current tick and build the observation (keeps the raw one)."""

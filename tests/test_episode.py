@@ -129,7 +129,7 @@ def test_camera_hook_at_camera_rate(short_scenario):
 
 
 def test_default_max_time_covers_slow_route(short_run):
-    from optnav.experiments.episode import default_max_time
+    from optnav.experiments.termination import default_max_time
 
     route = short_run.route
     assert default_max_time(route) > route.length / float(np.min(route.speed))
@@ -139,7 +139,7 @@ def test_default_max_time_covers_slow_route(short_run):
 def test_end_gate_ignores_passing_near_the_end_early():
     from types import SimpleNamespace
 
-    from optnav.experiments.episode import _EndGate
+    from optnav.experiments.termination import EndGate
 
     # a U route: out along y=0 to x=10, around, back along y=1 to x=0.3, ending near the start
     s1 = np.arange(0.0, 10.0, 0.03)
@@ -149,7 +149,7 @@ def test_end_gate_ignores_passing_near_the_end_early():
                     np.column_stack([back, np.ones_like(back)])])
     s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
     yaw = np.r_[np.arctan2(*np.diff(xy, axis=0).T[::-1]), np.pi]
-    gate = _EndGate(SimpleNamespace(xy=xy, s=s, yaw=yaw))
+    gate = EndGate(SimpleNamespace(xy=xy, s=s, yaw=yaw))
     # driving the outbound leg near the start: the end (x=0.3, y=1) is 1 m away, must not fire
     hits = [gate.reached(x, 0.05) for x in np.arange(0.0, 10.0, 0.04)]
     assert not any(hits)

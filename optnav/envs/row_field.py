@@ -54,7 +54,8 @@ from gymnasium import spaces
 from optnav.envs.observation import SensorHold, observation_space, perception_vector
 from optnav.envs.render import TopView
 from optnav.envs.reward import Reward, StepInfo
-from optnav.experiments.episode import MAX_TIME, ROUTE_END, Episode
+from optnav.experiments.episode import Episode
+from optnav.experiments.termination import MAX_TIME, ROUTE_END
 from optnav.geometry import wrap_angle
 from optnav.messages import Action
 from optnav.navigators.common import make_localizer, make_perception, to_frame

@@ -10,12 +10,13 @@ One control tick (period dt = 1 / ``sim.control_hz``, 50 ms in the paper), in th
   ends the run, ``World.step(motor, steer, dt)`` advances the physics (substeps inside the world);
 - **logging** (:class:`_EpisodeLog`): the tick's state, command, the controller's
   ``Action.info`` and ``Action.events``, and every GPS fix;
-- **termination**, as Gymnasium defines it: :func:`_is_terminated` — the task ended (the
-  controller says done: its route is finished or it stopped safely; the robot crossed the end
-  of the route) — and :func:`_is_truncated` — cut short from outside the task (the state stopped
-  being finite; no progress along the route, :class:`_ProgressChecker`; ``max_time``, default
-  route length over its slowest reference speed × 3 + 20 s). Each gives its reason
-  (``metrics['stop_reason']``); a terminated tick wins over a truncated one.
+- **termination**, as Gymnasium defines it (:mod:`optnav.experiments.termination`):
+  ``is_terminated`` — the task ended (the controller says done: its route is finished or it
+  stopped safely; the robot crossed the end of the route) — and ``is_truncated`` — cut short
+  from outside the task (the state stopped being finite; no progress along the route, Nav2's
+  progress checker; ``max_time``, default route length over its slowest reference speed × 3 +
+  20 s). Each gives its reason (``metrics['stop_reason']``); a terminated tick wins over a
+  truncated one.
 
   A stall (``stop_reason = "stuck: …"``) is a truncation: like the time limit it is a limit
   put on the episode from outside — a window of time that passed without progress — not a
@@ -52,18 +53,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from optnav.geometry import Polyline
 from optnav.messages import Action, Camera, CameraFrame, Controller, EpisodeContext, GPSFix, Observation, TrueState
 from optnav.metrics import crop_damage, reference_offset, reference_point_metrics, reference_track
+from optnav.experiments.termination import (
+    MAX_TIME, EndGate, ProgressChecker, default_max_time, is_terminated, is_truncated, nan_state,
+)
 
 SEED_TAGS = {"world": 1, "sensors": 2, "camera": 3, "controller": 4}
-MAX_TIME_FACTOR = 3.0  # default max_time = factor × route length / slowest reference speed + slack
-MAX_TIME_SLACK = 20.0  # [s]
-END_LATERAL = 1.0  # [m] the end-of-route gate is this wide either side of the route's end
-END_WINDOW = 3.0  # [m] the gate only opens within this arc length of the end
-
-ROUTE_END = "route end reached"  # stop reasons the env (optnav.envs) tells apart
-MAX_TIME = "max_time"
 
 LOG_COLUMNS = ("t", "x", "y", "yaw", "v", "vy", "yaw_rate", "steer", "steer_cmd", "motor", "crop_contacts")
 
@@ -143,102 +139,11 @@ class EpisodeResult:
         return self.driven_at(self.scenario.metrics.reference_point)
 
 
-def default_max_time(route) -> float:
-    """Route length / slowest positive reference speed × MAX_TIME_FACTOR + MAX_TIME_SLACK [s]."""
-    speeds = np.asarray(route.speed, dtype=float)
-    positive = speeds[speeds > 0]
-    v_min = float(positive.min()) if len(positive) else 0.3
-    length = float(route.s[-1] - route.s[0])
-    return MAX_TIME_FACTOR * length / v_min + MAX_TIME_SLACK
-
-
 def _default_camera(scenario, fld, seed: int) -> Camera:
     """The synthetic camera for ``scenario`` (``optnav.sim2d.camera``), at ``scenario.camera.rate_hz``."""
     from optnav.sim2d.camera import make_camera
 
     return make_camera(scenario, fld, seed)
-
-
-class _EndGate:
-    """Detects the robot crossing the end of the route, cheaply (a few float ops per tick).
-
-    Progress along the route is its nearest sample within ``window`` metres ahead of the last
-    one (never backwards), refreshed every ``stride`` ticks, so a route that passes near its
-    own end earlier (coverage routes come back past the start) cannot trigger the gate early.
-    """
-
-    def __init__(self, route, stride: int = 5, window: float = 2.5) -> None:
-        xy = np.asarray(route.xy, dtype=float)
-        self.line = Polyline(xy, route.s)
-        self.s = self.line.s
-        self.window = (0.0, window)
-        self.idx = 0
-        self.stride = stride
-        self.count = 0
-        self.ex, self.ey = float(xy[-1, 0]), float(xy[-1, 1])
-        yaw_end = float(route.yaw[-1])
-        self.tx, self.ty = math.cos(yaw_end), math.sin(yaw_end)
-        self.open = self.s[-1] - self.s[0] <= END_WINDOW
-        self._along = (self.s - self.s[0]).tolist()
-
-    @property
-    def along(self) -> float:
-        """Progress: arc length of the current match from the route's start [m]."""
-        return self._along[self.idx]
-
-    def _advance(self, x: float, y: float) -> None:
-        i = self.line.nearest((x, y), self.idx, self.window)
-        self.idx = i
-        self.open = self.s[-1] - self.s[i] <= END_WINDOW
-
-    def reached(self, x: float, y: float) -> bool:
-        self.count += 1
-        if self.count >= self.stride:
-            self.count = 0
-            self._advance(x, y)
-        if not self.open:
-            return False
-        dx, dy = x - self.ex, y - self.ey
-        along = dx * self.tx + dy * self.ty
-        lateral = -dx * self.ty + dy * self.tx
-        return along >= 0.0 and abs(lateral) <= END_LATERAL
-
-
-class _ProgressChecker:
-    """Nav2's progress checker (``nav2_controller::SimpleProgressChecker``), along the route:
-    the robot must advance ``distance`` metres of route arc length within every ``window``
-    seconds, or it is stuck. Progress is the end gate's forward-only match on the route
-    (:class:`_EndGate`), so driving in circles or away from the route is no progress."""
-
-    def __init__(self, window: float | None, distance: float) -> None:
-        self.window = math.inf if window is None else float(window)
-        self.distance = float(distance)
-        self.t_ref = 0.0  # when the robot last made progress [s]
-        self.s_ref = 0.0  # ... and where it was along the route then [m]
-
-    def stalled(self, t: float, s: float) -> float:
-        """Seconds without progress at time ``t`` [s] with the robot at arc length ``s`` [m]
-        if that is at least the window, else 0."""
-        if s >= self.s_ref + self.distance:
-            self.t_ref, self.s_ref = t, s
-            return 0.0
-        waited = t - self.t_ref
-        return waited if waited >= self.window - 1e-9 else 0.0
-
-
-def _stuck_reason(waited: float, checker: _ProgressChecker, truth: TrueState, gate: _EndGate, action: Action, motor: float, mode) -> str:
-    """``stuck: …`` — where (x, y, arc length), in which mode, commanding what."""
-    s, total = gate.along, gate.s[-1] - gate.s[0]
-    where = f"at x = {truth.x:.2f} m, y = {truth.y:.2f} m, {s:.1f} m of the route's {total:.1f} m"
-    said = f"mode '{mode}', " if mode is not None else ""
-    cmd = f"commanding motor {motor:+.2f}, steer {math.degrees(action.steer):+.1f}°"
-    v_target = action.info.get("v_target") if action.info else None
-    if isinstance(v_target, (int, float)) and math.isfinite(v_target):
-        cmd += f", v_target {v_target:.2f} m/s"
-    return (
-        f"stuck: less than {checker.distance:g} m of progress along the route in {waited:.1f} s "
-        f"(sim.stuck_time) {where}, {said}{cmd}; speed {truth.vx:.2f} m/s"
-    )
 
 
 class _EpisodeLog:
@@ -325,42 +230,6 @@ class _Simulation:
         self.truth = self.world.step(motor, steer, dt)
 
 
-def _nan_state(truth: TrueState) -> bool:
-    return truth.x != truth.x or truth.y != truth.y  # NaN: the physics blew up
-
-
-def _is_terminated(action: Action, truth: TrueState, gate: _EndGate) -> str:
-    """The task ended: the reason, else "". ``truth`` is the state after the tick's physics step."""
-    if action.done:  # the controller finished its route or stopped safely (no physics step then)
-        return action.stop_reason or "controller done"
-    if gate.reached(truth.x, truth.y):  # False for a NaN state (its comparisons are false)
-        return ROUTE_END
-    return ""
-
-
-def _is_truncated(
-    truth: TrueState, k: int, max_ticks: int, dt: float, progress: _ProgressChecker, gate: _EndGate,
-    action: Action, motor: float, controller=None,
-) -> str:
-    """Cut short from outside the task after tick ``k`` (period ``dt`` [s]): the reason, else ""."""
-    if _nan_state(truth):
-        return "state not finite"
-    waited = progress.stalled((k + 1) * dt, gate.along)
-    if waited:
-        return _stuck_reason(waited, progress, truth, gate, action, motor, _mode(controller, action))
-    if k + 1 >= max_ticks:
-        return MAX_TIME
-    return ""
-
-
-def _mode(controller, action: Action):
-    """The controller's mode for a message: its ``mode`` name if it has one, else ``info['mode']``."""
-    mode = getattr(controller, "mode", None)
-    if isinstance(mode, str):
-        return mode
-    return action.info.get("mode") if action.info else None
-
-
 class Episode:
     """One episode's live parts, stepped one control tick at a time from outside.
 
@@ -399,7 +268,7 @@ class Episode:
             camera = _default_camera(scenario, fld, derive_seed(seed, "camera"))
         self.camera = camera
         self.k = 0  # ticks applied so far
-        self.stop_reason, self.terminated = MAX_TIME, False  # _is_truncated says so on the last tick at the latest
+        self.stop_reason, self.terminated = MAX_TIME, False  # is_truncated says so on the last tick at the latest
         self.t_end = 0.0  # time of the last finite state [s]
 
     def context(self, waypoints=None) -> EpisodeContext:
@@ -417,8 +286,8 @@ class Episode:
         route = self.route
         x0, y0 = float(route.xy[0, 0]), float(route.xy[0, 1])
         self.sim = _Simulation(self.world, self.sensors, self.camera, self.world.reset(pose=(x0, y0, float(route.yaw[0])), speed=0.0))
-        self.gate = _EndGate(route)
-        self.progress = _ProgressChecker(self.scenario.sim.stuck_time, self.scenario.sim.stuck_distance)
+        self.gate = EndGate(route)
+        self.progress = ProgressChecker(self.scenario.sim.stuck_time, self.scenario.sim.stuck_distance)
         self.record = _EpisodeLog()
         self.speed_loop = SpeedLoop(self.scenario, self.dt)  # used only by actions that give a target speed
 
@@ -439,12 +308,12 @@ class Episode:
         self.record.tick(obs, action, motor, self.world.crop_contacts)
         if not action.done:
             sim.advance(motor, action.steer, dt)
-        done = _is_terminated(action, sim.truth, self.gate)
-        cut = "" if done else _is_truncated(sim.truth, k, self.max_ticks, dt, self.progress, self.gate, action, motor, controller)
+        done = is_terminated(action, sim.truth, self.gate)
+        cut = "" if done else is_truncated(sim.truth, k, self.max_ticks, dt, self.progress, self.gate, action, motor, controller)
         self.k = k + 1
         if done or cut:
             self.stop_reason, self.terminated = done or cut, bool(done)
-            self.t_end = k * dt if action.done or _nan_state(sim.truth) else (k + 1) * dt
+            self.t_end = k * dt if action.done or nan_state(sim.truth) else (k + 1) * dt
         return done, cut
 
 

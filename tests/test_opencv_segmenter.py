@@ -36,3 +36,35 @@ def test_backend_key_is_validated():
     assert PerceptionConfig().backend == "opencv"
     with pytest.raises(ConfigError, match="backend"):
         validate(PerceptionConfig, {"backend": "tensorrt"}, "perception")
+
+
+def test_opencv_backend_matches_torch_with_downsample(views, tmp_path):
+    """A downsample-2 U-Net (area pooling in, bilinear logits out) on cv2.dnn, ONNX Runtime and
+    torch: the same full-resolution probabilities, not the downsample-1 net's."""
+    torch = pytest.importorskip("torch")
+    from optnav.perception.opencv_segmenter import OpenCVSegmenter
+    from optnav.perception.unet import Segmenter, UNet, save_checkpoint
+
+    torch.manual_seed(3)
+    m = UNet(depth=4, width=4, downsample=2).train()
+    for bn in m.modules():
+        if isinstance(bn, torch.nn.BatchNorm2d):
+            bn.momentum = None  # running statistics = this batch's, so the logits are not flat
+    with torch.no_grad():
+        m(torch.from_numpy(views.transpose(0, 3, 1, 2).astype(np.float32) / 255))
+        m.head.weight.mul_(5.0)
+    p = tmp_path / "ds2.pt"
+    save_checkpoint(p, m.eval(), {"input_size": [96, 128], "view": "birdseye"})
+    cv_seg, pt_seg = OpenCVSegmenter(p), Segmenter(p, backend="torch")
+    assert cv_seg.model.downsample == 2
+    pt, pc = pt_seg.predict(views), cv_seg.predict(views)
+    assert pc.shape == pt.shape == (3, 128, 96)
+    assert pt.max() - pt.min() > 0.3  # probabilities that vary over the view
+    np.testing.assert_allclose(pc, pt, atol=1e-4)
+    np.testing.assert_allclose(cv_seg.predict(views[2]), pt[2], atol=1e-4)
+    if __import__("importlib").util.find_spec("onnxruntime"):
+        np.testing.assert_allclose(Segmenter(p, backend="onnx").predict(views), pt, atol=1e-4)
+    full = UNet(depth=4, width=4).eval()
+    full.load_state_dict(m.state_dict())
+    save_checkpoint(tmp_path / "ds1.pt", full, {"input_size": [96, 128], "view": "birdseye"})
+    assert np.abs(OpenCVSegmenter(tmp_path / "ds1.pt").predict(views) - pc).max() > 0.05  # the downsample matters

@@ -142,3 +142,110 @@ def test_onnx_backend_matches_torch(tmp_path, block):
     np.testing.assert_allclose(ort.predict(imgs[0]), ref.predict(imgs[0]), atol=1e-5)
     with pytest.raises(ValueError, match="backend"):
         Segmenter(p, backend="tensorrt")
+
+
+def _moved_bn(model, shape):
+    """``model`` with its BN running statistics moved off their defaults, in eval mode, and its
+    head scaled up so the logits vary over several units (a random net's are nearly flat)."""
+    model.train()
+    for bn in model.modules():
+        if isinstance(bn, torch.nn.BatchNorm2d):
+            bn.momentum = None  # running statistics = this one batch's
+    with torch.no_grad():
+        model(_structured(4, *shape, 99))
+        model.head.weight.mul_(5.0)
+    return model.eval()
+
+
+def _structured(n, h, w, seed):
+    """(n, 3, h, w) in [0, 1]: smooth blobs plus a sharp vertical edge at an odd column (sub-block detail)."""
+    g = torch.Generator().manual_seed(seed)
+    x = torch.nn.functional.interpolate(torch.rand(n, 3, h // 8, w // 8, generator=g), size=(h, w), mode="bilinear")
+    x[..., : w // 3 + 1] *= 0.3
+    return x
+
+
+def test_downsample_runs_the_unet_on_the_area_pooled_image_and_upsamples_bilinearly():
+    """downsample 2 = the same weights at downsample 1 on the 2×2-area-pooled image, logits resized
+    by OpenCV's bilinear (half-pixel centres): an independent reference that a shifted, nearest or
+    align_corners=True up-sampling, or an ignored downsample, does not meet."""
+    import cv2
+
+    torch.manual_seed(1)
+    m = _moved_bn(UNet(depth=2, width=4, downsample=2), (32, 48))
+    inner = UNet(depth=2, width=4).eval()
+    inner.load_state_dict(m.state_dict())
+    x = _structured(2, 32, 48, 0)
+    with torch.inference_mode():
+        out = m(x)[:, 0].numpy()
+        low = inner(torch.nn.functional.avg_pool2d(x, 2))[:, 0].numpy()
+        full = inner(x)[:, 0].numpy()
+    assert out.shape == (2, 32, 48) and low.shape == (2, 16, 24)
+    assert out.max() - out.min() > 3.0  # logits that vary: the checks below mean something
+    ref = np.stack([cv2.resize(a, (48, 32), interpolation=cv2.INTER_LINEAR) for a in low])
+    np.testing.assert_allclose(out, ref, atol=1e-4)
+    assert np.abs(out - full).max() > 0.3  # not the full-resolution net
+    for axis in (1, 2):  # a one-pixel shift either way is seen
+        assert np.abs(out - np.roll(ref, 1, axis=axis))[:, 1:, 1:].max() > 0.1
+    nearest = np.repeat(np.repeat(low, 2, axis=1), 2, axis=2)
+    assert np.abs(out - nearest).max() > 0.1
+    with pytest.raises(ValueError, match="divisible by 8"):
+        m(torch.zeros(1, 3, 36, 48))  # 36 is a multiple of 2^depth = 4, not of 2 x 4
+    for bad in (0, 9, 1.5, True):
+        with pytest.raises(ValueError, match="downsample"):
+            UNet(depth=2, width=4, downsample=bad)
+
+
+def test_downsample_checkpoint_round_trip_and_default(tmp_path):
+    torch.manual_seed(2)
+    m = _moved_bn(UNet(depth=2, width=4, downsample=2), (32, 48))
+    p = tmp_path / "ds2.pt"
+    save_checkpoint(p, m, {"input_size": [48, 32], "view": "birdseye"})
+    m2, meta = load_checkpoint(p)
+    assert m2.downsample == 2 and meta["downsample"] == 2
+    x = torch.rand(1, 3, 32, 48)
+    with torch.inference_mode():
+        assert torch.allclose(m(x), m2(x), atol=5e-2)  # float16 storage
+    assert load_checkpoint(_save_plain(tmp_path))[0].downsample == 1  # no key: full resolution
+    ck = torch.load(p, weights_only=True)
+    ck["downsample"] = 0
+    torch.save(ck, tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match="downsample = 0"):
+        load_checkpoint(tmp_path / "bad.pt")
+
+
+def _save_plain(tmp_path):
+    old = UNet(depth=2, width=4)
+    ck = {"format": "optnav-unet-1", "depth": 2, "width": 4, "state": old.state_dict(), "meta": {}}
+    torch.save(ck, tmp_path / "plain.pt")
+    return tmp_path / "plain.pt"
+
+
+@pytest.mark.parametrize("downsample", [1, 2])
+def test_onnx_backend_matches_torch_with_downsample(tmp_path, downsample):
+    pytest.importorskip("onnxruntime")
+    torch.manual_seed(3)
+    m = _moved_bn(UNet(depth=2, width=4, downsample=downsample), (32, 48))
+    p = tmp_path / "w.pt"
+    save_checkpoint(p, m, {"input_size": [48, 32], "view": "birdseye"})
+    imgs = (_structured(3, 32, 48, 1).permute(0, 2, 3, 1).numpy() * 255).astype(np.uint8)
+    ref, ort = Segmenter(p, backend="torch"), Segmenter(p, backend="onnx")
+    assert ref.model.downsample == ort.model.downsample == downsample
+    pt, po = ref.predict(imgs), ort.predict(imgs)
+    assert po.shape == (3, 32, 48) and pt.min() < 0.2 and pt.max() > 0.8  # probabilities that vary
+    np.testing.assert_allclose(po, pt, atol=1e-4)
+    np.testing.assert_allclose(ort.predict(imgs[1]), pt[1], atol=1e-4)
+
+
+def test_train_downsample_records_it_and_checks_the_size(tmp_path):
+    from optnav.perception.train import train
+
+    data = _bev_samples(4, "train", 200)
+    out = tmp_path / "ds.pt"
+    res = train(data, data, out, depth=2, width=4, downsample=2, epochs=1, batch=4, threads=1, progress=False)
+    m, meta = load_checkpoint(out)
+    assert m.downsample == 2 and meta["downsample"] == 2 and meta["input_size"] == [96, 128]
+    assert len(res["history"]) == 1
+    with pytest.raises(ValueError, match="96x128 px: .* multiples of downsample x 2\\^depth = 128"):
+        train(data, data, tmp_path / "no.pt", depth=4, width=4, downsample=8, epochs=1, progress=False)
+    assert not (tmp_path / "no.pt").exists()

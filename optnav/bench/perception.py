@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "frames_with_path": int(ok),
         "camera": f"{cam.width}x{cam.height}",
         "network_input": "x".join(map(str, pipe.segmenter.input_size)),
-        "unet": f"depth {pipe.segmenter.model.depth}, width {pipe.segmenter.model.width}, block {pipe.segmenter.model.block}",
+        "unet": f"depth {pipe.segmenter.model.depth}, width {pipe.segmenter.model.width}, block {pipe.segmenter.model.block}, downsample {pipe.segmenter.model.downsample}",
         "backend": args.backend,
         **compare,
         "torch_threads": torch.get_num_threads(),

@@ -1,7 +1,7 @@
 """``optnav perception {dataset, train, eval}``.
 
     optnav perception dataset --out DIR --n N [--split train|heldout|all] [--seed S]
-    optnav perception train --data DIR --val DIR --out W.pt [--depth 3 --width 8 ...]
+    optnav perception train --data DIR --val DIR --out W.pt [--depth 3 --width 8 --downsample 1 ...]
     optnav perception train --dataset crdld [--data-root DIR] --out W.pt
     optnav perception eval [DIR] [--dataset synthetic|crdld] [--data-root DIR] [--weights W.pt] [--json]
     optnav perception segment IMAGE... --out DIR [--weights W.pt]
@@ -21,6 +21,8 @@ from pathlib import Path
 from optnav.config import ConfigError, bounded
 
 from optnav.perception.config import CHECKPOINTS, DEFAULT_WEIGHTS, crdld_root
+
+MAX_DOWNSAMPLE = 8  # optnav.perception.unet.MAX_DOWNSAMPLE, not imported: that module imports torch
 
 log = logging.getLogger(__name__)
 
@@ -82,16 +84,16 @@ def cmd_train(args) -> int:
     check_out_file(args.out, "--out")
     if args.history:
         check_out_file(args.history, "--history")
-    m = 2**args.depth
+    m = args.downsample * 2**args.depth
     if args.dataset == "crdld" and (args.size[0] % m or args.size[1] % m):
-        raise ConfigError(f"--size {args.size[0]}x{args.size[1]}: width and height must be multiples of 2^--depth = {m}")
+        raise ConfigError(f"--size {args.size[0]}x{args.size[1]}: width and height must be multiples of --downsample x 2^--depth = {m}")
     from optnav.perception.train import train
 
     check_checkpoint_out(Path(args.out), args.force)  # before any data is read
     try:
         tr, va = _load_sets(args)
         meta = {"dataset": args.dataset, "command": "optnav perception " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else ""}
-        res = train(tr, va, Path(args.out), depth=args.depth, width=args.width, block=args.block, epochs=args.epochs, batch=args.batch,
+        res = train(tr, va, Path(args.out), depth=args.depth, width=args.width, block=args.block, downsample=args.downsample, epochs=args.epochs, batch=args.batch,
                     lr=args.lr, patience=args.patience, seed=args.seed, threads=args.threads,
                     max_minutes=args.max_minutes, progress=not args.quiet and log.isEnabledFor(logging.INFO), meta=meta)
     except ValueError as exc:
@@ -300,6 +302,8 @@ def register(subparsers) -> None:
     t.add_argument("--width", type=bounded(int, ge=1, le=256), default=8, help="channels of the first stage (1 to 256)")
     t.add_argument("--block", default="double", choices=["double", "dsres"],
                    help="U-Net block: double (conv3x3 x2) or dsres (residual depthwise-separable)")
+    t.add_argument("--downsample", type=bounded(int, ge=1, le=MAX_DOWNSAMPLE), default=1,
+                   help=f"run the U-Net at 1/N of the input resolution (area pooling in, bilinear logits out; 1 to {MAX_DOWNSAMPLE}, default 1)")
     t.add_argument("--epochs", type=bounded(int, ge=1, le=10_000), default=30)
     t.add_argument("--batch", type=bounded(int, ge=1, le=4096), default=16)
     t.add_argument("--lr", type=bounded(float, gt=0.0, le=1.0), default=3e-3, help="peak learning rate (> 0, ≤ 1)")

@@ -42,6 +42,7 @@ def train(
     depth: int = 3,
     width: int = 8,
     block: str = "double",
+    downsample: int = 1,
     epochs: int = 30,
     batch: int = 16,
     lr: float = 3e-3,
@@ -52,14 +53,20 @@ def train(
     progress: bool = True,
     meta: dict | None = None,
 ) -> dict:
-    """Train a U-Net, keep the best validation-IoU epoch in ``out`` (checkpoint file). Returns history."""
+    """Train a U-Net, keep the best validation-IoU epoch in ``out`` (checkpoint file). Returns history.
+
+    ``downsample`` = d: the network pools its input by d inside and up-samples its logits back
+    (:class:`optnav.perception.unet.UNet`), so images, masks and the loss stay at full resolution."""
     from tqdm import tqdm
 
     torch.set_num_threads(threads)
     torch.manual_seed(seed)
     g = torch.Generator().manual_seed(seed)
     h, w = train_set.images.shape[1:3]
-    model = UNet(depth, width, block=block)
+    model = UNet(depth, width, block=block, downsample=downsample)
+    m = downsample * 2**depth
+    if h % m or w % m:  # before an epoch is spent
+        raise ValueError(f"images are {w}x{h} px: width and height must be multiples of downsample x 2^depth = {m}")
     aug = make_augment(train_set.view, seed)
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
     steps = epochs * int(np.ceil(len(train_set) / batch))
@@ -88,7 +95,7 @@ def train(
         if val["iou"] > best:
             best, best_epoch, bad = val["iou"], ep, 0
             info = dict(meta or {}, input_size=[int(w), int(h)], view=train_set.view, val_iou=val["iou"],
-                        val_f1=val["f1"], epoch=ep, seed=seed, depth=depth, width=width, block=block,
+                        val_f1=val["f1"], epoch=ep, seed=seed, depth=depth, width=width, block=block, downsample=downsample,
                         val_images=len(val_set), train_images=len(train_set))
             save_checkpoint(out, model, info)
         else:

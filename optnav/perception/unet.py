@@ -3,7 +3,14 @@
 Encoder: ``depth`` stages of a block + 2×2 max-pool, channels ``width · 2^k``; decoder:
 bilinear up-sampling (as in the paper's FCN), concatenation with the skip, the same block; a
 1×1 conv gives one logit per pixel (path vs not). Input (N, 3, H, W) float in [0, 1]; H and W
-must be divisible by 2^depth.
+must be divisible by downsample · 2^depth.
+
+``downsample`` = d > 1 runs the U-Net at 1/d of the input resolution: the input is reduced by
+d×d average pooling (area) inside the network, and the logits are up-sampled bilinearly
+(``align_corners=False``, the pooling's pixel-centre convention) back to (H, W). The caller
+still gives and gets full-resolution images (the pipeline's Canny and boundary fits see
+interpolated, sub-pixel boundaries), at ≈ 1/d² of the convolutions' cost. d = 1 is the plain
+U-Net (checkpoints without the key).
 
 Blocks: ``"double"`` — (conv3×3-BN-ReLU)×2, the original U-Net (Ronneberger et al. 2015);
 ``"dsres"`` — a residual block of two depthwise-separable 3×3 convs (MobileNet, Howard et al.
@@ -55,10 +62,11 @@ def _stem(cin: int, cout: int) -> nn.Sequential:
 
 
 BLOCKS = ("double", "dsres")
+MAX_DOWNSAMPLE = 8
 
 
 class UNet(nn.Module):
-    def __init__(self, depth: int = 3, width: int = 8, in_channels: int = 3, block: str = "double"):
+    def __init__(self, depth: int = 3, width: int = 8, in_channels: int = 3, block: str = "double", downsample: int = 1):
         super().__init__()
         if not 1 <= depth <= 6:
             raise ValueError(f"U-Net depth = {depth}: allowed 1..6")
@@ -66,7 +74,9 @@ class UNet(nn.Module):
             raise ValueError(f"U-Net width = {width}: allowed 1..256")
         if block not in BLOCKS:
             raise ValueError(f"U-Net block = {block!r}: allowed {', '.join(BLOCKS)}")
-        self.depth, self.width, self.block = depth, width, block
+        if isinstance(downsample, bool) or not isinstance(downsample, int) or not 1 <= downsample <= MAX_DOWNSAMPLE:
+            raise ValueError(f"U-Net downsample = {downsample!r}: allowed integers 1..{MAX_DOWNSAMPLE}")
+        self.depth, self.width, self.block, self.downsample = depth, width, block, downsample
         ch = [width * 2**k for k in range(depth + 1)]
         blk, first = (_block, _block) if block == "double" else (SepResBlock, _stem)
         self.enc = nn.ModuleList([first(in_channels, ch[0])] + [blk(ch[k], ch[k + 1]) for k in range(depth)])
@@ -74,9 +84,14 @@ class UNet(nn.Module):
         self.head = nn.Conv2d(ch[0], 1, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        m = 2**self.depth
+        """(N, 3, H, W) in [0, 1] → (N, 1, H, W) logits (full input resolution for any downsample)."""
+        m = self.downsample * 2**self.depth
         if x.shape[-1] % m or x.shape[-2] % m:
             raise ValueError(f"U-Net input {tuple(x.shape[-2:])}: height and width must be divisible by {m}")
+        d = self.downsample
+        full = x.shape[-2:]
+        if d > 1:
+            x = F.avg_pool2d(x, d)  # area reduction: low-res pixel i is the mean of input pixels d·i .. d·i + d - 1
         skips = []
         for k, enc in enumerate(self.enc):
             x = enc(x if k == 0 else F.max_pool2d(x, 2))
@@ -86,7 +101,10 @@ class UNet(nn.Module):
             s = skips.pop()
             x = F.interpolate(x, size=s.shape[-2:], mode="bilinear", align_corners=False)
             x = dec(torch.cat([x, s], dim=1))
-        return self.head(x)
+        x = self.head(x)
+        if d > 1:  # align_corners=False maps low-res pixel centres to d·i + (d - 1)/2: where the pooling put them
+            x = F.interpolate(x, size=full, mode="bilinear", align_corners=False)
+        return x
 
 
 def to_tensor(images: np.ndarray) -> torch.Tensor:
@@ -108,7 +126,7 @@ def save_checkpoint(path: Path, model: UNet, meta: dict) -> None:
     state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
     with atomic_path(path) as tmp:
         torch.save({"format": "optnav-unet-1", "depth": model.depth, "width": model.width, "block": model.block,
-                    "state": state, "meta": meta}, tmp)
+                    "downsample": model.downsample, "state": state, "meta": dict(meta, downsample=model.downsample)}, tmp)
 
 
 def load_checkpoint(path: str | Path) -> tuple[UNet, dict]:
@@ -132,7 +150,10 @@ def load_checkpoint(path: str | Path) -> tuple[UNet, dict]:
     block = ck.get("block", "double")  # checkpoints written before the block choice are "double"
     if block not in BLOCKS:
         raise ValueError(f"weights file '{p}': block = {block!r} is not one of {', '.join(BLOCKS)}")
-    model = UNet(ck["depth"], ck["width"], block=block)
+    ds = ck.get("downsample", 1)  # checkpoints written before the downsample option run at full resolution
+    if isinstance(ds, bool) or not isinstance(ds, int) or not 1 <= ds <= MAX_DOWNSAMPLE:
+        raise ValueError(f"weights file '{p}': downsample = {ds!r} must be an integer 1..{MAX_DOWNSAMPLE}")
+    model = UNet(ck["depth"], ck["width"], block=block, downsample=ds)
     try:
         model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ck["state"].items()})
     except (RuntimeError, AttributeError) as exc:

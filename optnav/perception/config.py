@@ -54,6 +54,7 @@ class PerceptionConfig(Section):
     error_model: str = Field("", description="error-model: fitted parameters JSON ('' = the shipped perception/error_model_crdld.json)")
     error_model_tau: float = Field(1.6, gt=0.0, le=600.0, description="error-model: persistence (OU time constant) of the offset / heading errors [s]; an assumption: half the 3.2 s the robot takes to cross the 2.56 m bird's-eye view at 0.8 m/s")
     error_model_no_path_tau: float = Field(1.6, gt=0.0, le=600.0, description="error-model: mean length of a no-path episode [s] (same assumption)")
+    error_model_scale: float = Field(1.0, ge=0.0, le=10.0, description="error-model: how many times the fitted network's errors the camera makes (s); every offset and heading draw and the no-path rate are multiplied by s: 1 = the fitted network (CRDLD checkpoint), 0 = exactly the oracle, 0.5 = a network half as wrong on every frame")
 
     @field_validator("error_model")
     @classmethod

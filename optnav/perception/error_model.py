@@ -19,7 +19,14 @@ Where the numbers come from (the fitted JSON, :data:`DEFAULT_MODEL`; refit it wi
   on the ground (a shadow, a weed patch) lasts while it is in the bird's-eye view, whose
   2.56 m depth the robot crosses in 3.2 s at the paper's 0.8 m/s — on average half of that;
 * **no path**: a two-state Markov chain with the evaluation's no-path rate as its stationary
-  share and mean episode length ``perception.error_model_no_path_tau`` (same assumption).
+  share and mean episode length ``perception.error_model_no_path_tau`` (same assumption);
+* **scale** s = ``perception.error_model_scale`` (default 1, the fitted network): every offset
+  and heading draw is multiplied by s, and so is the no-path rate (min(s·p, 1)). s is "a network
+  s times as wrong as the fitted one on every frame" — same tails' shape, same persistence, same
+  draws (common random numbers across s). The no-path rate is scaled too, not kept: a no-path
+  frame is the same network's largest error (a mask too broken for two boundaries), it shrinks
+  with the others (an assumption, the simplest one), and s = 0 is then exactly the oracle (no
+  perturbation, no no-path episode; the draws are still made, so the stream does not depend on s).
 
 Every frame draws 2 normals and 1 uniform from one stream seeded by the scenario seed, so
 the sequence does not depend on the outcomes.
@@ -59,13 +66,16 @@ def load_model(path: str = "") -> dict:
 class ErrorProcess:
     """The time-correlated (offset [m], heading [rad], no-path) sequence of the model."""
 
-    def __init__(self, params: dict, tau: float, no_path_tau: float, seed: int = 0) -> None:
+    def __init__(self, params: dict, tau: float, no_path_tau: float, seed: int = 0, scale: float = 1.0) -> None:
+        if not (math.isfinite(scale) and scale >= 0.0):
+            raise ValueError(f"error-model scale = {scale}: must be a finite number >= 0")
         self.levels = np.asarray(params["levels"], float)
         self.q_off = np.asarray(params["offset_m_quantiles"], float)
         self.q_head = np.asarray(params["heading_rad_quantiles"], float)
         rho = float(np.clip(params["copula_correlation"], -0.999, 0.999))
         self.chol = np.linalg.cholesky(np.array([[1.0, rho], [rho, 1.0]]))
-        self.p_np = float(params["no_path_rate"])
+        self.scale = float(scale)
+        self.p_np = min(1.0, self.scale * float(params["no_path_rate"]))
         self.tau, self.no_path_tau = float(tau), float(no_path_tau)
         self.rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xE1313]))
         self.z: np.ndarray | None = None
@@ -89,12 +99,16 @@ class ErrorProcess:
             self.blind = (u >= leave) if self.blind else (u < enter)
         self.t = t
         c = ndtr(self.z)
-        return float(np.interp(c[0], self.levels, self.q_off)), float(np.interp(c[1], self.levels, self.q_head)), self.blind
+        off = self.scale * float(np.interp(c[0], self.levels, self.q_off))
+        head = self.scale * float(np.interp(c[1], self.levels, self.q_head))
+        return off, head, self.blind
 
 
 def perturbed(res: PerceptionResult, offset: float, heading: float, pivot_x: float = 0.0) -> PerceptionResult:
     """``res`` with every point turned by ``heading`` [rad] about (``pivot_x``, 0) [m, robot
-    frame] and moved ``offset`` [m] to the left."""
+    frame] and moved ``offset`` [m] to the left; ``res`` itself when both are 0 (bit-exact)."""
+    if offset == 0.0 and heading == 0.0:
+        return res
     c, s = math.cos(heading), math.sin(heading)
 
     def move(p: np.ndarray) -> np.ndarray:
@@ -120,7 +134,8 @@ class ErrorModelPerception:
         self.cfg = self.to_path.cfg
         self.params = load_model(self.cfg.error_model)
         self.pivot_x = float(self.params.get("pivot_x_m", 0.0))
-        self.process_ = ErrorProcess(self.params, self.cfg.error_model_tau, self.cfg.error_model_no_path_tau, seed)
+        self.process_ = ErrorProcess(self.params, self.cfg.error_model_tau, self.cfg.error_model_no_path_tau, seed,
+                                     scale=self.cfg.error_model_scale)
 
     @classmethod
     def from_scenario(cls, scenario) -> "ErrorModelPerception":
@@ -141,11 +156,12 @@ class ErrorModelPerception:
 
 
 def model_statistics(params: dict, tau: float, no_path_tau: float, rate_hz: float = 10.0, seconds: float = 20_000.0,
-                     seed: int = 0) -> dict:
+                     seed: int = 0, scale: float = 1.0) -> dict:
     """Statistics of the model's own sequence (``seconds`` of frames at ``rate_hz``), in the
     terms of ``real_ground_statistics``: |offset| [m] and |heading| [deg] mean / median / p90,
-    the no-path rate, and the lag correlation of the offset one τ apart (e⁻¹ for an OU latent)."""
-    proc = ErrorProcess(params, tau, no_path_tau, seed)
+    the no-path rate, and the lag correlation of the offset one τ apart (e⁻¹ for an OU latent);
+    ``scale``: the model at ``perception.error_model_scale``."""
+    proc = ErrorProcess(params, tau, no_path_tau, seed, scale=scale)
     n = int(seconds * rate_hz)
     out = np.array([proc.step(k / rate_hz) for k in range(n)])
     off, head, blind = out[:, 0], out[:, 1], out[:, 2] > 0.5

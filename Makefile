@@ -21,7 +21,7 @@ demo: $(STAMP)
 	@# The paper's main result: GPS global path + shipped U-Net + DWA over the full route.
 	@# One trial by default (a few minutes); `make demo TRIALS=4` for the paper's four.
 	@# --force: a second `make demo` replaces the first (kept until the new run has finished)
-	$(BIN)/optnav run paper-hybrid --out $(OUT) --force --set experiment.trials=$(TRIALS)
+	$(BIN)/optnav run paper-hybrid --out $(OUT) --force --set experiment.trials=$(TRIALS) --set perception.mode=unet
 
 test: $(STAMP)
 	@# the layer contract first (pyproject.toml [tool.importlinter]): a wrong-way import fails fast

@@ -162,6 +162,8 @@ class RowFieldEnv(gym.Env):
         self.sensors = SensorHold(sc, ep.field.geo)
         self.localizer = make_localizer(sc) if self.use_estimate else None
         self.perceive = make_perception(sc) if self.use_perception else None
+        if self.perceive is not None:  # each episode its own perception error stream, as the navigators'
+            self.perceive.reset(ep.context().seed)
         self._est_hint: int | None = None
         self._view: TopView | None = None
         cam = sc.camera

@@ -103,22 +103,46 @@ def carry(points: np.ndarray, pose_then: np.ndarray, pose_now: np.ndarray) -> np
 # ------------------------------------------------------------------ vision
 
 
-def make_perception(scenario) -> Any:
-    """Callable CameraFrame → PerceptionResult for ``scenario.perception.mode`` ('unet', 'oracle' or 'error-model')."""
-    mode = scenario.perception.mode
-    if mode == "error-model":
-        from optnav.perception.error_model import ErrorModelPerception
+class Perception:
+    """CameraFrame → PerceptionResult for ``scenario.perception.mode`` ('unet', 'oracle' or
+    'error-model'), built once per controller; :meth:`reset` gives each episode its own random
+    stream (the oracle's faults, the error model's residual sequence), drawn from the episode's
+    seed, so the trials of an experiment do not share one perception error sequence."""
 
-        return ErrorModelPerception.from_scenario(scenario).process
-    if mode == "oracle":
-        from optnav.perception.oracle import OraclePerception
+    def __init__(self, scenario) -> None:
+        mode = scenario.perception.mode
+        if mode == "error-model":
+            from optnav.perception.error_model import ErrorModelPerception
 
-        p = OraclePerception.from_scenario(scenario)
-        return p.process
-    from optnav.perception.pipeline import PathPerception
+            self.impl: Any = ErrorModelPerception.from_scenario(scenario)
+            self._fn = self.impl.process
+        elif mode == "oracle":
+            from optnav.perception.oracle import OraclePerception
 
-    p = PathPerception.from_scenario(scenario)
-    return lambda frame: p.process(frame.image)
+            self.impl = OraclePerception.from_scenario(scenario)
+            self._fn = self.impl.process
+        else:
+            from optnav.perception.pipeline import PathPerception
+
+            self.impl = PathPerception.from_scenario(scenario)
+            self._fn = lambda frame: self.impl.process(frame.image)
+
+    def __call__(self, frame) -> Any:
+        return self._fn(frame)
+
+    def reset(self, seed: int) -> None:
+        """Restart the random stream from ``seed`` (an episode's controller seed; the U-Net has none)."""
+        reseed = getattr(self.impl, "reseed", None)
+        if reseed is not None:
+            reseed(int(np.random.SeedSequence([int(seed), PERCEPTION_STREAM]).generate_state(1)[0]))
+
+
+PERCEPTION_STREAM = 5  # tag of the perception stream derived from a controller seed
+
+
+def make_perception(scenario) -> Perception:
+    """The scenario's :class:`Perception` (call it on a CameraFrame; ``reset(seed)`` per episode)."""
+    return Perception(scenario)
 
 
 @dataclass(frozen=True)

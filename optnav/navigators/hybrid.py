@@ -79,7 +79,7 @@ class HybridNavigator:
         self.scenario = scenario
         self.cfg: HybridConfig = scenario.hybrid
         self.gps = GPSNavigator(scenario)
-        self.perceive = make_perception(scenario)
+        self.perception = self.perceive = make_perception(scenario)  # perceive: the frame → result step (a bench may wrap it)
         self.step_dwa = DWAStep(scenario)
         self.step_dwa.warm_up()
         self.goal_distance = float(scenario.perception.goal_distance)
@@ -92,6 +92,7 @@ class HybridNavigator:
 
     def reset(self, ctx: EpisodeContext) -> None:
         self.gps.reset(ctx)
+        self.perception.reset(ctx.seed)  # each episode its own perception error stream
         self.dt = ctx.dt
         self.pid = speed_pid(self.scenario.pid, ctx.dt)
         self.memory = PathMemory(self.memory_s)

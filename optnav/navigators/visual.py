@@ -52,12 +52,13 @@ class VisualNavigator:
     def __init__(self, scenario) -> None:
         self.scenario = scenario
         self.cfg: VisualNavConfig = scenario.visual
-        self.perceive = make_perception(scenario)
+        self.perception = self.perceive = make_perception(scenario)  # perceive: the frame → result step (a bench may wrap it)
         self.step_dwa = DWAStep(scenario)
         self.step_dwa.warm_up()
 
     def reset(self, ctx: EpisodeContext) -> None:
         self.dt = ctx.dt
+        self.perception.reset(ctx.seed)  # each episode its own perception error stream
         self.localizer = make_localizer(self.scenario)
         self.pid = speed_pid(self.scenario.pid, ctx.dt)
         self.memory = PathMemory(self.cfg.memory)

@@ -122,6 +122,10 @@ class ErrorModelPerception:
         self.pivot_x = float(self.params.get("pivot_x_m", 0.0))
         self.process_ = ErrorProcess(self.params, self.cfg.error_model_tau, self.cfg.error_model_no_path_tau, seed)
 
+    def reseed(self, seed: int) -> None:
+        """Start the error sequence afresh from ``seed`` (one per episode)."""
+        self.process_ = ErrorProcess(self.params, self.cfg.error_model_tau, self.cfg.error_model_no_path_tau, seed)
+
     @classmethod
     def from_scenario(cls, scenario) -> "ErrorModelPerception":
         return cls(scenario.camera, scenario.perception, seed=scenario.seed)

@@ -21,6 +21,10 @@ class OraclePerception:
         self.cfg = self.to_path.cfg
         self.rng = np.random.default_rng(seed)
 
+    def reseed(self, seed: int) -> None:
+        """Start the fault stream afresh from ``seed`` (one per episode)."""
+        self.rng = np.random.default_rng(seed)
+
     @classmethod
     def from_scenario(cls, scenario) -> "OraclePerception":
         return cls(scenario.camera, scenario.perception, seed=scenario.seed)

@@ -137,6 +137,10 @@ class ErrorModelPerception:
         self.process_ = ErrorProcess(self.params, self.cfg.error_model_tau, self.cfg.error_model_no_path_tau, seed,
                                      scale=self.cfg.error_model_scale)
 
+    def reseed(self, seed: int) -> None:
+        """Start the error sequence afresh from ``seed`` (one per episode)."""
+        self.process_ = ErrorProcess(self.params, self.cfg.error_model_tau, self.cfg.error_model_no_path_tau, seed)
+
     @classmethod
     def from_scenario(cls, scenario) -> "ErrorModelPerception":
         return cls(scenario.camera, scenario.perception, seed=scenario.seed)

@@ -48,3 +48,14 @@ def test_oracle_faults_follow_the_episode_seed():
         p.reset(seed)
         draws.append(p.impl.rng.random(4))
     assert np.array_equal(draws[0], draws[2]) and not np.allclose(draws[0], draws[1])
+
+
+def test_reseed_keeps_the_error_scale():
+    """A reseeded error model draws at the scenario's error_model_scale, not at the fitted 1."""
+    sc = load_scenario("paper-vision", ["perception.mode=error-model", "perception.error_model_scale=0.5"])
+    full = load_scenario("paper-vision", ["perception.mode=error-model", "perception.error_model_scale=1.0"])
+    p, q = make_perception(sc), make_perception(full)
+    p.reset(3)
+    q.reset(3)
+    a, b = _sequence(p, 200), _sequence(q, 200)
+    np.testing.assert_allclose(np.std(a, axis=0), 0.5 * np.std(b, axis=0), rtol=1e-6)

@@ -134,12 +134,12 @@ class ErrorModelPerception:
         self.cfg = self.to_path.cfg
         self.params = load_model(self.cfg.error_model)
         self.pivot_x = float(self.params.get("pivot_x_m", 0.0))
-        self.process_ = ErrorProcess(self.params, self.cfg.error_model_tau, self.cfg.error_model_no_path_tau, seed,
-                                     scale=self.cfg.error_model_scale)
+        self.reseed(seed)
 
     def reseed(self, seed: int) -> None:
         """Start the error sequence afresh from ``seed`` (one per episode)."""
-        self.process_ = ErrorProcess(self.params, self.cfg.error_model_tau, self.cfg.error_model_no_path_tau, seed)
+        self.process_ = ErrorProcess(self.params, self.cfg.error_model_tau, self.cfg.error_model_no_path_tau, seed,
+                                     scale=self.cfg.error_model_scale)
 
     @classmethod
     def from_scenario(cls, scenario) -> "ErrorModelPerception":

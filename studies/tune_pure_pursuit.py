@@ -8,6 +8,10 @@ Writes ``DIR/grid/`` (the sweep), ``DIR/tune/`` (the study as shipped: paper-gps
 ``--blackbox-trials`` candidates),
 ``DIR/table.csv/.md`` (best value of each and the runs each needed) and each study's figures, the
 history with the grid's best as a line. Folders already there are resumed, not rerun.
+
+``--drop-constraints`` scores the grid and runs both studies without the study's constraints
+(into ``DIR/tune_unconstrained/``, ``DIR/tune_blackbox_unconstrained/``, ``DIR/table_unconstrained``;
+the grid's runs are shared): the objective alone, the same for grid and study.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ def runs_to_reach(trials: pd.DataFrame, value: float) -> float | None:
 
 
 def best_within(trials: pd.DataFrame, runs: int) -> float:
-    """The study's best value after at most ``runs`` runs."""
+    """The study's best value after at most ``runs`` runs (NaN: no feasible candidate by then)."""
     return float(trials.loc[trials["runs"] <= runs, "best_so_far"].min())
 
 
@@ -45,6 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--scheduler", default=None)
     p.add_argument("--blackbox-trials", type=int, default=9, help="candidates of the study without paper-gps's gains")
+    p.add_argument("--drop-constraints", action="store_true", help="score grid and studies on the objective alone (no constraints)")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     out = Path(args.out)
@@ -54,36 +59,43 @@ def main(argv: list[str] | None = None) -> int:
     grid, gs = run_sweep(grid_cfg, out / "grid", root=grid_root, **common)
     print(gs.line())
     tune_cfg, tune_root = load_tune(STUDIES_DIR / "tune_pure_pursuit.toml")
+    suffix = ""
+    if args.drop_constraints:
+        tune_cfg, suffix = tune_cfg.model_copy(update={"constraints": []}), "_unconstrained"
     studies = {
-        "tune": tune_cfg,
-        "tune_blackbox": tune_cfg.model_copy(update={"start_from_base": False, "n_trials": args.blackbox_trials}),
+        "tune" + suffix: tune_cfg,
+        "tune_blackbox" + suffix: tune_cfg.model_copy(update={"start_from_base": False, "n_trials": args.blackbox_trials}),
     }
     scored = score_table(tune_cfg, grid)  # the grid's points under the study's own objective and constraints
     best = scored.iloc[0]
+    if not best["feasible"]:
+        print(f"the grid has no feasible point ({len(scored)} points)")
     rows = [{
         "method": "grid (sweep_pure_pursuit.toml)",
         "runs": len(grid),
-        "best value [cm]": best["value"],
+        "feasible points": f"{int(scored['feasible'].sum())}/{len(scored)}",
+        "best value [cm]": best["value"] if best["feasible"] else None,
         f"best within {BUDGET} runs [cm]": None,
-        "at lookahead / speed_gain": f"{best['pure_pursuit.lookahead']:.4g} / {best['pure_pursuit.speed_gain']:.4g}",
+        "at lookahead / speed_gain": f"{best['pure_pursuit.lookahead']:.4g} / {best['pure_pursuit.speed_gain']:.4g}" if best["feasible"] else None,
         "runs to reach the grid's best": None,
     }]
     for folder, cfg in studies.items():
         trials, ts = run_tune(cfg, out / folder, root=tune_root, **common)
         print(ts.line())
-        b = ts.best[0]
+        b = ts.best[0] if ts.best else None  # None: no feasible candidate
         rows.append({
             "method": f"optnav tune ({folder})",
             "runs": ts.n_runs,
-            "best value [cm]": b["values"][0],
+            "feasible points": f"{int(trials['feasible'].sum())}/{len(trials)}",
+            "best value [cm]": b["values"][0] if b else None,
             f"best within {BUDGET} runs [cm]": best_within(trials, BUDGET),
-            "at lookahead / speed_gain": f"{b['params']['pure_pursuit.lookahead']:.4g} / {b['params']['pure_pursuit.speed_gain']:.4g}",
-            "runs to reach the grid's best": runs_to_reach(trials, best["value"]),
+            "at lookahead / speed_gain": f"{b['params']['pure_pursuit.lookahead']:.4g} / {b['params']['pure_pursuit.speed_gain']:.4g}" if b else None,
+            "runs to reach the grid's best": runs_to_reach(trials, best["value"]) if best["feasible"] else None,
         })
-        plot_tune(out / folder, reference={f"grid's best ({len(grid)} runs)": float(best["value"])})
+        plot_tune(out / folder, reference={f"grid's best ({len(grid)} runs)": float(best["value"])} if best["feasible"] else None)
     table = pd.DataFrame(rows)
-    write_table(table, out / "table", floatfmt=".4f")
-    write_table(scored, out / "grid_scored", floatfmt=".4f")
+    write_table(table, out / ("table" + suffix), floatfmt=".4f")
+    write_table(scored, out / ("grid_scored" + suffix), floatfmt=".4f")
     print(markdown(table, floatfmt=".4f"))
     return 0
 

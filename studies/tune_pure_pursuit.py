@@ -43,6 +43,44 @@ def best_within(trials: pd.DataFrame, runs: int) -> float:
     return float(trials.loc[trials["runs"] <= runs, "best_so_far"].min())
 
 
+KEYS = ("pure_pursuit.lookahead", "pure_pursuit.speed_gain")  # the searched keys, in the table's order
+
+
+def _at(params, keys=KEYS) -> str:
+    return " / ".join(f"{params[k]:.4g}" for k in keys)
+
+
+def grid_row(scored: pd.DataFrame, n_runs: int, keys=KEYS) -> dict:
+    """The table's row of the grid, from its points scored by the study (best first); no best
+    value where no point is feasible."""
+    best = scored.iloc[0]
+    ok = bool(best["feasible"])
+    return {
+        "method": "grid (sweep_pure_pursuit.toml)",
+        "runs": n_runs,
+        "feasible points": f"{int(scored['feasible'].sum())}/{len(scored)}",
+        "best value [cm]": best["value"] if ok else None,
+        f"best within {BUDGET} runs [cm]": None,
+        "at lookahead / speed_gain": _at(best, keys) if ok else None,
+        "runs to reach the grid's best": None,
+    }
+
+
+def study_row(folder: str, trials: pd.DataFrame, summary, grid_best: pd.Series, keys=KEYS) -> dict:
+    """The table's row of a study (its trials table and summary) against the grid's best point;
+    no best value where no candidate is feasible, no runs-to-reach where the grid has no feasible point."""
+    b = summary.best[0] if summary.best else None
+    return {
+        "method": f"optnav tune ({folder})",
+        "runs": summary.n_runs,
+        "feasible points": f"{int(trials['feasible'].sum())}/{len(trials)}",
+        "best value [cm]": b["values"][0] if b else None,
+        f"best within {BUDGET} runs [cm]": best_within(trials, BUDGET),
+        "at lookahead / speed_gain": _at(b["params"], keys) if b else None,
+        "runs to reach the grid's best": runs_to_reach(trials, grid_best["value"]) if grid_best["feasible"] else None,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="studies/tune_pure_pursuit.py", description=__doc__.splitlines()[0])
     p.add_argument("--out", default="results/studies/tune_pure_pursuit")
@@ -70,28 +108,11 @@ def main(argv: list[str] | None = None) -> int:
     best = scored.iloc[0]
     if not best["feasible"]:
         print(f"the grid has no feasible point ({len(scored)} points)")
-    rows = [{
-        "method": "grid (sweep_pure_pursuit.toml)",
-        "runs": len(grid),
-        "feasible points": f"{int(scored['feasible'].sum())}/{len(scored)}",
-        "best value [cm]": best["value"] if best["feasible"] else None,
-        f"best within {BUDGET} runs [cm]": None,
-        "at lookahead / speed_gain": f"{best['pure_pursuit.lookahead']:.4g} / {best['pure_pursuit.speed_gain']:.4g}" if best["feasible"] else None,
-        "runs to reach the grid's best": None,
-    }]
+    rows = [grid_row(scored, len(grid))]
     for folder, cfg in studies.items():
         trials, ts = run_tune(cfg, out / folder, root=tune_root, **common)
         print(ts.line())
-        b = ts.best[0] if ts.best else None  # None: no feasible candidate
-        rows.append({
-            "method": f"optnav tune ({folder})",
-            "runs": ts.n_runs,
-            "feasible points": f"{int(trials['feasible'].sum())}/{len(trials)}",
-            "best value [cm]": b["values"][0] if b else None,
-            f"best within {BUDGET} runs [cm]": best_within(trials, BUDGET),
-            "at lookahead / speed_gain": f"{b['params']['pure_pursuit.lookahead']:.4g} / {b['params']['pure_pursuit.speed_gain']:.4g}" if b else None,
-            "runs to reach the grid's best": runs_to_reach(trials, best["value"]) if best["feasible"] else None,
-        })
+        rows.append(study_row(folder, trials, ts, best))
         plot_tune(out / folder, reference={f"grid's best ({len(grid)} runs)": float(best["value"])} if best["feasible"] else None)
     table = pd.DataFrame(rows)
     write_table(table, out / ("table" + suffix), floatfmt=".4f")

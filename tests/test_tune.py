@@ -436,3 +436,39 @@ def test_history_figure_draws_each_value_and_the_best_so_far():
     assert [a.get_xlabel() for a in fig.axes[:2]] == ["a: b", "c"] and fig.axes[0].get_xscale() == "log"
     fig = param_importances({"a.b": 0.7, "c": 0.3})
     assert [t.get_text() for t in fig.axes[0].get_yticklabels()] == ["c", "a: b"]
+
+
+def _study_script():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("tune_pure_pursuit_script", ROOT / "studies" / "tune_pure_pursuit.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_comparison_table_has_rows_when_nothing_is_feasible(cluster, tmp_path):
+    # studies/tune_pure_pursuit.py crashed (IndexError on the study's best) when no candidate met
+    # the constraints, as on the calibrated paper-gps field; its rows now say so instead
+    script = _study_script()
+    never = [{"metric": "crop_contacts", "max": -1}]  # no run has fewer than 0 contacts
+    sweep = validate(SweepConfig, {"base": "default", "seeds": [3, 7], "set": {"route.n_paths": 2}, "keep_artifacts": False,
+                                   "grid": {"vehicle.wheelbase": [0.6, 0.7], "field.row_spacing": [1.0, 1.1]}})
+    table, _ = run_sweep(sweep, tmp_path / "g", run_fn=sweep_toys.toy_run, scheduler=cluster, progress=False)
+    cfg = toy(sampler="random", n_trials=3, constraints=never)
+    scored = score_table(cfg, table)
+    keys = ("vehicle.wheelbase", "field.row_spacing")
+    row = script.grid_row(scored, len(table), keys)
+    assert row["feasible points"] == "0/4" and row["best value [cm]"] is None and row["runs"] == 8
+    trials, summary = run_tune(cfg, tmp_path / "t", run_fn=sweep_toys.toy_run, scheduler=cluster, progress=False)
+    row = script.study_row("t", trials, summary, scored.iloc[0], keys)
+    assert row["feasible points"] == "0/3" and row["best value [cm]"] is None and row["runs"] == 6
+    assert np.isnan(row["best within 20 runs [cm]"]) and row["runs to reach the grid's best"] is None
+    # feasible: the same row gives the study's best and when it reached the grid's
+    free = toy(sampler="random", n_trials=3)
+    scored = score_table(free, table)
+    trials, summary = run_tune(free, tmp_path / "f", run_fn=sweep_toys.toy_run, scheduler=cluster, progress=False)
+    row = script.study_row("f", trials, summary, scored.iloc[0], keys)
+    assert row["best value [cm]"] == pytest.approx(summary.best[0]["values"][0]) and row["feasible points"] == "3/3"
+    assert row["best within 20 runs [cm]"] == pytest.approx(trials["best_so_far"].min())
+    assert row["at lookahead / speed_gain"] == " / ".join(f"{summary.best[0]['params'][k]:.4g}" for k in keys)

@@ -472,3 +472,15 @@ def test_comparison_table_has_rows_when_nothing_is_feasible(cluster, tmp_path):
     assert row["best value [cm]"] == pytest.approx(summary.best[0]["values"][0]) and row["feasible points"] == "3/3"
     assert row["best within 20 runs [cm]"] == pytest.approx(trials["best_so_far"].min())
     assert row["at lookahead / speed_gain"] == " / ".join(f"{summary.best[0]['params'][k]:.4g}" for k in keys)
+
+
+def test_history_figure_of_a_study_with_no_feasible_candidate_has_no_empty_legend_entries():
+    from optnav.figures import optimisation_history
+
+    trials = pd.DataFrame({
+        "trial": [0, 1, 2], "state": ["COMPLETE"] * 3, "value": [12.4, 28.0, 19.8],
+        "feasible": [False] * 3, "runs": [3, 6, 9], "best_so_far": [np.nan] * 3,
+    })
+    ax = optimisation_history(trials, reference={"grid's best": 16.7}).axes[0]
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["infeasible", "grid's best"]
+    assert len(ax.collections) == 1 and len(ax.collections[0].get_offsets()) == 3  # the hollow ones only

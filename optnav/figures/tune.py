@@ -31,8 +31,9 @@ def _feasible(df: pd.DataFrame) -> pd.Series:
 
 
 def _points(ax, x, y, feasible: pd.Series, color: str, size: float = 10, name: str | None = "candidate") -> None:
-    """Feasible candidates filled, infeasible ones hollow (and labelled once)."""
-    ax.scatter(x[feasible], y[feasible], s=size, color=color, lw=0, zorder=3, label=name)
+    """Feasible candidates filled, infeasible ones hollow (each kind labelled once, only if drawn)."""
+    if feasible.any():  # no legend entry for markers that are not there (a study with none feasible)
+        ax.scatter(x[feasible], y[feasible], s=size, color=color, lw=0, zorder=3, label=name)
     if (~feasible).any():
         ax.scatter(x[~feasible], y[~feasible], s=size, facecolors="none", edgecolors=GREY, lw=0.6, zorder=3, label="infeasible")
 
@@ -56,7 +57,8 @@ def optimisation_history(
         _points(ax, df[x], df[value], _feasible(df), PALETTE[0])
         if best is not None and best in trials.columns:
             b = trials[trials[best].notna()].sort_values(x)
-            ax.step(b[x], b[best], where="post", color=PALETTE[1], label="best so far")
+            if len(b):
+                ax.step(b[x], b[best], where="post", color=PALETTE[1], label="best so far")
         for i, (name, v) in enumerate((reference or {}).items()):
             ax.axhline(v, color=PALETTE[(2 + i) % len(PALETTE)], ls="--", lw=0.8, label=name)
         if logy:

@@ -8,6 +8,10 @@ Writes ``DIR/grid/`` (the sweep), ``DIR/tune/`` (the study as shipped: paper-gps
 ``--blackbox-trials`` candidates),
 ``DIR/table.csv/.md`` (best value of each and the runs each needed) and each study's figures, the
 history with the grid's best as a line. Folders already there are resumed, not rerun.
+
+``--drop-constraints`` scores the grid and runs both studies without the study's constraints
+(into ``DIR/tune_unconstrained/``, ``DIR/tune_blackbox_unconstrained/``, ``DIR/table_unconstrained``;
+the grid's runs are shared): the objective alone, the same for grid and study.
 """
 
 from __future__ import annotations
@@ -35,8 +39,46 @@ def runs_to_reach(trials: pd.DataFrame, value: float) -> float | None:
 
 
 def best_within(trials: pd.DataFrame, runs: int) -> float:
-    """The study's best value after at most ``runs`` runs."""
+    """The study's best value after at most ``runs`` runs (NaN: no feasible candidate by then)."""
     return float(trials.loc[trials["runs"] <= runs, "best_so_far"].min())
+
+
+KEYS = ("pure_pursuit.lookahead", "pure_pursuit.speed_gain")  # the searched keys, in the table's order
+
+
+def _at(params, keys=KEYS) -> str:
+    return " / ".join(f"{params[k]:.4g}" for k in keys)
+
+
+def grid_row(scored: pd.DataFrame, n_runs: int, keys=KEYS) -> dict:
+    """The table's row of the grid, from its points scored by the study (best first); no best
+    value where no point is feasible."""
+    best = scored.iloc[0]
+    ok = bool(best["feasible"])
+    return {
+        "method": "grid (sweep_pure_pursuit.toml)",
+        "runs": n_runs,
+        "feasible points": f"{int(scored['feasible'].sum())}/{len(scored)}",
+        "best value [cm]": best["value"] if ok else None,
+        f"best within {BUDGET} runs [cm]": None,
+        "at lookahead / speed_gain": _at(best, keys) if ok else None,
+        "runs to reach the grid's best": None,
+    }
+
+
+def study_row(folder: str, trials: pd.DataFrame, summary, grid_best: pd.Series, keys=KEYS) -> dict:
+    """The table's row of a study (its trials table and summary) against the grid's best point;
+    no best value where no candidate is feasible, no runs-to-reach where the grid has no feasible point."""
+    b = summary.best[0] if summary.best else None
+    return {
+        "method": f"optnav tune ({folder})",
+        "runs": summary.n_runs,
+        "feasible points": f"{int(trials['feasible'].sum())}/{len(trials)}",
+        "best value [cm]": b["values"][0] if b else None,
+        f"best within {BUDGET} runs [cm]": best_within(trials, BUDGET),
+        "at lookahead / speed_gain": _at(b["params"], keys) if b else None,
+        "runs to reach the grid's best": runs_to_reach(trials, grid_best["value"]) if grid_best["feasible"] else None,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -45,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--scheduler", default=None)
     p.add_argument("--blackbox-trials", type=int, default=9, help="candidates of the study without paper-gps's gains")
+    p.add_argument("--drop-constraints", action="store_true", help="score grid and studies on the objective alone (no constraints)")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     out = Path(args.out)
@@ -54,36 +97,26 @@ def main(argv: list[str] | None = None) -> int:
     grid, gs = run_sweep(grid_cfg, out / "grid", root=grid_root, **common)
     print(gs.line())
     tune_cfg, tune_root = load_tune(STUDIES_DIR / "tune_pure_pursuit.toml")
+    suffix = ""
+    if args.drop_constraints:
+        tune_cfg, suffix = tune_cfg.model_copy(update={"constraints": []}), "_unconstrained"
     studies = {
-        "tune": tune_cfg,
-        "tune_blackbox": tune_cfg.model_copy(update={"start_from_base": False, "n_trials": args.blackbox_trials}),
+        "tune" + suffix: tune_cfg,
+        "tune_blackbox" + suffix: tune_cfg.model_copy(update={"start_from_base": False, "n_trials": args.blackbox_trials}),
     }
     scored = score_table(tune_cfg, grid)  # the grid's points under the study's own objective and constraints
     best = scored.iloc[0]
-    rows = [{
-        "method": "grid (sweep_pure_pursuit.toml)",
-        "runs": len(grid),
-        "best value [cm]": best["value"],
-        f"best within {BUDGET} runs [cm]": None,
-        "at lookahead / speed_gain": f"{best['pure_pursuit.lookahead']:.4g} / {best['pure_pursuit.speed_gain']:.4g}",
-        "runs to reach the grid's best": None,
-    }]
+    if not best["feasible"]:
+        print(f"the grid has no feasible point ({len(scored)} points)")
+    rows = [grid_row(scored, len(grid))]
     for folder, cfg in studies.items():
         trials, ts = run_tune(cfg, out / folder, root=tune_root, **common)
         print(ts.line())
-        b = ts.best[0]
-        rows.append({
-            "method": f"optnav tune ({folder})",
-            "runs": ts.n_runs,
-            "best value [cm]": b["values"][0],
-            f"best within {BUDGET} runs [cm]": best_within(trials, BUDGET),
-            "at lookahead / speed_gain": f"{b['params']['pure_pursuit.lookahead']:.4g} / {b['params']['pure_pursuit.speed_gain']:.4g}",
-            "runs to reach the grid's best": runs_to_reach(trials, best["value"]),
-        })
-        plot_tune(out / folder, reference={f"grid's best ({len(grid)} runs)": float(best["value"])})
+        rows.append(study_row(folder, trials, ts, best))
+        plot_tune(out / folder, reference={f"grid's best ({len(grid)} runs)": float(best["value"])} if best["feasible"] else None)
     table = pd.DataFrame(rows)
-    write_table(table, out / "table", floatfmt=".4f")
-    write_table(scored, out / "grid_scored", floatfmt=".4f")
+    write_table(table, out / ("table" + suffix), floatfmt=".4f")
+    write_table(scored, out / ("grid_scored" + suffix), floatfmt=".4f")
     print(markdown(table, floatfmt=".4f"))
     return 0
 

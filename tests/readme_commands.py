@@ -10,11 +10,14 @@ dropped) and from its inline code spans that start with ``optnav `` (the results
 "command" column). Each runs through ``bash -c`` in the checkout with ``.venv/bin`` first on PATH
 and ``OPTNAV_DATA`` set to the shared data folder, so it runs as a user would type it there.
 
-Classes: ``template`` commands hold a placeholder a user fills in (``DIR``, ``HOST``, ``STUDY.toml``,
-``[--option …]``, ``…``) and are listed, not run, as are inline ``mention`` spans (a sub-command
-or an option named in a sentence, e.g. ``optnav sweep``, ``optnav run paper-gps --force``); ``long`` ones (model training, full sweeps, the
-study scripts) run only with ``--long``; an ``expect-2`` command is one the README shows failing
-on purpose (its next line in the block is an ``optnav: error:`` line), so exit 2 is its pass.
+Classes: ``template`` commands hold a placeholder a user fills in (``DIR``, ``HOST``,
+``STUDY.toml``, ``[--option …]``, ``…``) and are listed, not run, as are inline ``mention`` spans
+(a sub-command or an option named in a sentence, e.g. ``optnav sweep``, ``optnav run paper-gps
+--force``); ``long`` ones (model training, full sweeps, the study scripts, and the commands that
+read what they write) run only with ``--long``; an ``expect-2`` command is one the README shows
+failing on purpose (its next line in the block is an ``optnav: error:`` line), so exit 2 is its
+pass. Each ``optnav run`` starts on a fresh folder (see :func:`_clear_run_folder`). Run it in a
+checkout beside ``shared/`` (the README's ``../shared/data`` paths), e.g. ``/work/NAME``.
 """
 
 from __future__ import annotations
@@ -84,6 +87,11 @@ def extract(text: str) -> list[dict]:
             i += 1
     for m in re.finditer(r"`((?:[A-Z_]+=\S+ )?optnav [^`]+)`", text):
         add(m.group(1), text.count("\n", 0, m.start()) + 1, "inline")
+    # a command that reads what a long one writes (its --out) is long too: it cannot run without it
+    made = [o for c in found if c["cls"] == "long" for o in re.findall(r"--out (\S+)", c["cmd"])]
+    for c in found:
+        if c["cls"] == "run" and "--dry-run" not in c["cmd"] and any(re.search(rf"(^|\s){re.escape(o)}(\s|$)", c["cmd"]) for o in made):
+            c["cls"] = "long"
     return found
 
 

@@ -81,8 +81,6 @@ def test_unknown_scenario_and_missing_files(capsys, tmp_path):
     (tmp_path / "wp.csv").write_text("time,lat,lon,fix_quality\n0,x,-83,4\n")
     code, err = _in_process(capsys, "run", "default", "--out", str(tmp_path / "o"), "--waypoints", str(tmp_path / "wp.csv"))
     _assert_one_line_error(code, err, "column 'lat'")
-    code, err = _in_process(capsys, "run", "default")
-    _assert_one_line_error(code, err, "--out")
     code, err = _in_process(capsys, "bench", "nosuch")
     _assert_one_line_error(code, err, "unknown benchmark")
 

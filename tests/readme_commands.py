@@ -33,7 +33,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 START = re.compile(r"^(optnav\b|make\b|\.venv/bin/python\b|[A-Z_]+=\S*\s+\S)")
-TEMPLATE = re.compile(r"\bDIR\b|\bHOST\b|STUDY\.toml|my_study\.toml|\[--|…|\bIMAGE\b|\bN\b|\bKEY=VALUE\b|\bSCENARIO\b|\bW\.pt\b|<")
+TEMPLATE = re.compile(r"\bDIR\b|\bHOST\b|STUDY\.toml|my_study\.toml|\[--|…|\bIMAGE\b|\bN\b|\bKEY=VALUE\b|\bSCENARIO\b|\bW\.pt\b|<|=[A-Z]\b|--out [A-Z]\b")
 SUBCOMMAND_ONLY = re.compile(r"^optnav( -[qv])?( [a-z-]+){0,2}$|^optnav .* --(force|waypoints|dashboard|show)$")  # a mention of a sub-command or option, not a command
 LONG = re.compile(
     r"perception train|perception dataset .*--n 2000|reproduce_paper|error_budget\.py|tune_pure_pursuit\.py"

@@ -204,7 +204,7 @@ def cmd_error_model(args) -> int:
         r, m = rg.get(k, {}), model[k]
         fmt = lambda d: f"{d.get('mean', float('nan')):.3g} / {d.get('median', float('nan')):.3g} / {d.get('p90', float('nan')):.3g}"
         print(f"  |{k}| mean/median/p90 [{unit}]".ljust(38) + f"{fmt(r):>24}{fmt(m):>28}")
-    print(f"  no-path rate".ljust(38) + f"{params['no_path_rate']:>24.4f}{model['no_path_rate']:>28.4f}")
+    print("  no-path rate".ljust(38) + f"{params['no_path_rate']:>24.4f}{model['no_path_rate']:>28.4f}")
     print(f"  offset rank correlation one tau ({tau:g} s, assumed) apart: {model['offset_rank_correlation_at_tau']:.3f} "
           f"(real: not measurable from single images)")
     return 0

@@ -15,7 +15,6 @@ between the two lines either side of the bottom centre is filled (see :func:`pat
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field as dc_field
 from pathlib import Path
 

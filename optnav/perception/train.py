@@ -95,7 +95,7 @@ def train(
         if val["iou"] > best:
             best, best_epoch, bad = val["iou"], ep, 0
             info = dict(meta or {}, input_size=[int(w), int(h)], view=train_set.view, val_iou=val["iou"],
-                        val_f1=val["f1"], epoch=ep, seed=seed, depth=depth, width=width, block=block, downsample=downsample,
+                        val_f1=val["f1"], epoch=ep, seed=seed, depth=depth, width=width, block=block,
                         val_images=len(val_set), train_images=len(train_set))
             save_checkpoint(out, model, info)
         else:

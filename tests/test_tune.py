@@ -202,6 +202,77 @@ def test_sigkill_then_restart_has_each_run_exactly_once(tmp_path):
     assert (trials["state"] == "COMPLETE").all() and len(trials) == 8  # (a kill inside an ask leaves a gap in the numbers)
 
 
+# ---- a point asked again, the GP's noise -----------------------------------------------------
+
+# four points in all: eight random candidates must repeat some
+FOUR = {"sampler": "random", "n_trials": 8, "space": {"vehicle.wheelbase": {"choices": [0.6, 0.7]}, "field.row_spacing": {"choices": [0.9, 1.0]}}}
+
+
+def test_a_point_asked_again_is_told_its_earlier_runs_and_runs_nothing(cluster, tmp_path):
+    cfg = toy(**FOUR)
+    out = tmp_path / "r"
+    trials, summary = run_tune(cfg, out, run_fn=sweep_toys.toy_run, scheduler=cluster, progress=False)
+    keys = ["vehicle.wheelbase", "field.row_spacing"]
+    distinct = trials.drop_duplicates(keys)
+    assert summary.n_evaluated == 8 and summary.n_repeats == 8 - len(distinct) >= 1, trials
+    # one run per (distinct point, seed): a repeat spent none, and the runs column counts what was spent
+    table = pd.read_parquet(out / RESULTS_FILE)
+    assert len(table) == summary.n_runs == summary.n_runs_new == 2 * len(distinct) and table["run_id"].is_unique
+    assert sorted(table["trial"].unique()) == sorted(distinct["trial"])
+    assert trials["runs"].tolist() == (2 * (~trials["repeat_of"].notna()).cumsum()).astype(float).tolist()
+    first = distinct.set_index(keys)["trial"]
+    for _, t in trials[trials["repeat_of"].notna()].iterrows():
+        same = trials.set_index("trial").loc[int(t["repeat_of"])]
+        assert int(t["repeat_of"]) == first[(t[keys[0]], t[keys[1]])] < t["trial"]
+        assert t["value"] == same["value"] and t["feasible"] == same["feasible"]
+    study = open_study(out, cfg, create=False)
+    rep = next(ft for ft in study.trials if ft.user_attrs.get("repeat_of") is not None)
+    assert rep.user_attrs["run_ids"] == study.trials[rep.user_attrs["repeat_of"]].user_attrs["run_ids"]
+    assert "repeated an earlier one's parameters" in summary.line()
+    # resumed at run boundaries it asks and tells the same (repeats included) as the uninterrupted study
+    cut = tmp_path / "cut"
+    for max_runs in (3, 1, 2, None):
+        run_tune(cfg, cut, run_fn=sweep_toys.toy_run, scheduler=cluster, progress=False, max_runs=max_runs)
+    again = pd.read_csv(cut / "trials.csv")
+    cols = ["trial", "state", "value", *keys, "repeat_of", "runs"]
+    pd.testing.assert_frame_equal(again[cols], trials[cols].reset_index(drop=True), check_dtype=False)
+    assert len(pd.read_parquet(cut / RESULTS_FILE)) == len(table)
+
+
+def test_a_repeat_killed_between_its_ask_and_its_tell_is_told_at_the_restart_without_a_run(cluster, tmp_path):
+    cfg = toy(**{**FOUR, "n_trials": 2, "enqueue": [{"vehicle.wheelbase": 0.6, "field.row_spacing": 1.0}]})
+    out = tmp_path / "k"
+    run_tune(cfg, out, run_fn=sweep_toys.toy_run, scheduler=cluster, progress=False, n_trials=1)
+    study = open_study(out, cfg, create=False)
+    study.enqueue_trial({"vehicle.wheelbase": 0.6, "field.row_spacing": 1.0})
+    study.ask(cfg.distributions())  # what a kill right after the ask of a repeat leaves: a RUNNING trial
+    trials, summary = run_tune(cfg, out, run_fn=sweep_toys.toy_run, scheduler=cluster, progress=False)
+    assert summary.n_evaluated == 2 and summary.n_runs_new == 0 and summary.n_repeats == 1 and summary.n_runs == 2
+    assert trials["repeat_of"].tolist()[1] == 0 and trials["value"].nunique() == 1
+    assert len(pd.read_parquet(out / RESULTS_FILE)) == 2
+
+
+def test_deterministic_objective_reaches_the_gp_and_keeps_old_fingerprints():
+    from optnav.sweep.tune import make_sampler
+
+    assert make_sampler(toy(deterministic_objective=True), 0)._deterministic is True
+    assert make_sampler(toy(), 0)._deterministic is False
+    # a study folder written before the key existed keeps its fingerprint; setting the key changes it
+    assert toy().fingerprint() == toy(deterministic_objective=False).fingerprint() != toy(deterministic_objective=True).fingerprint()
+
+
+def test_a_gp_that_has_converged_on_a_corner_asks_it_again_and_spends_no_run(cluster, tmp_path):
+    """The toy bowl's minimum on a corner of the box: the GP (noise modelled, as Optuna's default)
+    asks the corner again once it has it; those candidates are told its value and run nothing."""
+    cfg = toy(n_trials=12, n_startup=3, seeds=[3], space={"vehicle.wheelbase": {"low": 0.7, "high": 0.8}, "field.row_spacing": {"low": 1.0, "high": 1.3}})
+    out = tmp_path / "corner"
+    trials, summary = run_tune(cfg, out, run_fn=sweep_toys.toy_run, scheduler=cluster, progress=False)
+    corner = trials[(trials["vehicle.wheelbase"] == 0.7) & (trials["field.row_spacing"] == 1.0)]
+    assert len(corner) >= 2 and corner["repeat_of"].iloc[1:].eq(corner["trial"].iloc[0]).all()
+    assert summary.n_repeats >= 1 and summary.n_evaluated == 12
+    assert len(pd.read_parquet(out / RESULTS_FILE)) == summary.n_runs == summary.n_runs_new == 12 - summary.n_repeats
+
+
 # ---- bad input ------------------------------------------------------------------------------
 
 
@@ -224,6 +295,8 @@ def test_sigkill_then_restart_has_each_run_exactly_once(tmp_path):
         ({"enqueue": [{"vehicle.wheelbase": 0.9, "field.row_spacing": 1.0}]}, "vehicle.wheelbase = 0.9 is outside"),
         ({"n_trials": 0}, "n_trials"),
         ({"sampler": "bayes"}, "sampler"),
+        ({"sampler": "tpe", "deterministic_objective": True}, "deterministic_objective is a setting of the 'gp' sampler"),
+        ({"deterministic_objective": "yes please"}, "deterministic_objective"),
     ],
 )
 def test_bad_study_files_are_refused(changes, needle):

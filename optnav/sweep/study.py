@@ -178,6 +178,11 @@ class TuneConfig(RunSet):
     sampler: Literal["tpe", "gp", "cmaes", "random"] = Field("tpe", description="Optuna sampler")
     sampler_seed: int = Field(0, ge=0, le=MAX_SEED, description="seed of the sampler (not of the runs)")
     n_startup: int | None = Field(None, ge=0, le=100_000, description="random candidates before the model (tpe, gp, cmaes); None: Optuna's default")
+    deterministic_objective: bool = Field(
+        False,
+        description="sampler 'gp' only: the runs are deterministic given their seeds, so the GP models no noise "
+        "(Optuna's GPSampler(deterministic_objective=True)): a point already told has no uncertainty left and is not worth asking again",
+    )
     parallel: int | None = Field(None, ge=1, le=1024, description="candidates in flight at once (None: enough to keep the workers busy)")
     space: dict[str, SearchParam] = Field(..., min_length=1, description="dotted scenario key → distribution")
     objective: list[Objective] = Field(..., min_length=1, max_length=2, description="one objective, or two for a Pareto front")
@@ -212,6 +217,8 @@ class TuneConfig(RunSet):
             for key, v in point.items():
                 if not self.space[key].contains(v):
                     raise ValueError(f"enqueue[{i}]: {key} = {v!r} is outside its space ({self.space[key].describe()})")
+        if self.deterministic_objective and self.sampler != "gp":
+            raise ValueError(f"deterministic_objective is a setting of the 'gp' sampler; this study's sampler is '{self.sampler}'")
         if self.sampler == "cmaes":
             import importlib.util
 
@@ -282,7 +289,10 @@ class TuneConfig(RunSet):
     def fingerprint(self) -> str:
         """Hash of what decides the candidates and their values (not n_trials, parallel, descriptions):
         a study folder belongs to one fingerprint."""
-        key = self.model_dump(mode="json", exclude={"n_trials", "parallel", "description", "keep_artifacts", "run_plots"})
+        exclude = {"n_trials", "parallel", "description", "keep_artifacts", "run_plots"}
+        if not self.deterministic_objective:  # the default: folders of studies written before the key keep their fingerprint
+            exclude.add("deterministic_objective")
+        key = self.model_dump(mode="json", exclude=exclude)
         return hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 

@@ -48,6 +48,11 @@ ask, before its parameters were drawn, never ran: it is marked abandoned and not
 sampler is re-seeded from ``sampler_seed`` and the candidate's index before every ask, so with
 ``parallel = 1`` a resumed study asks exactly the candidates an uninterrupted one would. A run that fails makes its
 candidate a failed trial (with the run's error) and the study goes on.
+
+A candidate the sampler asks with exactly the parameters of an earlier complete one (Optuna does
+not avoid that: TPE on a small space, a GP that has converged) is told that one's values and
+constraints without running anything — a run is deterministic given its scenario and seed — so it
+counts among the ``n_trials`` candidates and spends no run (``repeat_of`` in ``trials.csv``).
 """
 
 from __future__ import annotations
@@ -81,6 +86,7 @@ STUDY_FILE = "study.journal"
 TUNE_FILE = "tune.json"
 TRIALS_FILE = "trials"  # .csv and .md
 ABANDONED = "abandoned"  # user attr of a trial killed before its parameters were all drawn
+REPEAT_OF = "repeat_of"  # user attr of a candidate told from the runs of an earlier one with the same parameters
 
 
 # ---- Optuna ---------------------------------------------------------------------------------
@@ -107,7 +113,7 @@ def make_sampler(cfg: TuneConfig, seed: int) -> Any:
     if cfg.sampler == "tpe":
         return optuna.samplers.TPESampler(seed=seed, n_startup_trials=n, multivariate=True, constant_liar=True)
     if cfg.sampler == "gp":
-        return optuna.samplers.GPSampler(seed=seed, n_startup_trials=n)
+        return optuna.samplers.GPSampler(seed=seed, n_startup_trials=n, deterministic_objective=cfg.deterministic_objective)
     return optuna.samplers.CmaEsSampler(seed=seed, n_startup_trials=n)
 
 
@@ -131,6 +137,18 @@ def ask(study: Any, cfg: TuneConfig, dists: Mapping[str, Any]) -> Any:
     index = sum(1 for t in study.get_trials(deepcopy=False) if t.state != TrialState.WAITING and not t.user_attrs.get(ABANDONED))
     study.sampler = make_sampler(cfg, candidate_seed(cfg, index))
     return study.ask(dict(dists))
+
+
+def repeat_of(study: Any, params: Mapping[str, Any], number: int) -> Any:
+    """The first complete candidate before ``number`` with exactly ``params`` (``None``: a new point).
+    A run is deterministic given its scenario and seed, so such a candidate's runs are this one's;
+    a failed candidate is not reused (its error may not be the parameters')."""
+    from optuna.trial import TrialState
+
+    for ft in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+        if ft.number < number and ft.params == dict(params):
+            return ft
+    return None
 
 
 def _repair_journal(path: Path) -> None:
@@ -196,6 +214,7 @@ class TuneSummary:
     workers: int
     fingerprint: str
     best: list[dict[str, Any]] = field(default_factory=list)  # the best candidate, or the Pareto front
+    n_repeats: int = 0  # candidates told from an earlier candidate's runs (same parameters): no run spent
 
     def line(self) -> str:
         head = (
@@ -203,6 +222,8 @@ class TuneSummary:
             f"{self.n_failed} failed, {self.n_infeasible} infeasible) = {self.n_runs} runs "
             f"({self.n_runs_new} new, {self.n_runs_reused} reused) in {self.wall_s:.1f} s — {self.runs_per_min:.1f} runs/min"
         )
+        if self.n_repeats:
+            head += f"; {self.n_repeats} candidate{'s' * (self.n_repeats > 1)} repeated an earlier one's parameters (told its values, no run)"
         if not self.best:
             return head + "; no feasible candidate yet"
         if len(self.best) == 1:
@@ -261,16 +282,18 @@ def trials_frame(study: Any, cfg: TuneConfig) -> pd.DataFrame:
             row[f"constraint: {c}"] = v
         row.update({key: ft.params.get(key) for key in cfg.space})
         row["error"] = ft.user_attrs.get("error")
+        row[REPEAT_OF] = ft.user_attrs.get(REPEAT_OF)
         row["finished"] = ft.datetime_complete.timestamp() if ft.datetime_complete else math.nan
         rows.append(row)
     df = pd.DataFrame(rows)
     if not len(df):
         return df
-    # runs spent when each candidate was told, in the order they were told (≠ trial order when parallel)
-    df["runs"] = df["finished"].rank(method="first") * k
+    # runs spent when each candidate was told, in the order they were told (≠ trial order when
+    # parallel); a repeat of an earlier candidate's parameters spent none
+    told = df[df["finished"].notna()].sort_values(["finished", "trial"], kind="stable")
+    df["runs"] = pd.Series(np.cumsum(np.where(told[REPEAT_OF].notna(), 0, k)).astype(float), index=told.index)
     if len(cfg.objective) == 1:
         sign = 1.0 if cfg.objective[0].direction == "minimize" else -1.0
-        told = df[df["finished"].notna()].sort_values("finished")
         best = np.minimum.accumulate(np.where(told["feasible"], sign * told["value"], math.inf))
         df["best_so_far"] = pd.Series(np.where(np.isfinite(best), sign * best, math.nan), index=told.index)
     else:
@@ -383,6 +406,21 @@ def run_tune(
         n_told += 1
         n_reused += c.reused
 
+    def tell_repeat(trial: Any, same: Any) -> None:
+        """Tell a candidate whose parameters an earlier one had: that one's values and constraints, no run."""
+        nonlocal n_told
+        trial.set_user_attr(REPEAT_OF, same.number)
+        trial.set_user_attr("run_ids", same.user_attrs.get("run_ids"))
+        for name, v in same.constraints.items():
+            trial.set_constraint(name, v)
+        study.tell(trial, list(same.values) if len(same.values) > 1 else same.values[0])
+        n_told += 1
+
+    for c in list(stale):  # killed between the ask of a repeat and its tell: tell it now
+        same = repeat_of(study, c.params, c.number)
+        if same is not None:
+            tell_repeat(c.trial, same)
+            stale.remove(c)
     for c in [c for c in stale if not c.missing]:  # every run done before the kill: tell, run nothing
         tell(c)
         stale.remove(c)
@@ -407,6 +445,11 @@ def run_tune(
                         c = stale.pop(0)
                     elif n_told + len(active) < cfg.n_trials:
                         trial = ask(study, cfg, dists)
+                        same = repeat_of(study, trial.params, trial.number)
+                        if same is not None:  # a point already evaluated: its runs, not new ones
+                            tell_repeat(trial, same)
+                            bar.total = max(bar.n, bar.total - k)
+                            continue
                         c = _Candidate(trial, trial.number, dict(trial.params), cfg.candidate_specs(trial.number, trial.params, base_dict))
                     else:
                         return
@@ -455,7 +498,7 @@ def run_tune(
         n_complete=len(complete),
         n_failed=len(told) - len(complete),
         n_infeasible=sum(1 for t in complete if any(v > 0 for v in t.constraints.values())),
-        n_runs=len(told) * k,
+        n_runs=sum(0 if t.user_attrs.get(REPEAT_OF) is not None else k for t in told),
         n_runs_new=n_new,
         n_runs_reused=n_reused,
         wall_s=wall,
@@ -464,6 +507,7 @@ def run_tune(
         workers=n_workers,
         fingerprint=cfg.fingerprint(),
         best=_best(study, cfg),
+        n_repeats=sum(1 for t in told if t.user_attrs.get(REPEAT_OF) is not None),
     )
     write_json(out / TUNE_FILE, {**info, "summary": asdict(summary)})
     return trials, summary
@@ -508,7 +552,7 @@ def describe(cfg: TuneConfig) -> list[str]:
         startup = f"; {cfg.startup} candidates before the model: " + (", ".join(queued) + ", then random" if queued else "random")
     lines = [
         f"study '{cfg.name}' on '{cfg.base}': {cfg.n_trials} candidates x {k} seeds {cfg.seeds} = {cfg.n_trials * k} runs; "
-        f"sampler {cfg.sampler} (seed {cfg.sampler_seed}{startup})",
+        f"sampler {cfg.sampler} (seed {cfg.sampler_seed}{', deterministic objective' * cfg.deterministic_objective}{startup})",
         "space:",
         *[f"  {key:{width}s}  {p.describe()}" for key, p in cfg.space.items()],
         *[f"objective: {o.describe()}" for o in cfg.objective],

@@ -7,7 +7,8 @@ Runs ``optnav tune STUDY --out DIR/killed`` in its own process group and kills t
 (client, scheduler, workers) with SIGKILL at a random moment of its work — once the start has
 written its first run, after a further delay uniform in [0, ``--max-delay``] s — ``--kills``
 times, restarting it each time; the last start runs to the end. Then the same study runs uninterrupted into
-``DIR/reference``. Checks: ``n_trials × seeds`` rows, unique run ids, each (trial, seed) once,
+``DIR/reference``. Checks: ``(n_trials − repeats) × seeds`` rows (a candidate repeating an earlier one's parameters runs
+nothing), unique run ids, each (trial, seed) once,
 the parts in ``runs/`` = the rows, and (with ``parallel = 1``) the same candidates and values as
 the uninterrupted study. Prints one line per kill and the verdict; exit 1 if a check fails.
 """
@@ -93,16 +94,17 @@ def main(argv: list[str] | None = None) -> int:
 
     table = pd.read_parquet(killed / RESULTS_FILE)
     k = len(cfg.seeds)
+    a, b = pd.read_csv(killed / "trials.csv"), pd.read_csv(out / "reference" / "trials.csv")
+    repeats = int(a["repeat_of"].notna().sum())  # candidates told from an earlier one's runs: no run of their own
     checks = {
-        f"rows = n_trials x seeds = {cfg.n_trials * k}": len(table) == cfg.n_trials * k,
+        f"rows = (n_trials - {repeats} repeats) x seeds = {(cfg.n_trials - repeats) * k}": len(table) == (cfg.n_trials - repeats) * k,
         "run ids unique": bool(table["run_id"].is_unique),
         "each (trial, seed) once": not table.duplicated(["trial", "seed"]).any(),
         "every run ok": bool((table["status"] == "ok").all()),
         "parts in runs/ = rows": len(list((killed / RUNS_DIR).glob("*.parquet"))) == len(table),
     }
-    a, b = pd.read_csv(killed / "trials.csv"), pd.read_csv(out / "reference" / "trials.csv")
     # in order of asking (a kill inside an ask leaves a gap in the trial numbers, nothing else)
-    cols = ["state", "value", *cfg.space]
+    cols = ["state", "value", *cfg.space, "repeat_of", "runs"]
     checks["candidates numbered in asking order"] = bool(a["trial"].is_monotonic_increasing) and len(a) == cfg.n_trials
     if (cfg.parallel or 1) == 1:
         checks["same candidates and values as uninterrupted"] = a[cols].reset_index(drop=True).equals(b[cols].reset_index(drop=True))

@@ -1,13 +1,20 @@
 """Optimisation vs grid on the pure pursuit gains: the 60-run grid of sweep_pure_pursuit.toml and
-the 18-run study of tune_pure_pursuit.toml (same space, seeds and objective), scored alike.
+the 18-run study of tune_pure_pursuit.toml (same space, seeds and [set]; the grid's points are
+scored with the study's objective and constraints), scored alike.
 
     .venv/bin/python studies/tune_pure_pursuit.py [--out DIR] [--workers N] [--scheduler ADDR]
 
 Writes ``DIR/grid/`` (the sweep), ``DIR/tune/`` (the study as shipped: paper-gps's gains first),
 ``DIR/tune_blackbox/`` (the same study without them: 3 random candidates, then the GP, run on to
 ``--blackbox-trials`` candidates),
-``DIR/table.csv/.md`` (best value of each and the runs each needed) and each study's figures, the
-history with the grid's best as a line. Folders already there are resumed, not rerun.
+``DIR/table.csv/.md`` (best value of each, the runs each needed, and the plants run over per run
+at each one's best point) and each study's figures, the history with the grid's best as a line.
+Folders already there are resumed, not rerun. Runs counts what was run: a candidate that repeats
+an earlier one's parameters spends none.
+
+``--noisy-gp`` runs both studies with ``deterministic_objective = false`` (Optuna's default GP,
+which models noise) and ``--sampler-seed N`` with another sampler seed, each into folders and a
+table with that suffix (``_noisy_gp``, ``_seedN``; the grid's runs are shared).
 
 ``--drop-constraints`` scores the grid and runs both studies without the study's constraints
 (into ``DIR/tune_unconstrained/``, ``DIR/tune_blackbox_unconstrained/``, ``DIR/table_unconstrained``;
@@ -26,6 +33,7 @@ from optnav.sweep.report import STUDIES_DIR, load_study, markdown, write_table
 from optnav.sweep.engine import run_sweep
 from optnav.sweep.report import plot_tune
 from optnav.sweep.study import load_tune, score_table
+from optnav.sweep.table import RESULTS_FILE
 from optnav.sweep.tune import run_tune
 
 
@@ -81,6 +89,17 @@ def study_row(folder: str, trials: pd.DataFrame, summary, grid_best: pd.Series, 
     }
 
 
+DAMAGE = "metric.plants_run_over"
+
+
+def plants_run_over(table: pd.DataFrame, params, keys=KEYS) -> float | None:
+    """Mean plants run over per run at one point of a run table (None: not reported, or no point)."""
+    if DAMAGE not in table.columns or params is None:
+        return None
+    at = table[(table[list(keys)] == pd.Series({k: params[k] for k in keys})).all(axis=1)]
+    return float(at[DAMAGE].mean()) if len(at) else None
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="studies/tune_pure_pursuit.py", description=__doc__.splitlines()[0])
     p.add_argument("--out", default="results/studies/tune_pure_pursuit")
@@ -88,6 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scheduler", default=None)
     p.add_argument("--blackbox-trials", type=int, default=9, help="candidates of the study without paper-gps's gains")
     p.add_argument("--drop-constraints", action="store_true", help="score grid and studies on the objective alone (no constraints)")
+    p.add_argument("--noisy-gp", action="store_true", help="run both studies with deterministic_objective = false (the GP models noise, Optuna's default)")
+    p.add_argument("--sampler-seed", type=int, default=None, help="run both studies with this sampler_seed instead of the file's")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     out = Path(args.out)
@@ -100,6 +121,10 @@ def main(argv: list[str] | None = None) -> int:
     suffix = ""
     if args.drop_constraints:
         tune_cfg, suffix = tune_cfg.model_copy(update={"constraints": []}), "_unconstrained"
+    if args.noisy_gp:
+        tune_cfg, suffix = tune_cfg.model_copy(update={"deterministic_objective": False}), suffix + "_noisy_gp"
+    if args.sampler_seed is not None:
+        tune_cfg, suffix = tune_cfg.model_copy(update={"sampler_seed": args.sampler_seed}), suffix + f"_seed{args.sampler_seed}"
     studies = {
         "tune" + suffix: tune_cfg,
         "tune_blackbox" + suffix: tune_cfg.model_copy(update={"start_from_base": False, "n_trials": args.blackbox_trials}),
@@ -108,11 +133,13 @@ def main(argv: list[str] | None = None) -> int:
     best = scored.iloc[0]
     if not best["feasible"]:
         print(f"the grid has no feasible point ({len(scored)} points)")
-    rows = [grid_row(scored, len(grid))]
+    rows = [{**grid_row(scored, len(grid)), "plants run over per run at the best": plants_run_over(grid, best if best["feasible"] else None)}]
     for folder, cfg in studies.items():
         trials, ts = run_tune(cfg, out / folder, root=tune_root, **common)
         print(ts.line())
-        rows.append(study_row(folder, trials, ts, best))
+        b = ts.best[0]["params"] if ts.best else None
+        runs = pd.read_parquet(out / folder / RESULTS_FILE)
+        rows.append({**study_row(folder, trials, ts, best), "plants run over per run at the best": plants_run_over(runs, b)})
         plot_tune(out / folder, reference={f"grid's best ({len(grid)} runs)": float(best["value"])} if best["feasible"] else None)
     table = pd.DataFrame(rows)
     write_table(table, out / ("table" + suffix), floatfmt=".4f")

@@ -366,6 +366,8 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
         ('[space]\n"vehicle.wheelbase" = { low = 0.8, high = 0.6 }\n[objective]\nmetric = "x"\n', "low <= high"),
         ('[space]\n"vehicle.wheelbse" = { low = 0.6, high = 0.7 }\n[objective]\nmetric = "x"\n', "unknown key 'vehicle.wheelbse'"),
         ('bogus = 1\n[space]\n"vehicle.wheelbase" = { low = 0.6, high = 0.7 }\n[objective]\nmetric = "x"\n', "unknown key 'bogus'"),
+        ('deterministic_objective = true\n[space]\n"vehicle.wheelbase" = { low = 0.6, high = 0.7 }\n[objective]\nmetric = "x"\n',
+         "deterministic_objective is a setting of the 'gp' sampler; this study's sampler is 'tpe'"),
     ],
 )
 def test_cli_refuses_bad_input_with_one_line_and_writes_nothing(tmp_path, body, needle):
@@ -557,3 +559,13 @@ def test_history_figure_of_a_study_with_no_feasible_candidate_has_no_empty_legen
     ax = optimisation_history(trials, reference={"grid's best": 16.7}).axes[0]
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["infeasible", "grid's best"]
     assert len(ax.collections) == 1 and len(ax.collections[0].get_offsets()) == 3  # the hollow ones only
+
+
+def test_comparison_table_reports_the_plants_run_over_at_a_point():
+    script = _study_script()
+    keys = ("vehicle.wheelbase", "field.row_spacing")
+    table = pd.DataFrame({"vehicle.wheelbase": [0.6, 0.6, 0.7], "field.row_spacing": [1.0, 1.0, 1.0], "metric.plants_run_over": [3, 5, 9]})
+    assert script.plants_run_over(table, {"vehicle.wheelbase": 0.6, "field.row_spacing": 1.0}, keys) == 4.0
+    assert script.plants_run_over(table, {"vehicle.wheelbase": 0.8, "field.row_spacing": 1.0}, keys) is None
+    assert script.plants_run_over(table.drop(columns="metric.plants_run_over"), {"vehicle.wheelbase": 0.6, "field.row_spacing": 1.0}, keys) is None
+    assert script.plants_run_over(table, None, keys) is None

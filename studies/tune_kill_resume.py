@@ -104,7 +104,9 @@ def main(argv: list[str] | None = None) -> int:
         "parts in runs/ = rows": len(list((killed / RUNS_DIR).glob("*.parquet"))) == len(table),
     }
     # in order of asking (a kill inside an ask leaves a gap in the trial numbers, nothing else)
-    cols = ["state", "value", *cfg.space, "repeat_of", "runs"]
+    for t in (a, b):  # a repeat's earlier candidate by its place in the asking order, not its number
+        t["repeat_of_asked"] = t["repeat_of"].map({n: i for i, n in enumerate(t["trial"])})
+    cols = ["state", "value", *cfg.space, "repeat_of_asked", "runs"]
     checks["candidates numbered in asking order"] = bool(a["trial"].is_monotonic_increasing) and len(a) == cfg.n_trials
     if (cfg.parallel or 1) == 1:
         checks["same candidates and values as uninterrupted"] = a[cols].reset_index(drop=True).equals(b[cols].reset_index(drop=True))

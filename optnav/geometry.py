@@ -14,6 +14,7 @@ travel.
 
 from __future__ import annotations
 
+import bisect
 import math
 import numbers
 from dataclasses import dataclass
@@ -34,7 +35,7 @@ def wrap_angle(a: Any) -> Any:
     Sterbenz's lemma), so wrapping adds no round-off to a filter state that is wrapped every
     tick.
     """
-    if isinstance(a, numbers.Real):  # float, int and NumPy scalars
+    if isinstance(a, (float, int)) or isinstance(a, numbers.Real):  # float, int and NumPy scalars (the tuple first: the ABC check is slow)
         r = math.fmod(a, TWO_PI)
         if r > math.pi:
             return r - TWO_PI
@@ -258,6 +259,11 @@ class Polyline:
         return np.arctan2(d[..., 1], d[..., 0])
 
 
+def _is_scalar(s: Any) -> bool:
+    """One number (float, int, NumPy scalar or 0-d array); cheaper than ``np.ndim(s) == 0``."""
+    return isinstance(s, (float, int)) or getattr(s, "ndim", 1) == 0
+
+
 @dataclass(frozen=True, eq=False, kw_only=True)
 class Path(Polyline):
     """A polyline sampled with its heading and curvature: what routes, recorded paths and MPC
@@ -287,8 +293,21 @@ class Path(Polyline):
         return (np.ascontiguousarray(self.xy[:, 0]), np.ascontiguousarray(self.xy[:, 1]),
                 np.cos(self.yaw), np.sin(self.yaw))
 
-    def along(self, s: Any, *values: np.ndarray) -> list[np.ndarray]:
+    @cached_property
+    def _s_list(self) -> list[float]:
+        return self.s.tolist()
+
+    def along(self, s: Any, *values: np.ndarray) -> list[Any]:
         """``values`` (each (N,), given at the samples) at arc lengths ``s`` [m], linear in s (s clamped to the path)."""
+        if _is_scalar(s):
+            # one arc length (the control loop's case, several times a tick): the array
+            # branch's arithmetic in float64 scalars, same values, a tenth of the cost
+            ss = self._s_list
+            sq = min(max(float(s), ss[0]), ss[-1])
+            i = min(max(bisect.bisect_right(ss, sq) - 1, 0), len(ss) - 2)
+            s0 = ss[i]
+            t = min(max((sq - s0) / (ss[i + 1] - s0), 0.0), 1.0)
+            return [np.float64(v[i] + t * (v[i + 1] - v[i])) for v in values]
         sq = np.clip(np.asarray(s, dtype=float), self.s[0], self.s[-1])
         i = np.clip(np.searchsorted(self.s, sq, side="right") - 1, 0, len(self.s) - 2)
         s0, s1 = self.s[i], self.s[i + 1]
@@ -298,7 +317,7 @@ class Path(Polyline):
     def point_at(self, s: Any) -> np.ndarray:
         """Point(s) at arc length ``s`` [m], clamped to the path; (2,) or (K, 2)."""
         x, y = self.along(s, *self._columns[:2])
-        return np.stack([x, y], axis=-1)
+        return np.array([x, y]) if _is_scalar(s) else np.stack([x, y], axis=-1)
 
     def heading_at(self, s: Any) -> Any:
         """Tangent heading at arc length ``s`` [rad], in (−π, π]."""

@@ -27,6 +27,8 @@ from optnav.geometry import wrap_angle
 
 X, Y, YAW, V, W, A = range(6)
 N_STATE = 6
+_EYE = np.eye(N_STATE)
+_DIAG = np.diag_indices(N_STATE)
 
 
 class EKF:
@@ -52,7 +54,7 @@ class EKF:
             return
         x = self.x
         c, s = math.cos(x[YAW]), math.sin(x[YAW])
-        F = np.eye(N_STATE)
+        F = _EYE.copy()
         F[X, YAW] = -x[V] * s * dt
         F[X, V] = c * dt
         F[Y, YAW] = x[V] * c * dt
@@ -63,7 +65,9 @@ class EKF:
         x[Y] += x[V] * s * dt
         x[YAW] = wrap_angle(x[YAW] + x[W] * dt)
         x[V] += x[A] * dt
-        self.P = F @ self.P @ F.T + np.diag(self.q2 * dt)
+        P = F @ self.P @ F.T
+        P[_DIAG] += self.q2 * dt  # + diag(q² dt), in place
+        self.P = P
         self.t = float(t)
 
     # ------------------------------------------------------------------ updates
@@ -122,7 +126,7 @@ class EKF:
                 continue
             K = P[:, i] / S
             x += K * nu
-            P -= np.outer(K, P[i, :])  # (I − K Hᵢ) P, exact for a scalar observation of state i
+            P -= K[:, None] * P[i]  # (I − K Hᵢ) P = P − K ⊗ Pᵢ, exact for a scalar observation of state i
             P += P.T
             P *= 0.5  # keep it symmetric against round-off
             self.accepted += 1

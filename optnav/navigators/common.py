@@ -85,14 +85,20 @@ def to_frame(pose: np.ndarray, xy_world: np.ndarray) -> np.ndarray:
     """World points (…, 2) → the frame of ``pose`` = (x, y, yaw)."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
     d = np.asarray(xy_world, dtype=float) - pose[:2]
-    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
+    out = np.empty_like(d)  # filled column by column: np.stack's overhead is most of the cost at K ≈ 10
+    out[..., 0] = c * d[..., 0] + s * d[..., 1]
+    out[..., 1] = -s * d[..., 0] + c * d[..., 1]
+    return out
 
 
 def from_frame(pose: np.ndarray, xy_local: np.ndarray) -> np.ndarray:
     """Points (…, 2) in the frame of ``pose`` → world."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
     p = np.asarray(xy_local, dtype=float)
-    return np.stack([pose[0] + c * p[..., 0] - s * p[..., 1], pose[1] + s * p[..., 0] + c * p[..., 1]], axis=-1)
+    out = np.empty(p.shape, dtype=float)
+    out[..., 0] = pose[0] + c * p[..., 0] - s * p[..., 1]
+    out[..., 1] = pose[1] + s * p[..., 0] + c * p[..., 1]
+    return out
 
 
 def carry(points: np.ndarray, pose_then: np.ndarray, pose_now: np.ndarray) -> np.ndarray:

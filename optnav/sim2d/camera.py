@@ -216,7 +216,9 @@ class SyntheticCamera:
         warped = cv2.warpPerspective(rgba, M, (W, Hh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
         ids = cv2.warpPerspective(path, M, (W, Hh), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT)
         gv = self._gain(c)
-        col = warped[..., :3] * gv  # exposure, white balance, vignetting (tiles hold grey levels × COLOUR_SCALE)
+        # exposure, white balance, vignetting (tiles hold grey levels × COLOUR_SCALE); the same
+        # float32 products as warped[..., :3] * gv, without NumPy's strided uint16 → float32 cast
+        col = cv2.multiply(cv2.cvtColor(warped, cv2.COLOR_RGBA2RGB), gv, dtype=cv2.CV_32F)
 
         ok = None
         if not all_ground:  # extreme attitude: some pixels see the sky or ground beyond range

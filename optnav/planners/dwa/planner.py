@@ -225,7 +225,9 @@ class DWA:
         out[: pts.shape[0]] = pts
         return out
 
-    def _obstacle_input(self, obstacles: Any, mask: Any) -> Any:
+    def _obstacle_input(self, obstacles: Any, mask: Any, host: bool = False) -> Any:
+        """The compiled functions' obstacle argument (a device array, or with ``host`` the NumPy array it is made from)."""
+        to = np.asarray if host else jnp.asarray
         if self.cfg.obstacle_mode == "field":
             pts = np.zeros((0, 2)) if obstacles is None else np.asarray(obstacles, dtype=np.float64).reshape(-1, 2)
             if mask is not None:
@@ -233,10 +235,10 @@ class DWA:
             pts = pts[np.isfinite(pts).all(axis=1)]
             if self.cfg.ignore_inside:
                 pts = pts[footprint_distance(pts, self.footprint, "circles", xp=np) > self.cfg.safety_margin]
-            return jnp.asarray(distance_field(pts, self.cfg))
+            return to(distance_field(pts, self.cfg))
         if isinstance(obstacles, jax.Array) and obstacles.shape == (self.cfg.obstacle_pad, 2) and mask is None:
             return obstacles  # already padded on device
-        return jnp.asarray(self.pad_obstacles(obstacles, mask))
+        return to(self.pad_obstacles(obstacles, mask))
 
     def evaluate(self, v0: float, steer0: float, goal_xy: Any, obstacles: Any = None, mask: Any = None) -> dict[str, Any]:
         """All candidates' arrays (device arrays; ``np.asarray`` them to inspect)."""
@@ -247,8 +249,10 @@ class DWA:
         """Best admissible (v, ω) from speed v0 [m/s], steering δ0 [rad], goal and obstacles (robot frame)."""
         if not np.all(np.isfinite(np.asarray(goal_xy, dtype=float))):
             raise ValueError(f"DWA goal must be finite, got {goal_xy!r}")
-        g = jnp.asarray(np.asarray(goal_xy, dtype=np.float32).reshape(2))
-        packed = np.asarray(self._choose(jnp.float32(v0), jnp.float32(steer0), g, self._obstacle_input(obstacles, mask)))
+        # NumPy inputs go straight into the compiled call (jnp.asarray / jnp.float32 would each
+        # dispatch an eager device op first: a few hundred µs a plan)
+        g = np.asarray(goal_xy, dtype=np.float32).reshape(2)
+        packed = np.asarray(self._choose(np.float32(v0), np.float32(steer0), g, self._obstacle_input(obstacles, mask, host=True)))
         best, n_adm = int(packed[0]), int(packed[1])
         if n_adm == 0:
             # nothing can stop in time: brake as hard as the window allows, keep the wheel

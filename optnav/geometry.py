@@ -153,9 +153,10 @@ class Polyline:
         ahead) metres of arc length of sample ``hint`` (default :attr:`window`): the first
         stage of a tracked :meth:`project`, for callers that need only the index."""
         behind, ahead = self.window if window is None else window
-        s_hint = self.s[min(max(int(hint), 0), len(self.s) - 1)]
-        lo = int(np.searchsorted(self.s, s_hint - behind, side="left"))
-        hi = max(int(np.searchsorted(self.s, s_hint + ahead, side="right")), lo + 1)
+        ss = self._s_list  # bisect on a list: np.searchsorted's call overhead, not its search, dominates here
+        s_hint = ss[min(max(int(hint), 0), len(ss) - 1)]
+        lo = bisect.bisect_left(ss, s_hint - behind)
+        hi = max(bisect.bisect_right(ss, s_hint + ahead), lo + 1)
         near = self.xy[lo:hi]
         return lo + int(np.argmin(np.sum((near - np.asarray(point, dtype=float)[:2]) ** 2, axis=1)))
 
@@ -172,6 +173,10 @@ class Polyline:
                 break
             i, di = i + 1, dn
         return i
+
+    @cached_property
+    def _s_list(self) -> list[float]:
+        return self.s.tolist()
 
     @cached_property
     def _coords(self) -> tuple[list[float], list[float]]:
@@ -242,7 +247,8 @@ class Polyline:
             L2 = float(d @ d)
             t = 0.0 if L2 == 0.0 else min(max(float((p - pa) @ d) / L2, 0.0), 1.0)
             foot = pa + t * d
-            dist2 = float(np.sum((p - foot) ** 2))
+            r = p - foot
+            dist2 = float(r[0] * r[0] + r[1] * r[1])  # = np.sum((p - foot) ** 2), without the reduction's overhead
             if best is None or dist2 < best[0]:
                 best = (dist2, t, foot, a)
         assert best is not None  # n ≥ 2: vertex i touches at least one segment
@@ -292,10 +298,6 @@ class Path(Polyline):
         # contiguous: np.take on a strided column of xy would copy it, O(N) per query
         return (np.ascontiguousarray(self.xy[:, 0]), np.ascontiguousarray(self.xy[:, 1]),
                 np.cos(self.yaw), np.sin(self.yaw))
-
-    @cached_property
-    def _s_list(self) -> list[float]:
-        return self.s.tolist()
 
     def along(self, s: Any, *values: np.ndarray) -> list[Any]:
         """``values`` (each (N,), given at the samples) at arc lengths ``s`` [m], linear in s (s clamped to the path)."""

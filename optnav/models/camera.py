@@ -142,9 +142,20 @@ class CameraModel:
         return np.array([self.mount_x, 0.0, self.mount_height])
 
     def pose(self, roll: float = 0.0, pitch: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """(R, t): camera → level robot frame rotation and optical centre, for a chassis attitude."""
+        """(R, t): camera → level robot frame rotation and optical centre, for a chassis attitude
+        (read-only arrays for a level chassis, computed once: perception maps every frame with it)."""
+        if roll == 0.0 and pitch == 0.0 and math.copysign(1.0, roll) > 0 and math.copysign(1.0, pitch) > 0:
+            return self._level_pose
         a = attitude_matrix(roll, pitch)
         return a @ self.R_robot_cam, a @ self.position
+
+    @functools.cached_property
+    def _level_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        a = attitude_matrix(0.0, 0.0)
+        R, t = a @ self.R_robot_cam, a @ self.position
+        R.setflags(write=False)
+        t.setflags(write=False)
+        return R, t
 
     # -- rays ------------------------------------------------------------------------------
     def pixel_rays(self, uv: np.ndarray) -> np.ndarray:

@@ -9,6 +9,8 @@ row grows toward the robot (−x): the image looks like the camera image seen fr
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass, field
 
 import cv2
@@ -39,6 +41,11 @@ class BirdsEyeView:
         )
         H = cv2.getPerspectiveTransform(uv.astype(np.float32), dst)
         object.__setattr__(self, "H", H)
+
+    @functools.cached_property
+    def _H_inv(self) -> np.ndarray:
+        """Bird's-eye → image homography (inverted once, not per call)."""
+        return np.linalg.inv(self.H)
 
     @classmethod
     def from_config(cls, camera: CameraModel, cfg: PerceptionConfig) -> "BirdsEyeView":
@@ -74,7 +81,7 @@ class BirdsEyeView:
     def to_image(self, rc: np.ndarray) -> np.ndarray:
         """Bird's-eye pixels (..., 2) as (col, row) → camera-image pixels (u, v)."""
         pts = np.asarray(rc, dtype=np.float64).reshape(-1, 1, 2)
-        out = cv2.perspectiveTransform(pts, np.linalg.inv(self.H))
+        out = cv2.perspectiveTransform(pts, self._H_inv)
         return out.reshape(np.shape(rc))
 
     def to_ground(self, rc: np.ndarray) -> np.ndarray:

@@ -183,3 +183,38 @@ def test_nearest_and_advance_track_progress_without_jumping_to_a_parallel_branch
     assert line.advance(2.0, 0.45, 25) == 25  # never goes back
     j = line.nearest((7.0, 0.9), hint=128, window=(1.0, 3.0))  # sample 128 is x = 7.3 on the way back
     assert line.xy[j, 1] == 1.0 and abs(line.xy[j, 0] - 7.0) < 1e-9  # the return branch when tracking it
+
+
+def test_scalar_path_queries_equal_the_array_branch_bit_for_bit():
+    """The control loop's one-arc-length fast path of :meth:`Path.along` (and point_at /
+    heading_at / curvature_at on it) gives exactly the array branch's values, clamped ends
+    and NaN included; a wrong clamp or segment index would show here."""
+    rng = np.random.default_rng(7)
+    t = np.linspace(0.0, 20.0, 401)
+    xy = np.c_[t, np.sin(t)]
+    yaw = np.unwrap(np.arctan2(np.gradient(xy[:, 1]), np.gradient(xy[:, 0])))
+    p = Path(xy=xy, yaw=yaw, curvature=rng.normal(size=len(t)))
+    ss = np.r_[rng.uniform(-3.0, p.s[-1] + 3.0, 2000), p.s[::37], p.s[-1], -0.0, np.nan]
+    for s in ss:
+        for one in (float(s), np.float64(s), np.array(s)):
+            assert np.array_equal(p.point_at(one), p.point_at(np.array([s]))[0], equal_nan=True)
+            assert np.array_equal(p.heading_at(one), p.heading_at(np.array([s]))[0], equal_nan=True)
+            assert np.array_equal(p.curvature_at(one), p.curvature_at(np.array([s]))[0], equal_nan=True)
+    assert p.point_at(2.5).shape == (2,) and p.point_at([2.5]).shape == (1, 2)
+
+
+def test_nearest_equals_the_windowed_argmin():
+    """:meth:`Polyline.nearest` (bisect on the arc lengths) = the argmin over the samples
+    within (behind, ahead) metres of the hint's arc length."""
+    rng = np.random.default_rng(11)
+    t = np.linspace(0.0, 50.0, 1001)
+    line = Polyline(xy=np.c_[t, 2.0 * np.sin(t / 3.0)])
+    for _ in range(2000):
+        q = np.array([rng.uniform(-2.0, 52.0), rng.normal() * 3.0])
+        hint, window = int(rng.integers(0, len(t))), (rng.uniform(0.0, 5.0), rng.uniform(0.0, 10.0))
+        s_hint = line.s[hint]
+        inside = np.flatnonzero((line.s >= s_hint - window[0]) & (line.s <= s_hint + window[1]))
+        if len(inside) == 0:
+            continue
+        best = inside[np.argmin(np.sum((line.xy[inside] - q) ** 2, axis=1))]
+        assert line.nearest(q, hint, window) == best

@@ -95,3 +95,21 @@ def test_vehicle_params_validation():
         validate(VehicleParams, {"wheel_base": 1.0}, prefix="vehicle")
     with pytest.raises(Exception):
         v.wheelbase = 2.0  # frozen
+
+
+def test_level_camera_pose_is_cached_read_only_and_equals_the_computed_one():
+    """A level chassis reuses one (R, t) (perception maps every frame with it): the same
+    values as the general formula, read-only so no caller can corrupt it; a tilted or −0.0
+    attitude takes the general path."""
+    from optnav.models.camera import CameraConfig, CameraModel, attitude_matrix
+
+    cam = CameraModel.from_config(CameraConfig())
+    R, t = cam.pose()
+    a = attitude_matrix(0.0, 0.0)
+    assert np.array_equal(R, a @ cam.R_robot_cam) and np.array_equal(t, a @ cam.position)
+    assert cam.pose(0.0, 0.0)[0] is R
+    with pytest.raises(ValueError):
+        R[0, 0] = 1.0
+    R2, _ = cam.pose(0.05, 0.0)
+    assert R2 is not R and np.array_equal(R2, attitude_matrix(0.05, 0.0) @ cam.R_robot_cam)
+    assert cam.pose(-0.0, 0.0)[0] is not R

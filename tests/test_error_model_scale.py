@@ -106,3 +106,22 @@ def test_bad_scale_is_refused_in_one_line(bad):
     assert "error_model_scale" in msg and "\n" not in msg.strip()
     with pytest.raises(ValueError):
         ErrorProcess(load_model(), 1.6, 1.6, scale=-1.0 if bad != "nan" else math.nan)
+
+
+def test_error_model_cli_prints_the_statistics_at_the_given_scale(capsys):
+    """``optnav perception error-model --scale S``: the model's |offset| and |heading| at s = S,
+    S times those at s = 1 (common random numbers), beside the same real-image statistics."""
+    import json
+
+    from optnav.cli import main
+
+    stats = {}
+    for s in (1.0, 0.25):
+        assert main(["perception", "error-model", "--scale", str(s), "--json"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert out["scale"] == s
+        stats[s] = out
+    for k in ("offset_m", "heading_deg"):
+        ratio = stats[0.25]["model_statistics"][k]["mean"] / stats[1.0]["model_statistics"][k]["mean"]
+        assert ratio == pytest.approx(0.25, rel=0.05)
+    assert stats[0.25]["real_ground_statistics"] == stats[1.0]["real_ground_statistics"]

@@ -5,7 +5,7 @@
     optnav perception train --dataset crdld [--data-root DIR] --out W.pt
     optnav perception eval [DIR] [--dataset synthetic|crdld] [--data-root DIR] [--weights W.pt] [--json]
     optnav perception segment IMAGE... --out DIR [--weights W.pt]
-    optnav perception error-model [--fit CRDLD_SPLIT [--weights W.pt] [--out M.json]] [--json]
+    optnav perception error-model [--fit CRDLD_SPLIT [--weights W.pt] [--out M.json]] [--scale S] [--json]
 
 The CRDLD images are read from ``<data root>/crdld`` (``--data-root``, else ``$OPTNAV_DATA``).
 """
@@ -184,8 +184,8 @@ def cmd_error_model(args) -> int:
         raise ConfigError(str(exc)) from None
     cfg = PerceptionConfig()
     tau = args.tau if args.tau is not None else cfg.error_model_tau
-    model = model_statistics(params, tau, cfg.error_model_no_path_tau)
-    res = {"model_file": str(path), "source": params.get("source"), "tau_s": tau,
+    model = model_statistics(params, tau, cfg.error_model_no_path_tau, scale=args.scale)
+    res = {"model_file": str(path), "source": params.get("source"), "tau_s": tau, "scale": args.scale,
            "real_image_statistics": params.get("real_image_statistics"),
            "real_ground_statistics": params.get("real_ground_statistics"), "no_path_rate_real": params["no_path_rate"],
            "model_statistics": model}
@@ -199,7 +199,7 @@ def cmd_error_model(args) -> int:
         s = ri.get(k, {})
         print(f"  real images  |{k}|: mean {s.get('mean', float('nan')):.3g}, median {s.get('median', float('nan')):.3g}, p90 {s.get('p90', float('nan')):.3g} {unit}")
     rg = params.get("real_ground_statistics") or {}
-    print(f"  {'':22}{'real (ground)':>28}{'model':>28}")
+    print(f"  {'':22}{'real (ground)':>28}{f'model (s = {args.scale:g})':>28}")
     for k, unit in (("offset_m", "m"), ("heading_deg", "deg")):
         r, m = rg.get(k, {}), model[k]
         fmt = lambda d: f"{d.get('mean', float('nan')):.3g} / {d.get('median', float('nan')):.3g} / {d.get('p90', float('nan')):.3g}"
@@ -337,6 +337,8 @@ def register(subparsers) -> None:
     m.add_argument("--force", action="store_true", help="let --fit overwrite the shipped model")
     m.add_argument("--limit", type=bounded(int, ge=10, le=10_000_000), help="fit on the first N images only (N ≥ 10)")
     m.add_argument("--tau", type=bounded(float, gt=0.0, le=600.0), help="persistence [s] for the model's statistics (default perception.error_model_tau)")
+    m.add_argument("--scale", type=bounded(float, ge=0.0, le=10.0), default=1.0,
+                   help="the model's statistics at perception.error_model_scale = S (default 1, the fitted network; paper-vision and paper-hybrid ship 0.09)")
     m.add_argument("--json", action="store_true")
     m.set_defaults(func=cmd_error_model)
 

@@ -29,7 +29,7 @@ import pandas as pd
 from optnav.sweep.report import STUDIES_DIR
 from optnav.sweep.table import RESULTS_FILE, RUNS_DIR
 from optnav.sweep.study import load_tune
-from optnav.sweep.tune import open_study
+from optnav.sweep.optuna_study import open_study
 
 
 def tune_cmd(study: Path, out: Path, n_trials: int | None, workers: int) -> list[str]:

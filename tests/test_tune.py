@@ -20,7 +20,8 @@ from optnav.sweep.design import SweepConfig, base_dict_for
 from optnav.sweep.engine import run_sweep
 from optnav.sweep.table import RESULTS_FILE, RUNS_DIR
 from optnav.sweep.study import TuneConfig, score_table, validate_space
-from optnav.sweep.tune import STUDY_FILE, TUNE_FILE, first_candidates, open_study, run_tune
+from optnav.sweep.optuna_study import STUDY_FILE, first_candidates, open_study
+from optnav.sweep.tune import TUNE_FILE, run_tune
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
@@ -253,7 +254,7 @@ def test_a_repeat_killed_between_its_ask_and_its_tell_is_told_at_the_restart_wit
 
 
 def test_deterministic_objective_reaches_the_gp_and_keeps_old_fingerprints():
-    from optnav.sweep.tune import make_sampler
+    from optnav.sweep.optuna_study import make_sampler
 
     assert make_sampler(toy(deterministic_objective=True), 0)._deterministic is True
     assert make_sampler(toy(), 0)._deterministic is False

@@ -57,7 +57,7 @@ def dry_run(path: str, n_trials: int | None) -> int:
     from optnav.config import validate
     from optnav.sweep.design import base_dict_for
     from optnav.sweep.study import TuneConfig, load_tune, validate_space
-    from optnav.sweep.tune import describe, first_candidates
+    from optnav.sweep.optuna_study import describe, first_candidates
 
     cfg, root = load_tune(path)
     if n_trials is not None:

@@ -1,7 +1,7 @@
 """Figures of a tuning study: optimisation history with the best-so-far, Pareto front, parameter
 importances, slice plots — in the paper style, not Optuna's plotly.
 
-Each takes plain data: the trials table of :func:`optnav.sweep.tune.trials_frame` (one row per
+Each takes plain data: the trials table of :func:`optnav.sweep.optuna_study.trials_frame` (one row per
 candidate: ``trial``, ``state``, value column(s), ``feasible``, the searched keys, ``runs``,
 ``best_so_far`` or ``pareto``) or, for importances, a ``{key: importance}`` mapping computed
 by the caller. Only complete candidates (``state == "COMPLETE"``) have values; infeasible ones are

@@ -26,7 +26,8 @@ from optnav.sweep.design import SweepConfig, load_sweep
 from optnav.sweep.engine import ARTIFACTS_DIR, RUN_SPEC_FILE, SUMMARY_FILE, run_sweep
 from optnav.sweep.table import META_COLUMNS, METRIC_PREFIX, load_results
 from optnav.sweep.study import Objective, TuneConfig
-from optnav.sweep.tune import TUNE_FILE, open_study, trials_frame
+from optnav.sweep.optuna_study import open_study, trials_frame
+from optnav.sweep.tune import TUNE_FILE
 
 log = logging.getLogger(__name__)
 

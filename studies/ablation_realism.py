@@ -1,6 +1,6 @@
 """Field-imperfection ablation on paper-gps: each imperfection of paper-gps-field alone, and all → table + figures.
 
-    .venv/bin/python studies/ablation_realism.py [--out DIR] [--workers N] [--scheduler ADDR] [--seeds N]
+    .venv/bin/python studies/ablation_realism.py [--out DIR] [--workers N] [--scheduler ADDR] [--seeds N] [--set KEY=VALUE ...]
 """
 
 import sys

@@ -1,6 +1,6 @@
 """Pure pursuit vs NMPC vs LTV-MPC on rough ground → table + figures (box plots, lateral error along the path).
 
-    .venv/bin/python studies/compare_trackers.py [--out DIR] [--workers N] [--scheduler ADDR]
+    .venv/bin/python studies/compare_trackers.py [--out DIR] [--workers N] [--scheduler ADDR] [--seeds N] [--set KEY=VALUE ...]
 """
 
 import sys

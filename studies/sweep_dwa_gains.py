@@ -1,6 +1,7 @@
 """DWA gains α, β, γ on visual row navigation (oracle perception) → table + figures.
 
-    .venv/bin/python studies/sweep_dwa_gains.py [--out DIR] [--workers N] [--scheduler ADDR]
+    .venv/bin/python studies/sweep_dwa_gains.py [--out DIR] [--workers N] [--scheduler ADDR] [--seeds N] [--set KEY=VALUE ...]
+    (--set sim.ideal=true: the same study on the ideal field, into its own --out)
 """
 
 import sys

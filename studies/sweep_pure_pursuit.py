@@ -1,6 +1,6 @@
 """Pure pursuit gains: look-ahead × speed gain on paper-gps → table + figures.
 
-    .venv/bin/python studies/sweep_pure_pursuit.py [--out DIR] [--workers N] [--scheduler ADDR]
+    .venv/bin/python studies/sweep_pure_pursuit.py [--out DIR] [--workers N] [--scheduler ADDR] [--seeds N] [--set KEY=VALUE ...]
 """
 
 import sys

@@ -315,3 +315,19 @@ def test_study_summary_is_mean_and_std_over_seeds_with_failures_counted(tmp_path
     csv, md = write_table(s.reset_index(), tmp_path / "table")
     assert pd.read_csv(csv)["lateral_error_mean_cm"].tolist() == [2.0, 5.0]
     assert md.read_text().splitlines()[0].startswith("| variant")
+
+
+def test_study_set_turns_the_study_onto_the_ideal_field():
+    """``studies/<study>.py --set KEY=VALUE``: added to every run's scenario (over the file's
+    [set]); ``--set sim.ideal=true`` runs the study on the ideal field (no field error source).
+    The run ids hash the design point and seed only, so such a run needs its own ``--out``."""
+    from optnav.sweep.report import load_study
+
+    cal, root = load_study("ablation_sensors.toml", seeds=1)
+    ideal, _ = load_study("ablation_sensors.toml", seeds=1, overrides=["sim.ideal=true", "route.n_paths=2"])
+    assert ideal.set["sim.ideal"] is True and ideal.set["route.n_paths"] == 2 and ideal.set["field.row_length"] == 10.0
+    (c,), (i,) = ([r for r in cfg.runs(root) if r.variant == "baseline"] for cfg in (cal, ideal))
+    assert c.scenario["sensors"]["imu1"]["declination_deg"] == -5.4  # the calibrated field's compass bias
+    assert i.scenario["sensors"]["imu1"]["declination_deg"] == 0.0 and i.scenario["vehicle"]["antenna_z"] == 0.0
+    assert i.scenario["route"]["n_paths"] == 2 and i.scenario["perception"]["mode"] == "unet"  # the variant still applies
+    assert c.run_id == i.run_id

@@ -213,18 +213,26 @@ def study_parser(name: str, description: str) -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2, help="embedded LocalCluster worker processes")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address of an existing cluster")
     p.add_argument("--seeds", type=int, default=None, help="override the number of seeds (0..n-1)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="add to the study's [set] for every run, e.g. --set sim.ideal=true (the ideal field)")
     p.add_argument("--no-progress", action="store_true")
     return p
 
 
-def load_study(sweep_file: str | Path, seeds: int | None = None) -> tuple[SweepConfig, Path]:
-    """The sweep of a study (``sweep_file`` relative to ``studies/``), optionally with other seeds."""
+def load_study(sweep_file: str | Path, seeds: int | None = None, overrides: Sequence[str] = ()) -> tuple[SweepConfig, Path]:
+    """The sweep of a study (``sweep_file`` relative to ``studies/``), optionally with other seeds
+    and ``KEY=VALUE`` overrides added to its ``[set]`` (they win over the file's)."""
+    from optnav.config import parse_override
+
     path = Path(sweep_file)
     if not path.is_absolute() and not path.exists():
         path = STUDIES_DIR / path
     cfg, root = load_sweep(path)
     if seeds is not None:
         cfg = cfg.model_copy(update={"seeds": list(range(seeds))})
+    if overrides:
+        extra = {".".join(k): v for k, v in (parse_override(item) for item in overrides)}
+        cfg = SweepConfig.model_validate({**cfg.model_dump(), "set": {**cfg.set, **extra}})
     return cfg, root
 
 
@@ -235,7 +243,7 @@ def study_main(sweep_file: str | Path, by: Sequence[str], metrics: Sequence[str]
     name = Path(sweep_file).stem
     args = study_parser(name, f"Study '{name}': sweep {sweep_file}, summary table and figures.").parse_args(argv)
     try:
-        cfg, root = load_study(sweep_file, args.seeds)
+        cfg, root = load_study(sweep_file, args.seeds, args.set)
         table, summary = run_sweep(cfg, args.out, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress, root=root)
     except ConfigError as exc:
         print(f"{name}: {exc}", file=sys.stderr)

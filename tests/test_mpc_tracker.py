@@ -228,3 +228,23 @@ def test_ltv_mpc_does_not_stall_in_the_rough_ground_study(study_seed, trial):
     res = run_episode(sc, controller="ltv_mpc", seed=study_seed + trial, waypoints=rec.waypoints)
     assert res.stop_reason == "path end reached"
     assert res.metrics["lateral_error_mean_cm"] < 3.0
+
+
+def test_nmpc_drives_through_the_calibrated_fields_first_headland_turn():
+    """Regression (issue 11, README "MPC trackers"): on the calibrated field the NMPC (FATROP)
+    stopped in the first headland turn of every tracker-comparison trial (23.9 m of 101.7 m,
+    v_target 0 with every solve 'solved', until the progress checker ended the run). The recorded
+    turn is tighter than the rover can drive (|κ| up to 2.1 1/m against tan δ_max / L = 1.12 1/m)
+    and standing still was the plan's optimum: its reference preview shrank with the plan's speed
+    and nothing in the cost charged for lagging it. Needs both halves of the fix: with
+    ``mpc.w_lag=0`` this trial stops at 24.0 m, and with the preview at half the reference speed
+    (the old ``PROGRESS_FLOOR = 0.5``) at 23.9 m. The scenario's trial 1, all four paths (≈ 30 s)."""
+    from optnav.experiments.episode import run_episode
+    from optnav.experiments.trials import record
+
+    sc = load_scenario("tracker-comparison", ["experiment.trials=1", "experiment.plots=false", "sim.progress=false"])
+    rec = record(sc)
+    res = run_episode(sc, controller="nmpc", seed=sc.seed + 1, waypoints=rec.waypoints)
+    assert res.stop_reason == "path end reached"
+    assert res.metrics["lateral_error_turns_mean_cm"] < 20.0  # 13.3 cm measured (2026-12-23)
+    assert res.metrics["lateral_error_rows_mean_cm"] < 15.0  # 10.3 cm (the calibrated field's compass bias)

@@ -80,6 +80,26 @@ def test_tracks_turns_of_the_synthetic_route():
     assert tr.stats.failed == 0
 
 
+def test_turn_tighter_than_the_rover_can_drive_is_driven_through_not_stopped_in(nmpc):
+    """A recorded turn can be tighter than the rover's minimum radius (the calibrated field's
+    operator recordings reach |κ| 1.5–2.1 1/m in the turns against κ_max = tan δ_max / L = 1.12 1/m).
+    The tracker must drive through it with some error, not stop in it: before 2026-12-23 (reference
+    preview shrinking with the plan's speed, PROGRESS_FLOOR 0.5, and no lag cost, w_lag = 0)
+    standing still was the optimum in such a turn and every solver stopped at s ≈ 5.5 m with
+    v = 0 for the rest of the run (either half of the fix alone passes this test; the calibrated
+    field's turn needs both: tests/test_mpc_tracker.py)."""
+    radius = 0.7
+    assert radius < VEH.min_turn_radius  # 0.894 m: the turn is infeasible for the kinematic plant
+    ref = synthetic_route(n_rows=2, row_length=4.0, turn_radius=radius, turn_speed=0.3)
+    tr = RecedingHorizonTracker(nmpc, CFG, VEH)
+    lg = closed_loop(tr, ref, VEH, CFG.dt, max_time=40.0)
+    assert lg["s"][-1] >= ref.s[-1] - 0.1  # reached the end ...
+    assert lg["t"][-1] < 25.0  # ... in about the time the reference speed takes (≈ 19 s), not after a stall
+    moving = lg["t"] > 2.0
+    assert np.max(np.abs(lg["lateral"])) < 0.1  # it cannot follow the turn exactly, but stays near it
+    assert np.mean(lg["v"][moving] < 0.05) < 0.05  # never stands still for long
+
+
 def test_forced_exception_falls_back_then_pure_pursuit(monkeypatch, caplog):
     solver = NMPC(CFG, VEH, solver="fatrop")
     cfg = CFG.model_copy(update={"fallback_steps": 2})

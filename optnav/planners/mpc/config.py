@@ -25,6 +25,7 @@ class MPCConfig(Section):
     dt: float = Field(0.1, gt=0.005, le=2.0, description="prediction step [s]")
     # cost
     w_lateral: float = Field(200.0, ge=0.0, le=1e6, description="weight on lateral error² [1/m²]")
+    w_lag: float = Field(10.0, ge=0.0, le=1e6, description="NMPC only (the LTV-MPC has no such term): weight on the along-track offset² from the reference point, which advances at the reference speed [1/m²]; > 0 makes lagging it, and standing still, cost (README 'MPC trackers')")
     w_heading: float = Field(4.0, ge=0.0, le=1e6, description="weight on heading error² [1/rad²]")
     w_speed: float = Field(2.0, ge=0.0, le=1e6, description="weight on speed error² [s²/m²]")
     w_steer: float = Field(0.0, ge=0.0, le=1e6, description="weight on (δ − δ_ref)², δ_ref = atan(κ L) [1/rad²]")

@@ -8,9 +8,15 @@ constraints gap_k, [init], path_k per stage), the layout FATROP's structure dete
 
 Stage cost, with the reference (x_r, y_r, θ_r, v_r, δ_r) at the predicted arc length:
 
-    e_lat = −sin θ_r (x − x_r) + cos θ_r (y − y_r)
-    ℓ_k  = w_lat e_lat² + w_head (θ − θ_r)² + w_v (v − v_r)² + w_δ (δ − δ_r)²
+    e_lat = −sin θ_r (x − x_r) + cos θ_r (y − y_r),   e_lon = cos θ_r (x − x_r) + sin θ_r (y − y_r)
+    ℓ_k  = w_lat e_lat² + w_lag e_lon² + w_head (θ − θ_r)² + w_v (v − v_r)² + w_δ (δ − δ_r)²
            + w_a a² + w_δ̇ δ̇² + w_Δa ((a − a⁻)/dt)² + w_Δδ̇ ((δ̇ − δ̇⁻)/dt)²
+
+The reference points advance at least at the reference speed from the robot's projection
+(:mod:`optnav.planners.mpc.receding_horizon`), so e_lon < 0 is how far the plan lags the
+reference speed: the lag term makes standing still cost. Without it (w_lag = 0), in a recorded
+turn tighter than the rover can drive, stopping was cheaper than driving on with a growing
+lateral error, and the plan stopped for good (the calibrated field, README "MPC trackers").
 
 Hard bounds: |δ| ≤ δ_max, |δ̇| ≤ δ̇_max, v_min ≤ v ≤ v_max, −a_brake ≤ a ≤ a_max (on z₁…z_N and
 all u). Optional corridor: the rear and front bumper points' lateral offsets, linearized in the
@@ -54,8 +60,10 @@ def _build(cfg: MPCConfig, vehicle: VehicleParams, solver: str, corridor: bool) 
     def state_cost(zk: Any, rk: Any, scale: float) -> Any:
         th_r = rk[2]
         e_lat = -ca.sin(th_r) * (zk[0] - rk[0]) + ca.cos(th_r) * (zk[1] - rk[1])
+        e_lon = ca.cos(th_r) * (zk[0] - rk[0]) + ca.sin(th_r) * (zk[1] - rk[1])  # > 0 ahead of the reference point
         return scale * (
             cfg.w_lateral * e_lat**2
+            + cfg.w_lag * e_lon**2
             + cfg.w_heading * (zk[2] - th_r) ** 2
             + cfg.w_speed * (zk[3] - rk[3]) ** 2
             + cfg.w_steer * (zk[4] - rk[4]) ** 2

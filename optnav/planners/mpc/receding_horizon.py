@@ -5,9 +5,14 @@ frame), so it does not depend on how the global path was made. Each control tick
 
 1. project the robot onto the reference (tracked within a window of the last match, so it never jumps rows) and
    express its yaw next to the unwrapped path heading (no 2π jumps from the estimator);
-2. sample reference states at the arc lengths the previous plan predicts (s_k = s₀ + Σ v_k dt,
-   advancing at least at half the reference speed so a stopped robot still sees the path ahead);
-   near the end the reference speed ramps down to zero just past the end;
+2. sample reference states at the arc lengths the previous plan predicts (s_k = s₀ + Σ v_k dt),
+   but never closer than the reference's own speed would take them (v_k ≥ v_ref): the
+   preview is at least the path the reference speed covers in the horizon, however slow the
+   plan. (A preview that shrinks with the plan's speed lets a slowing plan hide the path
+   ahead, so standing still becomes an optimum: before 2026-12-23 the floor was half the
+   reference speed, and a recorded turn tighter than the rover's minimum radius stopped the
+   NMPC for good — README "MPC trackers", ``tests/test_nmpc.py``.) Near the end the reference
+   speed ramps down to zero just past the end;
 3. warm-start the solver from the previous plan shifted by the control period (fractional
    shifts interpolate);
 4. solve; a failed or late solve (``cfg.time_budget``) replays the shifted previous plan for
@@ -34,7 +39,12 @@ log = logging.getLogger("optnav.mpc")
 
 NX, NU = 5, 2  # state [x, y, θ, v, δ], input [a, δ̇]
 STOP_MARGIN = 0.5  # [m] the end-of-path speed profile reaches zero this far past the end
-PROGRESS_FLOOR = 0.5  # reference points advance at least at this fraction of the reference speed
+# reference points advance at least at this fraction of the reference speed. It must be 1: with a
+# fraction f < 1 a plan at f·v_ref sees only f of the path ahead and is self-consistent, and in a
+# turn tighter than the rover can drive the cheapest plan over that short preview is to stop
+# (the recorded error is frozen, the recovery lies beyond the preview), after which the plan's
+# own zero speed keeps the preview short: the NMPC stalled in every calibrated-field trial at 0.5
+PROGRESS_FLOOR = 1.0
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -265,7 +275,8 @@ class RecedingHorizonTracker:
         else:
             v_pred = np.minimum(v_ref0, max(v0, 0.0) + self.vehicle.max_accel * h * k)
         # the reference keeps moving at ≥ PROGRESS_FLOOR × its own speed even when the plan is slow,
-        # so a stopped robot still sees the path ahead (no standstill deadlock in tight turns)
+        # so a slow or stopped robot still sees the whole preview and lags its reference points
+        # (which costs) instead of hiding the path ahead (no standstill optimum in tight turns)
         s_ref = s0 + v_ref0 * h * k
         v_ref = np.minimum(ref.along(s_ref, ref.speed)[0], v_cap)
         v_pred = np.maximum(v_pred, PROGRESS_FLOOR * v_ref)

@@ -26,6 +26,15 @@ def test_recording_keeps_rtk_fixed_unless_told_not_to():
     assert recording_scenario(off) is off
 
 
+def test_scheduled_outages_stay_out_of_the_recording_only_when_told():
+    sc = load_scenario("paper-hybrid", ["sensors.gps.outages=[{start=8.0, duration=8.0}]"])
+    assert sc.navigation.record_outages and len(recording_scenario(sc).sensors.gps.outages) == 1
+    off = load_scenario("paper-hybrid", ["sensors.gps.outages=[{start=8.0, duration=8.0}]", "navigation.record_outages=false"])
+    rec = recording_scenario(off)
+    assert rec.sensors.gps.outages == () and rec.sensors.gps.float_probability == 0.0
+    assert len(off.sensors.gps.outages) == 1  # the trials keep them
+
+
 def test_run_trials_seeds_folders_and_mean(tmp_path):
     sc = load_scenario("default", SHORT)
     trials = run_trials(sc, tmp_path, "reference", first=0, extras=lambda r: {"ticks_x2": 2 * r.metrics["ticks"]})

@@ -124,11 +124,18 @@ def recording_scenario(scenario):
     A float stretch in a recording is a path offset of tens of centimetres that every trial
     would then faithfully follow into the crop. Every other fault of the receiver stays on —
     multipath jumps, outages, NaN fixes, wander — as a real recording run has them: the path
-    builder's screening rejects the jumps and refuses what it cannot bridge.
+    builder's screening rejects the jumps and refuses what it cannot bridge — unless
+    ``navigation.record_outages`` is off: then the scheduled outages are the trials' only.
     """
-    if not scenario.navigation.record_rtk_fixed:
+    nav = scenario.navigation
+    update: dict = {}
+    if nav.record_rtk_fixed:
+        update["float_probability"] = 0.0
+    if not nav.record_outages:
+        update["outages"] = ()
+    if not update:
         return scenario
-    gps = scenario.sensors.gps.model_copy(update={"float_probability": 0.0})
+    gps = scenario.sensors.gps.model_copy(update=update)
     return scenario.model_copy(update={"sensors": scenario.sensors.model_copy(update={"gps": gps})})
 
 

@@ -46,6 +46,12 @@ class NavigationConfig(Section):
         "a float stretch is a path offset of tens of centimetres (±0.3 m across a headland turn) that every trial "
         "would follow; the trials keep the scenario's GPS",
     )
+    record_outages: bool = Field(
+        True,
+        description="the scheduled GPS outages (sensors.gps.outages) happen in the recording run too, which the "
+        "path builder then refuses if it cannot bridge them; false: only the trials lose the fix (an ablation of "
+        "outages while navigating, on a recording made without them)",
+    )
     recorder: Literal["truth", "operator"] = Field(
         "truth",
         description="who drives the recording run of gps_trials, hybrid_trials and tracker_comparison: 'truth' (the "

@@ -235,10 +235,11 @@ def test_nmpc_drives_through_the_calibrated_fields_first_headland_turn():
     stopped in the first headland turn of every tracker-comparison trial (23.9 m of 101.7 m,
     v_target 0 with every solve 'solved', until the progress checker ended the run). The recorded
     turn is tighter than the rover can drive (|κ| up to 2.1 1/m against tan δ_max / L = 1.12 1/m)
-    and standing still was the plan's optimum: its reference preview shrank with the plan's speed
-    and nothing in the cost charged for lagging it. Needs both halves of the fix: with
-    ``mpc.w_lag=0`` this trial stops at 24.0 m, and with the preview at half the reference speed
-    (the old ``PROGRESS_FLOOR = 0.5``) at 23.9 m. The scenario's trial 1, all four paths (≈ 30 s)."""
+    and standing still was the plan's optimum: its reference points followed the plan's own
+    speed (floored at half the reference speed) and nothing in the cost charged for lagging them.
+    Now they advance on the reference speed's schedule and the NMPC pays w_lag e_lon² for lagging:
+    with ``mpc.w_lag=0`` this trial still stops at 24.0 m (and before the fix at 23.9 m). The
+    scenario's trial 1, all four paths (≈ 30 s)."""
     from optnav.experiments.episode import run_episode
     from optnav.experiments.trials import record
 
@@ -247,4 +248,4 @@ def test_nmpc_drives_through_the_calibrated_fields_first_headland_turn():
     res = run_episode(sc, controller="nmpc", seed=sc.seed + 1, waypoints=rec.waypoints)
     assert res.stop_reason == "path end reached"
     assert res.metrics["lateral_error_turns_mean_cm"] < 20.0  # 13.3 cm measured (2026-12-23)
-    assert res.metrics["lateral_error_rows_mean_cm"] < 15.0  # 10.3 cm (the calibrated field's compass bias)
+    assert res.metrics["lateral_error_rows_mean_cm"] < 15.0  # 9.0 cm (the calibrated field's compass bias)

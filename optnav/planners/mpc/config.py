@@ -25,7 +25,11 @@ class MPCConfig(Section):
     dt: float = Field(0.1, gt=0.005, le=2.0, description="prediction step [s]")
     # cost
     w_lateral: float = Field(200.0, ge=0.0, le=1e6, description="weight on lateral error² [1/m²]")
-    w_lag: float = Field(10.0, ge=0.0, le=1e6, description="NMPC only (the LTV-MPC has no such term): weight on the along-track offset² from the reference point, which advances at the reference speed [1/m²]; > 0 makes lagging it, and standing still, cost (README 'MPC trackers')")
+    # w_lag = 50: standing still through one horizon (N = 30, dt = 0.1 s, terminal ×5) in a 0.3 m/s
+    # turn costs 50 · 0.03² · (Σk² + 5·30²) ≈ 590, as much as holding a 0.29 m lateral error through
+    # it (200 · 0.29² · 35): a stop never pays for an error below that (the operator's by-eye turns
+    # are 5–30 cm off). 10 was tried first and still stopped in 2 of the 4 calibrated trials.
+    w_lag: float = Field(50.0, ge=0.0, le=1e6, description="NMPC only (the LTV-MPC has no such term): weight on the along-track offset² from the reference point, which advances on the reference speed's schedule [1/m²]; > 0 makes lagging it, and standing still, cost (README 'MPC trackers')")
     w_heading: float = Field(4.0, ge=0.0, le=1e6, description="weight on heading error² [1/rad²]")
     w_speed: float = Field(2.0, ge=0.0, le=1e6, description="weight on speed error² [s²/m²]")
     w_steer: float = Field(0.0, ge=0.0, le=1e6, description="weight on (δ − δ_ref)², δ_ref = atan(κ L) [1/rad²]")

@@ -12,7 +12,7 @@ Stage cost, with the reference (x_r, y_r, θ_r, v_r, δ_r) at the predicted arc 
     ℓ_k  = w_lat e_lat² + w_lag e_lon² + w_head (θ − θ_r)² + w_v (v − v_r)² + w_δ (δ − δ_r)²
            + w_a a² + w_δ̇ δ̇² + w_Δa ((a − a⁻)/dt)² + w_Δδ̇ ((δ̇ − δ̇⁻)/dt)²
 
-The reference points advance at least at the reference speed from the robot's projection
+The reference points advance on the reference speed's schedule from the robot's projection
 (:mod:`optnav.planners.mpc.receding_horizon`), so e_lon < 0 is how far the plan lags the
 reference speed: the lag term makes standing still cost. Without it (w_lag = 0), in a recorded
 turn tighter than the rover can drive, stopping was cheaper than driving on with a growing

@@ -5,13 +5,14 @@ frame), so it does not depend on how the global path was made. Each control tick
 
 1. project the robot onto the reference (tracked within a window of the last match, so it never jumps rows) and
    express its yaw next to the unwrapped path heading (no 2π jumps from the estimator);
-2. sample reference states at the arc lengths the previous plan predicts (s_k = s₀ + Σ v_k dt),
-   but never closer than the reference's own speed would take them (v_k ≥ v_ref): the
-   preview is at least the path the reference speed covers in the horizon, however slow the
-   plan. (A preview that shrinks with the plan's speed lets a slowing plan hide the path
-   ahead, so standing still becomes an optimum: before 2026-12-23 the floor was half the
-   reference speed, and a recorded turn tighter than the rover's minimum radius stopped the
-   NMPC for good — README "MPC trackers", ``tests/test_nmpc.py``.) Near the end the reference
+2. sample reference states on a schedule from the robot's projection: the reference speed,
+   reached from the present speed at the rover's acceleration (s_k = s₀ + Σ v_k dt), whatever
+   the previous plan did, so a slow plan lags its reference points (which costs: ``w_lag`` in
+   the NMPC) instead of hiding the path ahead. (Before 2026-12-23 the points followed the
+   previous plan's own speeds, floored at half the reference speed: a slowing plan saw less
+   and less of the path, and in a recorded turn tighter than the rover's minimum radius
+   standing still became its optimum — the calibrated field's NMPC stall, README "MPC
+   trackers", ``tests/test_mpc_tracker.py``.) Near the end the reference
    speed ramps down to zero just past the end;
 3. warm-start the solver from the previous plan shifted by the control period (fractional
    shifts interpolate);
@@ -39,12 +40,6 @@ log = logging.getLogger("optnav.mpc")
 
 NX, NU = 5, 2  # state [x, y, θ, v, δ], input [a, δ̇]
 STOP_MARGIN = 0.5  # [m] the end-of-path speed profile reaches zero this far past the end
-# reference points advance at least at this fraction of the reference speed. It must be 1: with a
-# fraction f < 1 a plan at f·v_ref sees only f of the path ahead and is self-consistent, and in a
-# turn tighter than the rover can drive the cheapest plan over that short preview is to stop
-# (the recorded error is frozen, the recovery lies beyond the preview), after which the plan's
-# own zero speed keeps the preview short: the NMPC stalled in every calibrated-field trial at 0.5
-PROGRESS_FLOOR = 1.0
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -270,16 +265,15 @@ class RecedingHorizonTracker:
         v_cap = min(cfg.v_max, self.vehicle.max_speed)
         k = np.arange(n + 1)
         v_ref0 = min(float(ref.along(s0, ref.speed)[0]), v_cap)
-        if self._plan is not None:
-            v_pred = np.clip(self._plan[0][:, 3], 0.0, v_cap)
-        else:
-            v_pred = np.minimum(v_ref0, max(v0, 0.0) + self.vehicle.max_accel * h * k)
-        # the reference keeps moving at ≥ PROGRESS_FLOOR × its own speed even when the plan is slow,
-        # so a slow or stopped robot still sees the whole preview and lags its reference points
-        # (which costs) instead of hiding the path ahead (no standstill optimum in tight turns)
+        # the reference points advance along the path from the robot's projection at the reference
+        # speed, reached from the present speed at the rover's acceleration: a schedule the rover
+        # can keep, whatever the previous plan did. Lagging it costs (w_lag in the NMPC), so
+        # standing still is never free; before 2026-12-23 the points followed the previous plan's
+        # own speeds (floored at half the reference speed), and a slowing plan hid the path ahead
+        # and stood still in turns tighter than the rover can drive (README "MPC trackers")
         s_ref = s0 + v_ref0 * h * k
         v_ref = np.minimum(ref.along(s_ref, ref.speed)[0], v_cap)
-        v_pred = np.maximum(v_pred, PROGRESS_FLOOR * v_ref)
+        v_pred = np.minimum(v_ref, max(v0, 0.0) + self.vehicle.max_accel * h * k)
         s = s0 + np.concatenate([[0.0], np.cumsum(0.5 * (v_pred[:-1] + v_pred[1:]) * h)])
         r = ref.sample(s)
         r[:, 3] = np.minimum(r[:, 3], v_cap)

@@ -89,8 +89,8 @@ def test_turn_tighter_than_the_rover_can_drive_is_driven_through_not_stopped_in(
     The tracker must drive through it with some error, not stop in it: before 2026-12-23 (reference
     preview shrinking with the plan's speed, PROGRESS_FLOOR 0.5, and no lag cost, w_lag = 0)
     standing still was the optimum in such a turn and every solver stopped at s ≈ 5.5 m with
-    v = 0 for the rest of the run (either half of the fix alone passes this test; the calibrated
-    field's turn needs both: tests/test_mpc_tracker.py)."""
+    v = 0 for the rest of the run (either half of the fix alone passes this test; on the calibrated
+    field the lag cost is the half that matters: tests/test_mpc_tracker.py)."""
     radius = 0.7
     assert radius < VEH.min_turn_radius  # 0.894 m: the turn is infeasible for the kinematic plant
     ref = synthetic_route(n_rows=2, row_length=4.0, turn_radius=radius, turn_speed=0.3)

@@ -225,9 +225,9 @@ class DWA:
         out[: pts.shape[0]] = pts
         return out
 
-    def _obstacle_input(self, obstacles: Any, mask: Any, host: bool = False) -> Any:
-        """The compiled functions' obstacle argument (a device array, or with ``host`` the NumPy array it is made from)."""
-        to = np.asarray if host else jnp.asarray
+    def _obstacle_input(self, obstacles: Any, mask: Any) -> Any:
+        """The compiled functions' obstacle argument: a NumPy array (the jitted call takes it as it
+        is; a ``jnp.asarray`` first would dispatch an eager device op), or a padded device array as given."""
         if self.cfg.obstacle_mode == "field":
             pts = np.zeros((0, 2)) if obstacles is None else np.asarray(obstacles, dtype=np.float64).reshape(-1, 2)
             if mask is not None:
@@ -235,15 +235,15 @@ class DWA:
             pts = pts[np.isfinite(pts).all(axis=1)]
             if self.cfg.ignore_inside:
                 pts = pts[footprint_distance(pts, self.footprint, "circles", xp=np) > self.cfg.safety_margin]
-            return to(distance_field(pts, self.cfg))
+            return distance_field(pts, self.cfg)
         if isinstance(obstacles, jax.Array) and obstacles.shape == (self.cfg.obstacle_pad, 2) and mask is None:
             return obstacles  # already padded on device
-        return to(self.pad_obstacles(obstacles, mask))
+        return self.pad_obstacles(obstacles, mask)
 
     def evaluate(self, v0: float, steer0: float, goal_xy: Any, obstacles: Any = None, mask: Any = None) -> dict[str, Any]:
         """All candidates' arrays (device arrays; ``np.asarray`` them to inspect)."""
-        g = jnp.asarray(np.asarray(goal_xy, dtype=np.float32).reshape(2))
-        return self._core(jnp.float32(v0), jnp.float32(steer0), g, self._obstacle_input(obstacles, mask))
+        g = np.asarray(goal_xy, dtype=np.float32).reshape(2)
+        return self._core(np.float32(v0), np.float32(steer0), g, self._obstacle_input(obstacles, mask))
 
     def plan(self, v0: float, steer0: float, goal_xy: Any, obstacles: Any = None, mask: Any = None) -> DWAPlan:
         """Best admissible (v, ω) from speed v0 [m/s], steering δ0 [rad], goal and obstacles (robot frame)."""
@@ -252,7 +252,7 @@ class DWA:
         # NumPy inputs go straight into the compiled call (jnp.asarray / jnp.float32 would each
         # dispatch an eager device op first: a few hundred µs a plan)
         g = np.asarray(goal_xy, dtype=np.float32).reshape(2)
-        packed = np.asarray(self._choose(np.float32(v0), np.float32(steer0), g, self._obstacle_input(obstacles, mask, host=True)))
+        packed = np.asarray(self._choose(np.float32(v0), np.float32(steer0), g, self._obstacle_input(obstacles, mask)))
         best, n_adm = int(packed[0]), int(packed[1])
         if n_adm == 0:
             # nothing can stop in time: brake as hard as the window allows, keep the wheel

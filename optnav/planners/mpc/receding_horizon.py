@@ -265,12 +265,8 @@ class RecedingHorizonTracker:
         v_cap = min(cfg.v_max, self.vehicle.max_speed)
         k = np.arange(n + 1)
         v_ref0 = min(float(ref.along(s0, ref.speed)[0]), v_cap)
-        # the reference points advance along the path from the robot's projection at the reference
-        # speed, reached from the present speed at the rover's acceleration: a schedule the rover
-        # can keep, whatever the previous plan did. Lagging it costs (w_lag in the NMPC), so
-        # standing still is never free; before 2026-12-23 the points followed the previous plan's
-        # own speeds (floored at half the reference speed), and a slowing plan hid the path ahead
-        # and stood still in turns tighter than the rover can drive (README "MPC trackers")
+        # a schedule the rover can keep, not the previous plan's speeds (module docstring, step 2):
+        # lagging it costs (w_lag), so standing still is never free
         s_ref = s0 + v_ref0 * h * k
         v_ref = np.minimum(ref.along(s_ref, ref.speed)[0], v_cap)
         v_pred = np.minimum(v_ref, max(v0, 0.0) + self.vehicle.max_accel * h * k)

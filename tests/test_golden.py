@@ -41,6 +41,12 @@ SWEEP_DROP = ["wall_s", "worker", "finished_at", "code_version"]
 # Provenance, not results: the commit changes with every commit, and the scenario hash with any
 # new config key (their own tests: tests/test_shareable_outputs.py).
 PROVENANCE_KEYS = ("code_version", "scenario_hash")
+# Results of iterative NLP / QP solves (casadi's fatrop and ipopt, OSQP) move by up to ~2e-5 (a max
+# over the run; the means in the 7th digit) with the CPU's BLAS kernels (seen between two x86-64
+# machines, same wheels, 2026-12-24: NMPC only): compared to this
+# relative tolerance. Every other number must be equal exactly.
+SOLVER_PATHS = ("tracker-comparison.nmpc", "tracker-comparison.ltv_mpc", "tracker-comparison.goal")
+SOLVER_REL_TOL = 1e-4
 
 
 def _is_wall(key: str) -> bool:
@@ -90,6 +96,10 @@ def _golden() -> dict:
     return json.loads(GOLDEN.read_text())
 
 
+def _rel_tol(path: str) -> float:
+    return SOLVER_REL_TOL if path.startswith(SOLVER_PATHS) else 0.0
+
+
 def _first_difference(a, b, path: str = "") -> str:
     if isinstance(a, dict) and isinstance(b, dict):
         for k in sorted(set(a) | set(b)):
@@ -107,6 +117,8 @@ def _first_difference(a, b, path: str = "") -> str:
             if d:
                 return d
         return ""
+    if isinstance(a, float) and isinstance(b, float) and _rel_tol(path) > 0:
+        return "" if math.isclose(a, b, rel_tol=_rel_tol(path)) else f"{path}: golden {a!r} ≠ new {b!r} (rel. tol. {_rel_tol(path)})"
     return "" if a == b else f"{path}: golden {a!r} ≠ new {b!r}"
 
 
@@ -114,13 +126,23 @@ def _first_difference(a, b, path: str = "") -> str:
 def test_run_metrics_identical(name, tmp_path):
     new = json.loads(json.dumps(produce_run(name, tmp_path)))
     old = _golden()[name]
-    assert new == old, _first_difference(old, new, name)
+    diff = _first_difference(old, new, name)
+    assert not diff, diff
 
 
 def test_sweep_table_identical(tmp_path):
     new = json.loads(json.dumps(produce_sweep(tmp_path)))
     old = _golden()["sweep"]
-    assert new == old, _first_difference(old, new, "sweep")
+    diff = _first_difference(old, new, "sweep")
+    assert not diff, diff
+
+
+def test_only_solver_results_get_a_tolerance():
+    g = {"nmpc": {"e": 8.758766}, "pure_pursuit": {"e": 8.758766}}
+    n = {"nmpc": {"e": 8.758765}, "pure_pursuit": {"e": 8.758765}}
+    assert _first_difference(g, n, "tracker-comparison").startswith("tracker-comparison.pure_pursuit.e")
+    assert _first_difference({"e": 1.0}, {"e": 1.001}, "tracker-comparison.nmpc")  # 1e-3 is a change
+    assert _first_difference(g["nmpc"], n["nmpc"], "paper-gps") != ""
 
 
 def test_strip_wall_keeps_robot_keys():

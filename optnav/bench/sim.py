@@ -14,7 +14,9 @@ trial at the scenario's camera rate (``--set camera.rate_hz=5`` for the paper's)
 and the perception timed per frame (``camera_ms_per_frame``, ``perception_ms_per_frame``).
 The renderer the tiled camera replaced (:mod:`optnav.sim2d.camera_reference`) and the tiled
 one then render the same 100 of the episode's poses, alternating, so the speed-up is measured
-in one run under one load (``camera_speedup``). The process is pinned to one core.
+in one run under one load (``camera_speedup``). The process is pinned to one core. The
+fastest of ``--repeats`` timed episodes is reported (as ``timeit`` does: on a shared machine the
+others measure the neighbours); ``real_time_factor_each`` lists every repeat.
 """
 
 from __future__ import annotations
@@ -194,12 +196,14 @@ def run_camera(args: argparse.Namespace) -> dict[str, Any]:
     rec = record(scenario)
     seed = scenario.seed + 1  # the first trial's seed, as hybrid_trials
     field = generate_field(scenario.field, field_seed(scenario))  # the ground the episode drives (one field, many trials)
-    best = None
+    best, each = None, []
     for rep in range(args.repeats + 1):  # the first is the warm-up (imports, jit, network load)
         ctl = make_controller(scenario.controller.kind, scenario)
         ctl.perceive = perceive = _TimedPerception(ctl.perceive)  # the navigator's frame → result step
         cam = _TimedCamera(make_camera(scenario, field, derive_seed(seed, "camera")))
         res = run_episode(scenario, controller=ctl, seed=seed, camera=cam, waypoints=rec.waypoints)
+        if rep:
+            each.append(res.metrics["sim_time_s"] / res.extras["loop_wall_s"])
         if rep and (best is None or res.extras["loop_wall_s"] < best[0].extras["loop_wall_s"]):
             best = (res, cam, perceive.cpu)
     res, cam, perception = best
@@ -210,6 +214,7 @@ def run_camera(args: argparse.Namespace) -> dict[str, Any]:
         "scenario": "paper-hybrid", "perception": args.camera, "backend": scenario.perception.backend if args.camera == "unet" else None,
         "camera_rate_hz": scenario.camera.rate_hz, "camera_latency_s": scenario.camera.latency,
         "real_time_factor": sim_t / wall, "real_time_factor_cpu": sim_t / max(cpu, 1e-9),
+        "real_time_factor_each": each,  # every timed repeat, in order: the machine's spread
         "sim_time_s": sim_t, "wall_time_s": wall, "cpu_time_s": cpu, "frames": frames,
         "camera_ms_per_frame": 1e3 * float(np.mean(cam.cpu)), "camera_ms_per_frame_wall": 1e3 * float(np.mean(cam.wall)),
         "perception_ms_per_frame": 1e3 * float(np.mean(perception)) if perception else None,

@@ -53,3 +53,16 @@ def test_vision_paper_measure_is_the_antenna_track_against_the_ideal_centre_line
     s = run_summary(result)
     assert s["paper_measure_rows_mean_cm"] == pytest.approx(4.0, abs=0.05)
     assert s["row_lateral_error_mean_cm"] == pytest.approx(1.0, abs=0.05)
+
+
+def test_trials_summary_counts_the_completed_trials():
+    """Every trial experiment (GPS, hybrid, tracker arms) reports how many of its trials completed."""
+    from optnav.experiments.trials import Trials
+
+    t = Trials(metrics=[{"route_completed": True, "lateral_error_mean_cm": 1.0},
+                        {"route_completed": False, "lateral_error_mean_cm": 3.0},
+                        {"route_completed": True, "lateral_error_mean_cm": 2.0}])
+    s = t.summary()
+    assert s["n_trials"] == 3 and s["trials_completed"] == 2
+    assert isinstance(s["trials_completed"], int)
+    assert s["route_completed"] is False  # the run completed only if every trial did

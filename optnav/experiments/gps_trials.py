@@ -49,7 +49,7 @@ def paper_comparison(metrics: dict[str, Any]) -> dict[str, Any]:
         f"trial(s) (rows {fmt(metrics.get('paper_measure_rows_mean_cm'))}, turns "
         f"{fmt(metrics.get('paper_measure_turns_mean_cm'))}) vs the paper's {PAPER_LATERAL_CM} cm: {ratio:.2f}x; "
         f"true track vs the recording {fmt(metrics.get('true_vs_recording_mean_cm'))} cm, vs the route "
-        f"{fmt(metrics.get('lateral_error_mean_cm'))} cm"
+        f"{fmt(metrics.get('lateral_error_mean_cm'))} cm; {metrics.get('trials_completed')} of {n} trials completed"
     )
     return {
         "paper_cm": PAPER_LATERAL_CM,

@@ -81,7 +81,6 @@ def run(scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict
         metrics[f"{k}_total"] = int(sum(t.get(k, 0) for t in trials))
     for part in ("rows", "turns"):  # a plant touched in a row is a failure; at a turn's edge a blemish
         metrics[f"crop_contacts_{part}_total"] = int(sum(t.get(f"crop_contacts_{part}", 0) for t in trials))
-    metrics["trials_completed"] = int(sum(bool(t.get("route_completed")) for t in trials))
     metrics["recording"] = done.recording
     metrics["paper_comparison"] = paper_comparison(metrics)
     if scenario.experiment.plots:  # sweeps skip the figures (logs are kept)

@@ -86,9 +86,11 @@ class Trials:
 
     def summary(self) -> dict[str, Any]:
         """The single-run keys holding the mean over trials (:func:`~optnav.metrics.mean_over_trials`),
-        ``n_trials`` and ``trials`` (each trial's metrics)."""
+        ``n_trials``, ``trials_completed`` (trials with ``route_completed``) and ``trials`` (each
+        trial's metrics)."""
         out = mean_over_trials(self.metrics)
         out["n_trials"] = len(self.metrics)
+        out["trials_completed"] = int(sum(bool(t.get("route_completed")) for t in self.metrics))
         out["trials"] = self.metrics
         return out
 

@@ -14,6 +14,12 @@ import numpy as np
 
 # NMEA GGA fix-quality codes
 FIX_NONE, FIX_SINGLE, FIX_RTK, FIX_FLOAT = 0, 1, 4, 5
+FIX_NAMES = {0: "no fix", 1: "single", 2: "DGPS", 4: "RTK fixed", 5: "RTK float"}
+
+
+def fix_name(quality: int) -> str:
+    """A GGA fix-quality code in words (unknown codes as ``quality N``)."""
+    return FIX_NAMES.get(int(quality), f"quality {int(quality)}")
 
 
 @dataclass(frozen=True)

@@ -174,3 +174,22 @@ def test_cli_refuses_a_bad_waypoint_file_with_exit_2(tmp_path):
     assert r.returncode == 2, r.stderr
     assert r.stderr.count("\n") == 1 and "identical" in r.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_gps_fix_quality_changes_are_events(recording):
+    """An RTK-float stretch is said in the run's events (entering and leaving it), never silent;
+    a run without float stretches logs no quality change."""
+    from optnav.experiments.episode import run_episode
+    from optnav.scenario import load_scenario
+
+    sc, rec = recording
+    steady = run_episode(load_scenario("paper-gps", SMALL + ["sensors.gps.float_probability=0.0"]), controller="gps",
+                         seed=1, waypoints=rec.waypoints)
+    assert not [e for _, e in steady.events if "fix quality" in e]
+    floaty = ["sensors.gps.float_probability=0.3", "sensors.gps.float_duration=2.0"]
+    res = run_episode(load_scenario("paper-gps", SMALL + floaty), controller="gps", seed=1, waypoints=rec.waypoints)
+    into = [t for t, e in res.events if e == "GPS fix quality RTK fixed -> RTK float"]
+    out = [t for t, e in res.events if e == "GPS fix quality RTK float -> RTK fixed"]
+    assert into and out and 0 <= len(into) - len(out) <= 1
+    assert all(a < b for a, b in zip(into, out))  # each stretch is left after it is entered
+    assert res.metrics["sensors_gps_float_fixes"] >= len(into)

@@ -23,7 +23,7 @@ import numpy as np
 
 from optnav.config import ConfigError
 from optnav.geometry import Projection, wrap_angle
-from optnav.messages import EpisodeContext, Observation
+from optnav.messages import EpisodeContext, Observation, fix_name
 from optnav.navigators.common import gps_counts, make_localizer
 from optnav.planners.global_path import GlobalPath
 
@@ -43,7 +43,7 @@ class PathEstimate:
     path: GlobalPath  # the recorded path in the same frame
     projection: Projection  # the pose's rear-axle midpoint on the path (s, lateral + left, heading)
     info: dict[str, float]  # INFO_KEYS, for Action.info
-    events: tuple[str, ...] = ()  # "navsat datum set; …" on the tick the path is placed
+    events: tuple[str, ...] = ()  # "navsat datum set; …" on the tick the path is placed, GPS fix-quality changes
 
     @property
     def remaining(self) -> float:
@@ -73,6 +73,8 @@ class GPSPathTracking:
         self.localizer = make_localizer(scenario)
         self.hint: int | None = None
         self._enc_speed = 0.0
+        self._quality: int | None = None  # the last fix's GGA quality
+        self._pending: list[str] = []  # events not yet handed out (no estimate yet)
 
     @classmethod
     def from_context(cls, scenario: Any, ctx: EpisodeContext, who: str = "this controller") -> "GPSPathTracking":
@@ -91,13 +93,18 @@ class GPSPathTracking:
         loc.step(obs.t, obs.gps, obs.imu1, obs.imu2, obs.encoders)
         if loc.last_odom is not None:
             self._enc_speed = loc.last_odom.speed
+        if obs.gps is not None:  # a receiver's status changes are logged, as a navsat driver's are
+            q = int(obs.gps.quality)
+            if self._quality is not None and q != self._quality:
+                self._pending.append(f"GPS fix quality {fix_name(self._quality)} -> {fix_name(q)}")
+            self._quality = q
         if not loc.ready:
             return None
-        events: tuple[str, ...] = ()
         if self.path is None:
             self.path = self.path_field.in_frame(loc.navsat)
             self.hint = 0  # start on the path's beginning: search only its first metres
-            events = (f"navsat datum set; path {self.path.length:.1f} m in the EKF world frame",)
+            self._pending.append(f"navsat datum set; path {self.path.length:.1f} m in the EKF world frame")
+        events, self._pending = tuple(self._pending), []
         pose = loc.pose
         speed = loc.speed if self.nav.speed_source == "ekf" else self._enc_speed
         proj = self.path.project(np.asarray(pose, dtype=float)[:2], self.hint)

@@ -35,6 +35,7 @@ class ImageSet:
     view: str  # 'birdseye' or 'image'
     skipped: int = 0  # samples whose mask could not be derived
     unreadable: list[str] = dc_field(default_factory=list)  # files skipped as truncated or undecodable
+    lines: list | None = None  # CRDLD: per sample the row lines as points (datasets.line_keypoints)
 
     def __len__(self) -> int:
         return int(self.images.shape[0])
@@ -42,7 +43,8 @@ class ImageSet:
     def subset(self, keep: np.ndarray) -> "ImageSet":
         """The samples where the boolean ``keep`` is True (counts of skipped files stay with the whole set)."""
         idx = np.nonzero(keep)[0]
-        return ImageSet(self.images[idx], self.masks[idx], [self.names[i] for i in idx], self.view)
+        lines = None if self.lines is None else [self.lines[i] for i in idx]
+        return ImageSet(self.images[idx], self.masks[idx], [self.names[i] for i in idx], self.view, lines=lines)
 
 
 # how each image file ends when it is whole: a file cut short decodes half grey without an error
@@ -210,13 +212,24 @@ def path_mask_from_row_lines(label: np.ndarray) -> tuple[np.ndarray | None, dict
     """Derive the path mask between the two row lines either side of the image's bottom centre.
 
     ``label``: (H, W) bool centre-line label. Returns (mask or None, info) where info has the
-    two fitted lines as polynomial coefficients x(y) and the y range filled.
+    two fitted lines as polynomial coefficients x(y) and the y range filled, and ``lines``:
+    every traced line as (fit coefficients, first traced row, last traced row) [px].
     """
     H, W = label.shape
     lines = _trace_lines(label.astype(np.int8))
     if len(lines) < 2:
         return None, {"reason": f"{len(lines)} row line(s) traced"}
     fits = [_fit_line(p) for p in lines]
+    mask, info = band_between_lines(fits, [float(p[:, 1].min()) for p in lines], H, W)
+    info["lines"] = [(f.coeffs.tolist(), float(p[:, 1].min()), float(p[:, 1].max())) for f, p in zip(fits, lines)]
+    return mask, info
+
+
+def band_between_lines(fits: list, tops: list[float], H: int, W: int) -> tuple[np.ndarray | None, dict]:
+    """Fill the band between the two fitted lines x(y) (``fits``: np.poly1d) either side of the
+    bottom centre of an H × W image, from the lower of their top rows (``tops`` [px]) to the bottom."""
+    if len(fits) < 2:
+        return None, {"reason": f"{len(fits)} row line(s) traced"}
     xb = np.array([f(H - 1) for f in fits])
     left = [i for i in range(len(fits)) if xb[i] < W / 2]
     right = [i for i in range(len(fits)) if xb[i] >= W / 2]
@@ -224,7 +237,7 @@ def path_mask_from_row_lines(label: np.ndarray) -> tuple[np.ndarray | None, dict
         return None, {"reason": "no row line on one side of the bottom centre"}
     li = max(left, key=lambda i: xb[i])
     ri = min(right, key=lambda i: xb[i])
-    y_top = int(max(lines[li][:, 1].min(), lines[ri][:, 1].min()))
+    y_top = int(max(tops[li], tops[ri], 0))
     ys = np.arange(y_top, H)
     xl, xr = fits[li](ys), fits[ri](ys)
     ok = xr > xl
@@ -235,6 +248,42 @@ def path_mask_from_row_lines(label: np.ndarray) -> tuple[np.ndarray | None, dict
     if mask.sum() < 0.01 * H * W:
         return None, {"reason": "derived path is too small"}
     return mask, {"left": fits[li].coeffs.tolist(), "right": fits[ri].coeffs.tolist(), "y_top": y_top}
+
+
+def line_keypoints(lines: list, scale: tuple[float, float], step: float = 8.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points (K, 2) = (x, y) [px of the network input] along each fitted row line (``info['lines']``
+    of :func:`path_mask_from_row_lines`, at ``scale`` = (sx, sy) input px per label px): every
+    ``step`` label rows over the traced rows and at the last one; with each point's line index and
+    each line's polynomial degree. Moved by the augmentation's geometry, they give the lines again."""
+    pts, ids, degs = [], [], []
+    for k, (coef, y0, y1) in enumerate(lines):
+        ys = np.append(np.arange(y0, y1, step), y1)
+        pts.append(np.stack([np.polyval(coef, ys) * scale[0], ys * scale[1]], axis=1))
+        ids.append(np.full(len(ys), k))
+        degs.append(len(coef) - 1)
+    return np.concatenate(pts), np.concatenate(ids), np.array(degs)
+
+
+def fit_keypoint_lines(pts: np.ndarray, ids: np.ndarray, degs: np.ndarray, H: int, W: int) -> tuple[list, list[float]]:
+    """Row lines given as points (:func:`line_keypoints`, possibly moved by an augmentation) in an
+    H × W input, refitted each with its own degree: (fits x(y) as np.poly1d, top rows [px]).
+    Only lines with points in view count, and only copies that keep their points' top-to-bottom
+    order (:func:`line_keypoints` lists them downward): a copy mirrored about the bottom or top
+    edge by a reflecting border would meet its original there and fill a sliver between them."""
+    fits, tops = [], []
+    inside = (pts[:, 0] >= 0) & (pts[:, 0] <= W - 1) & (pts[:, 1] >= 0) & (pts[:, 1] <= H - 1)
+    for k, deg in enumerate(degs):
+        p = pts[ids == k]
+        if len(p) < deg + 2 or np.ptp(p[:, 1]) < 2.0 or inside[ids == k].sum() < deg + 2 or p[-1, 1] < p[0, 1]:
+            continue
+        fits.append(np.poly1d(np.polyfit(p[:, 1], p[:, 0], int(deg))))
+        tops.append(float(p[:, 1].min()))
+    return fits, tops
+
+
+def mask_from_keypoints(pts: np.ndarray, ids: np.ndarray, degs: np.ndarray, H: int, W: int) -> np.ndarray | None:
+    """The path band (:func:`band_between_lines`) of the lines :func:`fit_keypoint_lines` gives."""
+    return band_between_lines(*fit_keypoint_lines(pts, ids, degs, H, W), H, W)[0]
 
 
 def crdld_lane(info: dict, H: int, W: int):
@@ -278,7 +327,7 @@ def load_crdld(split_dir: Path, size: tuple[int, int] = (128, 128), limit: int |
         names = names[:limit]
     if not names:
         raise ValueError(f"'{img_dir}' holds no .jpg images")
-    imgs, masks, keep, infos = [], [], [], []
+    imgs, masks, keep, infos, lines = [], [], [], [], []
     skipped, unreadable = 0, []
     for nm in names:
         im, why_im = read_image(img_dir / f"{nm}.jpg", cv2.IMREAD_COLOR)
@@ -297,8 +346,9 @@ def load_crdld(split_dir: Path, size: tuple[int, int] = (128, 128), limit: int |
         masks.append(cv2.resize(mask.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0)
         info = dict(info, height=h, width=w)
         infos.append(info)
+        lines.append(line_keypoints(info["lines"], (size[0] / w, size[1] / h)))
         keep.append(nm)
     if not keep:
         raise ValueError(f"no usable CRDLD samples in '{split_dir}'")
-    out = ImageSet(np.stack(imgs), np.stack(masks), keep, "image", skipped, unreadable)
+    out = ImageSet(np.stack(imgs), np.stack(masks), keep, "image", skipped, unreadable, lines)
     return (out, infos) if with_info else out

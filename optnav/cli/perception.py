@@ -85,6 +85,10 @@ def cmd_train(args) -> int:
     if args.history:
         check_out_file(args.history, "--history")
     m = args.downsample * 2**args.depth
+    if args.aug_masks == "lines" and args.dataset != "crdld":
+        raise ConfigError("--aug-masks lines needs --dataset crdld (the synthetic masks have no row lines)")
+    if args.centre and args.aug_masks != "lines":
+        raise ConfigError(f"--centre {args.centre:g} needs --aug-masks lines (the shift is chosen from the row lines)")
     if args.dataset == "crdld" and (args.size[0] % m or args.size[1] % m):
         raise ConfigError(f"--size {args.size[0]}x{args.size[1]}: width and height must be multiples of --downsample x 2^--depth = {m}")
     from optnav.perception.train import train
@@ -95,7 +99,8 @@ def cmd_train(args) -> int:
         meta = {"dataset": args.dataset, "command": "optnav perception " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else ""}
         res = train(tr, va, Path(args.out), depth=args.depth, width=args.width, block=args.block, downsample=args.downsample, epochs=args.epochs, batch=args.batch,
                     lr=args.lr, patience=args.patience, seed=args.seed, threads=args.threads,
-                    max_minutes=args.max_minutes, progress=not args.quiet and log.isEnabledFor(logging.INFO), meta=meta)
+                    max_minutes=args.max_minutes, progress=not args.quiet and log.isEnabledFor(logging.INFO), meta=meta,
+                    aug_masks=args.aug_masks, min_scale=args.min_scale, centre=args.centre)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     res.update(train_images=len(tr), val_images=len(va), skipped=tr.skipped + va.skipped, out=str(args.out))
@@ -312,6 +317,14 @@ def register(subparsers) -> None:
     t.add_argument("--threads", type=bounded(int, ge=1, le=256), default=1, help="torch threads (default 1; 2 thrash on a shared 2-core CPU)")
     t.add_argument("--max-minutes", type=bounded(float, gt=0.0, le=10_080.0), default=20.0, help="stop after this wall time [min] (≤ one week)")
     t.add_argument("--size", type=_size, default=(128, 128), help="CRDLD network input WIDTHxHEIGHT (default 128x128)")
+    t.add_argument("--aug-masks", default="warp", choices=["warp", "lines"],
+                   help="warp: the path mask moves with the image (default); lines (CRDLD): the row lines move and the "
+                   "mask is derived again after the geometry, the band either side of the augmented bottom centre")
+    t.add_argument("--min-scale", type=bounded(float, ge=0.1, le=1.25), default=0.95,
+                   help="smallest zoom of the perspective augmentation (scale range MIN..1.25; < 1 zooms out; 0.1 to 1.25, default 0.95)")
+    t.add_argument("--centre", type=bounded(float, ge=0.0, le=1.0), default=0.0,
+                   help="with --aug-masks lines: share of samples shifted so that a row line lies within ±3 %% of the "
+                   "width of the bottom centre (a camera over a crop row; 0 to 1, default 0)")
     t.add_argument("--history", help="write the per-epoch history JSON here")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=cmd_train)

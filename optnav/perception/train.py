@@ -52,11 +52,21 @@ def train(
     max_minutes: float = 20.0,
     progress: bool = True,
     meta: dict | None = None,
+    aug_masks: str = "warp",
+    min_scale: float = 0.95,
+    centre: float = 0.0,
 ) -> dict:
     """Train a U-Net, keep the best validation-IoU epoch in ``out`` (checkpoint file). Returns history.
 
     ``downsample`` = d: the network pools its input by d inside and up-samples its logits back
-    (:class:`optnav.perception.unet.UNet`), so images, masks and the loss stay at full resolution."""
+    (:class:`optnav.perception.unet.UNet`), so images, masks and the loss stay at full resolution.
+
+    ``aug_masks``: ``"warp"`` moves the path mask with the image; ``"lines"`` (CRDLD, a set with
+    ``lines``) moves the labelled row lines and derives the path mask again after the geometry
+    (:func:`optnav.perception.augment.augment_batch`; the geometry's border is then black, not
+    mirrored). ``min_scale``: the smallest zoom of the
+    perspective view's augmentation (< 1 zooms out). ``centre`` (with ``"lines"``): the share of
+    samples shifted so that a row line lies within ±3 % of the width of the bottom centre."""
     from tqdm import tqdm
 
     torch.set_num_threads(threads)
@@ -67,7 +77,16 @@ def train(
     m = downsample * 2**depth
     if h % m or w % m:  # before an epoch is spent
         raise ValueError(f"images are {w}x{h} px: width and height must be multiples of downsample x 2^depth = {m}")
-    aug = make_augment(train_set.view, seed)
+    if aug_masks not in ("warp", "lines"):
+        raise ValueError(f"aug_masks = {aug_masks!r}: expected 'warp' or 'lines'")
+    if aug_masks == "lines" and train_set.lines is None:
+        raise ValueError("aug_masks = 'lines' needs a set with labelled row lines (CRDLD)")
+    if centre and aug_masks != "lines":
+        raise ValueError(f"centre = {centre}: needs aug_masks = 'lines' (the shift is chosen from the row lines)")
+    lines = train_set.lines if aug_masks == "lines" else None
+    rng = np.random.default_rng(seed)
+    # moved lines are paired up again: a constant border shows no mirrored lines to pair
+    aug = make_augment(train_set.view, seed, min_scale=min_scale, border="constant" if lines is not None else "reflect")
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
     steps = epochs * int(np.ceil(len(train_set) / batch))
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps, pct_start=0.15)
@@ -80,7 +99,8 @@ def train(
         losses = []
         for i in range(0, len(perm), batch):
             idx = np.sort(perm[i : i + batch])
-            ims, mks = augment_batch(aug, train_set.images[idx], train_set.masks[idx])
+            ims, mks = augment_batch(aug, train_set.images[idx], train_set.masks[idx], None if lines is None else [lines[j] for j in idx],
+                                     centre=centre, rng=rng)
             xb, yb = to_tensor(ims), torch.from_numpy(mks[:, None].astype(np.float32))
             loss = dice_bce(model(xb), yb)
             opt.zero_grad()
@@ -96,7 +116,8 @@ def train(
             best, best_epoch, bad = val["iou"], ep, 0
             info = dict(meta or {}, input_size=[int(w), int(h)], view=train_set.view, val_iou=val["iou"],
                         val_f1=val["f1"], epoch=ep, seed=seed, depth=depth, width=width, block=block,
-                        val_images=len(val_set), train_images=len(train_set))
+                        val_images=len(val_set), train_images=len(train_set),
+                        aug_masks=aug_masks, min_scale=min_scale, centre=centre)
             save_checkpoint(out, model, info)
         else:
             bad += 1

@@ -249,33 +249,3 @@ def test_train_downsample_records_it_and_checks_the_size(tmp_path):
     with pytest.raises(ValueError, match="96x128 px: .* multiples of downsample x 2\\^depth = 128"):
         train(data, data, tmp_path / "no.pt", depth=4, width=4, downsample=8, epochs=1, progress=False)
     assert not (tmp_path / "no.pt").exists()
-
-
-def test_coords_channel_round_trip_onnx_and_old_checkpoints(tmp_path):
-    pytest.importorskip("onnxruntime")
-    torch.manual_seed(0)
-    m = _moved_bn(UNet(depth=2, width=4, coords=True), (32, 48))
-    assert m.enc[0][0].in_channels == 4  # RGB + the column
-    p = tmp_path / "c.pt"
-    save_checkpoint(p, m, {"input_size": [48, 32], "view": "image"})
-    m2, _ = load_checkpoint(p)
-    assert m2.coords
-    imgs = np.random.default_rng(0).integers(0, 256, (3, 32, 48, 3), dtype=np.uint8)
-    np.testing.assert_allclose(Segmenter(p, backend="onnx").predict(imgs), Segmenter(p, backend="torch").predict(imgs), atol=1e-5)
-    # the first conv sees RGB and the column, -1 at the left edge .. +1 at the right, in every row
-    seen = []
-    hook = m2.enc[0][0].register_forward_hook(lambda mod, inp, out: seen.append(inp[0]))
-    with torch.inference_mode():
-        m2(to_tensor(imgs))
-    hook.remove()
-    assert seen[0].shape == (3, 4, 32, 48)
-    np.testing.assert_allclose(seen[0][:, 3].numpy(), np.broadcast_to(np.linspace(-1, 1, 48), (3, 32, 48)), atol=1e-6)
-    # checkpoints written before the option load without the channel; a bad value is refused
-    old = tmp_path / "old.pt"
-    save_checkpoint(old, UNet(depth=2, width=4), {})
-    assert "coords" not in torch.load(old, weights_only=True) and not load_checkpoint(old)[0].coords
-    ck = torch.load(p, weights_only=True)
-    ck["coords"] = "yes"
-    torch.save(ck, tmp_path / "bad.pt")
-    with pytest.raises(ValueError, match="coords"):
-        load_checkpoint(tmp_path / "bad.pt")

@@ -100,7 +100,7 @@ def cmd_train(args) -> int:
         res = train(tr, va, Path(args.out), depth=args.depth, width=args.width, block=args.block, downsample=args.downsample, epochs=args.epochs, batch=args.batch,
                     lr=args.lr, patience=args.patience, seed=args.seed, threads=args.threads,
                     max_minutes=args.max_minutes, progress=not args.quiet and log.isEnabledFor(logging.INFO), meta=meta,
-                    aug_masks=args.aug_masks, min_scale=args.min_scale, centre=args.centre, coords=args.coords)
+                    aug_masks=args.aug_masks, min_scale=args.min_scale, centre=args.centre)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     res.update(train_images=len(tr), val_images=len(va), skipped=tr.skipped + va.skipped, out=str(args.out))
@@ -325,8 +325,6 @@ def register(subparsers) -> None:
     t.add_argument("--centre", type=bounded(float, ge=0.0, le=1.0), default=0.0,
                    help="with --aug-masks lines: share of samples shifted so that a row line lies within ±3 %% of the "
                    "width of the bottom centre (a camera over a crop row; 0 to 1, default 0)")
-    t.add_argument("--coords", action="store_true",
-                   help="give the U-Net the pixel column as a 4th input channel (CoordConv): where the bottom centre is")
     t.add_argument("--history", help="write the per-epoch history JSON here")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=cmd_train)

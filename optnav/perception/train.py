@@ -55,7 +55,6 @@ def train(
     aug_masks: str = "warp",
     min_scale: float = 0.95,
     centre: float = 0.0,
-    coords: bool = False,
 ) -> dict:
     """Train a U-Net, keep the best validation-IoU epoch in ``out`` (checkpoint file). Returns history.
 
@@ -67,15 +66,14 @@ def train(
     (:func:`optnav.perception.augment.augment_batch`; the geometry's border is then black, not
     mirrored). ``min_scale``: the smallest zoom of the
     perspective view's augmentation (< 1 zooms out). ``centre`` (with ``"lines"``): the share of
-    samples shifted so that a row line lies within ±3 % of the width of the bottom centre.
-    ``coords``: the U-Net also gets the pixel column as an input channel (:class:`UNet`)."""
+    samples shifted so that a row line lies within ±3 % of the width of the bottom centre."""
     from tqdm import tqdm
 
     torch.set_num_threads(threads)
     torch.manual_seed(seed)
     g = torch.Generator().manual_seed(seed)
     h, w = train_set.images.shape[1:3]
-    model = UNet(depth, width, block=block, downsample=downsample, coords=coords)
+    model = UNet(depth, width, block=block, downsample=downsample)
     m = downsample * 2**depth
     if h % m or w % m:  # before an epoch is spent
         raise ValueError(f"images are {w}x{h} px: width and height must be multiples of downsample x 2^depth = {m}")
@@ -119,7 +117,7 @@ def train(
             info = dict(meta or {}, input_size=[int(w), int(h)], view=train_set.view, val_iou=val["iou"],
                         val_f1=val["f1"], epoch=ep, seed=seed, depth=depth, width=width, block=block,
                         val_images=len(val_set), train_images=len(train_set),
-                        aug_masks=aug_masks, min_scale=min_scale, centre=centre, coords=coords)
+                        aug_masks=aug_masks, min_scale=min_scale, centre=centre)
             save_checkpoint(out, model, info)
         else:
             bad += 1

@@ -66,11 +66,8 @@ MAX_DOWNSAMPLE = 8
 
 
 class UNet(nn.Module):
-    def __init__(self, depth: int = 3, width: int = 8, in_channels: int = 3, block: str = "double", downsample: int = 1,
-                 coords: bool = False):
+    def __init__(self, depth: int = 3, width: int = 8, in_channels: int = 3, block: str = "double", downsample: int = 1):
         super().__init__()
-        if not isinstance(coords, bool):
-            raise ValueError(f"U-Net coords = {coords!r}: allowed True or False")
         if not 1 <= depth <= 6:
             raise ValueError(f"U-Net depth = {depth}: allowed 1..6")
         if not 1 <= width <= 256:
@@ -79,10 +76,10 @@ class UNet(nn.Module):
             raise ValueError(f"U-Net block = {block!r}: allowed {', '.join(BLOCKS)}")
         if isinstance(downsample, bool) or not isinstance(downsample, int) or not 1 <= downsample <= MAX_DOWNSAMPLE:
             raise ValueError(f"U-Net downsample = {downsample!r}: allowed integers 1..{MAX_DOWNSAMPLE}")
-        self.depth, self.width, self.block, self.downsample, self.coords = depth, width, block, downsample, coords
+        self.depth, self.width, self.block, self.downsample = depth, width, block, downsample
         ch = [width * 2**k for k in range(depth + 1)]
         blk, first = (_block, _block) if block == "double" else (SepResBlock, _stem)
-        self.enc = nn.ModuleList([first(in_channels + int(coords), ch[0])] + [blk(ch[k], ch[k + 1]) for k in range(depth)])
+        self.enc = nn.ModuleList([first(in_channels, ch[0])] + [blk(ch[k], ch[k + 1]) for k in range(depth)])
         self.dec = nn.ModuleList([blk(ch[k + 1] + ch[k], ch[k]) for k in reversed(range(depth))])
         self.head = nn.Conv2d(ch[0], 1, 1)
 
@@ -95,9 +92,6 @@ class UNet(nn.Module):
         full = x.shape[-2:]
         if d > 1:
             x = F.avg_pool2d(x, d)  # area reduction: low-res pixel i is the mean of input pixels d·i .. d·i + d - 1
-        if self.coords:  # CoordConv (Liu et al. 2018): the column, −1 at the left edge .. +1 at the right
-            col = torch.linspace(-1.0, 1.0, x.shape[-1], dtype=x.dtype, device=x.device)
-            x = torch.cat([x, col.expand(x.shape[0], 1, x.shape[-2], x.shape[-1])], dim=1)
         skips = []
         for k, enc in enumerate(self.enc):
             x = enc(x if k == 0 else F.max_pool2d(x, 2))
@@ -130,12 +124,9 @@ def save_checkpoint(path: Path, model: UNet, meta: dict) -> None:
     """Weights in float16 (small file) + architecture + metadata, written atomically: a training
     killed mid-save leaves the previous best checkpoint whole (:func:`optnav.files.atomic_path`)."""
     state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
-    ck = {"format": "optnav-unet-1", "depth": model.depth, "width": model.width, "block": model.block,
-          "downsample": model.downsample, "state": state, "meta": dict(meta, downsample=model.downsample)}
-    if model.coords:  # only where set: checkpoints without the key are coords = False
-        ck["coords"] = True
     with atomic_path(path) as tmp:
-        torch.save(ck, tmp)
+        torch.save({"format": "optnav-unet-1", "depth": model.depth, "width": model.width, "block": model.block,
+                    "downsample": model.downsample, "state": state, "meta": dict(meta, downsample=model.downsample)}, tmp)
 
 
 def load_checkpoint(path: str | Path) -> tuple[UNet, dict]:
@@ -162,10 +153,7 @@ def load_checkpoint(path: str | Path) -> tuple[UNet, dict]:
     ds = ck.get("downsample", 1)  # checkpoints written before the downsample option run at full resolution
     if isinstance(ds, bool) or not isinstance(ds, int) or not 1 <= ds <= MAX_DOWNSAMPLE:
         raise ValueError(f"weights file '{p}': downsample = {ds!r} must be an integer 1..{MAX_DOWNSAMPLE}")
-    coords = ck.get("coords", False)  # checkpoints written before the option have no column channel
-    if not isinstance(coords, bool):
-        raise ValueError(f"weights file '{p}': coords = {coords!r} must be true or false")
-    model = UNet(ck["depth"], ck["width"], block=block, downsample=ds, coords=coords)
+    model = UNet(ck["depth"], ck["width"], block=block, downsample=ds)
     try:
         model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ck["state"].items()})
     except (RuntimeError, AttributeError) as exc:

@@ -1,0 +1,76 @@
+"""Selection IoU of CRDLD checkpoints on the held-out ``train/`` blocks, three ways (README run table).
+
+    python examples/crdld_selection_geometry.py W.pt [W2.pt ...] [--data-root DIR]
+
+- ``selection_iou``: the blocks as loaded (what ``perception train`` selects on);
+- ``selection_geometry_iou``: each block image twice through a fixed, seeded geometry-only
+  augmentation (zoom 0.7–1.0, sideways shift ±12 %, black border), masks derived again from the
+  moved row lines (``augment_batch(..., lines)``): a wider, zoomed-out view like ``val/``'s;
+- ``selection_centre_iou``: each image shifted sideways so that its row line nearest the bottom
+  centre lies within ±3 % of the width of it (seeded), masks derived again: the case of a camera
+  riding over a crop row, where the side of that line decides the band (35 % of ``val/`` frames).
+
+Pooled IoU (all pixels of a set), the network at its trained input size, torch on one thread.
+Never reads ``val/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import albumentations as A
+import cv2
+import numpy as np
+import torch
+
+from optnav.perception.augment import augment_batch
+from optnav.perception.config import crdld_root
+from optnav.perception.datasets import crdld_selection, load_crdld
+from optnav.perception.unet import Segmenter
+
+KEYPOINTS = A.KeypointParams(format="xy", label_fields=["line_id"], remove_invisible=False)
+
+
+def selection_sets(size: tuple[int, int], data_root: str | None) -> dict:
+    """The three sets (images, masks) at ``size`` = (width, height)."""
+    d = load_crdld(crdld_root(data_root) / "train", size=size)
+    s = d.subset(crdld_selection(d.names))
+    geo = A.Compose([A.Affine(scale=(0.7, 1.0), translate_percent={"x": (-0.12, 0.12), "y": (0, 0)},
+                              border_mode=cv2.BORDER_CONSTANT, p=1)], keypoint_params=KEYPOINTS, seed=123)
+    g = [augment_batch(geo, s.images, s.masks, s.lines) for _ in range(2)]
+    rng = np.random.default_rng(7)
+    W, H = size
+    centred = []
+    for im, mk, (pts, ids, degs) in zip(s.images, s.masks, s.lines):
+        xb = np.array([np.polyval(np.polyfit(pts[ids == k, 1], pts[ids == k, 0], int(dg)), H - 1) for k, dg in enumerate(degs)])
+        dx = W / 2 - xb[np.argmin(np.abs(xb - W / 2))] + rng.uniform(-0.03, 0.03) * W
+        shift = A.Compose([A.Affine(translate_px={"x": (int(round(dx)),) * 2, "y": (0, 0)}, border_mode=cv2.BORDER_CONSTANT, p=1)],
+                          keypoint_params=KEYPOINTS, seed=0)
+        centred.append(augment_batch(shift, im[None], mk[None], [(pts, ids, degs)]))
+    return {"selection_iou": (s.images, s.masks),
+            "selection_geometry_iou": (np.concatenate([a for a, _ in g]), np.concatenate([m for _, m in g])),
+            "selection_centre_iou": (np.concatenate([a for a, _ in centred]), np.concatenate([m for _, m in centred]))}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("weights", nargs="+", help="perspective-image (CRDLD) checkpoints")
+    ap.add_argument("--data-root", help="folder holding crdld/ (default: $OPTNAV_DATA)")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    cache: dict = {}
+    for w in args.weights:
+        seg = Segmenter(w, backend="torch")
+        size = tuple(seg.input_size)
+        if size not in cache:
+            cache[size] = selection_sets(size, args.data_root)
+        row = {"weights": w}
+        for key, (ims, mks) in cache[size].items():
+            pred = np.concatenate([seg.predict(ims[i : i + 32]) for i in range(0, len(ims), 32)]) > 0.5
+            row[key] = round(float((pred & mks).sum() / (pred | mks).sum()), 4)
+        print(json.dumps(row))
+
+
+if __name__ == "__main__":
+    main()

@@ -5,6 +5,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -108,6 +109,7 @@ def test_shipped_model_file_is_the_crdld_fit():
 def test_error_model_navigator_perceives_without_torch():
     code = """
 import sys
+from pathlib import Path
 import numpy as np
 from optnav.navigators.common import make_perception
 from optnav.scenario import load_scenario
@@ -129,6 +131,7 @@ print('TORCH', 'torch' in sys.modules)
 def test_paper_vision_and_hybrid_run_in_error_model_mode_without_torch(tmp_path):
     code = f"""
 import sys
+from pathlib import Path
 from optnav.cli import main
 small = ['--set', 'field.row_length=10.0', '--set', 'experiment.plots=false', '--set', 'sim.progress=false',
          '--set', 'perception.mode=error-model', '--set', 'experiment.trials=1']
@@ -151,3 +154,22 @@ def test_bad_error_model_keys_are_refused_at_load():
                      ("perception.mode=error_model", "mode")):
         with pytest.raises(ConfigError, match=key):
             load_scenario("paper-vision", [bad])
+
+
+CRDLD_VAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "crdld" / "val"
+
+
+@pytest.mark.skipif(not (CRDLD_VAL / "image").is_dir(), reason="CRDLD folder absent")
+def test_fit_residuals_are_the_eval_lane_residuals():
+    """`error-model --fit` measures the lane as `perception eval` does: the same signed residuals per image."""
+    pytest.importorskip("torch")
+    from optnav.perception.config import DEFAULT_WEIGHTS
+    from optnav.perception.error_model_fit import crdld_residuals
+    from optnav.perception.evaluate import evaluate_crdld
+
+    res = crdld_residuals(CRDLD_VAL, DEFAULT_WEIGHTS["crdld"], limit=12)
+    ev = evaluate_crdld(CRDLD_VAL, DEFAULT_WEIGHTS["crdld"], limit=12)
+    ok = [f for f in ev["frames"] if f["ok"]]
+    assert res["images"] == ev["images"] and res["no_path"] == ev["no_path_frames"] and len(ok) >= 8
+    np.testing.assert_allclose(res["heading_deg"], [f["heading_residual_deg"] for f in ok], atol=1e-9)
+    np.testing.assert_allclose(res["offset_frac"], [f["offset_residual_frac"] for f in ok], atol=1e-9)

@@ -39,8 +39,8 @@ def crdld_residuals(split_dir: Path, weights: Path, limit: int | None = None) ->
     Returns {'heading_deg': (N,), 'offset_frac': (N,), 'images': int, 'no_path': int,
     'weights': str, 'dataset': str}; images whose prediction has no path are counted, not in the arrays.
     """
-    from optnav.perception.datasets import crdld_centreline, load_crdld
-    from optnav.perception.evaluate import centre_lane
+    from optnav.perception.datasets import crdld_lane, load_crdld
+    from optnav.perception.lane import lane_from_mask
     from optnav.perception.unet import Segmenter
 
     seg = Segmenter(weights)
@@ -50,13 +50,13 @@ def crdld_residuals(split_dir: Path, weights: Path, limit: int | None = None) ->
     prob = np.concatenate([seg.predict(data.images[i : i + 32]) for i in range(0, len(data.images), 32)])
     head, off, no_path = [], [], 0
     for p, info in zip(prob > 0.5, infos):
-        got = centre_lane(p)
+        got = lane_from_mask(p)  # the centre-lane measure `perception eval` reports (optnav.perception.lane)
         if got is None:
             no_path += 1
             continue
-        th, to = crdld_centreline(info, info["height"], info["width"])
-        head.append(got[0] - th)
-        off.append(got[1] - to)
+        truth = crdld_lane(info, info["height"], info["width"])
+        head.append(got.heading_deg - truth.heading_deg)
+        off.append(got.offset_frac - truth.offset_frac)
     return {"heading_deg": np.asarray(head, float), "offset_frac": np.asarray(off, float),
             "images": int(len(data.images)), "no_path": int(no_path), "weights": str(weights), "dataset": str(split_dir)}
 

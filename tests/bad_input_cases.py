@@ -93,6 +93,8 @@ CASES: list[Case] = [
     _c("train-size-odd", "train", ["perception", "train", "--dataset", "crdld", "--out", "{OUT}.pt", "--size", "100x100", "--depth", "4", "--quiet"], "--size"),
     _c("train-min-scale-0", "train", ["perception", "train", "--dataset", "crdld", "--out", "{OUT}.pt", "--min-scale", "0", "--quiet"], "--min-scale"),
     _c("train-aug-masks-lines-synthetic", "train", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{OUT}.pt", "--aug-masks", "lines", "--quiet", "--epochs", "1"], "--aug-masks", ("dataset",)),
+    _c("train-centre-without-lines", "train", ["perception", "train", "--dataset", "crdld", "--out", "{OUT}.pt", "--centre", "0.3", "--quiet"], "--centre"),
+    _c("train-centre-above-1", "train", ["perception", "train", "--dataset", "crdld", "--out", "{OUT}.pt", "--aug-masks", "lines", "--centre", "2", "--quiet"], "--centre"),
     _c("train-patience-negative", "train", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{OUT}.pt", "--patience", "-1", "--quiet", "--epochs", "1"], "--patience", ("dataset",)),
     _c("train-epochs-0", "train", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{OUT}.pt", "--epochs", "0", "--quiet"], "--epochs", ("dataset",)),
     _c("train-lr-0", "train", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{OUT}.pt", "--lr", "0", "--quiet", "--epochs", "1"], "--lr", ("dataset",)),

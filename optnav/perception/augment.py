@@ -10,6 +10,11 @@ conditions CRDLD lists (shadows, flare, blur from a moving robot) are the ones d
 The ranges are albumentations' defaults or tighter unless noted; geometry is milder in the
 bird's-eye view (±3° yaw, ±5 % shift, no scale or perspective: the homography fixes them);
 measured synthetic held-out IoU 94.1 % with these, 93.5 % with ±8° rotation and ±10 % scale (README).
+
+CRDLD's path masks can follow the geometry instead of being warped (:func:`augment_batch`
+``lines``): the labelled row lines ride along as keypoints and the band either side of the
+augmented image's bottom centre is derived again; the training then uses a black border, as a
+mirrored one would show mirrored rows the masks would have to pair up.
 """
 
 from __future__ import annotations

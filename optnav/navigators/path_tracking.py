@@ -104,7 +104,9 @@ class GPSPathTracking:
             self.path = self.path_field.in_frame(loc.navsat)
             self.hint = 0  # start on the path's beginning: search only its first metres
             self._pending.append(f"navsat datum set; path {self.path.length:.1f} m in the EKF world frame")
-        events, self._pending = tuple(self._pending), []
+        events: tuple[str, ...] = ()
+        if self._pending:  # rare: no allocation on the 20 Hz path otherwise
+            events, self._pending = tuple(self._pending), []
         pose = loc.pose
         speed = loc.speed if self.nav.speed_source == "ekf" else self._enc_speed
         proj = self.path.project(np.asarray(pose, dtype=float)[:2], self.hint)

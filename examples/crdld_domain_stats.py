@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from optnav.perception.config import crdld_root
-from optnav.perception.datasets import _trace_lines, crdld_lane, load_crdld, path_mask_from_row_lines
+from optnav.perception.datasets import trace_lines, crdld_lane, load_crdld, path_mask_from_row_lines
 
 BINS = (0.0, 0.03, 0.06, 0.10, 0.20, 1.0)
 
@@ -44,7 +44,7 @@ def split_stats(split_dir) -> dict:
         info.update(height=h, width=w)
         hsv = cv2.cvtColor(im, cv2.COLOR_BGR2HSV)
         rows.append((centre_distance(info), mask[-1].mean(), mask.mean(), abs(crdld_lane(info, h, w).heading_deg),
-                     len(_trace_lines(lab.astype(np.int8))), hsv[..., 2].mean(), hsv[..., 1].mean()))
+                     len(trace_lines(lab.astype(np.int8))), hsv[..., 2].mean(), hsv[..., 1].mean()))
     a = np.array(rows)
     pct = lambda v: [round(float(x), 3) for x in np.percentile(v, (10, 50, 90))]
     return {"frames": len(a), "line_within_3pct": round(float((a[:, 0] < 0.03).mean()), 3),
@@ -57,12 +57,13 @@ def split_stats(split_dir) -> dict:
 def iou_by_distance(weights: str, val_dir) -> list[dict]:
     import torch
 
+    from optnav.perception.row_lines import predict_paths
     from optnav.perception.unet import Segmenter
 
     torch.set_num_threads(1)
     seg = Segmenter(weights, backend="torch")
     data, infos = load_crdld(val_dir, size=tuple(seg.input_size), with_info=True)
-    pred = np.concatenate([seg.predict(data.images[i : i + 32]) for i in range(0, len(data), 32)]) > 0.5
+    pred = np.stack([e.mask for e in predict_paths(seg, data.images)])  # what `perception eval` scores
     iou = (pred & data.masks).sum((1, 2)) / np.maximum((pred | data.masks).sum((1, 2)), 1)
     d = np.array([centre_distance(i) for i in infos])
     out = []

@@ -27,6 +27,7 @@ import torch
 from optnav.perception.augment import augment_batch
 from optnav.perception.config import crdld_root
 from optnav.perception.datasets import crdld_selection, load_crdld
+from optnav.perception.row_lines import predict_paths
 from optnav.perception.unet import Segmenter
 
 KEYPOINTS = A.KeypointParams(format="xy", label_fields=["line_id"], remove_invisible=False)
@@ -67,7 +68,7 @@ def main() -> None:
             cache[size] = selection_sets(size, args.data_root)
         row = {"weights": w}
         for key, (ims, mks) in cache[size].items():
-            pred = np.concatenate([seg.predict(ims[i : i + 32]) for i in range(0, len(ims), 32)]) > 0.5
+            pred = np.stack([e.mask for e in predict_paths(seg, ims)])  # what `perception eval` scores
             row[key] = round(float((pred & mks).sum() / (pred | mks).sum()), 4)
         print(json.dumps(row))
 

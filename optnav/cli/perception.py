@@ -89,6 +89,8 @@ def cmd_train(args) -> int:
         raise ConfigError("--aug-masks lines needs --dataset crdld (the synthetic masks have no row lines)")
     if args.centre and args.aug_masks != "lines":
         raise ConfigError(f"--centre {args.centre:g} needs --aug-masks lines (the shift is chosen from the row lines)")
+    if args.row_lines and args.aug_masks != "lines":
+        raise ConfigError("--row-lines needs --dataset crdld --aug-masks lines (the row lines are the CRDLD labels, moved with the image)")
     if args.dataset == "crdld" and (args.size[0] % m or args.size[1] % m):
         raise ConfigError(f"--size {args.size[0]}x{args.size[1]}: width and height must be multiples of --downsample x 2^--depth = {m}")
     from optnav.perception.train import train
@@ -100,7 +102,8 @@ def cmd_train(args) -> int:
         res = train(tr, va, Path(args.out), depth=args.depth, width=args.width, block=args.block, downsample=args.downsample, epochs=args.epochs, batch=args.batch,
                     lr=args.lr, patience=args.patience, seed=args.seed, threads=args.threads,
                     max_minutes=args.max_minutes, progress=not args.quiet and log.isEnabledFor(logging.INFO), meta=meta,
-                    aug_masks=args.aug_masks, min_scale=args.min_scale, centre=args.centre)
+                    aug_masks=args.aug_masks, min_scale=args.min_scale, centre=args.centre,
+                    row_lines=args.row_lines)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     res.update(train_images=len(tr), val_images=len(va), skipped=tr.skipped + va.skipped, out=str(args.out))
@@ -112,7 +115,7 @@ def cmd_train(args) -> int:
     return 0
 
 
-RESIDUAL_COLUMNS = ("name", "ok", "heading_true_deg", "heading_pred_deg", "heading_residual_deg",
+RESIDUAL_COLUMNS = ("name", "ok", "source", "heading_true_deg", "heading_pred_deg", "heading_residual_deg",
                     "offset_true_frac", "offset_pred_frac", "offset_residual_frac")
 
 
@@ -325,6 +328,9 @@ def register(subparsers) -> None:
     t.add_argument("--centre", type=bounded(float, ge=0.0, le=1.0), default=0.0,
                    help="with --aug-masks lines: share of samples shifted so that a row line lies within ±3 %% of the "
                    "width of the bottom centre (a camera over a crop row; 0 to 1, default 0)")
+    t.add_argument("--row-lines", action="store_true",
+                   help="with --aug-masks lines: a second output learns the labelled row lines, and the path is derived "
+                   "from them as the labels' masks are (optnav.perception.row_lines)")
     t.add_argument("--history", help="write the per-epoch history JSON here")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=cmd_train)

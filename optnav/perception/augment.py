@@ -75,7 +75,8 @@ CENTRE_MAX_SHIFT = 0.25  # the largest sideways shift that centres a row line [f
 
 
 def augment_batch(aug: A.Compose, images: np.ndarray, masks: np.ndarray, lines: list | None = None,
-                  centre: float = 0.0, centre_tol: float = 0.03, rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
+                  centre: float = 0.0, centre_tol: float = 0.03, rng: np.random.Generator | None = None,
+                  rows_width: float | None = None) -> tuple[np.ndarray, ...]:
     """(N, H, W, 3) uint8 and (N, H, W) bool → augmented copies (library call per sample).
 
     ``lines`` (CRDLD, :func:`optnav.perception.datasets.line_keypoints` per sample): the row
@@ -88,12 +89,18 @@ def augment_batch(aug: A.Compose, images: np.ndarray, masks: np.ndarray, lines: 
     border) so that its row line nearest the bottom centre lies within ``centre_tol`` [fraction
     of the width] of it — a camera riding over a crop row, where the side of the line decides the
     band; drawn from ``rng`` (seeded by the caller); only samples with a line within
-    ``CENTRE_MAX_SHIFT`` of the centre are shifted."""
-    from optnav.perception.datasets import band_between_lines, fit_keypoint_lines
+    ``CENTRE_MAX_SHIFT`` of the centre are shifted.
+
+    ``rows_width`` [px] (with ``lines``): also return the moved row lines drawn that wide
+    (:func:`optnav.perception.datasets.row_line_mask`), the row-line output's target: then
+    (images, masks, rows)."""
+    from optnav.perception.datasets import band_between_lines, fit_keypoint_lines, row_line_mask
 
     if centre and (lines is None or rng is None):
         raise ValueError("augment_batch: centre > 0 needs lines and rng")
-    ims, mks = [], []
+    if rows_width is not None and lines is None:
+        raise ValueError("augment_batch: rows_width needs lines (the row lines to draw)")
+    ims, mks, rws = [], [], []
     for k, (im, mk) in enumerate(zip(images, masks)):
         pts, ids, degs = lines[k] if lines is not None else (np.zeros((0, 2)), np.zeros(0, int), None)
         o = aug(image=im, mask=mk.astype(np.uint8), keypoints=pts, line_id=ids)
@@ -115,6 +122,10 @@ def augment_batch(aug: A.Compose, images: np.ndarray, masks: np.ndarray, lines: 
                 fits = [f + dx for f in fits]
             moved = band_between_lines(fits, tops, H, W)[0]
             m = moved if moved is not None else m
+            if rows_width is not None:
+                rws.append(row_line_mask(fits, tops, H, W, rows_width))
         ims.append(img)
         mks.append(m)
+    if rows_width is not None:
+        return np.stack(ims), np.stack(mks), np.stack(rws)
     return np.stack(ims), np.stack(mks)

@@ -136,7 +136,7 @@ def load_synthetic(root: Path, view: str = "birdseye", perception: PerceptionCon
 
 
 # ----------------------------------------------------------------------------------------- CRDLD
-def _trace_lines(label: np.ndarray, min_points: int = 12) -> list[np.ndarray]:
+def trace_lines(label: np.ndarray, min_points: int = 12) -> list[np.ndarray]:
     """Trace the row lines of a binary centre-line label, scanning rows bottom → top.
 
     Returns a list of (K, 2) arrays of (x, y) run centres, one per line. A run claimed by
@@ -199,7 +199,39 @@ def _trace_lines(label: np.ndarray, min_points: int = 12) -> list[np.ndarray]:
     return [np.array(t) for t in tracks if len(t) >= min_points]
 
 
-def _fit_line(pts: np.ndarray) -> np.poly1d:
+def join_collinear(lines: list[np.ndarray], width: int, max_gap: float, tol: float) -> list[np.ndarray]:
+    """Join traced line pieces (:func:`trace_lines`, points bottom → top) that continue one
+    another across a gap: piece B starts above piece A's top, at most ``max_gap`` rows higher,
+    and each piece's straight fit, extended across the gap, meets the other's near end within
+    ``tol`` · ``width`` + 5 % of the gap [px]. A predicted row line broken by a weed-free stretch
+    is one line again (the labels are drawn whole). Greedy, nearest gap first."""
+    pieces = [np.asarray(p, float) for p in lines]
+
+    def end_fit(p: np.ndarray, lower: bool) -> np.poly1d:
+        seg = p[: max(6, len(p) // 2)] if not lower else p[-max(6, len(p) // 2):]  # the half nearest the gap
+        return np.poly1d(np.polyfit(seg[:, 1], seg[:, 0], 1)) if np.ptp(seg[:, 1]) > 0 else np.poly1d([seg[-1, 0]])
+
+    while True:
+        best = None
+        for a, pa in enumerate(pieces):
+            top_a = pa[-1]
+            for b, pb in enumerate(pieces):
+                bottom_b = pb[0]
+                gap = top_a[1] - bottom_b[1]
+                if a == b or not 0 < gap <= max_gap:
+                    continue
+                lim = tol * width + 0.05 * gap
+                miss = max(abs(end_fit(pa, True)(bottom_b[1]) - bottom_b[0]), abs(end_fit(pb, False)(top_a[1]) - top_a[0]))
+                if miss <= lim and (best is None or gap < best[0]):
+                    best = (gap, a, b)
+        if best is None:
+            return pieces
+        _, a, b = best
+        pieces[a] = np.concatenate([pieces[a], pieces[b]])
+        del pieces[b]
+
+
+def fit_line(pts: np.ndarray) -> np.poly1d:
     """x(y) polynomial: straight, or 2nd order when the line bends over a long extent."""
     y, x = pts[:, 1], pts[:, 0]
     p1 = np.poly1d(np.polyfit(y, x, 1))
@@ -208,18 +240,25 @@ def _fit_line(pts: np.ndarray) -> np.poly1d:
     return p1
 
 
-def path_mask_from_row_lines(label: np.ndarray) -> tuple[np.ndarray | None, dict]:
+def path_mask_from_row_lines(label: np.ndarray, min_points: int = 12, join: tuple[float, float] | None = None) -> tuple[np.ndarray | None, dict]:
     """Derive the path mask between the two row lines either side of the image's bottom centre.
 
-    ``label``: (H, W) bool centre-line label. Returns (mask or None, info) where info has the
-    two fitted lines as polynomial coefficients x(y) and the y range filled, and ``lines``:
-    every traced line as (fit coefficients, first traced row, last traced row) [px].
+    ``label``: (H, W) bool centre-line label (or a thresholded row-line prediction,
+    :mod:`optnav.perception.row_lines`). ``min_points``: the fewest rows a traced line spans.
+    ``join`` = (max gap [px], tolerance [fraction of the width]): pieces of one line broken by a
+    gap are joined first (:func:`join_collinear`; for predictions — the labels are drawn whole).
+    Returns (mask or None, info) where info has the two fitted lines as polynomial coefficients
+    x(y) and the y range filled, and ``lines``: every traced line as (fit coefficients, first
+    traced row, last traced row) [px].
     """
     H, W = label.shape
-    lines = _trace_lines(label.astype(np.int8))
+    if join is None:
+        lines = trace_lines(label.astype(np.int8), min_points)
+    else:
+        lines = [p for p in join_collinear(trace_lines(label.astype(np.int8), 3), W, *join) if len(p) >= min_points]
     if len(lines) < 2:
         return None, {"reason": f"{len(lines)} row line(s) traced"}
-    fits = [_fit_line(p) for p in lines]
+    fits = [fit_line(p) for p in lines]
     mask, info = band_between_lines(fits, [float(p[:, 1].min()) for p in lines], H, W)
     info["lines"] = [(f.coeffs.tolist(), float(p[:, 1].min()), float(p[:, 1].max())) for f, p in zip(fits, lines)]
     return mask, info
@@ -231,8 +270,9 @@ def band_between_lines(fits: list, tops: list[float], H: int, W: int) -> tuple[n
     if len(fits) < 2:
         return None, {"reason": f"{len(fits)} row line(s) traced"}
     xb = np.array([f(H - 1) for f in fits])
-    left = [i for i in range(len(fits)) if xb[i] < W / 2]
-    right = [i for i in range(len(fits)) if xb[i] >= W / 2]
+    centre = (W - 1) / 2.0  # the bottom centre in pixel-centre coordinates: the same point at any resolution
+    left = [i for i in range(len(fits)) if xb[i] < centre]
+    right = [i for i in range(len(fits)) if xb[i] >= centre]
     if not left or not right:
         return None, {"reason": "no row line on one side of the bottom centre"}
     li = max(left, key=lambda i: xb[i])
@@ -258,7 +298,8 @@ def line_keypoints(lines: list, scale: tuple[float, float], step: float = 8.0) -
     pts, ids, degs = [], [], []
     for k, (coef, y0, y1) in enumerate(lines):
         ys = np.append(np.arange(y0, y1, step), y1)
-        pts.append(np.stack([np.polyval(coef, ys) * scale[0], ys * scale[1]], axis=1))
+        # pixel centres, as cv2.resize maps them: input px u = (label px + 0.5) · s − 0.5
+        pts.append(np.stack([(np.polyval(coef, ys) + 0.5) * scale[0] - 0.5, (ys + 0.5) * scale[1] - 0.5], axis=1))
         ids.append(np.full(len(ys), k))
         degs.append(len(coef) - 1)
     return np.concatenate(pts), np.concatenate(ids), np.array(degs)
@@ -279,6 +320,19 @@ def fit_keypoint_lines(pts: np.ndarray, ids: np.ndarray, degs: np.ndarray, H: in
         fits.append(np.poly1d(np.polyfit(p[:, 1], p[:, 0], int(deg))))
         tops.append(float(p[:, 1].min()))
     return fits, tops
+
+
+def row_line_mask(fits: list, tops: list[float], H: int, W: int, width: float) -> np.ndarray:
+    """(H, W) bool: the fitted row lines x(y) (``fits``: np.poly1d) drawn ``width`` px wide from
+    their top rows (``tops`` [px]) to the image bottom — the labels' drawing (lines from the
+    bottom toward the vanishing point), at the network input: the row-line output's target."""
+    out = np.zeros((H, W), np.uint8)
+    shift = 4  # cv2 fixed point: 1/16 px
+    for f, top in zip(fits, tops):
+        ys = np.linspace(max(top, 0.0), H - 1, max(int(H - top), 2))
+        pts = np.round(np.stack([f(ys), ys], axis=1) * (1 << shift)).astype(np.int32)
+        cv2.polylines(out, [pts.reshape(-1, 1, 2)], False, 1, max(1, int(round(width))), cv2.LINE_8, shift)
+    return out > 0
 
 
 def mask_from_keypoints(pts: np.ndarray, ids: np.ndarray, degs: np.ndarray, H: int, W: int) -> np.ndarray | None:

@@ -39,26 +39,13 @@ def crdld_residuals(split_dir: Path, weights: Path, limit: int | None = None) ->
     Returns {'heading_deg': (N,), 'offset_frac': (N,), 'images': int, 'no_path': int,
     'weights': str, 'dataset': str}; images whose prediction has no path are counted, not in the arrays.
     """
-    from optnav.perception.datasets import crdld_lane, load_crdld
-    from optnav.perception.lane import lane_from_mask
-    from optnav.perception.unet import Segmenter
+    from optnav.perception.evaluate import evaluate_crdld
 
-    seg = Segmenter(weights)
-    if seg.view != "image":
-        raise ValueError(f"weights '{weights}' were trained on bird's-eye views; CRDLD needs a perspective-image checkpoint")
-    data, infos = load_crdld(Path(split_dir), size=tuple(seg.input_size), limit=limit, with_info=True)
-    prob = np.concatenate([seg.predict(data.images[i : i + 32]) for i in range(0, len(data.images), 32)])
-    head, off, no_path = [], [], 0
-    for p, info in zip(prob > 0.5, infos):
-        got = lane_from_mask(p)  # the centre-lane measure `perception eval` reports (optnav.perception.lane)
-        if got is None:
-            no_path += 1
-            continue
-        truth = crdld_lane(info, info["height"], info["width"])
-        head.append(got.heading_deg - truth.heading_deg)
-        off.append(got.offset_frac - truth.offset_frac)
-    return {"heading_deg": np.asarray(head, float), "offset_frac": np.asarray(off, float),
-            "images": int(len(data.images)), "no_path": int(no_path), "weights": str(weights), "dataset": str(split_dir)}
+    res = evaluate_crdld(Path(split_dir), Path(weights), limit=limit)  # the centre-lane measure `perception eval` reports
+    ok = [f for f in res["frames"] if f["ok"]]
+    return {"heading_deg": np.asarray([f["heading_residual_deg"] for f in ok], float),
+            "offset_frac": np.asarray([f["offset_residual_frac"] for f in ok], float),
+            "images": int(res["images"]), "no_path": int(res["no_path_frames"]), "weights": str(weights), "dataset": str(split_dir)}
 
 
 def image_to_ground(heading_deg: np.ndarray, offset_frac: np.ndarray, camera: CameraConfig | None = None) -> tuple[np.ndarray, np.ndarray, float]:

@@ -4,6 +4,7 @@ with the centre-lane heading / offset errors against the labelled row lines."""
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +14,6 @@ from optnav.perception.metrics import confusion, scores, timing
 
 
 def _timed_predict(seg, images: np.ndarray, time_images: int = 50) -> tuple[np.ndarray, float]:
-    import time
-
     prob = np.concatenate([seg.predict(images[i : i + 32]) for i in range(0, len(images), 32)])
     k = min(time_images, len(images))
     seg.predict(images[0])
@@ -59,10 +58,14 @@ def lane_errors(heading: np.ndarray, offset: np.ndarray, n_frames: int, no_path:
 def evaluate_crdld(split_dir: Path, weights: Path, limit: int | None = None, backend: str = "auto") -> dict:
     """Metrics on masks derived from the labelled row lines (see datasets.path_mask_from_row_lines),
     and the centre lane (:mod:`optnav.perception.lane`) of the prediction against the labelled one.
+    A checkpoint whose path comes from its row-line output (``path_from``, chosen by its model
+    selection) is scored on the path derived from its predicted lines the same way
+    (:mod:`optnav.perception.row_lines`; its path output where they give none).
 
-    ``frames`` in the result: one row per image (name, lanes, signed residuals prediction − label)."""
+    ``frames`` in the result: one row per image (name, lanes, signed residuals prediction − label,
+    ``source`` of the predicted path)."""
     from optnav.perception.datasets import crdld_lane, load_crdld
-    from optnav.perception.lane import lane_from_mask
+    from optnav.perception.row_lines import predict_paths
     from optnav.perception.unet import Segmenter
 
     seg = Segmenter(weights, backend=backend)
@@ -70,14 +73,17 @@ def evaluate_crdld(split_dir: Path, weights: Path, limit: int | None = None, bac
         raise ValueError(f"weights '{weights}' were trained on bird's-eye views; CRDLD needs a perspective-image checkpoint")
     data, infos = load_crdld(split_dir, size=tuple(seg.input_size), limit=limit, with_info=True)
     prob, ms = _timed_predict(seg, data.images)
-    pred = prob > 0.5
-    res = scores(confusion(pred, data.masks))
+    t0 = time.perf_counter()
+    est = predict_paths(seg, data.images, path_prob=prob)
+    decode_ms = (time.perf_counter() - t0) / len(est) * 1e3  # the row-line output's inference and tracing, or the lane fit
+    res = scores(confusion(np.stack([e.mask for e in est]), data.masks))
     res.update(timing(ms))
+    res["path_ms_per_image"] = decode_ms
     frames = []
-    for name, p, info in zip(data.names, pred, infos):
+    for name, e, info in zip(data.names, est, infos):
         truth = crdld_lane(info, info["height"], info["width"])
-        got = lane_from_mask(p)
-        row = {"name": name, "ok": got is not None, "heading_true_deg": truth.heading_deg, "offset_true_frac": truth.offset_frac}
+        got = e.lane
+        row = {"name": name, "ok": got is not None, "source": e.source, "heading_true_deg": truth.heading_deg, "offset_true_frac": truth.offset_frac}
         if got is not None:
             row.update(heading_pred_deg=got.heading_deg, offset_pred_frac=got.offset_frac,
                        heading_residual_deg=got.heading_deg - truth.heading_deg,
@@ -88,11 +94,15 @@ def evaluate_crdld(split_dir: Path, weights: Path, limit: int | None = None, bac
                            len(frames), len(frames) - len(ok)))
     res.update(
         images=int(len(data.images)),
+        path_from=seg.path_from,
+        path_from_row_lines=int(sum(e.source == "row lines" for e in est)),
         skipped_no_label_mask=int(data.skipped),
         skipped_unreadable=len(data.unreadable),
         unreadable_files=list(data.unreadable),
         masks="derived from labelled row centre lines",
         lane="mid-line of the two path boundaries over the lower half: heading of its least-squares line, offset at the bottom row",
+        path=("derived from the predicted row lines as the masks from the labelled ones (the path output where they give none)"
+              if seg.path_from == "row lines" else "the path output thresholded at 0.5"),
         backend=seg.backend,
         frames=frames,
     )

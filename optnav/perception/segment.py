@@ -4,7 +4,9 @@ What ``optnav perception segment`` runs, through the same parts as the robot:
 
 - a perspective-image checkpoint (``view = "image"``, e.g. the shipped ``unet_crdld.pt``):
   the image resized to the network input (OpenCV, area), :meth:`Segmenter.predict`, the
-  probability resized back (bilinear) and thresholded — any image size;
+  probability resized back (bilinear) and thresholded — any image size; a checkpoint whose
+  path comes from its row-line output (``path_from``) gives the band derived from its predicted
+  lines where they give one (:mod:`optnav.perception.row_lines`, as ``perception eval`` scores it);
 - a bird's-eye checkpoint (``view = "birdseye"``, the shipped synthetic ``unet_small.pt``):
   the paper's pipeline :class:`~optnav.perception.pipeline.PathPerception` (bird's-eye warp →
   U-Net → boundaries → centreline and goal, robot frame), and the bird's-eye mask warped back
@@ -24,6 +26,7 @@ import numpy as np
 from optnav.models.camera import CameraConfig
 from optnav.perception.config import PerceptionConfig
 from optnav.perception.pipeline import PathPerception, PerceptionResult, cached_segmenter
+from optnav.perception.row_lines import ROWS, path_from_row_prob
 
 OVERLAY_RGB = (0, 114, 178)  # the figures' first colour (Okabe–Ito blue, optnav.figures.style.PALETTE)
 CENTRE_RGB = (230, 159, 0)  # Okabe–Ito orange: the fitted centreline and goal (bird's-eye pipeline)
@@ -57,7 +60,12 @@ class ImageSegmenter:
             raise ValueError(f"image of shape {a.shape}, dtype {a.dtype}: expected (H, W, 3) uint8 RGB")
         if self.pipeline is None:
             w, h = self.net.input_size if self.net.input_size[0] else (a.shape[1], a.shape[0])
-            prob = self.net.predict(cv2.resize(a, (w, h), interpolation=cv2.INTER_AREA))
+            small = cv2.resize(a, (w, h), interpolation=cv2.INTER_AREA)
+            prob = self.net.predict(small)
+            if self.net.has_rows and self.net.path_from == "row lines":
+                derived = path_from_row_prob(self.net.predict(small, ROWS), self.threshold)[0]
+                if derived is not None:
+                    prob = derived.astype(np.float32)
             prob = cv2.resize(prob, (a.shape[1], a.shape[0]), interpolation=cv2.INTER_LINEAR)
             return Segmentation(prob > self.threshold)
         cam = self.pipeline.to_path.model

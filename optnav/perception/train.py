@@ -18,6 +18,7 @@ from torch.nn import functional as F
 from optnav.perception.augment import augment_batch, make_augment
 from optnav.perception.datasets import ImageSet
 from optnav.perception.metrics import confusion, scores
+from optnav.perception.row_lines import ROW_LINE_WIDTH, ROWS, path_estimates
 from optnav.perception.unet import UNet, save_checkpoint, to_tensor
 
 
@@ -28,11 +29,30 @@ def dice_bce(logits: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
     return F.binary_cross_entropy_with_logits(logits, y) + dice.mean()
 
 
+def loss_fn(logits: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """:func:`dice_bce` of each output channel (path; row lines), summed: (N, C, H, W) logits and targets."""
+    return sum(dice_bce(logits[:, c : c + 1], y[:, c : c + 1]) for c in range(logits.shape[1]))
+
+
 @torch.inference_mode()
 def predict(model: UNet, images: np.ndarray, batch: int = 32) -> np.ndarray:
+    """(N, H, W, 3) uint8 → (N, outputs, H, W) probabilities."""
     model.eval()
-    out = [torch.sigmoid(model(to_tensor(images[i : i + batch])))[:, 0].numpy() for i in range(0, len(images), batch)]
+    out = [torch.sigmoid(model(to_tensor(images[i : i + batch]))).numpy() for i in range(0, len(images), batch)]
     return np.concatenate(out)
+
+
+PATH_SOURCES = ("path output", "row lines")
+
+
+def selection_scores(prob: np.ndarray, masks: np.ndarray) -> dict[str, dict]:
+    """Table-1 scores of each way a checkpoint can give the path (:data:`PATH_SOURCES`): the path
+    output thresholded at 0.5, and, with a row-line output, the path derived from the predicted
+    lines (:mod:`optnav.perception.row_lines`; the path output where they give none)."""
+    out = {"path output": scores(confusion(prob[:, 0] > 0.5, masks))}
+    if prob.shape[1] > ROWS:
+        out["row lines"] = scores(confusion(np.stack([e.mask for e in path_estimates(prob[:, 0], prob[:, ROWS])]), masks))
+    return out
 
 
 def train(
@@ -55,6 +75,7 @@ def train(
     aug_masks: str = "warp",
     min_scale: float = 0.95,
     centre: float = 0.0,
+    row_lines: bool = False,
 ) -> dict:
     """Train a U-Net, keep the best validation-IoU epoch in ``out`` (checkpoint file). Returns history.
 
@@ -66,14 +87,22 @@ def train(
     (:func:`optnav.perception.augment.augment_batch`; the geometry's border is then black, not
     mirrored). ``min_scale``: the smallest zoom of the
     perspective view's augmentation (< 1 zooms out). ``centre`` (with ``"lines"``): the share of
-    samples shifted so that a row line lies within ±3 % of the width of the bottom centre."""
+    samples shifted so that a row line lies within ±3 % of the width of the bottom centre.
+
+    ``row_lines`` (with ``"lines"``): a second output learns the labelled row lines (drawn
+    :data:`optnav.perception.row_lines.ROW_LINE_WIDTH` of the width wide; loss: the same BCE +
+    Dice, added). Each epoch is then scored both on its path output and on the path derived from
+    its predicted lines (:func:`selection_scores`); the better of the two is the epoch's
+    selection IoU, and the checkpoint records which (``path_from``), so `eval` scores that one."""
     from tqdm import tqdm
 
     torch.set_num_threads(threads)
     torch.manual_seed(seed)
     g = torch.Generator().manual_seed(seed)
     h, w = train_set.images.shape[1:3]
-    model = UNet(depth, width, block=block, downsample=downsample)
+    if row_lines and aug_masks != "lines":
+        raise ValueError("row_lines needs aug_masks = 'lines' (the row lines are drawn where the augmentation moved them)")
+    model = UNet(depth, width, block=block, downsample=downsample, outputs=2 if row_lines else 1)
     m = downsample * 2**depth
     if h % m or w % m:  # before an epoch is spent
         raise ValueError(f"images are {w}x{h} px: width and height must be multiples of downsample x 2^depth = {m}")
@@ -84,6 +113,7 @@ def train(
     if centre and aug_masks != "lines":
         raise ValueError(f"centre = {centre}: needs aug_masks = 'lines' (the shift is chosen from the row lines)")
     lines = train_set.lines if aug_masks == "lines" else None
+    rows_width = ROW_LINE_WIDTH * w if row_lines else None
     rng = np.random.default_rng(seed)
     # moved lines are paired up again: a constant border shows no mirrored lines to pair
     aug = make_augment(train_set.view, seed, min_scale=min_scale, border="constant" if lines is not None else "reflect")
@@ -99,25 +129,28 @@ def train(
         losses = []
         for i in range(0, len(perm), batch):
             idx = np.sort(perm[i : i + batch])
-            ims, mks = augment_batch(aug, train_set.images[idx], train_set.masks[idx], None if lines is None else [lines[j] for j in idx],
-                                     centre=centre, rng=rng)
-            xb, yb = to_tensor(ims), torch.from_numpy(mks[:, None].astype(np.float32))
-            loss = dice_bce(model(xb), yb)
+            got = augment_batch(aug, train_set.images[idx], train_set.masks[idx], None if lines is None else [lines[j] for j in idx],
+                                centre=centre, rng=rng, rows_width=rows_width)
+            xb, yb = to_tensor(got[0]), torch.from_numpy(np.stack(got[1:], axis=1).astype(np.float32))
+            loss = loss_fn(model(xb), yb)
             opt.zero_grad()
             loss.backward()
             opt.step()
             sched.step()
             losses.append(float(loss.detach()))
-        prob = predict(model, val_set.images)
-        val = scores(confusion(prob > 0.5, val_set.masks))
-        history.append({"epoch": ep, "loss": float(np.mean(losses)), **{k: round(v, 4) for k, v in val.items()}})
+        scored = selection_scores(predict(model, val_set.images), val_set.masks)
+        path_from = max(scored, key=lambda k: scored[k]["iou"])  # the checkpoint's path: whichever selects better
+        val = scored[path_from]
+        history.append({"epoch": ep, "loss": float(np.mean(losses)), **{k: round(v, 4) for k, v in val.items()},
+                        "path_from": path_from, **{f"iou_{k.replace(' ', '_')}": round(v["iou"], 4) for k, v in scored.items()}})
         bar.set_postfix(loss=f"{np.mean(losses):.3f}", val_iou=f"{val['iou']:.3f}")
         if val["iou"] > best:
             best, best_epoch, bad = val["iou"], ep, 0
             info = dict(meta or {}, input_size=[int(w), int(h)], view=train_set.view, val_iou=val["iou"],
                         val_f1=val["f1"], epoch=ep, seed=seed, depth=depth, width=width, block=block,
                         val_images=len(val_set), train_images=len(train_set),
-                        aug_masks=aug_masks, min_scale=min_scale, centre=centre)
+                        aug_masks=aug_masks, min_scale=min_scale, centre=centre, row_lines=row_lines,
+                        path_from=path_from)
             save_checkpoint(out, model, info)
         else:
             bad += 1

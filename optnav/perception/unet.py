@@ -2,8 +2,10 @@
 
 Encoder: ``depth`` stages of a block + 2×2 max-pool, channels ``width · 2^k``; decoder:
 bilinear up-sampling (as in the paper's FCN), concatenation with the skip, the same block; a
-1×1 conv gives one logit per pixel (path vs not). Input (N, 3, H, W) float in [0, 1]; H and W
-must be divisible by downsample · 2^depth.
+1×1 conv gives ``outputs`` logits per pixel: channel 0 the path (vs not); a CRDLD checkpoint
+trained with ``--row-lines`` has a channel 1, the crop-row centre lines as the labels draw them
+(:mod:`optnav.perception.row_lines` derives the path from them). Input (N, 3, H, W) float in
+[0, 1]; H and W must be divisible by downsample · 2^depth.
 
 ``downsample`` = d > 1 runs the U-Net at 1/d of the input resolution: the input is reduced by
 d×d average pooling (area) inside the network, and the logits are up-sampled bilinearly
@@ -29,6 +31,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from optnav.files import atomic_path
+from optnav.perception.row_lines import ROWS
 
 
 def _block(cin: int, cout: int) -> nn.Sequential:
@@ -63,11 +66,15 @@ def _stem(cin: int, cout: int) -> nn.Sequential:
 
 BLOCKS = ("double", "dsres")
 MAX_DOWNSAMPLE = 8
+MAX_OUTPUTS = 2  # path; path + row lines (channel ROWS)
 
 
 class UNet(nn.Module):
-    def __init__(self, depth: int = 3, width: int = 8, in_channels: int = 3, block: str = "double", downsample: int = 1):
+    def __init__(self, depth: int = 3, width: int = 8, in_channels: int = 3, block: str = "double", downsample: int = 1,
+                 outputs: int = 1):
         super().__init__()
+        if isinstance(outputs, bool) or not isinstance(outputs, int) or not 1 <= outputs <= MAX_OUTPUTS:
+            raise ValueError(f"U-Net outputs = {outputs!r}: allowed integers 1..{MAX_OUTPUTS}")
         if not 1 <= depth <= 6:
             raise ValueError(f"U-Net depth = {depth}: allowed 1..6")
         if not 1 <= width <= 256:
@@ -76,15 +83,15 @@ class UNet(nn.Module):
             raise ValueError(f"U-Net block = {block!r}: allowed {', '.join(BLOCKS)}")
         if isinstance(downsample, bool) or not isinstance(downsample, int) or not 1 <= downsample <= MAX_DOWNSAMPLE:
             raise ValueError(f"U-Net downsample = {downsample!r}: allowed integers 1..{MAX_DOWNSAMPLE}")
-        self.depth, self.width, self.block, self.downsample = depth, width, block, downsample
+        self.depth, self.width, self.block, self.downsample, self.outputs = depth, width, block, downsample, outputs
         ch = [width * 2**k for k in range(depth + 1)]
         blk, first = (_block, _block) if block == "double" else (SepResBlock, _stem)
         self.enc = nn.ModuleList([first(in_channels, ch[0])] + [blk(ch[k], ch[k + 1]) for k in range(depth)])
         self.dec = nn.ModuleList([blk(ch[k + 1] + ch[k], ch[k]) for k in reversed(range(depth))])
-        self.head = nn.Conv2d(ch[0], 1, 1)
+        self.head = nn.Conv2d(ch[0], outputs, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(N, 3, H, W) in [0, 1] → (N, 1, H, W) logits (full input resolution for any downsample)."""
+        """(N, 3, H, W) in [0, 1] → (N, outputs, H, W) logits (full input resolution for any downsample)."""
         m = self.downsample * 2**self.depth
         if x.shape[-1] % m or x.shape[-2] % m:
             raise ValueError(f"U-Net input {tuple(x.shape[-2:])}: height and width must be divisible by {m}")
@@ -126,7 +133,7 @@ def save_checkpoint(path: Path, model: UNet, meta: dict) -> None:
     state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
     with atomic_path(path) as tmp:
         torch.save({"format": "optnav-unet-1", "depth": model.depth, "width": model.width, "block": model.block,
-                    "downsample": model.downsample, "state": state, "meta": dict(meta, downsample=model.downsample)}, tmp)
+                    "downsample": model.downsample, "outputs": model.outputs, "state": state, "meta": dict(meta, downsample=model.downsample)}, tmp)
 
 
 def load_checkpoint(path: str | Path) -> tuple[UNet, dict]:
@@ -153,7 +160,10 @@ def load_checkpoint(path: str | Path) -> tuple[UNet, dict]:
     ds = ck.get("downsample", 1)  # checkpoints written before the downsample option run at full resolution
     if isinstance(ds, bool) or not isinstance(ds, int) or not 1 <= ds <= MAX_DOWNSAMPLE:
         raise ValueError(f"weights file '{p}': downsample = {ds!r} must be an integer 1..{MAX_DOWNSAMPLE}")
-    model = UNet(ck["depth"], ck["width"], block=block, downsample=ds)
+    outputs = ck.get("outputs", 1)  # checkpoints written before the row-line output have the path only
+    if isinstance(outputs, bool) or not isinstance(outputs, int) or not 1 <= outputs <= MAX_OUTPUTS:
+        raise ValueError(f"weights file '{p}': outputs = {outputs!r} must be an integer 1..{MAX_OUTPUTS}")
+    model = UNet(ck["depth"], ck["width"], block=block, downsample=ds, outputs=outputs)
     try:
         model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in ck["state"].items()})
     except (RuntimeError, AttributeError) as exc:
@@ -228,18 +238,33 @@ class Segmenter:
                 f"image is {a.shape[1]}x{a.shape[0]} px; the network was trained on {self.input_size[0]}x{self.input_size[1]}"
             )
 
-    @torch.inference_mode()
-    def logits(self, x: torch.Tensor) -> np.ndarray:
-        """(N, 3, H, W) float in [0, 1] → (N, H, W) logits, on the chosen backend."""
-        if self.session is not None:
-            return self.session.run(None, {"image": x.numpy()})[0][:, 0]
-        return self.model(x)[:, 0].numpy()
+    @property
+    def has_rows(self) -> bool:
+        """Whether the checkpoint also outputs the crop-row lines (channel :data:`ROWS`)."""
+        return self.model.outputs > ROWS
 
-    def predict(self, images: np.ndarray) -> np.ndarray:
-        """(H, W, 3) or (N, H, W, 3) uint8 → probabilities (H, W) or (N, H, W) float32."""
+    @property
+    def path_from(self) -> str:
+        """Where the checkpoint's path comes from: ``"row lines"`` (derived from its row-line
+        output, :mod:`optnav.perception.row_lines`) or ``"path output"`` — what its model
+        selection chose (``meta["path_from"]``; a two-output checkpoint without it: its lines)."""
+        return self.meta.get("path_from", "row lines" if self.has_rows else "path output")
+
+    @torch.inference_mode()
+    def logits(self, x: torch.Tensor, channel: int = 0) -> np.ndarray:
+        """(N, 3, H, W) float in [0, 1] → (N, H, W) logits of output ``channel``, on the chosen backend."""
+        if self.session is not None:
+            return self.session.run(None, {"image": x.numpy()})[0][:, channel]
+        return self.model(x)[:, channel].numpy()
+
+    def predict(self, images: np.ndarray, channel: int = 0) -> np.ndarray:
+        """(H, W, 3) or (N, H, W, 3) uint8 → probabilities (H, W) or (N, H, W) float32 of output
+        ``channel`` (0: the path; :data:`ROWS`: the row lines, where :attr:`has_rows`)."""
+        if not 0 <= channel < self.model.outputs:
+            raise ValueError(f"output channel {channel}: the checkpoint has {self.model.outputs} output(s)")
         single = np.asarray(images).ndim == 3
         if single:
             self.check(images)
-        logit = self.logits(to_tensor(images))
+        logit = self.logits(to_tensor(images), channel)
         prob = (1.0 / (1.0 + np.exp(-logit))).astype(np.float32)
         return prob[0] if single else prob

@@ -119,3 +119,30 @@ def test_eval_residuals_file(tmp_path, capsys):
         assert float(r["heading_residual_deg"]) == pytest.approx(float(r["heading_pred_deg"]) - float(r["heading_true_deg"]), abs=1e-3)
     mean_abs = np.mean([abs(float(r["heading_residual_deg"])) for r in ok])
     assert mean_abs == pytest.approx(res["heading_error_deg"], rel=1e-3)
+
+
+def test_side_tolerant_diagnostic_scores_the_other_band_only_near_the_centre():
+    """A labelled line 2 px (< 3 %) right of the bottom centre: a prediction of the band on its
+    right scores 0 under the labels' rule and ~1 side-tolerant; 20 px away it stays 0."""
+    from optnav.perception.datasets import band_between_lines
+    from optnav.perception.evaluate import side_tolerant
+    from optnav.perception.lane import Lane
+    from optnav.perception.row_lines import PathEstimate
+
+    S = 128
+
+    def frame(x_mid):
+        vp = (64.0, 5.0)
+        fits = [np.poly1d([(xb - vp[0]) / (S - 1 - vp[1]), vp[0] - (xb - vp[0]) / (S - 1 - vp[1]) * vp[1]]) for xb in (x_mid - 60, x_mid, x_mid + 60)]
+        label, band = band_between_lines(fits, [6.0] * 3, S, S)
+        right, _ = band_between_lines(fits, [6.0] * 3, S, S, centre=x_mid + 1)
+        info = dict(band, lines=[(f.coeffs.tolist(), 6.0, S - 1.0) for f in fits], height=S, width=S)
+        return label, right, info
+
+    for x_mid, near in ((65.5, True), (83.5, False)):
+        label, right, info = frame(x_mid)
+        assert not (label & right).any()  # the label's band is left of the line, the prediction right of it
+        est = [PathEstimate(right, Lane(0.0, 0.0), "path output")]
+        res = side_tolerant(est, label[None], [info], (S, S))
+        assert res["ambiguous_frames"] == int(near)
+        assert (res["iou"] > 0.99) if near else (res["iou"] < 0.01)

@@ -241,3 +241,21 @@ def test_segment_command_uses_the_row_lines(tmp_path):
     assert _iou(small, truth) > 0.9
     seg.net.predict = lambda im, channel=0: np.zeros((H, W), np.float32) if channel == ROWS else truth.astype(np.float32)
     assert _iou(seg(np.zeros((2 * H, 2 * W, 3), np.uint8)).mask[1::2, 1::2], truth) > 0.9  # no lines: the path output
+
+
+def test_broken_predicted_line_is_joined_and_the_band_reaches_up():
+    """A row line with a 20-row gap: its pieces are one line again (the band is filled up to
+    where both lines were seen), while a piece off the line's course is not joined."""
+    from optnav.perception.datasets import join_collinear
+
+    prob, fits = _rows_prob([30.0, 100.0])
+    prob[60:80] = np.where(np.arange(W) < 64, 0.0, prob[60:80])  # the left line broken over rows 60-79
+    mask, info = path_from_row_prob(prob)
+    assert mask is not None and mask[40, 58:71].all()  # filled above the gap (the band spans 55-73 there)
+    assert info["y_top"] / 4 < 30 and len(info["lines"]) == 2  # one left line, not two pieces
+    a = np.stack([np.full(30, 10.0), np.arange(100, 70, -1.0)], 1)  # bottom piece x = 10, rows 100..71
+    b = np.stack([np.full(30, 10.0), np.arange(50, 20, -1.0)], 1)  # the same course above a 20-row gap
+    c = np.stack([np.full(30, 30.0), np.arange(50, 20, -1.0)], 1)  # 20 px off it
+    assert len(join_collinear([a, b], 128, 40.0, 0.015)) == 1
+    assert len(join_collinear([a, c], 128, 40.0, 0.015)) == 2
+    assert len(join_collinear([a, b], 128, 10.0, 0.015)) == 2  # a gap wider than allowed

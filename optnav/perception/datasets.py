@@ -264,13 +264,15 @@ def path_mask_from_row_lines(label: np.ndarray, min_points: int = 12, join: tupl
     return mask, info
 
 
-def band_between_lines(fits: list, tops: list[float], H: int, W: int) -> tuple[np.ndarray | None, dict]:
+def band_between_lines(fits: list, tops: list[float], H: int, W: int, centre: float | None = None) -> tuple[np.ndarray | None, dict]:
     """Fill the band between the two fitted lines x(y) (``fits``: np.poly1d) either side of the
-    bottom centre of an H × W image, from the lower of their top rows (``tops`` [px]) to the bottom."""
+    bottom centre of an H × W image, from the lower of their top rows (``tops`` [px]) to the bottom.
+    ``centre`` [px]: another bottom-row point than the centre (the band either side of it)."""
     if len(fits) < 2:
         return None, {"reason": f"{len(fits)} row line(s) traced"}
     xb = np.array([f(H - 1) for f in fits])
-    centre = (W - 1) / 2.0  # the bottom centre in pixel-centre coordinates: the same point at any resolution
+    if centre is None:
+        centre = (W - 1) / 2.0  # the bottom centre in pixel-centre coordinates: the same point at any resolution
     left = [i for i in range(len(fits)) if xb[i] < centre]
     right = [i for i in range(len(fits)) if xb[i] >= centre]
     if not left or not right:

@@ -55,6 +55,61 @@ def lane_errors(heading: np.ndarray, offset: np.ndarray, n_frames: int, no_path:
     return out
 
 
+SIDE_MARGIN = 0.03  # [fraction of the width] a labelled line this near the bottom centre leaves the band's side to a few pixels
+
+
+def other_side_band(info: dict, size: tuple[int, int]) -> tuple[np.ndarray, dict] | None:
+    """Where the labelled row line nearest the bottom centre lies within :data:`SIDE_MARGIN` of it:
+    the band on that line's other side (mask at ``size`` = (width, height), and its band info at
+    the label's resolution); else None. ``info``: :func:`~optnav.perception.datasets.load_crdld`'s."""
+    import cv2
+
+    from optnav.perception.datasets import band_between_lines
+
+    H, W = info["height"], info["width"]
+    fits = [np.poly1d(c) for c, _, _ in info["lines"]]
+    xb = np.array([f(H - 1) for f in fits])
+    c = (W - 1) / 2.0
+    j = int(np.argmin(np.abs(xb - c)))
+    if abs(xb[j] - c) > SIDE_MARGIN * W:
+        return None
+    mask, band = band_between_lines(fits, [t for _, t, _ in info["lines"]], H, W, centre=xb[j] + (1.0 if xb[j] >= c else -1.0))
+    if mask is None:
+        return None
+    return cv2.resize(mask.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST) > 0, band
+
+
+def side_tolerant(est: list, masks: np.ndarray, infos: list[dict], size: tuple[int, int]) -> dict:
+    """A diagnostic beside the headline scores, not a replacement: in frames whose labelled line
+    nearest the bottom centre lies within :data:`SIDE_MARGIN` of it, the prediction is scored
+    against whichever of the two bands beside that line it overlaps more (frame IoU); elsewhere
+    against the label's band. Separates the side the labels' rule leaves to a few pixels from the
+    segmentation and lane errors (README, "Where the `val/` gap comes from")."""
+    from optnav.perception.datasets import crdld_lane
+    from optnav.perception.lane import lane_from_boundaries
+
+    truth, heads, offs, ambiguous, other = [], [], [], 0, 0
+    for e, m, info in zip(est, masks, infos):
+        lane = crdld_lane(info, info["height"], info["width"])
+        alt = other_side_band(info, size)
+        if alt is not None:
+            ambiguous += 1
+            iou = lambda t: (e.mask & t).sum() / max((e.mask | t).sum(), 1)
+            if iou(alt[0]) > iou(m):
+                other += 1
+                m = alt[0]
+                lane = lane_from_boundaries(alt[1]["left"], alt[1]["right"], info["height"], info["width"], alt[1]["y_top"])
+        truth.append(m)
+        if e.lane is not None:
+            heads.append(e.lane.heading_deg - lane.heading_deg)
+            offs.append(e.lane.offset_frac - lane.offset_frac)
+    out = {"margin_frac": SIDE_MARGIN, "ambiguous_frames": ambiguous, "scored_on_the_other_side": other}
+    out.update({k: v for k, v in scores(confusion(np.stack([e.mask for e in est]), np.stack(truth))).items() if k in ("iou", "f1")})
+    out.update({k: v for k, v in lane_errors(np.array(heads), np.array(offs), len(est), len(est) - len(heads)).items()
+                if not k.startswith("no_path")})
+    return out
+
+
 def evaluate_crdld(split_dir: Path, weights: Path, limit: int | None = None, backend: str = "auto") -> dict:
     """Metrics on masks derived from the labelled row lines (see datasets.path_mask_from_row_lines),
     and the centre lane (:mod:`optnav.perception.lane`) of the prediction against the labelled one.
@@ -104,6 +159,7 @@ def evaluate_crdld(split_dir: Path, weights: Path, limit: int | None = None, bac
         path=("derived from the predicted row lines as the masks from the labelled ones (the path output where they give none)"
               if seg.path_from == "row lines" else "the path output thresholded at 0.5"),
         backend=seg.backend,
+        side_tolerant=side_tolerant(est, data.masks, infos, tuple(seg.input_size)),
         frames=frames,
     )
     return res

@@ -10,7 +10,11 @@
   centre lies within ±3 % of the width of it (seeded), masks derived again: the case of a camera
   riding over a crop row, where the side of that line decides the band (35 % of ``val/`` frames).
 
-Pooled IoU (all pixels of a set), the network at its trained input size, torch on one thread.
+Pooled IoU (all pixels of a set), the network at its trained input size, torch on one thread;
+the path as ``perception eval`` takes it (``path_from``). For a checkpoint with a row-line output
+(``--row-lines``) also ``path_output_iou`` and ``row_lines_iou`` on the blocks as loaded, and
+``line_error_px``: how far [input px] each labelled line crosses the bottom row from the nearest
+predicted one (median, p75, p90; and for the lines within 15 % of the width of the centre).
 Never reads ``val/``.
 """
 
@@ -54,6 +58,34 @@ def selection_sets(size: tuple[int, int], data_root: str | None) -> dict:
             "selection_centre_iou": (np.concatenate([a for a, _ in centred]), np.concatenate([m for _, m in centred]))}
 
 
+def rows_report(seg, size: tuple[int, int], data_root: str | None) -> dict:
+    """Both paths' IoU and the bottom-row line position error of a two-output checkpoint on the blocks."""
+    from optnav.perception.datasets import fit_keypoint_lines
+    from optnav.perception.row_lines import ROWS, path_from_row_prob, trace_scale
+    from optnav.perception.train import selection_scores
+
+    d = load_crdld(crdld_root(data_root) / "train", size=size)
+    s = d.subset(crdld_selection(d.names))
+    W, H = size
+    prob = np.stack([np.concatenate([seg.predict(s.images[i : i + 32], c) for i in range(0, len(s), 32)]) for c in (0, ROWS)], 1)
+    out = {f"{k.replace(' ', '_')}_iou": round(v["iou"], 4) for k, v in selection_scores(prob, s.masks).items()}
+    err, central = [], []
+    for r, ln in zip(prob[:, ROWS], s.lines):
+        xt = np.array([f(H - 1) for f in fit_keypoint_lines(*ln, H, W)[0]])
+        _, info = path_from_row_prob(r)
+        if "lines" not in info:
+            continue
+        k = trace_scale(H, W)  # traced up-sampled: back to input px (pixel centres)
+        xp = np.array([(np.polyval(c, k * H - 1) + 0.5) / k - 0.5 for c, _, _ in info["lines"]])
+        for x in xt[(xt > 0) & (xt < W - 1)]:
+            err.append(np.min(np.abs(xp - x)))
+            if abs(x - (W - 1) / 2) < 0.15 * W:
+                central.append(err[-1])
+    q = lambda a: [round(float(np.percentile(a, p)), 2) for p in (50, 75, 90)] if a else None
+    out.update(line_error_px=q(err), line_error_px_central=q(central), lines=len(err), lines_central=len(central))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("weights", nargs="+", help="perspective-image (CRDLD) checkpoints")
@@ -70,6 +102,8 @@ def main() -> None:
         for key, (ims, mks) in cache[size].items():
             pred = np.stack([e.mask for e in predict_paths(seg, ims)])  # what `perception eval` scores
             row[key] = round(float((pred & mks).sum() / (pred | mks).sum()), 4)
+        if seg.has_rows:
+            row.update(rows_report(seg, size, args.data_root))
         print(json.dumps(row))
 
 

@@ -127,6 +127,9 @@ def test_two_output_network_and_checkpoint(tmp_path):
     assert np.abs(ref.predict(imgs, ROWS) - ref.predict(imgs)).max() > 1e-3  # two different channels
     with pytest.raises(ValueError, match="output channel 2"):
         ref.predict(imgs, 2)
+    both = ort.predict(imgs, None)  # every output of one pass
+    assert both.shape == (2, 2, 32, 32)
+    np.testing.assert_allclose(both[:, ROWS], ort.predict(imgs, ROWS), atol=1e-6)
     # a checkpoint written before the key: one output
     ck = torch.load(p, weights_only=True)
     one = UNet(2, 4)
@@ -147,7 +150,9 @@ def test_opencv_backend_gives_the_row_lines(tmp_path):
     p = tmp_path / "two.pt"
     save_checkpoint(p, UNet(2, 4, outputs=2), {"input_size": [32, 32], "view": "image"})
     imgs = np.random.default_rng(1).integers(0, 255, (2, 32, 32, 3), np.uint8)
-    np.testing.assert_allclose(OpenCVSegmenter(p).predict(imgs, ROWS), Segmenter(p, backend="torch").predict(imgs, ROWS), atol=1e-4)
+    cv = OpenCVSegmenter(p)
+    np.testing.assert_allclose(cv.predict(imgs, ROWS), Segmenter(p, backend="torch").predict(imgs, ROWS), atol=1e-4)
+    np.testing.assert_allclose(cv.predict(imgs, None)[:, ROWS], cv.predict(imgs, ROWS), atol=1e-6)
 
 
 CRDLD = Path(__file__).resolve().parents[2] / "shared" / "data" / "crdld"
@@ -190,7 +195,8 @@ def test_selection_scores_both_paths_and_the_checkpoint_says_which(tmp_path):
         p = tmp_path / f"{path_from}.pt"
         save_checkpoint(p, UNet(2, 4, outputs=2), {"input_size": [W, H], "view": "image", "path_from": path_from})
         seg = Segmenter(p, backend="torch")
-        seg.predict = lambda im, channel=0: np.repeat((rows if channel == ROWS else wrong)[None], len(im), 0)
+        both = np.stack([wrong, rows])
+        seg.predict = lambda im, channel=0: np.repeat((both if channel is None else both[channel])[None], len(im), 0)
         assert seg.path_from == path_from
         got = predict_paths(seg, np.zeros((1, H, W, 3), np.uint8))[0]
         assert (got.source == "row lines") == (path_from == "row lines")
@@ -233,13 +239,14 @@ def test_segment_command_uses_the_row_lines(tmp_path):
     save_checkpoint(p, UNet(2, 4, outputs=2), {"input_size": [W, H], "view": "image"})
     seg = ImageSegmenter(p)
     rows, fits = _rows_prob([30.0, 100.0])
-    seg.net.predict = lambda im, channel=0: rows if channel == ROWS else np.zeros((H, W), np.float32)
+    outputs = lambda path, rows: lambda im, channel=0: np.stack([path, rows]) if channel is None else (rows if channel == ROWS else path)
+    seg.net.predict = outputs(np.zeros((H, W), np.float32), rows)
     m = seg(np.zeros((2 * H, 2 * W, 3), np.uint8)).mask
     assert m.shape == (2 * H, 2 * W)
     truth = band_between_lines(fits, [12.0, 12.0], H, W)[0]
     small = m[1::2, 1::2]
     assert _iou(small, truth) > 0.9
-    seg.net.predict = lambda im, channel=0: np.zeros((H, W), np.float32) if channel == ROWS else truth.astype(np.float32)
+    seg.net.predict = outputs(truth.astype(np.float32), np.zeros((H, W), np.float32))
     assert _iou(seg(np.zeros((2 * H, 2 * W, 3), np.uint8)).mask[1::2, 1::2], truth) > 0.9  # no lines: the path output
 
 

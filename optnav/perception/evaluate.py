@@ -127,13 +127,13 @@ def evaluate_crdld(split_dir: Path, weights: Path, limit: int | None = None, bac
     if seg.view != "image":
         raise ValueError(f"weights '{weights}' were trained on bird's-eye views; CRDLD needs a perspective-image checkpoint")
     data, infos = load_crdld(split_dir, size=tuple(seg.input_size), limit=limit, with_info=True)
-    prob, ms = _timed_predict(seg, data.images)
+    _, ms = _timed_predict(seg, data.images[:50])  # the network alone, one image at a time
     t0 = time.perf_counter()
-    est = predict_paths(seg, data.images, path_prob=prob)
-    decode_ms = (time.perf_counter() - t0) / len(est) * 1e3  # the row-line output's inference and tracing, or the lane fit
+    est = predict_paths(seg, data.images)
+    path_ms = (time.perf_counter() - t0) / len(est) * 1e3  # network in batches + the path and lane from its outputs
     res = scores(confusion(np.stack([e.mask for e in est]), data.masks))
     res.update(timing(ms))
-    res["path_ms_per_image"] = decode_ms
+    res["path_ms_per_image"] = path_ms
     frames = []
     for name, e, info in zip(data.names, est, infos):
         truth = crdld_lane(info, info["height"], info["width"])

@@ -15,7 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from optnav.perception.unet import Segmenter, load_checkpoint, onnx_bytes
+from optnav.perception.unet import Segmenter, check_channel, load_checkpoint, onnx_bytes
 
 
 class OpenCVSegmenter(Segmenter):
@@ -33,11 +33,10 @@ class OpenCVSegmenter(Segmenter):
         w, h = self.input_size if self.input_size[0] else (96, 128)
         self.net = cv2.dnn.readNetFromONNX(np.frombuffer(onnx_bytes(self.model, (w, h)), np.uint8))
 
-    def predict(self, images: np.ndarray, channel: int = 0) -> np.ndarray:
+    def predict(self, images: np.ndarray, channel: int | None = 0) -> np.ndarray:
         """(H, W, 3) or (N, H, W, 3) uint8 → probabilities (H, W) or (N, H, W) float32 of output
-        ``channel`` (0: the path; 1: the row lines, where :attr:`has_rows`)."""
-        if not 0 <= channel < self.model.outputs:
-            raise ValueError(f"output channel {channel}: the checkpoint has {self.model.outputs} output(s)")
+        ``channel`` (as :meth:`Segmenter.predict`; None: all outputs of one pass)."""
+        check_channel(channel, self.model.outputs)
         single = np.asarray(images).ndim == 3
         if single:
             self.check(images)
@@ -47,6 +46,7 @@ class OpenCVSegmenter(Segmenter):
             raise ValueError(f"images of shape {a.shape}: expected (H, W, 3) or (N, H, W, 3) RGB")
         # (N, 3, H, W) float32 in [0, 1], as to_tensor, without torch (whose thread pool would spin here)
         self.net.setInput(np.ascontiguousarray(a.transpose(0, 3, 1, 2), dtype=np.float32) * np.float32(1.0 / 255.0))
-        logit = self.net.forward()[:, channel]
+        logit = self.net.forward()
+        logit = logit if channel is None else logit[:, channel]
         prob = (1.0 / (1.0 + np.exp(-logit))).astype(np.float32)
         return prob[0] if single else prob

@@ -84,14 +84,10 @@ def path_estimates(path_prob: np.ndarray, rows_prob: np.ndarray | None, threshol
     return out
 
 
-def predict_paths(seg, images: np.ndarray, batch: int = 32, path_prob: np.ndarray | None = None) -> list[PathEstimate]:
+def predict_paths(seg, images: np.ndarray, batch: int = 32) -> list[PathEstimate]:
     """:func:`path_estimates` of a segmenter (:class:`optnav.perception.unet.Segmenter` or its
-    OpenCV twin) on (N, H, W, 3) uint8 images, in batches, from its row lines where its model
-    selection chose them (``seg.path_from``); ``path_prob``: its path output when the caller
-    already has it."""
-    chunks = range(0, len(images), batch)
-    if path_prob is None:
-        path_prob = np.concatenate([seg.predict(images[i : i + batch]) for i in chunks])
+    OpenCV twin) on (N, H, W, 3) uint8 images, one network pass per batch, from its row lines
+    where its model selection chose them (``seg.path_from``)."""
     use = seg.has_rows and seg.path_from == "row lines"
-    rows = np.concatenate([seg.predict(images[i : i + batch], ROWS) for i in chunks]) if use else None
-    return path_estimates(path_prob, rows)
+    prob = np.concatenate([seg.predict(images[i : i + batch], None if use else 0) for i in range(0, len(images), batch)])
+    return path_estimates(prob[:, 0], prob[:, ROWS]) if use else path_estimates(prob, None)

@@ -60,10 +60,11 @@ class ImageSegmenter:
             raise ValueError(f"image of shape {a.shape}, dtype {a.dtype}: expected (H, W, 3) uint8 RGB")
         if self.pipeline is None:
             w, h = self.net.input_size if self.net.input_size[0] else (a.shape[1], a.shape[0])
-            small = cv2.resize(a, (w, h), interpolation=cv2.INTER_AREA)
-            prob = self.net.predict(small)
-            if self.net.has_rows and self.net.path_from == "row lines":
-                derived = path_from_row_prob(self.net.predict(small, ROWS), self.threshold)[0]
+            rows = self.net.has_rows and self.net.path_from == "row lines"
+            out = self.net.predict(cv2.resize(a, (w, h), interpolation=cv2.INTER_AREA), None if rows else 0)
+            prob = out[0] if rows else out
+            if rows:
+                derived = path_from_row_prob(out[ROWS], self.threshold)[0]
                 if derived is not None:
                     prob = derived.astype(np.float32)
             prob = cv2.resize(prob, (a.shape[1], a.shape[0]), interpolation=cv2.INTER_LINEAR)

@@ -175,6 +175,12 @@ def load_checkpoint(path: str | Path) -> tuple[UNet, dict]:
 BACKENDS = ("auto", "onnx", "torch")
 
 
+def check_channel(channel: int | None, outputs: int) -> None:
+    """Refuse an output ``channel`` a checkpoint with ``outputs`` outputs does not have (None: all)."""
+    if channel is not None and not 0 <= channel < outputs:
+        raise ValueError(f"output channel {channel}: the checkpoint has {outputs} output(s)")
+
+
 def onnx_bytes(model: UNet, input_size: tuple[int, int]) -> bytes:
     """``model`` exported in memory to ONNX (torch.onnx, batch axis dynamic) for (N, 3, height,
     width) float32 input at ``input_size`` = (width, height): what ONNX Runtime and cv2.dnn read."""
@@ -251,17 +257,17 @@ class Segmenter:
         return self.meta.get("path_from", "row lines" if self.has_rows else "path output")
 
     @torch.inference_mode()
-    def logits(self, x: torch.Tensor, channel: int = 0) -> np.ndarray:
-        """(N, 3, H, W) float in [0, 1] → (N, H, W) logits of output ``channel``, on the chosen backend."""
-        if self.session is not None:
-            return self.session.run(None, {"image": x.numpy()})[0][:, channel]
-        return self.model(x)[:, channel].numpy()
+    def logits(self, x: torch.Tensor, channel: int | None = 0) -> np.ndarray:
+        """(N, 3, H, W) float in [0, 1] → (N, H, W) logits of output ``channel`` ((N, outputs, H, W)
+        for None: every output of one pass), on the chosen backend."""
+        out = self.session.run(None, {"image": x.numpy()})[0] if self.session is not None else self.model(x).numpy()
+        return out if channel is None else out[:, channel]
 
-    def predict(self, images: np.ndarray, channel: int = 0) -> np.ndarray:
+    def predict(self, images: np.ndarray, channel: int | None = 0) -> np.ndarray:
         """(H, W, 3) or (N, H, W, 3) uint8 → probabilities (H, W) or (N, H, W) float32 of output
-        ``channel`` (0: the path; :data:`ROWS`: the row lines, where :attr:`has_rows`)."""
-        if not 0 <= channel < self.model.outputs:
-            raise ValueError(f"output channel {channel}: the checkpoint has {self.model.outputs} output(s)")
+        ``channel`` (0: the path; :data:`ROWS`: the row lines, where :attr:`has_rows`; None: all
+        outputs of one pass, (outputs, H, W) or (N, outputs, H, W))."""
+        check_channel(channel, self.model.outputs)
         single = np.asarray(images).ndim == 3
         if single:
             self.check(images)

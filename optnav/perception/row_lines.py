@@ -12,8 +12,14 @@ when a row line runs under the camera (README, "Where the `val/` gap comes from"
 The row-line probability is up-sampled (bilinear, an integer factor) to about ``TRACE_SIZE``
 px before it is thresholded and traced, so the tracer's tolerances [px] mean what they mean on
 the labels (512-px images; at the 128-px network input a label line is 2 px wide) and the
-lines are placed to sub-pixel precision of the input. Where no band can be derived (fewer than two lines, none on one side of
-the bottom centre), the path output is used instead.
+lines are placed to sub-pixel precision of the input. Pieces of one line broken by a gap are
+joined first (:func:`optnav.perception.datasets.join_collinear`), and pieces shorter than
+``MIN_LINE_EXTENT`` of the height are dropped (weed blobs). Where no band can be derived (fewer
+than two lines, none on one side of the bottom centre), the path output is used instead.
+
+Whether a checkpoint's path comes from its lines at all or from its path output is decided by
+its model selection on the held-out ``train/`` blocks (:func:`optnav.perception.train.selection_scores`;
+``path_from`` in the checkpoint's metadata), never by ``val/``.
 """
 
 from __future__ import annotations
@@ -39,7 +45,7 @@ class PathEstimate(NamedTuple):
     (derived from the predicted lines), ``"path output"`` (the path channel's mask) or ``"none"``
     (the path channel's mask, in which no lane was found)."""
 
-    mask: np.ndarray | None
+    mask: np.ndarray
     lane: Lane | None
     source: str
 

@@ -146,3 +146,21 @@ def test_side_tolerant_diagnostic_scores_the_other_band_only_near_the_centre():
         res = side_tolerant(est, label[None], [info], (S, S))
         assert res["ambiguous_frames"] == int(near)
         assert (res["iou"] > 0.99) if near else (res["iou"] < 0.01)
+
+
+@needs_data
+@pytest.mark.skipif(not CRDLD_W.is_file(), reason="CRDLD checkpoint not present")
+def test_shipped_checkpoint_on_a_selection_block():
+    """The shipped CRDLD network on the first held-out block of train/ (files 125-149, never
+    trained on): the path as `perception eval` takes it, IoU well above the checkpoint before (README)."""
+    from optnav.perception.datasets import crdld_selection
+    from optnav.perception.row_lines import predict_paths
+    from optnav.perception.unet import Segmenter
+
+    seg = Segmenter(CRDLD_W)
+    data = load_crdld(ROOT / "train", size=tuple(seg.input_size), limit=150)
+    block = data.subset(crdld_selection(data.names))
+    assert len(block) >= 20
+    pred = np.stack([e.mask for e in predict_paths(seg, block.images)])
+    iou = (pred & block.masks).sum() / (pred | block.masks).sum()
+    assert iou > 0.90, iou  # 0.918 shipped (2026-12-24, 100 epochs); 0.880 the checkpoint before

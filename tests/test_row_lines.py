@@ -171,8 +171,10 @@ def test_training_with_row_lines_learns_both_outputs(tmp_path):
           aug_masks="lines", row_lines=True)
     model, meta = load_checkpoint(out)
     assert model.outputs == 2 and meta["row_lines"] is True
+    from optnav.perception.train import PATH_SOURCES
+
     h = res["history"][meta["epoch"]]
-    assert meta["path_from"] == h["path_from"] and h["iou"] == max(h["iou_path_output"], h["iou_row_lines"])
+    assert meta["path_from"] in PATH_SOURCES and meta["path_from"] == h["path_from"] and h["iou"] == max(h["iou_path_output"], h["iou_row_lines"])
     with pytest.raises(ValueError, match="row_lines needs aug_masks"):
         train(data, data, tmp_path / "x.pt", depth=2, width=4, epochs=1, progress=False, row_lines=True)
 

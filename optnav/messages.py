@@ -14,7 +14,7 @@ import numpy as np
 
 # NMEA GGA fix-quality codes
 FIX_NONE, FIX_SINGLE, FIX_RTK, FIX_FLOAT = 0, 1, 4, 5
-FIX_NAMES = {0: "no fix", 1: "single", 2: "DGPS", 4: "RTK fixed", 5: "RTK float"}
+FIX_NAMES = {FIX_NONE: "no fix", FIX_SINGLE: "single", 2: "DGPS", FIX_RTK: "RTK fixed", FIX_FLOAT: "RTK float"}
 
 
 def fix_name(quality: int) -> str:

@@ -213,6 +213,7 @@ def join_collinear(lines: list[np.ndarray], width: int, max_gap: float, tol: flo
 
     while True:
         best = None
+        tops, bottoms = [end_fit(p, True) for p in pieces], [end_fit(p, False) for p in pieces]  # once per pass
         for a, pa in enumerate(pieces):
             top_a = pa[-1]
             for b, pb in enumerate(pieces):
@@ -221,7 +222,7 @@ def join_collinear(lines: list[np.ndarray], width: int, max_gap: float, tol: flo
                 if a == b or not 0 < gap <= max_gap:
                     continue
                 lim = tol * width + 0.05 * gap
-                miss = max(abs(end_fit(pa, True)(bottom_b[1]) - bottom_b[0]), abs(end_fit(pb, False)(top_a[1]) - top_a[0]))
+                miss = max(abs(tops[a](bottom_b[1]) - bottom_b[0]), abs(bottoms[b](top_a[1]) - top_a[0]))
                 if miss <= lim and (best is None or gap < best[0]):
                     best = (gap, a, b)
         if best is None:

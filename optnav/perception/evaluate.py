@@ -13,14 +13,14 @@ from optnav.perception.boundaries import fit_boundaries
 from optnav.perception.metrics import confusion, scores, timing
 
 
-def _timed_predict(seg, images: np.ndarray, time_images: int = 50) -> tuple[np.ndarray, float]:
-    prob = np.concatenate([seg.predict(images[i : i + 32]) for i in range(0, len(images), 32)])
+def _network_ms(seg, images: np.ndarray, time_images: int = 50) -> float:
+    """The network's time per image [ms], one image at a time over the first ``time_images``."""
     k = min(time_images, len(images))
     seg.predict(images[0])
     t0 = time.perf_counter()
     for i in range(k):
         seg.predict(images[i])
-    return prob, (time.perf_counter() - t0) / k * 1e3
+    return (time.perf_counter() - t0) / k * 1e3
 
 
 def evaluate_synthetic(root: Path, weights: Path, limit: int | None = None, backend: str = "auto") -> dict:
@@ -35,7 +35,8 @@ def evaluate_synthetic(root: Path, weights: Path, limit: int | None = None, back
     if (data.images.shape[2], data.images.shape[1]) != tuple(seg.input_size):
         raise ValueError(f"dataset images are {data.images.shape[2]}x{data.images.shape[1]}, the weights expect "
                          f"{seg.input_size[0]}x{seg.input_size[1]}")
-    prob, ms = _timed_predict(seg, data.images)
+    prob = np.concatenate([seg.predict(data.images[i : i + 32]) for i in range(0, len(data.images), 32)])
+    ms = _network_ms(seg, data.images)
     res = scores(confusion(prob > 0.5, data.masks))
     res.update(timing(ms))
     res["images"] = int(len(data.images))
@@ -127,7 +128,7 @@ def evaluate_crdld(split_dir: Path, weights: Path, limit: int | None = None, bac
     if seg.view != "image":
         raise ValueError(f"weights '{weights}' were trained on bird's-eye views; CRDLD needs a perspective-image checkpoint")
     data, infos = load_crdld(split_dir, size=tuple(seg.input_size), limit=limit, with_info=True)
-    _, ms = _timed_predict(seg, data.images[:50])  # the network alone, one image at a time
+    ms = _network_ms(seg, data.images)
     t0 = time.perf_counter()
     est = predict_paths(seg, data.images)
     path_ms = (time.perf_counter() - t0) / len(est) * 1e3  # network in batches + the path and lane from its outputs

@@ -94,6 +94,6 @@ def predict_paths(seg, images: np.ndarray, batch: int = 32) -> list[PathEstimate
     """:func:`path_estimates` of a segmenter (:class:`optnav.perception.unet.Segmenter` or its
     OpenCV twin) on (N, H, W, 3) uint8 images, one network pass per batch, from its row lines
     where its model selection chose them (``seg.path_from``)."""
-    use = seg.has_rows and seg.path_from == "row lines"
+    use = seg.path_from == "row lines"
     prob = np.concatenate([seg.predict(images[i : i + batch], None if use else 0) for i in range(0, len(images), batch)])
     return path_estimates(prob[:, 0], prob[:, ROWS]) if use else path_estimates(prob, None)

@@ -60,7 +60,7 @@ class ImageSegmenter:
             raise ValueError(f"image of shape {a.shape}, dtype {a.dtype}: expected (H, W, 3) uint8 RGB")
         if self.pipeline is None:
             w, h = self.net.input_size if self.net.input_size[0] else (a.shape[1], a.shape[0])
-            rows = self.net.has_rows and self.net.path_from == "row lines"
+            rows = self.net.path_from == "row lines"
             out = self.net.predict(cv2.resize(a, (w, h), interpolation=cv2.INTER_AREA), None if rows else 0)
             prob = out[0] if rows else out
             if rows:

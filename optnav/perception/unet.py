@@ -253,8 +253,9 @@ class Segmenter:
     def path_from(self) -> str:
         """Where the checkpoint's path comes from: ``"row lines"`` (derived from its row-line
         output, :mod:`optnav.perception.row_lines`) or ``"path output"`` — what its model
-        selection chose (``meta["path_from"]``; a two-output checkpoint without it: its lines)."""
-        return self.meta.get("path_from", "row lines" if self.has_rows else "path output")
+        selection chose (``meta["path_from"]``; a two-output checkpoint without it: its lines;
+        a path-only one: always its path output)."""
+        return self.meta.get("path_from", "row lines") if self.has_rows else "path output"
 
     @torch.inference_mode()
     def logits(self, x: torch.Tensor, channel: int | None = 0) -> np.ndarray:

@@ -91,6 +91,10 @@ def cmd_train(args) -> int:
         raise ConfigError(f"--centre {args.centre:g} needs --aug-masks lines (the shift is chosen from the row lines)")
     if args.row_lines and args.aug_masks != "lines":
         raise ConfigError("--row-lines needs --dataset crdld --aug-masks lines (the row lines are the CRDLD labels, moved with the image)")
+    if args.mix and args.dataset != "crdld":
+        raise ConfigError("--mix needs --dataset crdld (it mixes synthetic renders into the real images)")
+    if args.mix and not (Path(args.mix) / "dataset.json").is_file():
+        raise ConfigError(f"--mix '{args.mix}': not a synthetic set (no dataset.json; make one with `optnav perception dataset`)")
     if args.dataset == "crdld" and (args.size[0] % m or args.size[1] % m):
         raise ConfigError(f"--size {args.size[0]}x{args.size[1]}: width and height must be multiples of --downsample x 2^--depth = {m}")
     from optnav.perception.train import train
@@ -98,15 +102,22 @@ def cmd_train(args) -> int:
     check_checkpoint_out(Path(args.out), args.force)  # before any data is read
     try:
         tr, va = _load_sets(args)
+        mix = None
+        if args.mix:
+            from optnav.perception.datasets import synthetic_for_crdld
+
+            mix = synthetic_for_crdld(Path(args.mix), args.size)
         meta = {"dataset": args.dataset, "command": "optnav perception " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else ""}
         res = train(tr, va, Path(args.out), depth=args.depth, width=args.width, block=args.block, downsample=args.downsample, epochs=args.epochs, batch=args.batch,
                     lr=args.lr, patience=args.patience, seed=args.seed, threads=args.threads,
                     max_minutes=args.max_minutes, progress=not args.quiet and log.isEnabledFor(logging.INFO), meta=meta,
                     aug_masks=args.aug_masks, min_scale=args.min_scale, centre=args.centre,
-                    row_lines=args.row_lines)
+                    row_lines=args.row_lines, mix=mix, mix_share=args.mix_share)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     res.update(train_images=len(tr), val_images=len(va), skipped=tr.skipped + va.skipped, out=str(args.out))
+    if mix is not None:
+        res.update(mix_images=len(mix), mix_skipped=mix.skipped)
     if args.history:
         from optnav.files import write_json
 
@@ -331,6 +342,11 @@ def register(subparsers) -> None:
     t.add_argument("--row-lines", action="store_true",
                    help="with --aug-masks lines: a second output learns the labelled row lines, and the path is derived "
                    "from them as the labels' masks are (optnav.perception.row_lines)")
+    t.add_argument("--mix", metavar="DIR",
+                   help="with --dataset crdld: mix in the perspective renders of this synthetic set (`optnav perception dataset`), "
+                   "resized to --size; only those whose path holds the bottom centre")
+    t.add_argument("--mix-share", type=bounded(float, ge=0.05, le=0.9), default=0.2,
+                   help="with --mix: the renders' share of each epoch's samples (0.05 to 0.9, default 0.2)")
     t.add_argument("--history", help="write the per-epoch history JSON here")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=cmd_train)

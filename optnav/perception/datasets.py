@@ -136,6 +136,24 @@ def load_synthetic(root: Path, view: str = "birdseye", perception: PerceptionCon
 
 
 # ----------------------------------------------------------------------------------------- CRDLD
+def synthetic_for_crdld(root: Path, size: tuple[int, int]) -> ImageSet:
+    """A synthetic set's perspective renders (:func:`load_synthetic`, ``view='image'``) at a CRDLD
+    input ``size`` = (width, height), for mixed real + synthetic training: images resized by area,
+    masks nearest. A render's mask is the path between the two rows the robot drives between;
+    only renders whose path holds the bottom centre — the CRDLD labels' rule — are kept (the
+    others are counted in ``skipped``)."""
+    s = load_synthetic(root, view="image")
+    W, H = size
+    ims = np.stack([cv2.resize(im, (W, H), interpolation=cv2.INTER_AREA) for im in s.images])
+    mks = np.stack([cv2.resize(m.astype(np.uint8), (W, H), interpolation=cv2.INTER_NEAREST) > 0 for m in s.masks])
+    keep = mks[:, -1, (W - 1) // 2 : W // 2 + 1].any(axis=1)  # the bottom row's centre pixel(s), (W − 1)/2
+    if not keep.any():
+        raise ValueError(f"synthetic set '{root}': no render's path holds the image's bottom centre")
+    out = ImageSet(ims, mks, s.names, "image").subset(keep)
+    out.skipped = int((~keep).sum())
+    return out
+
+
 def trace_lines(label: np.ndarray, min_points: int = 12) -> list[np.ndarray]:
     """Trace the row lines of a binary centre-line label, scanning rows bottom → top.
 

@@ -29,9 +29,16 @@ def dice_bce(logits: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
     return F.binary_cross_entropy_with_logits(logits, y) + dice.mean()
 
 
-def loss_fn(logits: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-    """:func:`dice_bce` of each output channel (path; row lines), summed: (N, C, H, W) logits and targets."""
-    return sum(dice_bce(logits[:, c : c + 1], y[:, c : c + 1]) for c in range(logits.shape[1]))
+def loss_fn(logits: torch.Tensor, y: torch.Tensor, n_rows: int | None = None) -> torch.Tensor:
+    """:func:`dice_bce` of each output channel (path; row lines), summed: (N, C, H, W) logits and
+    targets. ``n_rows``: only the first ``n_rows`` samples have a row-line target (mixed training:
+    the synthetic renders that follow have none); the path channel counts every sample."""
+    if n_rows is None:
+        return sum(dice_bce(logits[:, c : c + 1], y[:, c : c + 1]) for c in range(logits.shape[1]))
+    loss = dice_bce(logits[:, :1], y[:, :1])
+    if n_rows and logits.shape[1] > ROWS:
+        loss = loss + dice_bce(logits[:n_rows, ROWS : ROWS + 1], y[:n_rows, ROWS : ROWS + 1])
+    return loss
 
 
 @torch.inference_mode()
@@ -76,6 +83,8 @@ def train(
     min_scale: float = 0.95,
     centre: float = 0.0,
     row_lines: bool = False,
+    mix: ImageSet | None = None,
+    mix_share: float = 0.2,
 ) -> dict:
     """Train a U-Net, keep the best validation-IoU epoch in ``out`` (checkpoint file). Returns history.
 
@@ -93,7 +102,13 @@ def train(
     :data:`optnav.perception.row_lines.ROW_LINE_WIDTH` of the width wide; loss: the same BCE +
     Dice, added). Each epoch is then scored both on its path output and on the path derived from
     its predicted lines (:func:`selection_scores`); the better of the two is the epoch's
-    selection IoU, and the checkpoint records which (``path_from``), so `eval` scores that one."""
+    selection IoU, and the checkpoint records which (``path_from``), so `eval` scores that one.
+
+    ``mix`` (an :class:`ImageSet` of the same size and view, e.g.
+    :func:`optnav.perception.datasets.synthetic_for_crdld`): mixed training — each epoch adds
+    renders drawn afresh from ``mix`` (seeded, without replacement) so that they make up
+    ``mix_share`` of its samples; they are augmented alike with their masks warped (they have
+    no row lines: the row-line loss counts only the real samples)."""
     from tqdm import tqdm
 
     torch.set_num_threads(threads)
@@ -112,27 +127,42 @@ def train(
         raise ValueError("aug_masks = 'lines' needs a set with labelled row lines (CRDLD)")
     if centre and aug_masks != "lines":
         raise ValueError(f"centre = {centre}: needs aug_masks = 'lines' (the shift is chosen from the row lines)")
+    if mix is not None:
+        if not 0.0 < mix_share < 1.0:
+            raise ValueError(f"mix_share = {mix_share}: must lie strictly between 0 and 1")
+        if mix.images.shape[1:3] != (h, w) or mix.view != train_set.view:
+            raise ValueError(f"mixed set: {mix.images.shape[2]}x{mix.images.shape[1]} {mix.view} images, the training set's are {w}x{h} {train_set.view}")
+    n_mix = 0 if mix is None else min(len(mix), int(round(mix_share / (1.0 - mix_share) * len(train_set))))
+    rng_mix = np.random.default_rng([seed, 1])
     lines = train_set.lines if aug_masks == "lines" else None
     rows_width = ROW_LINE_WIDTH * w if row_lines else None
     rng = np.random.default_rng(seed)
     # moved lines are paired up again: a constant border shows no mirrored lines to pair
     aug = make_augment(train_set.view, seed, min_scale=min_scale, border="constant" if lines is not None else "reflect")
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
-    steps = epochs * int(np.ceil(len(train_set) / batch))
+    n_real = len(train_set)
+    steps = epochs * int(np.ceil((n_real + n_mix) / batch))
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps, pct_start=0.15)
     best, best_epoch, history, bad = -1.0, -1, [], 0
     t_start = time.time()
     bar = tqdm(range(epochs), desc="train U-Net", disable=not progress, unit="epoch")
     for ep in bar:
         model.train()
-        perm = torch.randperm(len(train_set), generator=g).numpy()
+        perm = torch.randperm(n_real + n_mix, generator=g).numpy()
+        drawn = rng_mix.choice(len(mix), n_mix, replace=False) if n_mix else None  # this epoch's renders
         losses = []
         for i in range(0, len(perm), batch):
             idx = np.sort(perm[i : i + batch])
-            got = augment_batch(aug, train_set.images[idx], train_set.masks[idx], None if lines is None else [lines[j] for j in idx],
-                                centre=centre, rng=rng, rows_width=rows_width)
+            idx, extra = idx[idx < n_real], drawn[idx[idx >= n_real] - n_real] if n_mix else None
+            parts = [augment_batch(aug, train_set.images[idx], train_set.masks[idx], None if lines is None else [lines[j] for j in idx],
+                                   centre=centre, rng=rng, rows_width=rows_width)] if len(idx) else []
+            if n_mix and len(extra):
+                syn = augment_batch(aug, mix.images[extra], mix.masks[extra])
+                # no row lines on a render: a placeholder target the loss skips
+                parts.append(syn if rows_width is None else (*syn, np.zeros_like(syn[1])))
+            got = parts[0] if len(parts) == 1 else tuple(np.concatenate(a) for a in zip(*parts))
             xb, yb = to_tensor(got[0]), torch.from_numpy(np.stack(got[1:], axis=1).astype(np.float32))
-            loss = loss_fn(model(xb), yb)
+            loss = loss_fn(model(xb), yb, len(idx) if n_mix else None)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -150,7 +180,8 @@ def train(
                         val_f1=val["f1"], epoch=ep, seed=seed, depth=depth, width=width, block=block,
                         val_images=len(val_set), train_images=len(train_set),
                         aug_masks=aug_masks, min_scale=min_scale, centre=centre, row_lines=row_lines,
-                        path_from=path_from)
+                        path_from=path_from,
+                        **({"mix_images": len(mix), "mix_share": mix_share, "mix_per_epoch": n_mix} if mix is not None else {}))
             save_checkpoint(out, model, info)
         else:
             bad += 1

@@ -33,11 +33,9 @@ def loss_fn(logits: torch.Tensor, y: torch.Tensor, n_rows: int | None = None) ->
     """:func:`dice_bce` of each output channel (path; row lines), summed: (N, C, H, W) logits and
     targets. ``n_rows``: only the first ``n_rows`` samples have a row-line target (mixed training:
     the synthetic renders that follow have none); the path channel counts every sample."""
-    if n_rows is None:
-        return sum(dice_bce(logits[:, c : c + 1], y[:, c : c + 1]) for c in range(logits.shape[1]))
     loss = dice_bce(logits[:, :1], y[:, :1])
-    if n_rows and logits.shape[1] > ROWS:
-        loss = loss + dice_bce(logits[:n_rows, ROWS : ROWS + 1], y[:n_rows, ROWS : ROWS + 1])
+    if n_rows != 0:  # [:None]: every sample
+        loss = sum((dice_bce(logits[:n_rows, c : c + 1], y[:n_rows, c : c + 1]) for c in range(1, logits.shape[1])), loss)
     return loss
 
 

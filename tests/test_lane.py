@@ -58,3 +58,18 @@ def test_label_and_prediction_share_the_definition():
 
 def test_no_path_is_none():
     assert lane_from_mask(np.zeros((64, 64), bool)) is None
+
+
+def test_segment_draws_the_lane_where_it_is_measured():
+    """`perception segment`'s overlay line: from the lane's bottom-row point (offset) up to
+    mid-height, leaning by its heading (+ right going up) — a slanted band's own mid-line."""
+    from optnav.perception.segment import lane_line
+
+    H, W = 120, 160
+    left = lambda r: 40 - 0.3 * (r - (H - 1))  # noqa: E731  mid-line col = 70 + 0.3 (H - 1 - row)
+    right = lambda r: 100 - 0.3 * (r - (H - 1))  # noqa: E731
+    lane = lane_from_mask(_band(H, W, left, right))
+    (u0, v0), (u1, v1) = lane_line(lane, H, W)
+    assert (v0, v1) == (H - 1, H / 2)
+    assert u0 == pytest.approx(70, abs=1.0)  # the mid-line at the bottom row
+    assert u1 == pytest.approx(70 + 0.3 * (H - 1 - H / 2), abs=1.5)  # and at mid-height: right of it

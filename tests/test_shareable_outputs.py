@@ -302,7 +302,19 @@ def test_segment_writes_masks_and_overlays(tmp_path, capsys):
     big = cv2.resize(picture, (400, 300))
     cv2.imwrite(str(tmp_path / "big.jpg"), big)
     assert main(["-q", "perception", "segment", str(tmp_path / "big.jpg"), "--out", str(out / "crdld")]) == 0
-    assert cv2.imread(str(out / "crdld" / "big_mask.png"), cv2.IMREAD_UNCHANGED).shape == (300, 400)
+    written = cv2.imread(str(out / "crdld" / "big_mask.png"), cv2.IMREAD_UNCHANGED)
+    assert written.shape == (300, 400)
+    # its centre lane is the written mask's, by `perception eval`'s measure, in the image's pixels
+    from optnav.perception.lane import lane_from_mask
+
+    row = json.loads((out / "crdld" / "segment.json").read_text())["images"][0]
+    lane = lane_from_mask(written > 0)
+    assert row["path_found"] == (lane is not None)
+    if lane is not None:
+        assert row["lane_heading_deg"] == pytest.approx(lane.heading_deg, abs=1e-4)
+        assert row["lane_offset_frac"] == pytest.approx(lane.offset_frac, abs=1e-5)
+    else:
+        assert row["lane_heading_deg"] is None and row["lane_offset_frac"] is None
 
 
 def test_segment_refuses_what_it_cannot_read(tmp_path, capsys):

@@ -281,12 +281,18 @@ def cmd_segment(args) -> int:
         row = {"image": str(path), "mask": files["mask"].name, "overlay": files["overlay"].name,
                "width_px": int(rgb.shape[1]), "height_px": int(rgb.shape[0]),
                "path_fraction": float(result.mask.mean()), "ms": ms}
+        lane = ""
         if result.path is not None:  # the bird's-eye pipeline's fit (robot frame)
             p = result.path
             row.update(path_found=bool(p.ok), reason=p.reason, lateral_offset_m=p.lateral_offset,
                        heading_error_deg=float(np.degrees(p.heading_error)), path_width_m=p.width)
+        else:  # the image's centre lane (perspective pixels; `perception eval`'s measure)
+            ln = result.lane
+            row.update(path_found=ln is not None, lane_heading_deg=None if ln is None else ln.heading_deg,
+                       lane_offset_frac=None if ln is None else ln.offset_frac)
+            lane = "; no lane (no two boundaries)" if ln is None else f"; lane {ln.heading_deg:+.1f} deg, offset {ln.offset_frac:+.3f} of the width"
         rows.append(row)
-        log.info(f"{path}: path {100 * row['path_fraction']:.1f} % of the image → {files['mask'].name}, {files['overlay'].name}")
+        log.info(f"{path}: path {100 * row['path_fraction']:.1f} % of the image{lane} → {files['mask'].name}, {files['overlay'].name}")
     for s in skipped:
         log.warning(f"skipped unreadable image {s}")
     if not rows:
@@ -380,7 +386,8 @@ def register(subparsers) -> None:
     g = sub.add_parser("segment", help="path masks and overlays of image files (PNG) with a U-Net checkpoint",
                        description="Segment each IMAGE (JPEG/PNG) with the U-Net and write, into --out, <name>_mask.png "
                        "(path = 255), <name>_overlay.png (the image with the path tinted) and segment.json (per image: path "
-                       "fraction, time; for bird's-eye checkpoints the fitted lateral offset, heading error and width).")
+                       "fraction, time; for perspective checkpoints the centre lane's heading [deg] and bottom offset [fraction of the width], "
+                       "as `perception eval` measures it; for bird's-eye checkpoints the fitted lateral offset, heading error and width).")
     g.add_argument("images", nargs="+", metavar="IMAGE", help="image files")
     g.add_argument("--out", required=True, metavar="DIR", help="output folder")
     g.add_argument("--dataset", default="crdld", choices=["crdld", "synthetic"],

@@ -7,6 +7,9 @@ What ``optnav perception segment`` runs, through the same parts as the robot:
   probability resized back (bilinear) and thresholded — any image size; a checkpoint whose
   path comes from its row-line output (``path_from``) gives the band derived from its predicted
   lines where they give one (:mod:`optnav.perception.row_lines`, as ``perception eval`` scores it);
+  the centre lane of that mask (:func:`optnav.perception.lane.lane_from_mask`, the measure
+  ``perception eval`` reports: heading of the lower-half mid-line, offset at the bottom row),
+  measured in the image's own pixels;
 - a bird's-eye checkpoint (``view = "birdseye"``, the shipped synthetic ``unet_small.pt``):
   the paper's pipeline :class:`~optnav.perception.pipeline.PathPerception` (bird's-eye warp →
   U-Net → boundaries → centreline and goal, robot frame), and the bird's-eye mask warped back
@@ -25,6 +28,7 @@ import numpy as np
 
 from optnav.models.camera import CameraConfig
 from optnav.perception.config import PerceptionConfig
+from optnav.perception.lane import Lane, lane_from_mask
 from optnav.perception.pipeline import PathPerception, PerceptionResult, cached_segmenter
 from optnav.perception.row_lines import ROWS, path_from_row_prob
 
@@ -36,11 +40,21 @@ OVERLAY_ALPHA = 0.45
 @dataclass(frozen=True)
 class Segmentation:
     """One image's result: ``mask`` (H, W) bool at the image's resolution; ``path`` the pipeline's
-    :class:`PerceptionResult` for bird's-eye checkpoints (None for image-view ones)."""
+    :class:`PerceptionResult` for bird's-eye checkpoints (None for image-view ones); ``lane`` the
+    mask's centre lane for image-view ones (None where the mask gives no two boundaries)."""
 
     mask: np.ndarray
     path: PerceptionResult | None = None
-    centre_uv: np.ndarray | None = None  # (K, 2) the fitted centreline in image pixels (bird's-eye pipeline)
+    centre_uv: np.ndarray | None = None  # (K, 2) image pixels: the fitted centreline, or the lane's line
+    lane: Lane | None = None
+
+
+def lane_line(lane: Lane, height: int, width: int) -> np.ndarray:
+    """(2, 2) image pixels (u, v) of ``lane`` drawn over the rows it is measured on: from its
+    bottom-row point up to mid-height at its heading (+ leans right going up)."""
+    bottom, top = height - 1.0, height / 2.0
+    u0 = (width - 1) / 2.0 + lane.offset_frac * width
+    return np.array([[u0, bottom], [u0 + np.tan(np.radians(lane.heading_deg)) * (bottom - top), top]])
 
 
 class ImageSegmenter:
@@ -67,8 +81,9 @@ class ImageSegmenter:
                 derived = path_from_row_prob(out[ROWS], self.threshold)[0]
                 if derived is not None:
                     prob = derived.astype(np.float32)
-            prob = cv2.resize(prob, (a.shape[1], a.shape[0]), interpolation=cv2.INTER_LINEAR)
-            return Segmentation(prob > self.threshold)
+            mask = cv2.resize(prob, (a.shape[1], a.shape[0]), interpolation=cv2.INTER_LINEAR) > self.threshold
+            lane = lane_from_mask(mask)
+            return Segmentation(mask, None, None if lane is None else lane_line(lane, *mask.shape), lane)
         cam = self.pipeline.to_path.model
         if a.shape[:2] != (cam.height, cam.width):
             raise ValueError(

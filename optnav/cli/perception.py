@@ -112,7 +112,7 @@ def cmd_train(args) -> int:
                     lr=args.lr, patience=args.patience, seed=args.seed, threads=args.threads,
                     max_minutes=args.max_minutes, progress=not args.quiet and log.isEnabledFor(logging.INFO), meta=meta,
                     aug_masks=args.aug_masks, min_scale=args.min_scale, centre=args.centre,
-                    row_lines=args.row_lines, mix=mix, mix_share=args.mix_share)
+                    row_lines=args.row_lines, mix=mix, mix_share=args.mix_share, ema=args.ema)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     res.update(train_images=len(tr), val_images=len(va), skipped=tr.skipped + va.skipped, out=str(args.out))
@@ -353,6 +353,9 @@ def register(subparsers) -> None:
                    "resized to --size; only those whose path holds the bottom centre")
     t.add_argument("--mix-share", type=bounded(float, ge=0.05, le=0.9), default=0.2,
                    help="with --mix: the renders' share of each epoch's samples (0.05 to 0.9, default 0.2)")
+    t.add_argument("--ema", type=bounded(float, ge=0.0, le=0.9999), default=0.0, metavar="DECAY",
+                   help="score and keep an exponential moving average of the weights with this decay per step "
+                   "(0 to 0.9999, e.g. 0.998; 0 = off, the default)")
     t.add_argument("--history", help="write the per-epoch history JSON here")
     t.add_argument("--quiet", action="store_true")
     t.set_defaults(func=cmd_train)

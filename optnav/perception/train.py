@@ -83,6 +83,7 @@ def train(
     row_lines: bool = False,
     mix: ImageSet | None = None,
     mix_share: float = 0.2,
+    ema: float = 0.0,
 ) -> dict:
     """Train a U-Net, keep the best validation-IoU epoch in ``out`` (checkpoint file). Returns history.
 
@@ -106,7 +107,12 @@ def train(
     :func:`optnav.perception.datasets.synthetic_for_crdld`): mixed training — each epoch adds
     renders drawn afresh from ``mix`` (seeded, without replacement) so that they make up
     ``mix_share`` of its samples; they are augmented alike with their masks warped (they have
-    no row lines: the row-line loss counts only the real samples)."""
+    no row lines: the row-line loss counts only the real samples).
+
+    ``ema`` (0 < decay < 1; 0 = off): an exponential moving average of the weights and
+    BatchNorm statistics, updated after every step (``torch.optim.swa_utils.AveragedModel``), is
+    what each epoch scores and what the checkpoint keeps; the optimiser still trains the raw
+    weights."""
     from tqdm import tqdm
 
     torch.set_num_threads(threads)
@@ -116,6 +122,11 @@ def train(
     if row_lines and aug_masks != "lines":
         raise ValueError("row_lines needs aug_masks = 'lines' (the row lines are drawn where the augmentation moved them)")
     model = UNet(depth, width, block=block, downsample=downsample, outputs=2 if row_lines else 1)
+    if not 0.0 <= ema < 1.0:
+        raise ValueError(f"ema = {ema}: the moving average's decay must lie in [0, 1) (0 = off)")
+    avg = (torch.optim.swa_utils.AveragedModel(model, multi_avg_fn=torch.optim.swa_utils.get_ema_multi_avg_fn(ema), use_buffers=True)
+           if ema else None)
+    kept = model if avg is None else avg.module  # the weights scored and saved
     m = downsample * 2**depth
     if h % m or w % m:  # before an epoch is spent
         raise ValueError(f"images are {w}x{h} px: width and height must be multiples of downsample x 2^depth = {m}")
@@ -165,8 +176,10 @@ def train(
             loss.backward()
             opt.step()
             sched.step()
+            if avg is not None:
+                avg.update_parameters(model)
             losses.append(float(loss.detach()))
-        scored = selection_scores(predict(model, val_set.images), val_set.masks)
+        scored = selection_scores(predict(kept, val_set.images), val_set.masks)
         path_from = max(scored, key=lambda k: scored[k]["iou"])  # the checkpoint's path: whichever selects better
         val = scored[path_from]
         history.append({"epoch": ep, "loss": float(np.mean(losses)), **{k: round(v, 4) for k, v in val.items()},
@@ -178,9 +191,9 @@ def train(
                         val_f1=val["f1"], epoch=ep, seed=seed, depth=depth, width=width, block=block,
                         val_images=len(val_set), train_images=len(train_set),
                         aug_masks=aug_masks, min_scale=min_scale, centre=centre, row_lines=row_lines,
-                        path_from=path_from,
+                        path_from=path_from, **({"ema": ema} if ema else {}),
                         **({"mix_images": len(mix), "mix_share": mix_share, "mix_per_epoch": n_mix} if mix is not None else {}))
-            save_checkpoint(out, model, info)
+            save_checkpoint(out, kept, info)
         else:
             bad += 1
             if bad >= patience:

@@ -52,6 +52,28 @@ def test_loader_rejects_other_folders(tmp_path):
         load_crdld(tmp_path)
 
 
+def test_loader_takes_png_and_jpeg_pairs_of_any_size(tmp_path):
+    """A collection in CRDLD's layout saved as PNG (or .jpeg, any case), at 320 x 180: each image
+    pairs with the label of its name, whatever that label's suffix; the mask is the labels' band."""
+    lab = _label([((x, 255), (128, 20)) for x in (-60, 60, 190, 320)])
+    want, _ = path_mask_from_row_lines(lab)
+    for d in ("image", "label"):
+        (tmp_path / d).mkdir()
+    picture = np.full((180, 320, 3), 90, np.uint8)
+    for stem, im_ext, lab_ext in (("1", ".png", ".png"), ("2", ".JPEG", ".png"), ("3", ".png", ".jpg")):
+        cv2.imwrite(str(tmp_path / "image" / f"{stem}{im_ext}"), picture)
+        cv2.imwrite(str(tmp_path / "label" / f"{stem}{lab_ext}"), lab.astype(np.uint8) * 255)
+    data, infos = load_crdld(tmp_path, size=(64, 32), with_info=True)
+    assert data.names == ["1", "2", "3"] and data.images.shape == (3, 32, 64, 3) and not data.unreadable
+    expect = cv2.resize(cv2.resize(want.astype(np.uint8), (320, 180), interpolation=cv2.INTER_NEAREST), (64, 32),
+                        interpolation=cv2.INTER_NEAREST) > 0
+    assert all((m ^ expect).mean() < 0.03 for m in data.masks)
+    assert all((i["width"], i["height"]) == (320, 180) for i in infos)  # the lanes are measured in these pixels
+    cv2.imwrite(str(tmp_path / "image" / "1.jpg"), picture)
+    with pytest.raises(ValueError, match=r"holds both '1.jpg' and '1.png'"):
+        load_crdld(tmp_path)
+
+
 @needs_data
 def test_loads_real_val_images():
     data, infos = load_crdld(ROOT / "val", size=(128, 128), limit=12, with_info=True)
@@ -164,3 +186,29 @@ def test_shipped_checkpoint_on_a_selection_block():
     pred = np.stack([e.mask for e in predict_paths(seg, block.images)])
     iou = (pred & block.masks).sum() / (pred | block.masks).sum()
     assert iou > 0.90, iou  # 0.918 shipped (2026-12-24, 100 epochs); 0.880 the checkpoint before
+
+
+@needs_data
+@pytest.mark.skipif(not CRDLD_W.is_file(), reason="CRDLD checkpoint not present")
+def test_eval_measures_both_lanes_in_the_image_s_own_pixels(tmp_path):
+    """The same frames stored at 256 x 144 instead of 512 x 512: the network sees the same 128 x 128
+    input, and both the predicted and the labelled lane are read in the stretched image's pixels
+    (heading tangent x 16/9) — not the prediction in the network's square and the label in the image's."""
+    from optnav.perception.evaluate import evaluate_crdld
+
+    names = sorted((p.name for p in (ROOT / "val" / "image").glob("*.jpg")), key=lambda s: (len(s), s))[:6]  # eval's order
+    for d in ("image", "label"):
+        (tmp_path / d).mkdir()
+        for n in names:
+            im = cv2.imread(str(ROOT / "val" / d / n), cv2.IMREAD_UNCHANGED)
+            cv2.imwrite(str(tmp_path / d / n), cv2.resize(im, (256, 144), interpolation=cv2.INTER_AREA if d == "image" else cv2.INTER_NEAREST))
+    square = {f["name"]: f for f in evaluate_crdld(ROOT / "val", CRDLD_W, limit=6)["frames"]}
+    wide = {f["name"]: f for f in evaluate_crdld(tmp_path, CRDLD_W)["frames"]}
+    stretch = lambda h: np.degrees(np.arctan(16 / 9 * np.tan(np.radians(h))))  # noqa: E731
+    both = [n for n in wide if n in square and wide[n]["ok"] and square[n]["ok"]]
+    assert len(both) >= 4
+    for n in both:
+        # the labelled lines are fitted again on the resized label; the network sees a slightly other input
+        for key, tol in (("heading_true_deg", 2.0), ("heading_pred_deg", 3.0)):
+            assert wide[n][key] == pytest.approx(stretch(square[n][key]), abs=tol), (n, key)
+    assert max(abs(square[n]["heading_pred_deg"]) for n in both) > 7  # the stretch moves it by > 5 deg

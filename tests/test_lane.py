@@ -73,3 +73,22 @@ def test_segment_draws_the_lane_where_it_is_measured():
     assert (v0, v1) == (H - 1, H / 2)
     assert u0 == pytest.approx(70, abs=1.0)  # the mid-line at the bottom row
     assert u1 == pytest.approx(70 + 0.3 * (H - 1 - H / 2), abs=1.5)  # and at mid-height: right of it
+
+
+def test_a_lane_measured_at_the_network_input_reads_the_same_in_the_image():
+    """A 256 x 144 band measured on its 64 x 64 resize and carried back (lane_resized) is the
+    band's own lane: the heading's tangent scales with the aspect (0.5625 here), the offset is kept."""
+    from optnav.perception.lane import lane_resized
+
+    H, W = 144, 256
+    left = lambda r: 70 - 0.8 * (r - (H - 1))  # noqa: E731  leans right going up, 38.7 deg in these pixels
+    right = lambda r: 170 - 0.8 * (r - (H - 1))  # noqa: E731
+    band = _band(H, W, left, right)
+    own = lane_from_mask(band)
+    small = lane_from_mask(cv2.resize(band.astype(np.uint8), (64, 64), interpolation=cv2.INTER_NEAREST) > 0)
+    back = lane_resized(small, (64, 64), (W, H))
+    assert own.heading_deg == pytest.approx(math.degrees(math.atan(0.8)), abs=0.5)
+    assert small.heading_deg == pytest.approx(math.degrees(math.atan(0.8 * 64 / 256 * 144 / 64)), abs=1.0)  # 24.2 deg
+    assert back.heading_deg == pytest.approx(own.heading_deg, abs=1.0)
+    assert back.offset_frac == small.offset_frac == pytest.approx(own.offset_frac, abs=1.5 / 64)  # a pixel of the 64
+    assert lane_resized(own, (W, H), (2 * W, 2 * H)) is own  # one aspect: unchanged

@@ -48,7 +48,20 @@ class ImageSet:
 
 
 # how each image file ends when it is whole: a file cut short decodes half grey without an error
-_END_MARKERS = {".png": b"IEND\xaeB`\x82", ".jpg": b"\xff\xd9"}
+_END_MARKERS = {".png": b"IEND\xaeB`\x82", ".jpg": b"\xff\xd9", ".jpeg": b"\xff\xd9"}
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png")  # a CRDLD-layout folder's image and label files
+
+
+def _by_stem(folder: Path) -> dict[str, Path]:
+    """The image files of ``folder`` (:data:`IMAGE_SUFFIXES`, any case) by file stem; two files
+    of one stem (``7.jpg`` and ``7.png``) are refused: which one is meant is not known."""
+    files: dict[str, Path] = {}
+    for p in sorted(folder.iterdir()):
+        if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file():
+            if p.stem in files:
+                raise ValueError(f"'{folder}' holds both '{files[p.stem].name}' and '{p.name}': keep one file per name")
+            files[p.stem] = p
+    return files
 
 
 def read_image(path: Path, flags: int) -> tuple[np.ndarray | None, str]:
@@ -397,18 +410,21 @@ def load_crdld(split_dir: Path, size: tuple[int, int] = (128, 128), limit: int |
     missing = [f"{d.name}/" for d in (img_dir, lab_dir) if not d.is_dir()]
     if missing:
         raise ValueError(f"CRDLD split '{split_dir}' has no {' or '.join(missing)} folder (a split holds image/ and label/)")
-    names = sorted((p.stem for p in img_dir.glob("*.jpg")), key=lambda s: (len(s), s))
+    images, labels = _by_stem(img_dir), _by_stem(lab_dir)
+    names = sorted(images, key=lambda s: (len(s), s))
     if limit:
         names = names[:limit]
     if not names:
-        raise ValueError(f"'{img_dir}' holds no .jpg images")
+        raise ValueError(f"'{img_dir}' holds no images ({', '.join(IMAGE_SUFFIXES)})")
     imgs, masks, keep, infos, lines = [], [], [], [], []
     skipped, unreadable = 0, []
     for nm in names:
-        im, why_im = read_image(img_dir / f"{nm}.jpg", cv2.IMREAD_COLOR)
-        lab, why_lab = read_image(lab_dir / f"{nm}.jpg", cv2.IMREAD_GRAYSCALE)
+        lab_path = labels.get(nm, lab_dir / images[nm].name)  # the label shares the image's name (any of the suffixes)
+        im, why_im = read_image(images[nm], cv2.IMREAD_COLOR)
+        lab, why_lab = read_image(lab_path, cv2.IMREAD_GRAYSCALE)
         if im is None or lab is None:  # skipped and counted: one bad file of hundreds is not the set's end
-            unreadable.append(f"{'image' if im is None else 'label'}/{nm}.jpg ({why_im or why_lab})")
+            bad = f"image/{images[nm].name}" if im is None else f"label/{lab_path.name}"
+            unreadable.append(f"{bad} ({why_im or why_lab})")
             continue
         h, w = im.shape[:2]
         lab = cv2.resize(lab, (w, h), interpolation=cv2.INTER_NEAREST) > 127

@@ -121,6 +121,7 @@ def evaluate_crdld(split_dir: Path, weights: Path, limit: int | None = None, bac
     ``frames`` in the result: one row per image (name, lanes, signed residuals prediction − label,
     ``source`` of the predicted path)."""
     from optnav.perception.datasets import crdld_lane, load_crdld
+    from optnav.perception.lane import lane_resized
     from optnav.perception.row_lines import predict_paths
     from optnav.perception.unet import Segmenter
 
@@ -132,6 +133,9 @@ def evaluate_crdld(split_dir: Path, weights: Path, limit: int | None = None, bac
     t0 = time.perf_counter()
     est = predict_paths(seg, data.images)
     path_ms = (time.perf_counter() - t0) / len(est) * 1e3  # network in batches + the path and lane from its outputs
+    # the predicted lanes (network input px) in each image's own geometry, where the labelled ones are measured
+    est = [e if e.lane is None else e._replace(lane=lane_resized(e.lane, tuple(seg.input_size), (info["width"], info["height"])))
+           for e, info in zip(est, infos)]
     res = scores(confusion(np.stack([e.mask for e in est]), data.masks))
     res.update(timing(ms))
     res["path_ms_per_image"] = path_ms

@@ -40,6 +40,17 @@ def lane_from_boundaries(left, right, height: int, width: int, row_top: float = 
     return Lane(math.degrees(math.atan(-slope)), float(off))
 
 
+def lane_resized(lane: Lane, from_size: tuple[int, int], to_size: tuple[int, int]) -> Lane:
+    """The same lane in the image resized from ``from_size`` to ``to_size`` = (width, height) [px]:
+    the heading's tangent (columns per row) scales by the change of aspect, the offset (a fraction
+    of the width, about the pixel-centre bottom centre) is kept. A prediction at the network's
+    input and a label at the image's own size are compared in one geometry this way."""
+    k = (to_size[0] * from_size[1]) / (from_size[0] * to_size[1])
+    if k == 1.0:
+        return lane
+    return Lane(math.degrees(math.atan(k * math.tan(math.radians(lane.heading_deg)))), lane.offset_frac)
+
+
 def lane_from_mask(mask: np.ndarray) -> Lane | None:
     """:class:`Lane` of a boolean perspective path mask (boundaries by Canny + 2nd-order fits,
     :func:`optnav.perception.boundaries.fit_boundaries`), or None when it holds no path."""

@@ -171,5 +171,30 @@ def test_fit_residuals_are_the_eval_lane_residuals():
     ev = evaluate_crdld(CRDLD_VAL, DEFAULT_WEIGHTS["crdld"], limit=12)
     ok = [f for f in ev["frames"] if f["ok"]]
     assert res["images"] == ev["images"] and res["no_path"] == ev["no_path_frames"] and len(ok) >= 8
+    from optnav.perception.error_model_fit import file_sha256
+
+    assert res["weights_sha256"] == file_sha256(DEFAULT_WEIGHTS["crdld"])  # the checkpoint, whatever its name
     np.testing.assert_allclose(res["heading_deg"], [f["heading_residual_deg"] for f in ok], atol=1e-9)
     np.testing.assert_allclose(res["offset_frac"], [f["offset_residual_frac"] for f in ok], atol=1e-9)
+
+
+def test_the_model_says_whether_it_was_fitted_to_the_shipped_checkpoint(tmp_path, capsys):
+    """A fit records its checkpoint's SHA-256; `perception error-model` compares it with the
+    shipped CRDLD checkpoint's (None where a fit recorded none)."""
+    from optnav.cli import main
+    from optnav.perception.config import DEFAULT_WEIGHTS
+    from optnav.perception.error_model_fit import file_sha256, save
+
+    if not DEFAULT_WEIGHTS["crdld"].is_file():
+        pytest.skip("CRDLD checkpoint not present")
+    rng = np.random.default_rng(1)
+    base = {"heading_deg": rng.normal(0, 3, 50), "offset_frac": rng.normal(0, 0.04, 50), "images": 52, "no_path": 2,
+            "weights": "w.pt", "dataset": "d"}
+    shipped = file_sha256(DEFAULT_WEIGHTS["crdld"])
+    assert len(shipped) == 64 and shipped != file_sha256(DEFAULT_MODEL)
+    for name, sha, want in (("same", shipped, True), ("other", "0" * 64, False), ("unknown", None, None)):
+        save(fit({**base, **({"weights_sha256": sha} if sha else {})}), tmp_path / f"{name}.json")
+        assert main(["perception", "error-model", "--model", str(tmp_path / f"{name}.json"), "--json"]) == 0
+        assert json.loads(capsys.readouterr().out)["fitted_to_shipped_checkpoint"] is want
+    assert main(["perception", "error-model", "--model", str(tmp_path / "other.json")]) == 0
+    assert "not the shipped unet_crdld.pt" in capsys.readouterr().out

@@ -204,15 +204,24 @@ def cmd_error_model(args) -> int:
     cfg = PerceptionConfig()
     tau = args.tau if args.tau is not None else cfg.error_model_tau
     model = model_statistics(params, tau, cfg.error_model_no_path_tau, scale=args.scale)
-    res = {"model_file": str(path), "source": params.get("source"), "tau_s": tau, "scale": args.scale,
+    src = params.get("source") or {}
+    shipped = DEFAULT_WEIGHTS["crdld"]
+    same = None  # was it fitted to the shipped CRDLD checkpoint? (None: the fit did not record its checkpoint)
+    if src.get("weights_sha256") and shipped.is_file():
+        from optnav.perception.error_model_fit import file_sha256
+
+        same = src["weights_sha256"] == file_sha256(shipped)
+    res = {"model_file": str(path), "source": params.get("source"), "fitted_to_shipped_checkpoint": same, "tau_s": tau, "scale": args.scale,
            "real_image_statistics": params.get("real_image_statistics"),
            "real_ground_statistics": params.get("real_ground_statistics"), "no_path_rate_real": params["no_path_rate"],
            "model_statistics": model}
     if args.json:
         print(json.dumps(res))
         return 0
-    src = params.get("source") or {}
     print(f"error model {path} (from {src.get('weights')} on {src.get('dataset')}, {src.get('images')} images)")
+    if same is not None:
+        print(f"  fitted to checkpoint sha256 {src['weights_sha256'][:12]}…: "
+              + (f"the shipped {shipped.name}" if same else f"not the shipped {shipped.name} (refit to it: --fit DIR --out M.json)"))
     ri = params.get("real_image_statistics") or {}
     for k, unit in (("heading_error_deg", "deg"), ("offset_error_frac", "of width")):
         s = ri.get(k, {})

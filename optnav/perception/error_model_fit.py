@@ -37,7 +37,7 @@ def crdld_residuals(split_dir: Path, weights: Path, limit: int | None = None) ->
     """Signed centre-lane residuals (prediction − label) of a CRDLD split with ``weights``.
 
     Returns {'heading_deg': (N,), 'offset_frac': (N,), 'images': int, 'no_path': int,
-    'weights': str, 'dataset': str}; images whose prediction has no path are counted, not in the arrays.
+    'weights': str, 'dataset': str, 'weights_sha256': str}; images whose prediction has no path are counted, not in the arrays.
     """
     from optnav.perception.evaluate import evaluate_crdld
 
@@ -45,7 +45,15 @@ def crdld_residuals(split_dir: Path, weights: Path, limit: int | None = None) ->
     ok = [f for f in res["frames"] if f["ok"]]
     return {"heading_deg": np.asarray([f["heading_residual_deg"] for f in ok], float),
             "offset_frac": np.asarray([f["offset_residual_frac"] for f in ok], float),
-            "images": int(res["images"]), "no_path": int(res["no_path_frames"]), "weights": str(weights), "dataset": str(split_dir)}
+            "images": int(res["images"]), "no_path": int(res["no_path_frames"]), "weights": str(weights), "dataset": str(split_dir),
+            "weights_sha256": file_sha256(weights)}
+
+
+def file_sha256(path: Path) -> str:
+    """SHA-256 (hex) of a file: which checkpoint a model was fitted to, whatever its name."""
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def image_to_ground(heading_deg: np.ndarray, offset_frac: np.ndarray, camera: CameraConfig | None = None) -> tuple[np.ndarray, np.ndarray, float]:
@@ -104,7 +112,8 @@ def fit(residuals: dict, camera: CameraConfig | None = None) -> dict:
         "kind": "optnav perception error model",
         "fitted": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "source": {"weights": Path(residuals["weights"]).name, "dataset": residuals["dataset"],
-                   "images": residuals["images"], "with_path": int(h.size), "no_path": residuals["no_path"]},
+                   "images": residuals["images"], "with_path": int(h.size), "no_path": residuals["no_path"],
+                   **({"weights_sha256": residuals["weights_sha256"]} if "weights_sha256" in residuals else {})},
         "camera": "optnav CameraConfig defaults (the paper's ZED2 at 1.5 m, 25 deg tilt) — assumed for CRDLD pixels",
         "no_path_rate": residuals["no_path"] / residuals["images"],
         "pivot_x_m": pivot,

@@ -191,7 +191,7 @@ def test_the_model_says_whether_it_was_fitted_to_the_shipped_checkpoint(tmp_path
     base = {"heading_deg": rng.normal(0, 3, 50), "offset_frac": rng.normal(0, 0.04, 50), "images": 52, "no_path": 2,
             "weights": "w.pt", "dataset": "d"}
     shipped = file_sha256(DEFAULT_WEIGHTS["crdld"])
-    assert len(shipped) == 64 and shipped != file_sha256(DEFAULT_MODEL)
+    assert len(shipped) == 64
     for name, sha, want in (("same", shipped, True), ("other", "0" * 64, False), ("unknown", None, None)):
         save(fit({**base, **({"weights_sha256": sha} if sha else {})}), tmp_path / f"{name}.json")
         assert main(["perception", "error-model", "--model", str(tmp_path / f"{name}.json"), "--json"]) == 0

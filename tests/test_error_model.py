@@ -106,6 +106,26 @@ def test_shipped_model_file_is_the_crdld_fit():
     assert len(p["levels"]) == len(p["offset_m_quantiles"]) == len(p["heading_rad_quantiles"])
 
 
+def test_default_model_is_the_shipped_checkpoint_s_and_the_calibrated_scenarios_keep_theirs():
+    """The default fit is of the shipped CRDLD checkpoint (a new checkpoint needs a refit); the
+    calibrated `paper-vision` / `paper-hybrid` name the fit they were calibrated on (b06af14's)."""
+    from optnav.config import ConfigError
+    from optnav.perception.config import DEFAULT_WEIGHTS, error_model_path
+    from optnav.perception.error_model_fit import file_sha256
+    from optnav.scenario import load_scenario
+
+    if DEFAULT_WEIGHTS["crdld"].is_file():
+        assert json.loads(DEFAULT_MODEL.read_text())["source"]["weights_sha256"] == file_sha256(DEFAULT_WEIGHTS["crdld"])
+    for name in ("paper-vision", "paper-hybrid"):
+        sc = load_scenario(name)
+        path = error_model_path(sc.perception.error_model)
+        assert path.name == "error_model_crdld_b06af14.json" and path.parent == DEFAULT_MODEL.parent
+        assert load_model(sc.perception.error_model)["source"]["weights_sha256"].startswith("0405fe78")
+        assert sc.perception.error_model_scale == 0.09
+    with pytest.raises(ConfigError, match="error_model"):
+        load_scenario("paper-vision", ["perception.error_model=error_model_none.json"])
+
+
 def test_error_model_navigator_perceives_without_torch():
     code = """
 import sys

@@ -185,7 +185,9 @@ def cmd_error_model(args) -> int:
     from optnav.perception.error_model import DEFAULT_MODEL, load_model, model_statistics
     from optnav.perception.config import PerceptionConfig
 
-    path = Path(args.model) if args.model else DEFAULT_MODEL
+    from optnav.perception.config import error_model_path
+
+    path = error_model_path(args.model or "")
     try:
         if args.fit:
             from optnav.perception.error_model_fit import crdld_residuals, fit, save
@@ -385,7 +387,7 @@ def register(subparsers) -> None:
     m = sub.add_parser("error-model", help="the perception error model (perception.mode = error-model): fit it to a CRDLD eval, show its statistics")
     m.add_argument("--fit", metavar="CRDLD_SPLIT", help="fit to this CRDLD split (e.g. ../shared/data/crdld/val) with --weights")
     m.add_argument("--weights", help="perspective-image checkpoint to evaluate (default: the shipped unet_crdld.pt)")
-    m.add_argument("--model", help="model JSON to show (default: the shipped perception/error_model_crdld.json)")
+    m.add_argument("--model", help="model JSON to show (default: the shipped perception/error_model_crdld.json, the fit of the shipped CRDLD checkpoint; a bare name: a shipped fit, e.g. error_model_crdld_b06af14.json, the calibrated scenarios')")
     m.add_argument("--out", help="where --fit writes the model JSON (default: --model; the shipped file needs --force)")
     m.add_argument("--force", action="store_true", help="let --fit overwrite the shipped model")
     m.add_argument("--limit", type=bounded(int, ge=10, le=10_000_000), help="fit on the first N images only (N ≥ 10)")

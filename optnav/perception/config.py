@@ -11,6 +11,20 @@ from optnav.config import Section
 CHECKPOINTS = Path(__file__).resolve().parent / "checkpoints"  # the shipped U-Net weights
 DEFAULT_WEIGHTS = {"synthetic": CHECKPOINTS / "unet_small.pt", "crdld": CHECKPOINTS / "unet_crdld.pt"}
 CRDLD = "crdld"  # the real images' folder under the data root (optnav.files.data_root: --data-root, $OPTNAV_DATA)
+ERROR_MODELS = Path(__file__).resolve().parent  # the shipped error-model fits (error_model_crdld*.json)
+DEFAULT_ERROR_MODEL = ERROR_MODELS / "error_model_crdld.json"  # the fit of the shipped unet_crdld.pt
+
+
+def error_model_path(value: str) -> Path:
+    """The error-model JSON ``perception.error_model`` names: '' = :data:`DEFAULT_ERROR_MODEL`; a
+    path (absolute, or relative to the working folder); else a bare file name of a shipped fit in
+    ``optnav/perception/`` (e.g. ``error_model_crdld_b06af14.json``, the calibrated scenarios')."""
+    if not value:
+        return DEFAULT_ERROR_MODEL
+    p = Path(value)
+    if not p.is_file() and p.name == value and (ERROR_MODELS / value).is_file():
+        return ERROR_MODELS / value
+    return p
 
 
 def crdld_root(data_root: str | Path | None = None) -> Path:
@@ -51,7 +65,7 @@ class PerceptionConfig(Section):
     threshold: float = Field(0.5, gt=0.0, lt=1.0, description="path probability threshold")
     oracle_noise: float = Field(0.0, ge=0.0, le=1.0, description="oracle: lateral jitter of the mask boundaries [m]")
     oracle_dropout: float = Field(0.0, ge=0.0, le=1.0, description="oracle: probability a frame reports no path")
-    error_model: str = Field("", description="error-model: fitted parameters JSON ('' = the shipped perception/error_model_crdld.json)")
+    error_model: str = Field("", description="error-model: fitted parameters JSON ('' = the shipped perception/error_model_crdld.json, the fit of the shipped CRDLD checkpoint; a bare name = a shipped fit in optnav/perception/, e.g. error_model_crdld_b06af14.json)")
     error_model_tau: float = Field(1.6, gt=0.0, le=600.0, description="error-model: persistence (OU time constant) of the offset / heading errors [s]; an assumption: half the 3.2 s the robot takes to cross the 2.56 m bird's-eye view at 0.8 m/s")
     error_model_no_path_tau: float = Field(1.6, gt=0.0, le=600.0, description="error-model: mean length of a no-path episode [s] (same assumption)")
     error_model_scale: float = Field(1.0, ge=0.0, le=10.0, description="error-model: how many times the fitted network's errors the camera makes (s); every offset and heading draw and the no-path rate are multiplied by s: 1 = the fitted network (CRDLD checkpoint), 0 = exactly the oracle, 0.5 = a network half as wrong on every frame")
@@ -59,8 +73,8 @@ class PerceptionConfig(Section):
     @field_validator("error_model")
     @classmethod
     def _model_file(cls, v: str) -> str:
-        if v and not Path(v).is_file():
-            raise ValueError("no such file (a JSON written by `optnav perception error-model --fit`)")
+        if v and not error_model_path(v).is_file():
+            raise ValueError("no such file (a JSON written by `optnav perception error-model --fit`, or a shipped fit's name)")
         return v
 
     @model_validator(mode="after")

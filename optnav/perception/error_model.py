@@ -37,22 +37,22 @@ from __future__ import annotations
 import json
 import math
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 from scipy.special import ndtr
 
 from optnav.models.camera import CameraConfig
-from optnav.perception.config import PerceptionConfig
+from optnav.perception.config import DEFAULT_ERROR_MODEL, PerceptionConfig, error_model_path
 from optnav.perception.pipeline import MaskToPath, PerceptionResult, no_path
 
-DEFAULT_MODEL = Path(__file__).resolve().parent / "error_model_crdld.json"
+DEFAULT_MODEL = DEFAULT_ERROR_MODEL  # the fit of the shipped CRDLD checkpoint
 
 
 @lru_cache(maxsize=8)
 def load_model(path: str = "") -> dict:
-    """The fitted parameters (see :mod:`optnav.perception.error_model_fit`); '' = the shipped file."""
-    p = Path(path) if path else DEFAULT_MODEL
+    """The fitted parameters (see :mod:`optnav.perception.error_model_fit`) of the file ``path``
+    names (:func:`optnav.perception.config.error_model_path`; '' = the shipped fit)."""
+    p = error_model_path(path)
     try:
         params = json.loads(p.read_text())
     except (OSError, ValueError) as e:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from optnav.perception.datasets import crdld_lane, path_mask_from_row_lines
-from optnav.perception.lane import lane_from_boundaries, lane_from_mask
+from optnav.perception.lane import lane_from_boundaries, lane_from_mask, lane_line
 
 
 def _band(H, W, left, right):
@@ -63,8 +63,6 @@ def test_no_path_is_none():
 def test_segment_draws_the_lane_where_it_is_measured():
     """`perception segment`'s overlay line: from the lane's bottom-row point (offset) up to
     mid-height, leaning by its heading (+ right going up) — a slanted band's own mid-line."""
-    from optnav.perception.segment import lane_line
-
     H, W = 120, 160
     left = lambda r: 40 - 0.3 * (r - (H - 1))  # noqa: E731  mid-line col = 70 + 0.3 (H - 1 - row)
     right = lambda r: 100 - 0.3 * (r - (H - 1))  # noqa: E731

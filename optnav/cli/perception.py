@@ -182,10 +182,8 @@ def cmd_eval(args) -> int:
 
 def cmd_error_model(args) -> int:
     """Fit (``--fit``) or show the perception error model, its statistics beside the real-image ones."""
+    from optnav.perception.config import PerceptionConfig, error_model_path
     from optnav.perception.error_model import DEFAULT_MODEL, load_model, model_statistics
-    from optnav.perception.config import PerceptionConfig
-
-    from optnav.perception.config import error_model_path
 
     path = error_model_path(args.model or "")
     try:

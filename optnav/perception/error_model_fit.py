@@ -53,7 +53,8 @@ def file_sha256(path: Path) -> str:
     """SHA-256 (hex) of a file: which checkpoint a model was fitted to, whatever its name."""
     import hashlib
 
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    with open(path, "rb") as fh:
+        return hashlib.file_digest(fh, "sha256").hexdigest()
 
 
 def image_to_ground(heading_deg: np.ndarray, offset_frac: np.ndarray, camera: CameraConfig | None = None) -> tuple[np.ndarray, np.ndarray, float]:

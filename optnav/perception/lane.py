@@ -51,6 +51,14 @@ def lane_resized(lane: Lane, from_size: tuple[int, int], to_size: tuple[int, int
     return Lane(math.degrees(math.atan(k * math.tan(math.radians(lane.heading_deg)))), lane.offset_frac)
 
 
+def lane_line(lane: Lane, height: int, width: int) -> np.ndarray:
+    """(2, 2) image pixels (u, v) of ``lane`` drawn over the rows it is measured on: from its
+    bottom-row point up to mid-height at its heading (+ leans right going up)."""
+    bottom, top = height - 1.0, height / 2.0
+    u0 = (width - 1) / 2.0 + lane.offset_frac * width
+    return np.array([[u0, bottom], [u0 + np.tan(np.radians(lane.heading_deg)) * (bottom - top), top]])
+
+
 def lane_from_mask(mask: np.ndarray) -> Lane | None:
     """:class:`Lane` of a boolean perspective path mask (boundaries by Canny + 2nd-order fits,
     :func:`optnav.perception.boundaries.fit_boundaries`), or None when it holds no path."""

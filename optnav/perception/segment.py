@@ -28,7 +28,7 @@ import numpy as np
 
 from optnav.models.camera import CameraConfig
 from optnav.perception.config import PerceptionConfig
-from optnav.perception.lane import Lane, lane_from_mask
+from optnav.perception.lane import Lane, lane_from_mask, lane_line
 from optnav.perception.pipeline import PathPerception, PerceptionResult, cached_segmenter
 from optnav.perception.row_lines import ROWS, path_from_row_prob
 
@@ -47,14 +47,6 @@ class Segmentation:
     path: PerceptionResult | None = None
     centre_uv: np.ndarray | None = None  # (K, 2) image pixels: the fitted centreline, or the lane's line
     lane: Lane | None = None
-
-
-def lane_line(lane: Lane, height: int, width: int) -> np.ndarray:
-    """(2, 2) image pixels (u, v) of ``lane`` drawn over the rows it is measured on: from its
-    bottom-row point up to mid-height at its heading (+ leans right going up)."""
-    bottom, top = height - 1.0, height / 2.0
-    u0 = (width - 1) / 2.0 + lane.offset_frac * width
-    return np.array([[u0, bottom], [u0 + np.tan(np.radians(lane.heading_deg)) * (bottom - top), top]])
 
 
 class ImageSegmenter:

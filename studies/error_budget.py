@@ -26,10 +26,13 @@ quantiles (with every run complete: the t interval of the per-seed φ, which the
 numbers make whole games).
 
 **Runs that did not complete are reported, not averaged in.** A run completes when the
-experiment's ``completed`` metric reaches its threshold (GPS/hybrid: the trial's route was
-completed; vision: the camera lost the path with <= 2 m of row left) and its status is ok. A run
-that did not complete is NaN in its cell (the cell's mean is over the others) and listed in
-``DIR/<experiment>_incomplete.csv`` and in the report.
+experiment's ``completed`` metric reaches its threshold (GPS/hybrid: the trial ran to the route's
+end, ``trials_ran_to_end``, neither stopped nor stuck; vision: the camera lost the path with <= 2 m
+of row left) and its status is ok. A run that did not complete is NaN in its cell (the cell's mean
+is over the others) and listed in ``DIR/<experiment>_incomplete.csv`` and in the report.
+Completion is not ``route_completed`` (≥ 98 % of the route within 0.4 m): that is a threshold on
+the very error the budget splits, so dropping the runs it fails would select on the outcome and
+bias the noisier cells' means down. The report counts those runs beside (averaged in).
 
 Writes per experiment ``DIR/<experiment>/`` (the sweep), ``DIR/<experiment>_budget.{csv,md}``
 (one block per game), ``DIR/<experiment>_budget.{pdf,png}`` (a panel per game: φ with its interval)
@@ -72,7 +75,7 @@ class Group(Section):
 class Completed(Section):
     """When a run counts as completed: ``metric`` ≥ ``min``."""
 
-    metric: str = Field("trials_completed", min_length=1)
+    metric: str = Field("trials_ran_to_end", min_length=1)
     min: float = 1.0
 
 
@@ -318,14 +321,25 @@ def budget_tables(table: pd.DataFrame, name: str, exp: Experiment, cs: list[froz
     return {g: solve_game(seed_values(table, exp, g, cs), list(exp.groups), cs, orders) for g in games(name, exp)}
 
 
+def inaccurate_runs(table: pd.DataFrame, exp: Experiment) -> int:
+    """Counted runs whose trial missed ``route_completed`` (the accuracy threshold), where completion is another metric."""
+    col = METRIC_PREFIX + "trials_completed"
+    if exp.completed.metric == "trials_completed" or col not in table:
+        return 0
+    return int((completed_mask(table, exp) & (pd.to_numeric(table[col], errors="coerce") < 1)).sum())
+
+
 def report_block(name: str, exp: Experiment, tables: dict[Game, pd.DataFrame], incomplete: pd.DataFrame, n_runs: int,
-                 work_min: float = math.nan) -> str:
+                 work_min: float = math.nan, inaccurate: int = 0) -> str:
     out = [f"## {name} (base `{exp.base}`; {n_runs} runs, {work_min:.1f} worker-min)", ""]
     if len(incomplete):
         shown = ", ".join(f"{r.variant} seed {r.seed}" for r in incomplete.itertuples())
         out += [f"Runs that did not complete ({len(incomplete)} of {n_runs}; not averaged in): {shown}.", ""]
     else:
         out += [f"All {n_runs} runs completed.", ""]
+    if inaccurate:
+        out += [f"{inaccurate} of the counted runs ran to the end with < 98 % of the route within 0.4 m (`route_completed` "
+                "false). They are averaged in: that threshold is on the error being split, so dropping them would select on the outcome.", ""]
     for g, df in tables.items():
         paper = exp.paper.get(g.place)
         head = f"### {g.measure} measure, {g.place} (`{g.metric}`)" + (f" — paper {paper} cm" if paper is not None and g.measure == "paper" else "")
@@ -408,7 +422,8 @@ def main(argv: list[str] | None = None) -> int:
             inc.to_csv(out / f"{name}_incomplete.csv", index=False)
             long = pd.concat([df.assign(measure=g.measure, place=g.place, metric=g.metric) for g, df in tables.items()], ignore_index=True)
             long.to_csv(out / f"{name}_budget.csv", index=False)
-            block = report_block(name, exp, tables, inc, len(table), pd.to_numeric(table["wall_s"], errors="coerce").sum() / 60)
+            block = report_block(name, exp, tables, inc, len(table), pd.to_numeric(table["wall_s"], errors="coerce").sum() / 60,
+                                 inaccurate_runs(table, exp))
             (out / f"{name}_budget.md").write_text(block + "\n")
             figs = plot_games(name, tables, out / f"{name}_budget")
             print(f"figure: {', '.join(map(str, figs))}")

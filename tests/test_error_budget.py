@@ -67,14 +67,16 @@ def test_cells_switch_groups_between_ideal_and_calibrated():
     assert [(g.measure, g.place) for g in eb.games("paper-gps", exp)] == [("paper", "rows"), ("paper", "turns"), ("truth", "rows"), ("truth", "turns")]
 
 
-def _table(groups, seeds, metrics, completed=None):
-    """A fake sweep table: every coalition × seed, metric columns from ``metrics[name](coalition, seed)``."""
+def _table(groups, seeds, metrics, completed=None, accurate=None):
+    """A fake sweep table: every coalition × seed, metric columns from ``metrics[name](coalition, seed)``;
+    ``completed(c, k)`` the run ran to the end, ``accurate(c, k)`` it also met ``route_completed``."""
     rows = []
     for r in range(len(groups) + 1):
         for c in itertools.combinations(groups, r):
             for k in seeds:
                 row = {"status": "ok", "variant": eb.variant_name(frozenset(c)), "seed": k, "error": None,
-                       "metric.trials_completed": 1 if completed is None else completed(frozenset(c), k)}
+                       "metric.trials_ran_to_end": 1 if completed is None else completed(frozenset(c), k),
+                       "metric.trials_completed": 1 if accurate is None else accurate(frozenset(c), k)}
                 row.update({f"metric.{m}": f(frozenset(c), k) for m, f in metrics.items()})
                 rows.append(row)
     return pd.DataFrame(rows)
@@ -122,6 +124,31 @@ def test_incomplete_runs_are_reported_not_averaged_in():
     failed = table.copy()  # a run that raised counts as incomplete too
     failed.loc[(failed["variant"] == "b") & (failed["seed"] == 0), "status"] = "failed"
     assert len(eb.incomplete_runs(failed, exp)) == 2
+
+
+def test_a_run_that_ran_to_the_end_counts_however_inaccurate():
+    """Completion is running to the route's end, not the 98 %-within-0.4 m accuracy threshold: a run
+    of {a} that ran to the end but missed that threshold (its larger error is the point) is averaged
+    in and counted in the report; one that stopped is left out. Dropping the inaccurate run (the old
+    rule) would pull φ_a down from 3.5 to 3 cm: selection on the outcome."""
+    exp = eb.Experiment(base="paper-gps", groups=["a", "b"], measures={"truth": {"turns": "t"}})
+    wide = lambda c, k: c == frozenset({"a"}) and k == 1  # noqa: E731  ran to the end, 2 cm wider
+    stopped = lambda c, k: c == frozenset({"b"}) and k == 3  # noqa: E731
+    table = _table(["a", "b"], range(4), {"t": lambda c, k: 3 * ("a" in c) + 5 * ("b" in c) + 2 * wide(c, k) + 900 * stopped(c, k)},
+                   completed=lambda c, k: 0 if stopped(c, k) else 1, accurate=lambda c, k: 0 if wide(c, k) or stopped(c, k) else 1)
+    cs, orders = eb.coalitions(exp.groups, 0, 0)
+    (df,) = eb.budget_tables(table, "x", exp, cs, orders).values()
+    df = df.set_index("row")
+    assert df.loc["a", "Shapley [cm]"] == pytest.approx(3.0 + 0.5 * 2 / 4)  # the wide run's +2 cm in 1 of 4 seeds, half to a
+    assert df.loc["b", "Shapley [cm]"] == pytest.approx(5.0 - 0.5 * 2 / 4)
+    assert eb.incomplete_runs(table, exp)[["variant", "seed"]].values.tolist() == [["b", 3]]
+    assert eb.inaccurate_runs(table, exp) == 1
+    block = eb.report_block("x", exp, {eb.games("x", exp)[0]: df.reset_index()}, eb.incomplete_runs(table, exp), len(table),
+                            inaccurate=eb.inaccurate_runs(table, exp))
+    assert "1 of the counted runs ran to the end" in block
+    old_rule = exp.model_copy(update={"completed": eb.Completed(metric="trials_completed")})
+    (old_df,) = eb.budget_tables(table, "x", old_rule, cs, orders).values()
+    assert old_df.set_index("row").loc["a", "Shapley [cm]"] < df.loc["a", "Shapley [cm]"]
 
 
 def test_phi_interval_is_students_t_over_seeds():

@@ -18,7 +18,10 @@
    Pukelsheim's 3σ rule, so I ≤ 3 ⇔ within ±15 %):
    GPS 8.3 cm under (rows + turns)/2 *and* length-weighted; vision 4.8 cm. Two hard
    observations rule a candidate out at any violation: GPS turns ≥ 1.3 × rows (§3.1: errors
-   "peak around turning locations"), and every trial and run completes. A candidate is kept when
+   "peak around turning locations"), and every trial and run completes (a GPS trial: it ran to the
+   route's end, neither stopped nor stuck — the paper's robot "followed the pre-recorded GPS
+   coordinates"; how closely is the means' job, so the 98 %-within-0.4 m ``route_completed``
+   count is printed, not a rule). A candidate is kept when
    max I ≤ 3 and both hold. Plants run over are reported per candidate, never an observation
    (the paper reports none; the tyre-plant clearance rests on assumed sizes).
 4. **Writes** ``docs/results/calibrate_field.{md,csv,png}`` (every candidate, the prior and
@@ -116,7 +119,8 @@ def candidate_table(table: pd.DataFrame, points: list[dict], gps_variant: str = 
     The paper's "average lateral deviation" has two readings, (rows + turns)/2 and length-weighted;
     which one the paper used is itself unknown, so a candidate is consistent with the GPS mean when
     it lies within the band under *either* reading (``gps_readings`` names which). Completion:
-    every GPS trial reaches the route's end with 98 % coverage; every vision run drives at least
+    every GPS trial ran to the route's end (``trials_ran_to_end``; ``gps_accurate`` counts those
+    also within 0.4 m of the route over 98 % of it, printed only); every vision run drives at least
     ``VISION_ROW_DONE`` of its row (a run the DWA blocks in mid-row has not completed).
     ``gps_points``: where a candidate's GPS runs are those of another point (a refocused child that
     differs from its parent only in keys the GPS experiment does not read), that point.
@@ -133,7 +137,7 @@ def candidate_table(table: pd.DataFrame, points: list[dict], gps_variant: str = 
             "gps_status": gr.get("status", "missing"), "vision_status": vr.get("status", "missing"),
             "gps_mean_cm": m(gr, "paper_measure_mean_cm"), "gps_weighted_cm": m(gr, "paper_measure_weighted_mean_cm"),
             "gps_rows_cm": m(gr, "paper_measure_rows_mean_cm"), "gps_turns_cm": m(gr, "paper_measure_turns_mean_cm"),
-            "gps_completed": m(gr, "trials_completed"), "gps_trials": m(gr, "n_trials"),
+            "gps_completed": m(gr, "trials_ran_to_end"), "gps_accurate": m(gr, "trials_completed"), "gps_trials": m(gr, "n_trials"),
             "gps_plants_run_over": m(gr, "plants_run_over"),
             "vision_cm": m(vr, "paper_measure_mean_cm"), "vision_row_fraction_min": m(vr, "row_fraction_driven_min"),
             "vision_trials": m(vr, "n_runs"), "vision_plants_run_over": m(vr, "plants_run_over"),
@@ -277,7 +281,8 @@ def write_report(priors, df, meta, wall_s, args) -> None:
     figure(priors, df, RESULTS / "calibrate_field")
     n_f = int(df.feasible.sum())
     df = df.assign(steer_rate_deg_s=np.degrees(df["vehicle.steer_stroke_speed"] / df["vehicle.steer_arm"]),
-                   gps_completed_of=[f"{a:.0f}/{b:.0f}" if b == b else "" for a, b in zip(df.gps_completed, df.gps_trials)])
+                   gps_completed_of=[f"{a:.0f}/{b:.0f}" if b == b else "" for a, b in zip(df.gps_completed, df.gps_trials)],
+                   gps_accurate_of=[f"{a:.0f}/{b:.0f}" if b == b else "" for a, b in zip(df.gps_accurate, df.gps_trials)])
     cols = ["candidate", "parent", "perception.error_model_scale", "steer_rate_deg_s", "pure_pursuit.lookahead", "sensors.imu1.declination_deg", "sensors.gps.latency",
             "vehicle.antenna_x"]
     if "screen_passed" in df:
@@ -285,7 +290,7 @@ def write_report(priors, df, meta, wall_s, args) -> None:
                                for m, t, r, c, n in zip(df.screen_gps_mean_cm, df.screen_gps_turns_cm, df.screen_gps_rows_cm,
                                                         df.screen_gps_completed, df.screen_gps_trials)])
         cols.append("screen")
-    cols += ["gps_mean_cm", "gps_weighted_cm", "gps_rows_cm", "gps_turns_cm", "turns_over_rows", "gps_completed_of", "gps_readings",
+    cols += ["gps_mean_cm", "gps_weighted_cm", "gps_rows_cm", "gps_turns_cm", "turns_over_rows", "gps_completed_of", "gps_accurate_of", "gps_readings",
              "gps_plants_run_over", "vision_cm", "vision_row_fraction_min", "I_max", "feasible"]
     full = df[(df.gps_status != "missing") & (df.parent < 0)]
     stages = []
@@ -329,7 +334,8 @@ def write_report(priors, df, meta, wall_s, args) -> None:
         "",
         f"Observations: GPS {GPS_CM} cm ±{TOL:.0%} under (rows+turns)/2 *or* length-weighted (the paper's reading of "
         f"'average' is unknown, so either is allowed; the table names which hold); vision {VISION_CM} cm ±{TOL:.0%} "
-        f"(implausibility I = |z−y|/(0.05 y), kept at I ≤ {CUT:g}); GPS turns ≥ {RATIO_MIN} × rows; every GPS trial completes "
+        f"(implausibility I = |z−y|/(0.05 y), kept at I ≤ {CUT:g}); GPS turns ≥ {RATIO_MIN} × rows; every GPS trial runs to the "
+        f"route's end (`gps_completed_of`; `gps_accurate_of`: of those, ≥ 98 % of the route within 0.4 m, printed, not a rule) "
         f"and every vision run drives ≥ {VISION_ROW_DONE:.0%} of its row. Plants run over: reported, not an observation.",
         "",
         *[f"- {x}" for x in stages],

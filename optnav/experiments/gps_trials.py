@@ -27,7 +27,7 @@ import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from optnav.experiments.trials import Arm, fmt_cm, record_then_trials
+from optnav.experiments.trials import Arm, completion_text, fmt_cm, record_then_trials
 from optnav.files import write_json
 
 if TYPE_CHECKING:  # for the annotations only: no import of the scenario layer at run time
@@ -61,7 +61,7 @@ def paper_comparison(metrics: dict[str, Any]) -> dict[str, Any]:
         f"trial(s) (rows {fmt_cm(metrics.get('paper_measure_rows_mean_cm'))}, turns "
         f"{fmt_cm(metrics.get('paper_measure_turns_mean_cm'))}) vs the paper's {PAPER_LATERAL_CM} cm: {ratio:.2f}x; "
         f"true track vs the recording {fmt_cm(metrics.get('true_vs_recording_mean_cm'))} cm, vs the route "
-        f"{fmt_cm(metrics.get('lateral_error_mean_cm'))} cm; {metrics.get('trials_completed')} of {n} trials completed"
+        f"{fmt_cm(metrics.get('lateral_error_mean_cm'))} cm; " + completion_text(metrics)
     )
     rows, turns = metrics.get("paper_measure_rows_mean_cm"), metrics.get("paper_measure_turns_mean_cm")
     shape = turns / rows if rows and turns is not None else None

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from optnav.experiments.trials import Arm, fmt_cm, record_then_trials
+from optnav.experiments.trials import Arm, completion_text, fmt_cm, record_then_trials
 from optnav.field_set import hybrid_interval
 from optnav.files import write_json
 
@@ -63,7 +63,7 @@ def paper_comparison(metrics: dict[str, Any]) -> dict[str, Any]:
         f"the route {fmt_cm(metrics.get('lateral_error_rows_mean_cm'))} / {fmt_cm(metrics.get('lateral_error_turns_mean_cm'))} cm); "
         f"plants touched per trial {fmt_cm(metrics.get('plants_touched'))} (run over {fmt_cm(metrics.get('plants_run_over'))}); "
         f"crop contacts per trial {metrics.get('crop_contacts')} (all trials: rows {metrics.get('crop_contacts_rows_total')}, "
-        f"turns {metrics.get('crop_contacts_turns_total')}); {metrics.get('trials_completed')} of {metrics.get('n_trials')} trials completed"
+        f"turns {metrics.get('crop_contacts_turns_total')}); " + completion_text(metrics)
     )
     band = hybrid_interval()
     if band:

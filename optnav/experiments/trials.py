@@ -97,6 +97,13 @@ def ran_to_end(trial: dict[str, Any]) -> bool:
     return trial.get("stop_reason") == ROUTE_END and bool(trial.get("route_end_reached"))
 
 
+def completion_text(metrics: dict[str, Any]) -> str:
+    """'R of N trials ran to the route's end, C completed it (…)' for a run's printed summary."""
+    n = metrics.get("n_trials")
+    return (f"{metrics.get('trials_ran_to_end')} of {n} trials ran to the route's end, {metrics.get('trials_completed')} of {n} "
+            "completed it (≥ 98 % of the route within 0.4 m)")
+
+
 @dataclass
 class Trials:
     """One controller's trials: the episodes and their (extended) metrics, in seed order."""

@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from optnav.experiments.trials import ran_to_end
 from optnav.provenance import code_version, scenario_hash
 from optnav.scenario import load_scenario
 from optnav.sweep.design import SweepConfig, run_id_for
@@ -430,13 +431,14 @@ def predict_hybrid(data: dict, args) -> None:
     rows, turns, per = [], [], []
     for c, pt in zip(data["candidates"], pts):
         trials = trial_metrics(out, run_id_for("hybrid", pt, 0))
-        done = [t for t in trials if t.get("route_completed")]
+        done = [t for t in trials if ran_to_end(t)]
+        accurate = [t for t in done if t.get("route_completed")]
         tr = [t["paper_measure_rows_mean_cm"] for t in trials]
         tt = [t["paper_measure_turns_mean_cm"] for t in trials]
         rows += tr
         turns += tt
         c["hybrid"] = {"rows_cm": float(np.mean(tr)) if tr else None, "turns_cm": float(np.mean(tt)) if tt else None,
-                       "completed": len(done), "trials": len(trials),
+                       "completed": len(done), "accurate": len(accurate), "trials": len(trials),
                        "plants_run_over": float(np.mean([t.get("plants_run_over", math.nan) for t in trials])) if trials else None}
         per.append((c["candidate"], c["hybrid"]))
     q = lambda a: (float(np.percentile(a, 5)), float(np.percentile(a, 95))) if a else (math.nan, math.nan)  # noqa: E731
@@ -456,9 +458,9 @@ def predict_hybrid(data: dict, args) -> None:
         f"| rows [cm] | {HYBRID_ROWS_CM} | {q(rows)[0]:.1f} – {q(rows)[1]:.1f} |",
         f"| turns [cm] | {HYBRID_TURNS_CM} | {q(turns)[0]:.1f} – {q(turns)[1]:.1f} |",
         "",
-        "| candidate | rows [cm] | turns [cm] | completed | plants run over |",
-        "|---|---|---|---|---|",
-        *[f"| {c}{' (medoid)' if c == data['medoid'] else ''} | {h['rows_cm']:.2f} | {h['turns_cm']:.2f} | {h['completed']}/{h['trials']} | {h['plants_run_over']:.0f} |"
+        "| candidate | rows [cm] | turns [cm] | ran to the end | of those ≥ 98 % within 0.4 m | plants run over |",
+        "|---|---|---|---|---|---|",
+        *[f"| {c}{' (medoid)' if c == data['medoid'] else ''} | {h['rows_cm']:.2f} | {h['turns_cm']:.2f} | {h['completed']}/{h['trials']} | {h.get('accurate', '—')} | {h['plants_run_over']:.0f} |"
           for c, h in per if h["rows_cm"] is not None],
         "",
     ]

@@ -37,7 +37,7 @@ RUNS: dict[str, tuple[str, list[str]]] = {
 
 # Keys that measure the machine, not the robot: dropped before comparing.
 WALL_KEYS = ("wall", "solve_ms", "solve_time", "_ms_", "fps", "per_step")
-SWEEP_DROP = ["wall_s", "worker", "finished_at", "code_version"]
+SWEEP_DROP = ["scenario_digest", "wall_s", "worker", "finished_at", "code_version"]
 # Provenance, not results: the commit changes with every commit, and the scenario hash with any
 # new config key (their own tests: tests/test_shareable_outputs.py).
 PROVENANCE_KEYS = ("code_version", "scenario_hash")

@@ -227,6 +227,26 @@ def test_sweep_table_has_one_row_per_run_with_values_seed_metrics_and_failures(t
         run_sweep(toy_cfg(set={"route.n_paths": 3}), out, run_fn=sweep_toys.toy_run, progress=False)
 
 
+def test_a_run_whose_base_scenario_changed_is_run_again_not_reused(tmp_path):
+    """The run id names the point and seed; the base file it started from may change under the same
+    name (a re-calibrated field). A resumed sweep runs those points again instead of mixing in results
+    of the old scenario; an unchanged base is still reused."""
+    base = tmp_path / "base.toml"
+    base.write_text('name = "b"\nbase = "default"\n[vehicle]\nwheelbase = 0.7\n')
+    cfg = toy_cfg(base=str(base), grid={"field.row_spacing": [0.9, 1.0]}, seeds=1)
+    out = tmp_path / "sweep"
+    first, s1 = run_sweep(cfg, out, run_fn=sweep_toys.toy_run, workers=1, progress=False)
+    assert s1.n_run == 2 and first["scenario_digest"].notna().all()
+    _, s2 = run_sweep(cfg, out, run_fn=sweep_toys.toy_run, workers=1, progress=False)
+    assert (s2.n_run, s2.n_skipped) == (0, 2)
+    base.write_text('name = "b"\nbase = "default"\n[vehicle]\nwheelbase = 0.8\n')  # same name, new content
+    again, s3 = run_sweep(cfg, out, run_fn=sweep_toys.toy_run, workers=1, progress=False)
+    assert (s3.n_run, s3.n_skipped) == (2, 0)
+    assert set(again["scenario_digest"]).isdisjoint(first["scenario_digest"])
+    # the toy's error depends on the wheelbase: the table holds the new base's numbers, not the old
+    assert not np.allclose(again.sort_values("run_id")["metric.lateral_mean_cm"], first.sort_values("run_id")["metric.lateral_mean_cm"])
+
+
 def test_consolidate_ignores_partial_temp_files_and_keeps_the_newest_part(tmp_path):
     runs = tmp_path / RUNS_DIR
     runs.mkdir()

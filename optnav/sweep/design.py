@@ -184,6 +184,12 @@ class RunSpec:
     scenario: dict[str, Any]  # raw (unvalidated) scenario dict, JSON-able
     trial: int | None = None  # the tuning candidate it belongs to (optnav.sweep.tune); None in a sweep
 
+    @property
+    def scenario_digest(self) -> str:
+        """16 hex digits of the run's whole scenario dict: a finished run is reused only while this
+        matches (the run id names the point and seed, not what the base scenario said then)."""
+        return hashlib.sha1(json.dumps(self.scenario, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
 
 def run_id_for(variant: str | None, values: Mapping[str, Any], seed: int, trial: int | None = None) -> str:
     """Stable 16-hex id of a design point + seed (independent of design order and Python run);

@@ -227,6 +227,20 @@ def record(runs_dir: Path, spec: RunSpec, fut: Any) -> dict[str, Any]:
     return row
 
 
+def stale_runs(done: pd.DataFrame, specs: list[RunSpec]) -> set[str]:
+    """Finished runs whose scenario is no longer the spec's (the base scenario or [set] changed
+    under the same point and seed): they are run again, never reused. Rows from before the
+    digest was recorded cannot be checked and are reused."""
+    if not len(done) or "scenario_digest" not in done:
+        return set()
+    now = {s.run_id: s.scenario_digest for s in specs}
+    was = done.dropna(subset=["scenario_digest"])
+    stale = {r for r, d in zip(was["run_id"], was["scenario_digest"]) if r in now and d != now[r]}
+    if stale:
+        log.warning(f"{len(stale)} finished run(s) were made from another scenario (the base or [set] changed since): running them again")
+    return stale
+
+
 def prepare_runs_dir(out: Path) -> Path:
     """``out/runs/``, created, without the temp files a kill mid-write left behind."""
     runs_dir = out / RUNS_DIR
@@ -362,7 +376,7 @@ def _run_locked(
     done = consolidate(out, specs)
     done_ok = set(done.loc[done["status"] == "ok", "run_id"]) if len(done) else set()
     done_all = set(done["run_id"]) if len(done) else set()
-    skip = done_ok if retry_failed else done_all
+    skip = (done_ok if retry_failed else done_all) - stale_runs(done, specs)
     todo = [s for s in specs if s.run_id not in skip]
     if max_runs is not None:
         todo = todo[:max_runs]

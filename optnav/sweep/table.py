@@ -36,7 +36,7 @@ from optnav.sweep.design import RunSpec
 
 RUNS_DIR = "runs"
 RESULTS_FILE = "results.parquet"
-META_COLUMNS = ["run_id", "index", "trial", "variant", "seed", "status", "error", "wall_s", "worker", "finished_at", "code_version"]
+META_COLUMNS = ["run_id", "index", "trial", "variant", "seed", "status", "error", "wall_s", "worker", "finished_at", "code_version", "scenario_digest"]
 PART_COLUMNS = ("run_id", "status", "finished_at")  # what every part written by write_part holds
 
 log = logging.getLogger(__name__)
@@ -110,6 +110,7 @@ def row_for(spec: RunSpec, result: Mapping[str, Any]) -> dict[str, Any]:
         "worker": result.get("worker"),
         "finished_at": time.time(),
         "code_version": code_version(),
+        "scenario_digest": spec.scenario_digest,
     }
     if spec.trial is not None:  # a tuning candidate's run (optnav.sweep.tune)
         row["trial"] = spec.trial

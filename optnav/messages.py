@@ -132,6 +132,9 @@ class EpisodeContext:
     dt: float  # control period [s]
     seed: int
     waypoints: Any = None  # recorded waypoint table (lat, lon, ...) for GPS navigators
+    # runners that call them give a list: ``hook(log)`` fills log columns a controller deferred to the
+    # episode's end (one vectorised pass instead of a per-tick computation); None: compute per tick
+    log_hooks: list | None = None
 
 
 @runtime_checkable

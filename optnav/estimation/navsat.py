@@ -114,7 +114,16 @@ class NavSatTransform:
         fx1, fy1 = self._to_frame(frame, x + math.cos(yaw), y + math.sin(yaw))
         return np.array([fx0, fy0, math.atan2(fy1 - fy0, fx1 - fx0)])
 
-    def _to_frame(self, frame: Any, x: float, y: float) -> tuple[float, float]:
+    def poses_to(self, frame: Any, poses: np.ndarray) -> np.ndarray:
+        """:meth:`pose_to` of (N, 3) world poses at once (the same PROJ pipeline on arrays: the
+        same numbers as point by point, at a fraction of the cost): (N, 3) in ``frame``."""
+        p = np.asarray(poses, dtype=float).reshape(-1, 3)
+        x, y, yaw = p[:, 0], p[:, 1], p[:, 2]
+        fx0, fy0 = self._to_frame(frame, x, y)
+        fx1, fy1 = self._to_frame(frame, x + np.cos(yaw), y + np.sin(yaw))
+        return np.column_stack([fx0, fy0, np.arctan2(fy1 - fy0, fx1 - fx0)])
+
+    def _to_frame(self, frame: Any, x: Any, y: Any) -> tuple[Any, Any]:
         """World (x, y) [m] → ``frame``'s local (x, y) [m], one point: UTM → the frame in one
         PROJ pipeline when the frame names its CRS (a GeoReference), else through lat/lon."""
         self._need()
@@ -130,4 +139,6 @@ class NavSatTransform:
         else:
             lon, lat = self._inv.transform(e, n)
             fx, fy = frame.to_local(lat, lon)
+        if np.ndim(fx):  # the arrays of poses_to
+            return np.asarray(fx, dtype=float), np.asarray(fy, dtype=float)
         return float(fx), float(fy)

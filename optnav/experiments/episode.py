@@ -417,12 +417,16 @@ def run_episode(
     controller, controller_name, guard = _resolve_controller(scenario, controller)
     ep = Episode(scenario, seed, bool(controller.needs_camera), camera, max_time,
                  needs_image=bool(getattr(controller, "needs_image", True)))
-    guard.reset(ep.context(waypoints))
+    ctx = ep.context(waypoints)
+    ctx.log_hooks = []  # columns the controller fills once, at the end (GPSPathTracking's logged estimate)
+    guard.reset(ctx)
     ep.start()
     loop0 = time.perf_counter()
     loop_wall, loop_cpu = _drive(ep, guard, controller, progress, scenario.name)
     ep.record.events.append((ep.t_end, f"stop: {ep.stop_reason}"))
     log = ep.record.table()
+    for hook in ctx.log_hooks:
+        hook(log)
     metrics = _episode_metrics(ep, log, controller_name, seed)
     metrics["wall_time_s"] = float(time.perf_counter() - wall0)
     return EpisodeResult(

@@ -37,7 +37,7 @@ from optnav.navigators.path_tracking import GPSPathTracking
 from optnav.navigators.waiting import FixWatch, LostFixConfig, SourceWait
 from optnav.planners.global_path import GlobalPath, GlobalPathConfig
 from optnav.planners.pid import PIDConfig
-from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig
+from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig, PurePursuitOutput
 
 if TYPE_CHECKING:  # for the annotations only: no import of the scenario layer at run time
     from optnav.scenario import Scenario
@@ -102,6 +102,12 @@ class GPSNavigator:
         self.localizer = self.tracking.localizer
         self.path_field = self.tracking.path_field
         self.pp = PurePursuit(self.pp_cfg, self.vehicle)
+        self._pursue = None  # the compiled goal + steering (optnav.planners.pursuit_kernels) with the compiled EKF
+        if self.tracking._fast:
+            from optnav.planners import pursuit_kernels
+
+            params = pursuit_kernels.parameters(self.pp_cfg, self.vehicle)
+            self._pursue = (pursuit_kernels.pursue_goal, pursuit_kernels.steer_and_speed, params, params.tolist())
         self.pid = speed_pid(self.pid_cfg, ctx.dt)
         self.fix = FixWatch(self.lost.gps_timeout)
         self.wait = SourceWait(self.lost.wait_timeout, "the GPS fix")
@@ -123,8 +129,11 @@ class GPSNavigator:
             self.pid.reset()
             return Action(motor=0.0, steer=0.0, info=info)
         pose, v_est, proj = est.pose, est.speed, est.projection
-        goal = self.pp.goal_on_path(est.path, proj.s, max(v_est, 0.0))
-        out = self.pp.command(pose, goal, self.dt)
+        if self._pursue is not None:
+            out = self._pursue_fast(pose, proj.s, v_est)
+        else:
+            goal = self.pp.goal_on_path(est.path, proj.s, max(v_est, 0.0))
+            out = self.pp.command(pose, goal, self.dt)
         info.update(est.info)
         info.update({"v_target": float(out.speed), "lookahead": float(out.lookahead), "alpha": float(out.alpha), "waiting": 0.0})
         if est.remaining <= self.nav.end_tolerance:
@@ -145,6 +154,16 @@ class GPSNavigator:
         info["v_target"] = v_target
         self.last_steer = steer
         return Action(motor=self.pid.step(v_target, v_est, self.dt), steer=steer, info=info, events=tuple(events))
+
+    def _pursue_fast(self, pose, s: float, v_est: float) -> PurePursuitOutput:
+        """:meth:`PurePursuit.goal_on_path` + :meth:`~PurePursuit.command`: the goal in one compiled call
+        (:func:`optnav.planners.pursuit_kernels.pursue_goal`), the law on floats; the same state (the last steer) kept."""
+        goal, law, params, plist = self._pursue
+        pp = self.pp
+        gx, gy, alpha = goal(self.tracking.columns, params, float(s), max(v_est, 0.0), float(pose[0]), float(pose[1]), float(pose[2]))
+        steer, v, ld = law(plist, gx, gy, alpha, pp._last_steer, self.dt)
+        pp._last_steer = steer
+        return PurePursuitOutput(steer=steer, speed=v, alpha=alpha, lookahead=ld)
 
     def _fix_state(self, t: float, sigma: float, events: list[str]) -> str:
         """This tick's answer to a lost fix: ``"track"`` (a fix fused lately), ``"creep"`` (dead-reckoning

@@ -112,7 +112,7 @@ class GPSPathTracking:
     """EKF localiser + recorded path. ``GPSPathTracking(scenario, waypoints, geo)`` or
     :meth:`from_context` in a controller's ``reset``; then :meth:`update` every tick."""
 
-    def __init__(self, scenario: Any, waypoints: Any, geo: Any, who: str = "this controller") -> None:
+    def __init__(self, scenario: Any, waypoints: Any, geo: Any, who: str = "this controller", log_hooks: list | None = None) -> None:
         if waypoints is None or (hasattr(waypoints, "__len__") and len(waypoints) == 0):
             raise ConfigError(
                 f"{who} needs recorded waypoints (EpisodeContext.waypoints): record them with the "
@@ -140,11 +140,17 @@ class GPSPathTracking:
         self._pending: list[str] = []  # events not yet handed out (no estimate yet)
         self._fast = scenario.ekf.backend == "numba"  # the compiled projection with the compiled EKF
         self._track = None
+        # the logged estimate in the field frame (two PROJ calls a tick) deferred to the episode's end,
+        # where a runner takes the hook: (t, EKF x, y, yaw, true x, y, yaw) per estimate, converted at once
+        self._deferred: list[tuple[float, ...]] | None = None
+        if self._fast and log_hooks is not None:
+            self._deferred = []
+            log_hooks.append(self.finish_log)
 
     @classmethod
     def from_context(cls, scenario: Any, ctx: EpisodeContext, who: str = "this controller") -> "GPSPathTracking":
         """The block for an episode: ``ctx.waypoints`` in ``ctx.geo``."""
-        return cls(scenario, ctx.waypoints, ctx.geo, who)
+        return cls(scenario, ctx.waypoints, ctx.geo, who, getattr(ctx, "log_hooks", None))
 
     def idle_info(self) -> dict[str, float]:
         """:data:`INFO_KEYS` while there is no estimate: NaN, the GPS counters as they stand."""
@@ -181,14 +187,20 @@ class GPSPathTracking:
             proj = self.path.project(np.asarray(pose, dtype=float)[:2], self.hint)
             path_heading_err = self.path.heading_error(float(pose[2]), proj.s)
         self.hint = proj.index
-        est = loc.navsat.pose_to(self.geo, pose)
         tr = obs.truth
+        if self._deferred is not None:  # filled in by finish_log
+            self._deferred.append((obs.t, float(pose[0]), float(pose[1]), float(pose[2]), tr.x, tr.y, tr.yaw))
+            ex = ey = eyaw = err = yaw_err = math.nan
+        else:
+            est = loc.navsat.pose_to(self.geo, pose)
+            ex, ey, eyaw = float(est[0]), float(est[1]), float(est[2])
+            err, yaw_err = math.hypot(ex - tr.x, ey - tr.y), abs(wrap_angle(eyaw - tr.yaw))
         info = {
-            "est_x": float(est[0]),
-            "est_y": float(est[1]),
-            "est_yaw": float(est[2]),
-            "est_err_m": math.hypot(est[0] - tr.x, est[1] - tr.y),
-            "est_yaw_err": abs(wrap_angle(est[2] - tr.yaw)),
+            "est_x": ex,
+            "est_y": ey,
+            "est_yaw": eyaw,
+            "est_err_m": err,
+            "est_yaw_err": yaw_err,
             "est_sigma_m": loc.global_.position_sigma,
             "v_est": float(speed),
             "path_s": float(proj.s),
@@ -198,6 +210,29 @@ class GPSPathTracking:
         info.update(gps_counts(loc))
         return PathEstimate(pose=pose, speed=float(speed), path=self.path, projection=proj, info=info, events=events)
 
+    def finish_log(self, log: Any) -> None:
+        """Fill the deferred ``est_x``, ``est_y``, ``est_yaw`` (field frame), ``est_err_m`` and
+        ``est_yaw_err`` columns of the episode's ``log`` (a DataFrame with ``t``) in one pass
+        (:meth:`~optnav.estimation.navsat.NavSatTransform.poses_to`): the rows of the ticks this block
+        gave an estimate, as :meth:`update` would have logged them."""
+        d, self._deferred = self._deferred, []
+        if not d or "est_x" not in log.columns:
+            return
+        a = np.asarray(d, dtype=float)
+        rows = np.searchsorted(log["t"].to_numpy(), a[:, 0])
+        rows = np.minimum(rows, len(log) - 1)
+        keep = log["t"].to_numpy()[rows] == a[:, 0]
+        a, rows = a[keep], rows[keep]
+        est = self.localizer.navsat.poses_to(self.geo, a[:, 1:4])
+        cols = {"est_x": est[:, 0], "est_y": est[:, 1], "est_yaw": est[:, 2],
+                "est_err_m": np.fromiter(map(math.hypot, est[:, 0] - a[:, 4], est[:, 1] - a[:, 5]), float, len(a)),  # update's own hypot
+                "est_yaw_err": np.abs(wrap_angle(est[:, 2] - a[:, 6]))}
+        for k, v in cols.items():
+            if k in log.columns:
+                col = log[k].to_numpy(dtype=float, copy=True)
+                col[rows] = v
+                log[k] = col
+
     def place_path(self, navsat: Any) -> GlobalPath:
         """The path in the EKF world frame of ``navsat`` (its datum set): the recording refitted there, or
         the planned path (turns planned at construction) re-expressed there; no turn is planned here."""
@@ -206,6 +241,15 @@ class GPSPathTracking:
         ll, path_cfg = self._planned
         x, y = navsat.to_world(ll[:, 0], ll[:, 1])
         return GlobalPath.from_xy(np.column_stack([x, y]), path_cfg, what="path with planned headland turns")
+
+    @property
+    def columns(self) -> np.ndarray:
+        """The path's (5, N) arrays of the compiled kernels (:func:`optnav.planners.path_kernels.columns`), once placed."""
+        if self._track is None:
+            from optnav.planners.path_kernels import columns, track
+
+            self._track = (track, columns(self.path), *self.path.window)
+        return self._track[1]
 
     def _project_fast(self, x: float, y: float) -> Projection:
         """:meth:`GlobalPath.project` with the hint, compiled (:func:`optnav.planners.path_kernels.track`)."""

@@ -211,19 +211,18 @@ class Localizer:
         self._z = np.zeros(8)
 
     def _predict_and_fuse(self, t: float, odo: OdometryReading | None, imu1: IMUReading | None, imu2: IMUReading | None) -> None:
-        nan = math.nan
         present = 0
-        v = w = g1 = h1 = a1 = g2 = h2 = a2 = nan
+        z = self._z
+        z.fill(math.nan)
         if odo is not None:
-            present, v, w = 1, odo.speed, odo.yaw_rate
+            present = 1
+            z[0], z[1] = odo.speed, odo.yaw_rate
         if imu1 is not None:
             present |= 2
-            g1, h1, a1 = imu1.gyro_z, imu1.heading, imu1.accel_x
+            z[2], z[3], z[4] = imu1.gyro_z, imu1.heading, imu1.accel_x
         if imu2 is not None:
             present |= 4
-            g2, h2, a2 = imu2.gyro_z, imu2.heading, imu2.accel_x
-        z = self._z
-        z[:] = (v, w, g1, h1, a1, g2, h2, a2)
+            z[5], z[6], z[7] = imu2.gyro_z, imu2.heading, imu2.accel_x
         t = float(t)
         lf, gf = self.local, self.global_
         dl, dg = t - lf.t, t - gf.t

@@ -122,8 +122,8 @@ class GPSNavigator:
 
     def step(self, obs: Observation) -> Action:
         est = self.tracking.update(obs)
-        info = {k: math.nan for k in INFO_KEYS}  # the same columns, in the same order, every tick
         if est is None:
+            info = {k: math.nan for k in INFO_KEYS}  # the same columns, in the same order, every tick
             info.update(self.tracking.idle_info())
             info.update(v_target=0.0, waiting=0.0)
             self.pid.reset()
@@ -134,8 +134,11 @@ class GPSNavigator:
         else:
             goal = self.pp.goal_on_path(est.path, proj.s, max(v_est, 0.0))
             out = self.pp.command(pose, goal, self.dt)
-        info.update(est.info)
-        info.update({"v_target": float(out.speed), "lookahead": float(out.lookahead), "alpha": float(out.alpha), "waiting": 0.0})
+        info = est.info  # this tick's own dict: TRACKING_KEYS in order, then the keys below (INFO_KEYS)
+        info["v_target"] = float(out.speed)
+        info["lookahead"] = float(out.lookahead)
+        info["alpha"] = float(out.alpha)
+        info["waiting"] = 0.0
         if est.remaining <= self.nav.end_tolerance:
             return Action(motor=0.0, steer=out.steer, info=info, events=est.events, done=True, stop_reason="path end reached")
         if not self.wait_for_fix:

@@ -178,6 +178,8 @@ class GPSPathTracking:
         events: tuple[str, ...] = ()
         if self._pending:  # rare: no allocation on the 20 Hz path otherwise
             events, self._pending = tuple(self._pending), []
+        if self._deferred is not None:  # the compiled path, the logged estimate deferred: plain floats throughout
+            return self._update_fast(obs, loc, events)
         pose = loc.pose
         speed = loc.speed if self.nav.speed_source == "ekf" else self._enc_speed
         if self._fast:
@@ -209,6 +211,36 @@ class GPSPathTracking:
         }
         info.update(gps_counts(loc))
         return PathEstimate(pose=pose, speed=float(speed), path=self.path, projection=proj, info=info, events=events)
+
+    def _update_fast(self, obs: Observation, loc: Any, events: tuple[str, ...]) -> PathEstimate:
+        """The rest of :meth:`update` on the compiled path with the logged estimate deferred
+        (:meth:`finish_log`): the same values, the state read once as floats."""
+        g = loc.global_
+        x, y, yaw, v = g.x[:4].tolist()  # X, Y, YAW, V are the first four
+        P = g.P
+        speed = v if self.nav.speed_source == "ekf" else self._enc_speed
+        if self._track is None:
+            self.columns  # noqa: B018 - builds the path's arrays once
+        track, cols, behind, ahead = self._track
+        i, sf, fx, fy, lateral, heading = track(cols, x, y, self.hint, behind, ahead)
+        self.hint = i = int(i)
+        tr = obs.truth
+        self._deferred.append((obs.t, x, y, yaw, tr.x, tr.y, tr.yaw))
+        nan = math.nan
+        c = loc.counters
+        info = {
+            "est_x": nan, "est_y": nan, "est_yaw": nan, "est_err_m": nan, "est_yaw_err": nan,  # finish_log's
+            "est_sigma_m": math.sqrt(max(P[0, 0] + P[1, 1], 0.0)),  # EKF.position_sigma
+            "v_est": float(speed),
+            "path_s": sf,
+            "path_lateral": lateral,
+            "path_heading_err": wrap_angle(yaw - heading),
+            "gps_fused": float(c.gps_fused),
+            "gps_rejected": float(c.gps_rejected),
+            "gps_dropped": float(c.gps_dropped_nan + c.gps_dropped_quality),
+        }
+        proj = Projection(i, sf, np.array([fx, fy]), lateral, heading)
+        return PathEstimate(pose=np.array([x, y, yaw]), speed=float(speed), path=self.path, projection=proj, info=info, events=events)
 
     def finish_log(self, log: Any) -> None:
         """Fill the deferred ``est_x``, ``est_y``, ``est_yaw`` (field frame), ``est_err_m`` and

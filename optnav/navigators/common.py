@@ -234,12 +234,22 @@ class DWAStep:
         """Compile once before the run, so the first tick is not a multi-second outlier."""
         self.dwa.plan(0.0, 0.0, (2.0, 0.0), None)
 
+    def held(self, t: float) -> tuple[Any, dict[str, float]] | None:
+        """The held plan and its info at time ``t`` [s] while ``dwa.interval`` has not passed since it
+        was made (what :meth:`__call__` returns then, whatever its goal and obstacles), else None: a
+        caller asks first and builds the goal and obstacles only for a tick that plans."""
+        if self._held is not None and t < self._held[0] + self.cfg.interval - 1e-9:
+            _, plan, info = self._held
+            return plan, dict(info, dwa_ms=0.0, dwa_replanned=0.0)
+        return None
+
     def __call__(self, v0: float, goal: np.ndarray, obstacles: np.ndarray, t: float | None = None) -> tuple[Any, dict[str, float]]:
         """The plan for speed ``v0`` [m/s], ``goal`` (2,) and ``obstacles`` (M, 2) [m, robot frame];
         at time ``t`` [s] the last plan is returned until ``dwa.interval`` has passed since it was made."""
-        if t is not None and self._held is not None and t < self._held[0] + self.cfg.interval - 1e-9:
-            _, plan, info = self._held
-            return plan, dict(info, dwa_ms=0.0, dwa_replanned=0.0)
+        if t is not None:
+            held = self.held(t)
+            if held is not None:
+                return held
         t0 = time.perf_counter()
         plan = self.dwa.plan(max(v0, 0.0), self.last_steer, goal, obstacles)
         ms = (time.perf_counter() - t0) * 1e3

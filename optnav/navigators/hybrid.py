@@ -566,15 +566,19 @@ class HybridNavigator:
     def _dwa_command(self, t: float, s: float, pose: np.ndarray, pose_local: np.ndarray, v_est: float, info: dict) -> tuple[float, float]:
         """(target speed, steer) from the DWA: toward the GPS goal bounded to the seen row (``dwa``) or the seen
         goal (``vision``), between the boundaries seen; a DWA that stands still ``blocked_timeout`` hands over."""
-        if self.mode == "dwa":
-            path = self.gps.path
-            goal_w = path.point_at(min(s + self.goal_distance, path.length))
-            goal = self._bounded_goal(to_frame(pose, np.asarray(goal_w, dtype=float)[None])[0], pose_local)
-        else:
-            goal = self.memory.goal(pose_local)
-        obstacles = self.memory.obstacles(t, pose_local, self.step_dwa.cfg.obstacle_pad)
         self.step_dwa.last_steer = self.last_steer
-        plan, dinfo = self.step_dwa(v_est, goal, obstacles, t)
+        held = self.step_dwa.held(t)  # a plan is held over dwa.interval: the goal and obstacles only when it plans
+        if held is not None:
+            plan, dinfo = held
+        else:
+            if self.mode == "dwa":
+                path = self.gps.path
+                goal_w = path.point_at(min(s + self.goal_distance, path.length))
+                goal = self._bounded_goal(to_frame(pose, np.asarray(goal_w, dtype=float)[None])[0], pose_local)
+            else:
+                goal = self.memory.goal(pose_local)
+            obstacles = self.memory.obstacles(t, pose_local, self.step_dwa.cfg.obstacle_pad)
+            plan, dinfo = self.step_dwa(v_est, goal, obstacles, t)
         info.update(dinfo)
         if plan.v < 0.05:
             self.slow_since = t if self.slow_since is None else self.slow_since

@@ -106,9 +106,13 @@ class VisualNavigator:
                 events = (f"braking: {self.stopping}",)
             return self._brake(v_est, info, events)
 
-        goal = self.memory.goal(pose)
-        obstacles = self.memory.obstacles(obs.t, pose, self.step_dwa.cfg.obstacle_pad)
-        plan, dinfo = self.step_dwa(v_est, goal, obstacles, obs.t)
+        held = self.step_dwa.held(obs.t)  # a plan is held over dwa.interval: the goal and obstacles only when it plans
+        if held is not None:
+            plan, dinfo = held
+        else:
+            goal = self.memory.goal(pose)
+            obstacles = self.memory.obstacles(obs.t, pose, self.step_dwa.cfg.obstacle_pad)
+            plan, dinfo = self.step_dwa(v_est, goal, obstacles, obs.t)
         info.update(dinfo)
         res = self.memory.last.result
         info.update(perc_ok=1.0, perc_offset=float(res.lateral_offset), perc_heading=float(res.heading_error))

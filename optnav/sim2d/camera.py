@@ -283,6 +283,12 @@ class SyntheticCamera:
 
 def make_camera(camera: CameraConfig, vehicle: VehicleParams, field: Any, seed: int, growth_days: float) -> SyntheticCamera:
     """The episode runner's camera: ``camera`` geometry, rate and latency, the crop's growth stage
-    ``growth_days`` (a scenario's ``field.growth_days``) and the robot's footprint (``vehicle``) for its shadow."""
+    ``growth_days`` (a scenario's ``field.growth_days``) and the robot's footprint (``vehicle``) for its shadow.
+
+    OpenCV runs on one thread from here on (process-wide, as the U-Net's segmenter sets it): an
+    episode's frames and masks are a few hundred pixels a side, where its thread pool costs more
+    CPU than it saves (measured on the 2-core machine: ≈ 10 % of a paper-hybrid tick), and a sweep
+    runs one process per core. The pixels are the same either way."""
+    cv2.setNumThreads(1)
     return SyntheticCamera(field, camera, seed=seed, conditions=Conditions(growth_days=growth_days),
                            robot_length=vehicle.length, robot_width=vehicle.width, robot_rear=vehicle.rear_overhang)

@@ -28,6 +28,29 @@ class Boundaries:
         return np.polyval(self.left, rows), np.polyval(self.right, rows)
 
 
+def polyfit2(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``np.polyfit(x, y, 2)`` without its argument checks (three a frame on the 5 Hz path): the
+    same column-scaled Vandermonde matrix and the same ``np.linalg.lstsq`` call, so the same
+    coefficients bit for bit (``tests/test_perception_fast.py``); highest power first."""
+    x = np.asarray(x, dtype=float)
+    lhs = np.empty((x.shape[0], 3))
+    lhs[:, 0] = x * x  # np.vander's multiply.accumulate
+    lhs[:, 1] = x
+    lhs[:, 2] = 1.0
+    scale = np.sqrt((lhs * lhs).sum(axis=0))
+    lhs /= scale
+    c = np.linalg.lstsq(lhs, np.asarray(y, dtype=float) + 0.0, x.shape[0] * np.finfo(float).eps)[0]
+    return c / scale
+
+
+def _median32(a: np.ndarray) -> float:
+    """``np.median`` of a 1-D array without NaN: the mean of the middle pair (or the middle value)
+    of the sorted values, as np.median computes it."""
+    s = np.sort(a)
+    n = s.shape[0]
+    return s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2.0
+
+
 def _fail(reason: str, nl: int = 0, nr: int = 0) -> Boundaries:
     nan = np.full(3, np.nan)
     return Boundaries(False, reason, nan, nan, (np.nan, np.nan), nl, nr)
@@ -61,10 +84,9 @@ def fit_boundaries(mask: np.ndarray, canny_low: int = 50, canny_high: int = 150,
         raise ValueError(f"mask of shape {m.shape}: expected a 2-D (H, W) array")
     m = m > 0 if m.dtype != bool else m
     H, W = m.shape
-    frac = m.mean()
-    if frac == 0:
+    if not m.any():
         return _fail("no path: the mask is empty")
-    if frac == 1:
+    if m.all():
         return _fail("no path: the mask is all path (no boundaries)")
     comp = path_component(m).astype(np.uint8) * 255
     edges = cv2.Canny(comp, canny_low, canny_high)
@@ -79,8 +101,8 @@ def fit_boundaries(mask: np.ndarray, canny_low: int = 50, canny_high: int = 150,
         return _fail(f"no path: too few edge pixels (left {rl.size}, right {rr.size}; need {min_edge_pixels})", rl.size, rr.size)
     # OpenCV's Canny marks the pixel left of a horizontal step (outside on the left boundary,
     # inside on the right one): the step itself is half a pixel to the right on both sides
-    pl = np.polyfit(rl.astype(float), cl + 0.5, 2)
-    pr = np.polyfit(rr.astype(float), cr + 0.5, 2)
+    pl = polyfit2(rl.astype(float), cl + 0.5)
+    pr = polyfit2(rr.astype(float), cr + 0.5)
     r0, r1 = max(rl.min(), rr.min()), min(rl.max(), rr.max())
     if r1 - r0 < min_overlap * H:
         return _fail(f"no path: left and right boundaries overlap over only {max(r1 - r0, 0)} of {H} rows", rl.size, rr.size)
@@ -88,7 +110,8 @@ def fit_boundaries(mask: np.ndarray, canny_low: int = 50, canny_high: int = 150,
     width = np.polyval(pr, rows) - np.polyval(pl, rows)
     if np.any(width <= 0):
         return _fail("no path: boundaries cross", rl.size, rr.size)
-    if width.min() < min_width_ratio * np.median(width):
-        return _fail(f"no path: boundaries converge (narrowest {width.min():.1f} px vs median {np.median(width):.1f} px)",
+    narrowest = width.min()
+    if min_width_ratio > 0.0 and narrowest < min_width_ratio * _median32(width):
+        return _fail(f"no path: boundaries converge (narrowest {narrowest:.1f} px vs median {_median32(width):.1f} px)",
                      rl.size, rr.size)
     return Boundaries(True, "", pl, pr, (float(r0), float(r1)), int(rl.size), int(rr.size))

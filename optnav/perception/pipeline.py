@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from optnav.perception.birdseye import BirdsEyeView
-from optnav.perception.boundaries import Boundaries, fit_boundaries
+from optnav.perception.boundaries import Boundaries, fit_boundaries, polyfit2
 from optnav.models.camera import CameraModel
 from optnav.models.camera import CameraConfig
 from optnav.perception.config import PerceptionConfig
@@ -77,8 +77,8 @@ class MaskToPath:
         t0 = time.perf_counter()
         rows = np.linspace(b.row_range[0], b.row_range[1], N_CENTRE)
         cl, cr = b.cols(rows)
-        left = self.bev.to_ground(np.stack([cl, rows], axis=-1))
-        right = self.bev.to_ground(np.stack([cr, rows], axis=-1))
+        both = self.bev.to_ground(np.stack([np.concatenate([cl, cr]), np.concatenate([rows, rows])], axis=-1))  # one pass, point by point
+        left, right = both[:N_CENTRE], both[N_CENTRE:]
         if lateral_noise is not None:  # oracle: (σ per point, per-side offsets (2,), unit normals (2, K))
             sigma, side, pts = lateral_noise
             left[:, 1] += side[0] + sigma * pts[0]
@@ -91,7 +91,7 @@ class MaskToPath:
                 cfg.max_obstacles, timings, m,
             )
         centre = 0.5 * (left + right)
-        c = np.polyfit(centre[:, 0], centre[:, 1], 2)
+        c = polyfit2(centre[:, 0], centre[:, 1])  # np.polyfit(…, 2), bit for bit
         offset = float(np.polyval(c, 0.0))
         heading = float(math.atan(np.polyval(np.polyder(c), 0.0)))
         goal = np.array([cfg.goal_distance, float(np.polyval(c, cfg.goal_distance))])

@@ -339,8 +339,9 @@ class HybridNavigator:
         if self.mode not in ("dwa", "vision") and self._turn_ahead(s, self.cfg.turn_lookahead):
             return False, "turn ahead on the GPS path"
         res = self.memory.last.result
-        foot = path.point_at(s)
-        path_y = float(to_frame(pose, foot[None])[0, 1])
+        fx, fy = path.point_at(s).tolist()
+        yaw = float(pose[2])  # to_frame's y of the one point, on floats (the same operations)
+        path_y = -math.sin(yaw) * (fx - float(pose[0])) + math.cos(yaw) * (fy - float(pose[1]))
         gap = abs(float(res.lateral_offset) - path_y)
         dh = abs(wrap_angle(float(path.heading_at(s)) - float(pose[2]) - float(res.heading_error)))
         info.update(vision_gap_m=gap, vision_gap_deg=math.degrees(dh))

@@ -11,7 +11,10 @@ error-model camera; ``paper-hybrid-unet``: paper-hybrid with ``perception.mode =
   entry: ``numpy`` = the old code, every reference path (``ekf.backend = "numpy"``: the NumPy
   EKF and path projection; ``physics.backend = "python"``: the world's Python force code and
   ground sampling; the camera's colour render even for a mask perception), ``numba`` = the
-  compiled kernels of both and the mask-only camera; interleaved in one process under
+  compiled kernels of both (with pure pursuit's goal compiled and the logged estimate's frame
+  conversion deferred to the episode's end) and the mask-only camera; changes that need no
+  backend switch (the DWA step's goal and obstacles built only on a planning tick, ``polyfit2``,
+  one OpenCV thread) run in both, so the ratio understates them; interleaved in one process under
   one load so their ratio is the speed-up. Each backend runs the trial twice: plain, for the
   real-time factor (simulated s / loop s, in CPU time — ``process_time``, one process — and
   in wall time), and instrumented, for the per-tick split (world, sensors, camera, estimator +
@@ -243,8 +246,10 @@ def table(result: dict[str, Any]) -> str:
         lines.append("")
     lines += [f"load average (1 min) {result['load_avg_start']:.1f} → {result['load_avg_end']:.1f} on {result['cpu_count']} cores; "
               f"imports {result['imports']['import_s']:.2f} s (heavy modules loaded: {', '.join(result['imports']['heavy']) or 'none'})", "",
-              "numpy = the old code (ekf.backend = numpy, physics.backend = python, the camera's colour render for every perception), "
-              "numba = the compiled kernels and the mask-only camera of a mask perception; "
+              "numpy = the old code (ekf.backend = numpy, physics.backend = python, the camera's colour render for every perception; "
+              "changes that need no backend switch run in both: the DWA's goal and obstacles only on a planning tick, "
+              "polyfit2, one OpenCV thread), numba = the compiled kernels (the EKF, the path projection, pure pursuit's goal, "
+              "the logged estimate converted once at the end) and the mask-only camera of a mask perception; "
               "RTF = simulated s / loop s of a plain run; the split is µs a tick of an instrumented run (wall × its CPU / wall ratio)", "",
               "| scenario | backend | sim s | ticks | CPU s | RTF CPU | RTF wall | µs/tick CPU | estimator µs median (wall) | "
               "world | sensors | camera | estimator | perception | controller rest | logging | runner rest |",

@@ -7,8 +7,8 @@ Frames: world = local ENU at the field origin; body = x forward, y left; yaw CCW
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from dataclasses import dataclass, field, fields
+from typing import Any, Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -192,3 +192,20 @@ class Camera(Protocol):
     rate_hz: float  # [Hz]
 
     def frame(self, truth: TrueState) -> CameraFrame: ...
+
+
+def builder(cls: type) -> Callable[..., Any]:
+    """A positional constructor of the frozen dataclass ``cls`` for the per-tick paths: every field
+    given, in declaration order; the same instance (fields, equality, hash, frozen against later
+    assignment) without the generated ``__init__``'s ``object.__setattr__`` per field (a
+    ``TrueState`` a tick: 14 of them, a few µs). No validation: for the simulator's own messages."""
+    names = tuple(f.name for f in fields(cls))
+    new = object.__new__
+
+    def build(*values: Any) -> Any:
+        o = new(cls)
+        o.__dict__.update(zip(names, values))
+        return o
+
+    build.__name__ = f"build_{cls.__name__}"
+    return build

@@ -136,3 +136,15 @@ def test_dwa_step_holds_its_plan_over_the_interval():
     step.release()
     assert step.held(dt) is None
     assert math.isfinite(plan.steer)
+
+
+def test_operator_rollout_kernel_is_the_reference_bit_for_bit():
+    from optnav.models.bicycle import rollout
+    from optnav.models.bicycle_kernels import rollout_end
+
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        s0 = rng.normal(0.0, [10.0, 10.0, 2.0])
+        u = np.column_stack([rng.uniform(-0.2, 1.2, 7), rng.normal(0.0, 0.3, 7)])[: rng.integers(1, 8)]
+        assert rollout_end(*(float(v) for v in s0), u, 0.05, 0.9) == tuple(rollout(s0, u, 0.05, 0.9)[-1].tolist())
+    assert rollout_end(0.0, 0.0, 0.0, np.array([[1.0, 0.2]]), 1.0, 0.9)[2] > 0.2  # it turns left for δ > 0

@@ -54,7 +54,7 @@ import numpy as np
 import pandas as pd
 
 from optnav.config import ConfigError
-from optnav.messages import Action, Camera, CameraFrame, Controller, EpisodeContext, GPSFix, Observation, TrueState
+from optnav.messages import Action, Camera, CameraFrame, Controller, EpisodeContext, GPSFix, Observation, TrueState, builder
 from optnav.metrics import crop_damage, reference_offset, reference_point_metrics, reference_track, wait_metrics
 from optnav.experiments.boundary import ControllerBoundary, build_controller
 from optnav.experiments.termination import (
@@ -194,6 +194,7 @@ def episode_camera(scenario: Scenario, fld, seed: int) -> SyntheticCamera:
 
 
 _LOG_SET = frozenset(LOG_COLUMNS)
+_OBSERVATION = builder(Observation)  # Observation(t, truth, gps, imu1, imu2, encoders, camera), every field
 
 
 def _typed(col: pd.Series) -> pd.Series:
@@ -302,7 +303,7 @@ class _Simulation:
         frame = None
         while self.in_flight and self.in_flight[0][0] + self.cam_latency <= t + 1e-9:
             frame = self.in_flight.popleft()[1]
-        return Observation(t, self.truth, r.get("gps"), r.get("imu1"), r.get("imu2"), r.get("encoders"), frame)
+        return _OBSERVATION(t, self.truth, r.get("gps"), r.get("imu1"), r.get("imu2"), r.get("encoders"), frame)
 
     def advance(self, motor: float, steer: float, dt: float) -> None:
         self.truth = self.world.step(motor, steer, dt)

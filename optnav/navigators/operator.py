@@ -58,7 +58,7 @@ from pydantic import Field
 
 from optnav.config import Section
 from optnav.messages import Action, EpisodeContext, Observation
-from optnav.models.bicycle import rollout
+from optnav.models.bicycle_kernels import rollout_end
 from optnav.navigators.reference import ReferenceDriver
 from optnav.planners.pure_pursuit import pure_pursuit_steer
 
@@ -207,7 +207,9 @@ class RemoteOperator(ReferenceDriver):
         if self._tick % self._every == 0:  # a correction, on the view reaction_delay old
             x, y, yaw = self._seen[0]
             if self._given and len(self._seen) == self._seen.maxlen:  # carried forward over the delay
-                x, y, yaw = rollout(np.array([x, y, yaw]), np.array(self._given), self.dt, self.vehicle.wheelbase)[-1]
+                # rollout(...)[-1] compiled (optnav.models.bicycle_kernels: the same numbers)
+                x, y, yaw = rollout_end(float(x), float(y), float(yaw), np.array(self._given, dtype=float), self.dt,
+                                        self.vehicle.wheelbase)
             self._view_idx = self.line.advance(x, y, self._view_idx)
             out = self.pp.command((x, y, yaw), self._goal(self._view_idx, tr.vx), self._every * self.dt)
             self._held = (out.steer, out.alpha)

@@ -53,12 +53,14 @@ from typing import Any
 import numpy as np
 
 from optnav.geometry import TWO_PI, wrap_angle
-from optnav.messages import FIX_FLOAT, FIX_RTK, EncoderReading, GPSFix, IMUReading, TrueState
+from optnav.messages import FIX_FLOAT, FIX_RTK, EncoderReading, GPSFix, IMUReading, TrueState, builder
 from optnav.models.vehicle import VehicleParams
 from optnav.sim2d.config import IMUConfig, SensorsConfig
 from optnav.sim2d.terrain import GRAVITY
 
 _EPS_T = 1e-9  # [s] tolerance in the sample schedule
+# the readings' positional builders (every field, in order: no per-field object.__setattr__ a tick)
+_IMU_READING, _ENCODER_READING, _GPS_FIX = builder(IMUReading), builder(EncoderReading), builder(GPSFix)
 
 class _Schedule:
     """Sample times k / rate; due once per call when the next sample time has passed."""
@@ -132,14 +134,14 @@ class _IMU:
             ax -= GRAVITY * math.sin(s.pitch)
             ay += GRAVITY * math.sin(s.roll)
         a0, a1 = self._att_draws.next()[:2] if self._att_draws is not None else (0.0, 0.0)
-        return IMUReading(
-            t=s.t,
-            gyro_z=s.yaw_rate + self.gyro_bias + self._gs * n0,
-            accel_x=ax + self.accel_bias[0] + self._as * n1,
-            accel_y=ay + self.accel_bias[1] + self._as * n2,
-            heading=wrap_angle(s.yaw + self.heading_offset + self._hs * n3 + (self.deviation(s.yaw) if self._deviates else 0.0)),
-            roll=s.roll + self._att_sigma * a0,
-            pitch=s.pitch + self._att_sigma * a1,
+        return _IMU_READING(  # IMUReading(t, gyro_z, accel_x, accel_y, heading, roll, pitch)
+            s.t,
+            s.yaw_rate + self.gyro_bias + self._gs * n0,
+            ax + self.accel_bias[0] + self._as * n1,
+            ay + self.accel_bias[1] + self._as * n2,
+            wrap_angle(s.yaw + self.heading_offset + self._hs * n3 + (self.deviation(s.yaw) if self._deviates else 0.0)),
+            s.roll + self._att_sigma * a0,
+            s.pitch + self._att_sigma * a1,
         )
 
     def deviation(self, yaw: float) -> float:
@@ -218,11 +220,7 @@ class SensorSuite:
             out["imu2"] = self.imu2.read(truth)
         if self._enc_sched.due(t):
             k = self._ticks_per_rad
-            out["encoders"] = EncoderReading(
-                t=t,
-                ticks_left=math.floor(truth.wheel_angle_left * k),
-                ticks_right=math.floor(truth.wheel_angle_right * k),
-            )
+            out["encoders"] = _ENCODER_READING(t, math.floor(truth.wheel_angle_left * k), math.floor(truth.wheel_angle_right * k))
         return out
 
     def _gps(self, s: TrueState) -> GPSFix | None:
@@ -276,7 +274,7 @@ class SensorSuite:
             self.gps_nan_fixes += 1
             return GPSFix(t=t, lat=math.nan, lon=math.nan, quality=quality, sigma=sigma)
         lat, lon = self.geo.to_latlon(x, y)
-        return GPSFix(t=t, lat=float(lat), lon=float(lon), quality=quality, sigma=sigma)
+        return _GPS_FIX(t, float(lat), float(lon), quality, sigma)  # GPSFix(t, lat, lon, quality, sigma)
 
     def antenna_position(self, s: TrueState) -> tuple[float, float]:
         """World (x, y) of the GPS antenna [m] for true state ``s`` (lever arm when antenna_z > 0)."""

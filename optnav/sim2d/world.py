@@ -65,12 +65,13 @@ from typing import Any
 
 import pymunk
 
-from optnav.messages import TrueState
+from optnav.messages import TrueState, builder
 from optnav.models.vehicle import ackermann_wheel_angles
 from optnav.sim2d.terrain import GRAVITY, Terrain
 from optnav.sim2d.config import WorldConfig
 
 WHEEL, CHASSIS, PLANT = 1, 2, 3
+_TRUE_STATE = builder(TrueState)
 _SHAPE_STEER_STEP = math.radians(1.0)  # re-turn the front tyre footprints after this much steering
 
 
@@ -308,7 +309,7 @@ class World:
         a = self._a
         u = c * vx_w + s * vy_w
         v = -s * vx_w + c * vy_w
-        return TrueState(
+        return _TRUE_STATE(  # TrueState(...), every field in order (optnav.messages.builder)
             self.t, px - a * c, py - a * s, yaw, u, v - a * r, r, self.steer, ax, ay,
             self.wheel_angle_left, self.wheel_angle_right, self._roll, self._pitch,
         )

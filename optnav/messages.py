@@ -134,7 +134,7 @@ class EpisodeContext:
     waypoints: Any = None  # recorded waypoint table (lat, lon, ...) for GPS navigators
     # runners that call them give a list: ``hook(log)`` fills log columns a controller deferred to the
     # episode's end (one vectorised pass instead of a per-tick computation); None: compute per tick
-    log_hooks: list | None = None
+    log_hooks: list[Callable[[Any], None]] | None = None
 
 
 @runtime_checkable
@@ -203,7 +203,7 @@ def builder(cls: type) -> Callable[..., Any]:
     new = object.__new__
 
     def build(*values: Any) -> Any:
-        o = new(cls)
+        o: Any = new(cls)
         o.__dict__.update(zip(names, values))
         return o
 

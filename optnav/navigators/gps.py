@@ -25,7 +25,7 @@ the ground truth (``est_err_m``) — the truth is used for that log only, never 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import Field
 
@@ -102,7 +102,7 @@ class GPSNavigator:
         self.localizer = self.tracking.localizer
         self.path_field = self.tracking.path_field
         self.pp = PurePursuit(self.pp_cfg, self.vehicle)
-        self._pursue = None  # the compiled goal + steering (optnav.planners.pursuit_kernels) with the compiled EKF
+        self._pursue: tuple[Any, Any, Any, list[float]] | None = None  # the compiled goal + steering (optnav.planners.pursuit_kernels) with the compiled EKF
         if self.tracking._fast:
             from optnav.planners import pursuit_kernels
 
@@ -161,6 +161,7 @@ class GPSNavigator:
     def _pursue_fast(self, pose, s: float, v_est: float) -> PurePursuitOutput:
         """:meth:`PurePursuit.goal_on_path` + :meth:`~PurePursuit.command`: the goal in one compiled call
         (:func:`optnav.planners.pursuit_kernels.pursue_goal`), the law on floats; the same state (the last steer) kept."""
+        assert self._pursue is not None
         goal, law, params, plist = self._pursue
         pp = self.pp
         gx, gy, alpha = goal(self.tracking.columns, params, float(s), max(v_est, 0.0), float(pose[0]), float(pose[1]), float(pose[2]))

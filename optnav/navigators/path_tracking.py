@@ -139,7 +139,7 @@ class GPSPathTracking:
         self._quality: int | None = None  # the last fix's GGA quality
         self._pending: list[str] = []  # events not yet handed out (no estimate yet)
         self._fast = scenario.ekf.backend == "numba"  # the compiled projection with the compiled EKF
-        self._track = None
+        self._track: tuple[Any, np.ndarray, float, float] | None = None  # (kernel, path columns, window behind, ahead)
         # the logged estimate in the field frame (two PROJ calls a tick) deferred to the episode's end,
         # where a runner takes the hook: (t, EKF x, y, yaw, true x, y, yaw) per estimate, converted at once
         self._deferred: list[tuple[float, ...]] | None = None

@@ -277,11 +277,14 @@ class GPSPathTracking:
     @property
     def columns(self) -> np.ndarray:
         """The path's (5, N) arrays of the compiled kernels (:func:`optnav.planners.path_kernels.columns`), once placed."""
-        if self._track is None:
+        tr = self._track
+        if tr is None:
             from optnav.planners.path_kernels import columns, track
 
-            self._track = (track, columns(self.path), *self.path.window)
-        return self._track[1]
+            behind, ahead = self.path.window
+            tr = (track, columns(self.path), behind, ahead)
+            self._track = tr
+        return tr[1]
 
     def _project_fast(self, x: float, y: float) -> Projection:
         """:meth:`GlobalPath.project` with the hint, compiled (:func:`optnav.planners.path_kernels.track`)."""

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from optnav.messages import EncoderReading
+from optnav.messages import EncoderReading, builder
 
 
 @dataclass(frozen=True)
@@ -26,6 +26,9 @@ class OdometryReading:
     speed: float  # rear-axle forward speed [m/s]
     yaw_rate: float  # [rad/s]
     distance: float  # distance travelled over the interval [m]
+
+
+_ODOMETRY_READING = builder(OdometryReading)
 
 
 class WheelOdometry:
@@ -58,7 +61,8 @@ class WheelOdometry:
         dl = (enc.ticks_left - prev.ticks_left) * k
         dr = (enc.ticks_right - prev.ticks_right) * k
         dist = 0.5 * (dl + dr)
-        return OdometryReading(t=enc.t, dt=dt, speed=dist / dt, yaw_rate=(dr - dl) / (self.track_width * dt), distance=dist)
+        # OdometryReading(t, dt, speed, yaw_rate, distance), every field in order (optnav.messages.builder)
+        return _ODOMETRY_READING(enc.t, dt, dist / dt, (dr - dl) / (self.track_width * dt), dist)
 
     def kinematic_yaw_rate(self, speed: float, steer: float) -> float:
         """ω = v tan δ / L [rad/s] (needs ``wheelbase``)."""

@@ -9,8 +9,8 @@ import sys
 HEAVY = ("torch", "jax", "casadi", "matplotlib")
 
 
-def _loaded(code: str) -> list[str]:
-    probe = f"{code}\nimport sys\nprint('loaded:' + ','.join(m for m in {HEAVY!r} if m in sys.modules))"
+def _loaded(code: str, heavy: tuple[str, ...] = HEAVY) -> list[str]:
+    probe = f"{code}\nimport sys\nprint('loaded:' + ','.join(m for m in {heavy!r} if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     line = [s for s in out.stdout.splitlines() if s.startswith("loaded:")][-1]
     return [m for m in line[len("loaded:"):].split(",") if m]
@@ -18,6 +18,13 @@ def _loaded(code: str) -> list[str]:
 
 def test_scenario_and_gps_modules_import_no_heavy_library():
     assert _loaded("import optnav.scenario, optnav.experiments.gps_trials, optnav.navigators.gps") == []
+
+
+def test_navigator_modules_load_numba_only_when_a_kernel_runs():
+    # the operator's compiled rollout, the pursuit and world kernels are imported when an episode starts
+    code = "import optnav.scenario, optnav.experiments.gps_trials, optnav.navigators.gps, optnav.navigators.operator"
+    assert _loaded(code, ("numba",)) == []
+    assert _loaded("import optnav.models.bicycle_kernels", ("numba",)) == ["numba"]
 
 
 def test_version_imports_no_heavy_library():

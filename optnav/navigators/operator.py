@@ -58,7 +58,6 @@ from pydantic import Field
 
 from optnav.config import Section
 from optnav.messages import Action, EpisodeContext, Observation
-from optnav.models.bicycle_kernels import rollout_end
 from optnav.navigators.reference import ReferenceDriver
 from optnav.planners.pure_pursuit import pure_pursuit_steer
 
@@ -131,6 +130,9 @@ class RemoteOperator(ReferenceDriver):
         return max(self.cfg.lookahead, self.op.preview_time * self.op.walking_speed)
 
     def reset(self, ctx: EpisodeContext) -> None:
+        from optnav.models.bicycle_kernels import rollout_end  # numba, loaded when an operator drives (not on import)
+
+        self._rollout_end = rollout_end
         super().reset(ctx)
         op = self.op
         rng = np.random.default_rng(np.random.SeedSequence([int(ctx.seed), 0x0BE2]))
@@ -208,7 +210,7 @@ class RemoteOperator(ReferenceDriver):
             x, y, yaw = self._seen[0]
             if self._given and len(self._seen) == self._seen.maxlen:  # carried forward over the delay
                 # rollout(...)[-1] compiled (optnav.models.bicycle_kernels: the same numbers)
-                x, y, yaw = rollout_end(float(x), float(y), float(yaw), np.array(self._given, dtype=float), self.dt,
+                x, y, yaw = self._rollout_end(float(x), float(y), float(yaw), np.array(self._given, dtype=float), self.dt,
                                         self.vehicle.wheelbase)
             self._view_idx = self.line.advance(x, y, self._view_idx)
             out = self.pp.command((x, y, yaw), self._goal(self._view_idx, tr.vx), self._every * self.dt)

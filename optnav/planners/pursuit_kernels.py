@@ -1,12 +1,15 @@
-"""Compiled (numba) pure-pursuit tick on a path: the GPS navigator's goal and steering in one call.
+"""Pure pursuit's tick on a path for the GPS navigator: the goal compiled (numba), the law on floats.
 
-:func:`pursue` is :meth:`optnav.planners.pure_pursuit.PurePursuit.goal_on_path` followed by
-:meth:`~optnav.planners.pure_pursuit.PurePursuit.command` with ``dt`` (look-ahead l_d(v), the
-goal l_d of arc length beyond the foot point — straight on past the path's end —, α, δ =
-atan2(2 L sin α, l_d) clipped to ±δ_max and rate-limited from the last command, v = clip(k/|δ|,
-v_min, v_max)), written once more as one function over the path's arrays
-(:func:`optnav.planners.path_kernels.columns`) with the reference's operations in its order. The
-Python methods stay the reference the tests compare against.
+:func:`pursue_goal` is :meth:`optnav.planners.pure_pursuit.PurePursuit.goal_on_path` (look-ahead
+l_d(v); the path's point l_d of arc length beyond the foot point, straight on past the path's end)
+and the first half of :meth:`~optnav.planners.pure_pursuit.PurePursuit.command` (that goal in the
+robot frame, α = atan2(y_g, x_g)) as one function over the path's arrays
+(:func:`optnav.planners.path_kernels.columns`), the reference's operations in its order.
+:func:`steer_and_speed` is the rest of ``command`` (δ = atan2(2 L sin α, l) clipped to ±δ_max and
+rate-limited from the last command, v = clip(k/|δ|, v_min, v_max)) on plain floats: it needs the
+goal's distance ``math.hypot``, and CPython's differs from the C library's that numba calls in the
+last bit now and then, which a closed loop carries on. Together: the reference's numbers bit for
+bit (``tests/test_tick_fast_paths.py``); the Python methods stay the reference.
 """
 
 from __future__ import annotations
@@ -16,12 +19,12 @@ import math
 import numpy as np
 from numba import njit
 
-# the (9,) parameter vector of pursue
+# the (9,) parameter vector of pursue_goal and steer_and_speed
 P_LOOKAHEAD, P_GAIN, P_LD_MAX, P_SPEED_GAIN, P_V_MIN, P_V_MAX, P_WHEELBASE, P_MAX_STEER, P_MAX_RATE = range(9)
 
 
 def parameters(cfg, vehicle) -> np.ndarray:
-    """The (9,) vector :func:`pursue` reads, from a :class:`~optnav.planners.pure_pursuit.PurePursuitConfig` and the vehicle."""
+    """The (9,) vector :func:`pursue_goal` and :func:`steer_and_speed` read, from a :class:`~optnav.planners.pure_pursuit.PurePursuitConfig` and the vehicle."""
     return np.array([cfg.lookahead, cfg.lookahead_gain, max(cfg.lookahead_max, cfg.lookahead), cfg.speed_gain, cfg.v_min,
                      min(cfg.v_max, vehicle.max_speed), vehicle.wheelbase, vehicle.max_steer, vehicle.max_steer_rate], dtype=float)
 

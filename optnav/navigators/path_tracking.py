@@ -190,13 +190,9 @@ class GPSPathTracking:
             path_heading_err = self.path.heading_error(float(pose[2]), proj.s)
         self.hint = proj.index
         tr = obs.truth
-        if self._deferred is not None:  # filled in by finish_log
-            self._deferred.append((obs.t, float(pose[0]), float(pose[1]), float(pose[2]), tr.x, tr.y, tr.yaw))
-            ex = ey = eyaw = err = yaw_err = math.nan
-        else:
-            est = loc.navsat.pose_to(self.geo, pose)
-            ex, ey, eyaw = float(est[0]), float(est[1]), float(est[2])
-            err, yaw_err = math.hypot(ex - tr.x, ey - tr.y), abs(wrap_angle(eyaw - tr.yaw))
+        est = loc.navsat.pose_to(self.geo, pose)  # per tick: no runner hook to defer it to
+        ex, ey, eyaw = float(est[0]), float(est[1]), float(est[2])
+        err, yaw_err = math.hypot(ex - tr.x, ey - tr.y), abs(wrap_angle(eyaw - tr.yaw))
         info = {
             "est_x": ex,
             "est_y": ey,

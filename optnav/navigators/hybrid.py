@@ -339,8 +339,9 @@ class HybridNavigator:
         if self.mode not in ("dwa", "vision") and self._turn_ahead(s, self.cfg.turn_lookahead):
             return False, "turn ahead on the GPS path"
         res = self.memory.last.result
-        foot = path.point_at(s)
-        path_y = float(to_frame(pose, foot[None])[0, 1])
+        fx, fy = path.point_at(s).tolist()
+        yaw = float(pose[2])  # to_frame's y of the one point, on floats (the same operations)
+        path_y = -math.sin(yaw) * (fx - float(pose[0])) + math.cos(yaw) * (fy - float(pose[1]))
         gap = abs(float(res.lateral_offset) - path_y)
         dh = abs(wrap_angle(float(path.heading_at(s)) - float(pose[2]) - float(res.heading_error)))
         info.update(vision_gap_m=gap, vision_gap_deg=math.degrees(dh))
@@ -566,15 +567,19 @@ class HybridNavigator:
     def _dwa_command(self, t: float, s: float, pose: np.ndarray, pose_local: np.ndarray, v_est: float, info: dict) -> tuple[float, float]:
         """(target speed, steer) from the DWA: toward the GPS goal bounded to the seen row (``dwa``) or the seen
         goal (``vision``), between the boundaries seen; a DWA that stands still ``blocked_timeout`` hands over."""
-        if self.mode == "dwa":
-            path = self.gps.path
-            goal_w = path.point_at(min(s + self.goal_distance, path.length))
-            goal = self._bounded_goal(to_frame(pose, np.asarray(goal_w, dtype=float)[None])[0], pose_local)
-        else:
-            goal = self.memory.goal(pose_local)
-        obstacles = self.memory.obstacles(t, pose_local, self.step_dwa.cfg.obstacle_pad)
         self.step_dwa.last_steer = self.last_steer
-        plan, dinfo = self.step_dwa(v_est, goal, obstacles, t)
+        held = self.step_dwa.held(t)  # a plan is held over dwa.interval: the goal and obstacles only when it plans
+        if held is not None:
+            plan, dinfo = held
+        else:
+            if self.mode == "dwa":
+                path = self.gps.path
+                goal_w = path.point_at(min(s + self.goal_distance, path.length))
+                goal = self._bounded_goal(to_frame(pose, np.asarray(goal_w, dtype=float)[None])[0], pose_local)
+            else:
+                goal = self.memory.goal(pose_local)
+            obstacles = self.memory.obstacles(t, pose_local, self.step_dwa.cfg.obstacle_pad)
+            plan, dinfo = self.step_dwa(v_est, goal, obstacles, t)
         info.update(dinfo)
         if plan.v < 0.05:
             self.slow_since = t if self.slow_since is None else self.slow_since

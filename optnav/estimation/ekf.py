@@ -30,6 +30,7 @@ from typing import Sequence
 import numpy as np
 
 from optnav.estimation.config import ProcessNoiseConfig
+from optnav.estimation.motion import advance
 from optnav.geometry import wrap_angle
 
 X, Y, YAW, V, W, A = range(6)
@@ -68,18 +69,9 @@ class EKF:
         if dt <= 0.0:
             return
         x = self.x
-        c, s = math.cos(x[YAW]), math.sin(x[YAW])
         F = self._eye.copy()
-        F[X, YAW] = -x[V] * s * dt
-        F[X, V] = c * dt
-        F[Y, YAW] = x[V] * c * dt
-        F[Y, V] = s * dt
-        F[YAW, W] = dt
-        F[V, A] = dt
-        x[X] += x[V] * c * dt
-        x[Y] += x[V] * s * dt
-        x[YAW] = wrap_angle(x[YAW] + x[W] * dt)
-        x[V] += x[A] * dt
+        advance(x, F, dt)  # the motion model and its Jacobian (optnav.estimation.motion)
+        x[YAW] = wrap_angle(x[YAW])
         P = F @ self.P @ F.T
         P[self._diag] += self.q2 * dt  # + diag(q² dt), in place
         self.P = P

@@ -27,6 +27,8 @@ import math
 import numpy as np
 from numba import njit
 
+from optnav.estimation import motion
+
 X, Y, YAW, V, W, A = 0, 1, 2, 3, 4, 5
 N = 6
 _TWO_PI = 2.0 * math.pi
@@ -62,21 +64,15 @@ def _congruence(M: np.ndarray, P: np.ndarray) -> None:
             P[i, j] = acc
 
 
+_advance = njit(cache=True, inline="always")(motion.advance)  # the reference's motion model, compiled
+
+
 @njit(cache=True)
 def _predict(x: np.ndarray, P: np.ndarray, q2: np.ndarray, dt: float) -> None:
-    c, s = math.cos(x[YAW]), math.sin(x[YAW])
     n = x.shape[0]
     F = np.eye(n)
-    F[X, YAW] = -x[V] * s * dt
-    F[X, V] = c * dt
-    F[Y, YAW] = x[V] * c * dt
-    F[Y, V] = s * dt
-    F[YAW, W] = dt
-    F[V, A] = dt
-    x[X] += x[V] * c * dt
-    x[Y] += x[V] * s * dt
-    x[YAW] = _wrap(x[YAW] + x[W] * dt)
-    x[V] += x[A] * dt
+    _advance(x, F, dt)
+    x[YAW] = _wrap(x[YAW])
     _congruence(F, P)
     for i in range(n):
         P[i, i] += q2[i] * dt

@@ -206,7 +206,7 @@ def _too_deep(what: str, depth: int | None) -> str:
 
 
 def load_toml(path: str | Path, what: str = "scenario file") -> dict[str, Any]:
-    """Read a UTF-8 TOML file into a dict; a missing, unreadable, non-UTF-8, malformed or too
+    """Read a UTF-8 TOML file into a dict; a missing, unreadable, non-UTF-8, malformed, empty or too
     deeply nested file is a :class:`ConfigError` naming it (``what``: "scenario file", "sweep file")."""
     p = Path(path)
     if p.is_dir():
@@ -224,7 +224,10 @@ def load_toml(path: str | Path, what: str = "scenario file") -> dict[str, Any]:
         raise ConfigError(
             f"{what} '{p}' is not UTF-8 text (byte 0x{raw[exc.start]:02x} on line {line}); TOML files must be UTF-8"
         ) from None
-    return _parse_toml(text, f"{what} '{p}'")
+    data = _parse_toml(text, f"{what} '{p}'")
+    if not data:  # an empty (or comments-only) file: a truncated copy or the wrong file, never all defaults on purpose
+        raise ConfigError(f"{what} '{p}' is empty: no keys")
+    return data
 
 
 def parse_override(item: str) -> tuple[list[str], Any]:

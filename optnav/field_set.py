@@ -32,6 +32,8 @@ def load_field_set(path: str | Path | None = None) -> dict[str, Any]:
         raise ConfigError(f"field set '{p}': no such file (studies/calibrate_field.py writes it)") from None
     except (OSError, json.JSONDecodeError) as exc:
         raise ConfigError(f"field set '{p}': cannot be read: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"field set '{p}': not UTF-8 JSON (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})") from None
     if not isinstance(data, dict) or not isinstance(data.get("candidates"), list):
         raise ConfigError(f"field set '{p}': not a field set (no 'candidates' list)")
     return data

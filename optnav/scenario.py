@@ -80,8 +80,10 @@ def apply_ideal(data: dict[str, Any]) -> dict[str, Any]:
     top, so an explicit override wins: ``sim.ideal=true`` plus one source set is the ideal field
     with that one source (the error budget's "added alone")."""
     sim = _as_dict(data.get("sim")) or {}
-    if sim.get("ideal") is not True:
+    if not isinstance(sim, Mapping) or sim.get("ideal") is not True:
         return data
+    if any(not isinstance(_as_dict(data.get(k, {})), Mapping) for k in IDEAL):
+        return data  # a section given as a value: validation names it
     defaults = Scenario().model_dump()  # the sections IDEAL touches, complete (imu2 has its own defaults)
     out = {k: _as_dict(v) for k, v in data.items()}
     out["sensors"] = {k: _as_dict(v) for k, v in (out.get("sensors") or {}).items()}

@@ -35,10 +35,13 @@ class Case:
     timeout: float = 120.0  # subprocess limit for the campaign's "before" runs
     expect: str = "refuse"  # or "accept": the input is fine once read right (tested on its own)
     fault: str = ""  # a FAULTS injector applied before the command runs
+    signal: str = ""  # "TERM": the command is sent SIGTERM once its staged folder appears
+    expect_rc: int = 2  # the exit code of a clean refusal (143: SIGTERM)
+    may_leave: str = ""  # a folder (relative to the campaign's) the case may leave files in: a sweep's resume point
 
 
-def _c(id, cls, argv, needle, needs=(), timeout=120.0, expect="refuse", fault=""):
-    return Case(id, cls, tuple(argv), needle, tuple(needs), timeout, expect, fault)
+def _c(id, cls, argv, needle, needs=(), timeout=120.0, expect="refuse", fault="", signal="", expect_rc=2, may_leave=""):
+    return Case(id, cls, tuple(argv), needle, tuple(needs), timeout, expect, fault, signal, expect_rc, may_leave)
 
 
 RUN = ("run", "default", "--out", "{OUT}", "--no-progress")
@@ -169,6 +172,26 @@ CASES: list[Case] = [
     _c("lost-fix-zero-gps-timeout", "load", [*RUN, "--set", "navigation.lost_fix.gps_timeout=0"], "navigation.lost_fix.gps_timeout"),
     _c("perception-mode-unknown", "load", [*RUN, "--set", 'perception.mode="lidar"'], "perception.mode"),
     _c("reference-lookahead-gain-removed", "load", [*RUN, "--set", "reference.lookahead_gain=0.5"], "reference.lookahead_gain"),
+    # ---- issue 30, third pass: the rest of the audit's list ------------------------------------------
+    _c("bench-perception-no-torch", "load", ["bench", "perception", "--frames", "2"], "optnav[vision]", fault="no-torch", timeout=120),
+    _c("train-no-torch", "load", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{OUT}.pt", "--quiet",
+                                  "--epochs", "1"], "optnav[vision]", ("dataset",), fault="no-torch"),
+    _c("gpx-far-library", "library", ["--library", "gpx-far"], "km from the field"),
+    _c("gpx-not-xml-library", "library", ["--library", "gpx-not-xml"], "is not valid XML"),
+    _c("waypoints-csv-far-library", "library", ["--library", "csv-far"], "km"),
+    _c("sigterm-run-staged", "signal", [*RUN[:3], "{OUT}", "--no-progress", "--set", "field.row_length=30", "--set", "route.n_paths=4"],
+       "interrupted (SIGTERM)", signal="TERM", expect_rc=143, timeout=180),
+    _c("sigterm-run-force-staged", "signal", [*RUN[:3], "{a_run_copy}", "--force", "--no-progress", "--set", "field.row_length=30",
+                                              "--set", "route.n_paths=4"], "interrupted (SIGTERM)", signal="TERM", expect_rc=143, timeout=180),
+    # a real full disk (a tmpfs the campaign mounts in its own mount namespace; skipped where it cannot)
+    _c("tmpfs-run", "tmpfs", [*RUN[:3], "{full}/new_run", "--no-progress", "--set", "experiment.plots=false"], "No space left on device"),
+    _c("tmpfs-run-force", "tmpfs", [*RUN[:3], "{full}/a_run", "--force", "--no-progress", "--set", "field.row_length=30",
+                                    "--set", "route.n_paths=4", "--set", "experiment.plots=false"], "No space left on device"),
+    _c("tmpfs-train", "tmpfs", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{full}/earlier.pt", "--force",
+                                "--epochs", "1", "--depth", "2", "--width", "8", "--quiet"], "No space left on device", ("dataset",)),
+    _c("tmpfs-dataset", "tmpfs", ["perception", "dataset", "--out", "{full}/new_dataset", "--n", "40", "--quiet"], "No space left on device"),
+    _c("tmpfs-sweep-every-run-fails", "tmpfs", ["sweep", "{sweep_ok_toml}", "--out", "{full}/sweep", "--no-progress", "--workers", "1"],
+       "No space left on device", timeout=300, may_leave="full/sweep/"),
 ]
 
 
@@ -268,10 +291,63 @@ def _fault_no_onnx(patch) -> None:
     patch(sys.modules, "onnx", None)  # an install without it: find_spec says None
 
 
+def _fault_no_torch(patch) -> None:
+    import sys
+
+    for name in [m for m in sys.modules if m == "torch" or m.startswith("torch.")]:
+        patch(sys.modules, name, None)
+    patch(sys.modules, "torch", None)  # an install without the vision extra
+
+
 FAULTS = {"enospc-parquet": _fault_parquet, "enospc-torch-save": _fault_torch_save,
-          "enospc-third-image": _fault_third_image, "no-onnx": _fault_no_onnx}
+          "enospc-third-image": _fault_third_image, "no-onnx": _fault_no_onnx, "no-torch": _fault_no_torch}
 """Faults a case may inject before its command runs: ``name -> f(patch)``, ``patch(obj, attr, value)``
 as ``monkeypatch.setattr`` (a mapping: ``setitem``)."""
+
+
+def _field_frame():
+    from optnav.scenario import load_scenario
+    from optnav.sim2d.field import field_geometry
+
+    return field_geometry(load_scenario("paper-gps").field).geo
+
+
+def _lib_gpx_far(fx) -> None:
+    from optnav.planners.global_path import GlobalPath
+
+    GlobalPath.from_gpx(fx["far_gpx"], _field_frame())
+
+
+def _lib_gpx_not_xml(fx) -> None:
+    from optnav.planners.global_path import GlobalPath
+
+    GlobalPath.from_gpx(fx["garbage_file"], _field_frame())
+
+
+def _lib_csv_far(fx) -> None:
+    from optnav.planners.global_path import GlobalPath
+
+    GlobalPath.from_waypoints_csv(fx["far_csv"], _field_frame())
+
+
+LIBRARY = {"gpx-far": _lib_gpx_far, "gpx-not-xml": _lib_gpx_not_xml, "csv-far": _lib_csv_far}
+"""Library calls a case may make instead of a command (``argv = ("--library", NAME)``): a clean
+refusal raises :class:`~optnav.config.ConfigError` (a ValueError) with a one-line message."""
+
+
+def run_library(name: str, fx: dict[str, Path]) -> int:
+    """Call :data:`LIBRARY` ``[name]`` as a user's script would: a ConfigError is printed as the CLI
+    prints one (``optnav: error: …``, exit 2); a return is exit 0; anything else propagates."""
+    import sys
+
+    from optnav.config import ConfigError
+
+    try:
+        LIBRARY[name](fx)
+    except ConfigError as exc:
+        print(f"optnav: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
 
 
 def injected(name: str, monkeypatch) -> None:
@@ -336,6 +412,19 @@ def make_fixtures(tmp: Path, needs: set[str] | None = None) -> dict[str, Path]:
     )
     fx["sweep_dup_toml"] = _sweep(tmp / "sweep_dup.toml", 'seeds = 1\n[grid]\n"pure_pursuit.lookahead" = [2, 2.0]\n')
 
+    fx["tmp"] = tmp
+    fx["empty_file"] = tmp / "empty_file"
+    fx["empty_file"].write_bytes(b"")
+    fx["garbage_file"] = tmp / "garbage_file"
+    fx["garbage_file"].write_bytes(bytes(np.random.default_rng(0).integers(0, 256, 4096, dtype=np.uint8)))
+    gpx_pts = "".join(f'<trkpt lat="{la - 18.0:.9f}" lon="{lo:.9f}"/>' for la, lo in latlon)  # ≈ 2,000 km south
+    fx["far_gpx"] = tmp / "far.gpx"
+    fx["far_gpx"].write_text(f'<gpx version="1.1"><trk><trkseg>{gpx_pts}</trkseg></trk></gpx>')
+    fx["tune_ok_toml"] = tmp / "tune_ok.toml"
+    fx["tune_ok_toml"].write_text(
+        'name = "ok"\nbase = "default"\nseeds = 1\nn_trials = 2\n[set]\n"route.n_paths" = 1\n"field.row_length" = 5\n'
+        '[space]\n"pure_pursuit.lookahead" = {low = 0.5, high = 2.0}\n[objective]\nmetric = "lateral_error_mean_cm"\n'
+    )
     fx["a_file"] = tmp / "a_file"
     fx["a_file"].write_text("not a folder\n")
     fx["a_folder"] = tmp / "a_folder"
@@ -378,6 +467,9 @@ def _runs(tmp: Path) -> dict[str, Path]:
             assert main(["run", "default", "--out", str(run), "--no-progress", "--set", "field.row_length=5",
                          "--set", "route.n_paths=1", "--set", "experiment.plots=false"]) == 0
     fx = {"a_run": run}
+    if not (tmp / "a_run_copy").exists():
+        shutil.copytree(run, tmp / "a_run_copy")
+    fx["a_run_copy"] = tmp / "a_run_copy"
     for name, extra in (("run_with_notes", "notes.txt"), ("run_with_sweep", "results.parquet")):
         d = tmp / name
         if not d.exists():
@@ -398,6 +490,7 @@ def _datasets(tmp: Path) -> dict[str, Path]:
     if not (ds / "dataset.json").exists():
         write_synthetic(ds, 3, seed=0, split="train", progress=False)
     fx["dataset"] = ds
+    fx["an_image"] = sorted((ds / "images").iterdir())[0]
 
     bad = tmp / "bad_json_dataset"
     if not bad.exists():

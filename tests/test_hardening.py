@@ -156,21 +156,32 @@ def test_a_sweep_stops_at_a_full_disk_and_exits_non_zero(capsys, tmp_path):
 
 TMPFS_SCRIPT = r"""
 set -e
-D=$1; PY=$2
-mount -t tmpfs -o size=300k optnav-full "$D"
+D=$1; PY=$2; T=$3
+mount -t tmpfs -o size=600k optnav-full "$D"
 $PY -m optnav.cli run default --out "$D/run" --no-progress --set field.row_length=5 --set route.n_paths=1 --set experiment.plots=false > /dev/null
-sha256sum "$D"/run/* "$D"/run/.optnav-run.json > "$D.before"
+printf 'PK\003\004 an earlier checkpoint' > "$D/earlier.pt"
+sha256sum "$D"/run/* "$D"/run/.optnav-run.json "$D/earlier.pt" > "$D.before"
 set +e
-$PY -m optnav.cli run default --out "$D/run" --force --no-progress --set field.row_length=30 --set route.n_paths=4 --set experiment.plots=false > /dev/null 2> "$D.err"
-echo "rc=$?" >> "$D.err"
-sha256sum "$D"/run/* "$D"/run/.optnav-run.json > "$D.after"
+$PY -m optnav.cli run default --out "$D/run" --force --no-progress --set field.row_length=30 --set route.n_paths=4 --set experiment.plots=false > /dev/null 2> "$D.run"
+echo "rc=$?" >> "$D.run"
+cat /dev/zero > "$D/filler" 2> /dev/null; truncate -s -8K "$D/filler"
+$PY -m optnav.cli perception train --data "$T" --val "$T" --out "$D/earlier.pt" --force --epochs 1 --depth 2 --width 8 --quiet > /dev/null 2> "$D.train"
+echo "rc=$?" >> "$D.train"
+$PY -m optnav.cli perception dataset --out "$D/new_dataset" --n 4 --quiet > /dev/null 2> "$D.dataset"
+echo "rc=$?" >> "$D.dataset"
+sha256sum "$D"/run/* "$D"/run/.optnav-run.json "$D/earlier.pt" > "$D.after"
 ls -A "$D" > "$D.ls"
 """
 
 
-def test_a_real_full_tmpfs_gives_one_line_and_keeps_the_earlier_run(tmp_path):
-    """A 300 kB tmpfs in a private mount namespace (``unshare -rm``; skipped where it cannot be
-    made): a small run fits, a longer one with --force fills the disk mid-write."""
+def test_a_real_full_tmpfs_gives_one_line_for_run_train_and_dataset_and_keeps_the_earlier_output(tmp_path):
+    """A 600 kB tmpfs in a private mount namespace (``unshare -rm``; skipped where it cannot be
+    made): a small run and an earlier checkpoint fit; a longer run with --force fills the disk
+    mid-write; then, the disk filled to its last 8 kB, `perception train --force` over the
+    checkpoint and `perception dataset` into a new folder. Each ends in one line, exit 2, and the
+    earlier run and checkpoint are byte for byte what they were (torch's own zip writer reports a
+    full disk as a RuntimeError: the checkpoint is serialised in memory and written as bytes)."""
+    pytest.importorskip("torch")
     if not shutil.which("unshare"):
         pytest.skip("no unshare")
     mnt = tmp_path / "mnt"
@@ -180,12 +191,17 @@ def test_a_real_full_tmpfs_gives_one_line_and_keeps_the_earlier_run(tmp_path):
     probe = subprocess.run(["unshare", "-rm", "sh", "-c", f"mount -t tmpfs -o size=64k x '{mnt}'"], capture_output=True)
     if probe.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {probe.stderr.decode().strip()}")
-    subprocess.run(["unshare", "-rm", "sh", str(script), str(mnt), sys.executable], env=ENV, check=True, timeout=300)
-    err = (tmp_path / "mnt.err").read_text().splitlines()
-    assert err[-1] == "rc=2" and len(err) == 2, err
-    assert err[0].startswith("optnav: error: cannot write '") and err[0].endswith("': No space left on device"), err[0]
-    assert (tmp_path / "mnt.before").read_text() == (tmp_path / "mnt.after").read_text()  # the earlier run, byte for byte
-    assert (tmp_path / "mnt.ls").read_text().split() == [".run.lock", "run"]  # no staged folder left
+    from optnav.sim2d.datasets import write_synthetic
+
+    train_set = write_synthetic(tmp_path / "train_set", 3, seed=0, split="train", progress=False) or tmp_path / "train_set"
+    subprocess.run(["unshare", "-rm", "sh", str(script), str(mnt), sys.executable, str(train_set)], env=ENV, check=True, timeout=600)
+    for what in ("run", "train", "dataset"):
+        err = (tmp_path / f"mnt.{what}").read_text().splitlines()
+        assert err[-1] == "rc=2" and len(err) == 2, (what, err)
+        assert err[0].startswith("optnav: error: cannot write '") and err[0].endswith("': No space left on device"), (what, err[0])
+    before = (tmp_path / "mnt.before").read_text()
+    assert before == (tmp_path / "mnt.after").read_text() and "earlier.pt" in before  # the earlier output, byte for byte
+    assert (tmp_path / "mnt.ls").read_text().split() == [".run.lock", "earlier.pt", "filler", "run"]  # nothing staged left
 
 
 @pytest.mark.parametrize("err, text", [

@@ -282,8 +282,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise SystemExit(0)
     from optnav.experiments.episode import Episode
     from optnav.experiments.trials import record
+    from optnav.files import check_out_file
     from optnav.scenario import load_scenario
 
+    for path, label in ((args.out, "--out"), (args.markdown, "--markdown")):
+        if path:
+            check_out_file(path, label)  # before minutes of measuring: a bad name is told at once
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     for b in backends:
         if b not in BACKENDS:

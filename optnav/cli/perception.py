@@ -257,6 +257,9 @@ def cmd_segment(args) -> int:
 
     check_out_dir(args.out, "--out")
     images = [Path(p) for p in args.images]
+    for p in images:  # before the model loads: a typo is told at once, in one line
+        if not p.is_file():
+            raise ConfigError(f"image '{p}' {'is a folder' if p.is_dir() else 'does not exist'}")
     stems = [p.stem for p in images]
     dup = next((s for s in stems if stems.count(s) > 1), None)
     if dup is not None:
@@ -274,6 +277,7 @@ def cmd_segment(args) -> int:
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     out = Path(args.out)
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     rows, skipped = [], []
     for path in images:
@@ -309,10 +313,12 @@ def cmd_segment(args) -> int:
             lane = "; no lane (no two boundaries)" if ln is None else f"; lane {ln.heading_deg:+.1f} deg, offset {ln.offset_frac:+.3f} of the width"
         rows.append(row)
         log.info(f"{path}: path {100 * row['path_fraction']:.1f} % of the image{lane} → {files['mask'].name}, {files['overlay'].name}")
+    if not rows:  # the error alone: no warning line before it, and no empty --out left behind
+        if created:
+            out.rmdir()
+        raise ConfigError(f"no readable image among the {len(images)} given ({skipped[0] if skipped else ''})")
     for s in skipped:
         log.warning(f"skipped unreadable image {s}")
-    if not rows:
-        raise ConfigError(f"no readable image among the {len(images)} given ({skipped[0] if skipped else ''})")
     write_json(out / "segment.json", {"weights": str(weights), "view": seg.view, "images": rows, "skipped": skipped}, digits=METRIC_DIGITS)
     log.info(f"{len(rows)} image(s) segmented into {out} (masks 0/255 PNG, overlays, segment.json)")
     return 0

@@ -65,7 +65,7 @@ def _by_stem(folder: Path) -> dict[str, Path]:
 
 
 def read_image(path: Path, flags: int) -> tuple[np.ndarray | None, str]:
-    """Decode ``path`` (PNG or JPEG) with OpenCV, or (None, why) for a missing, truncated or
+    """Decode ``path`` (PNG or JPEG) with OpenCV, or (None, why) for a missing, empty, truncated or
     undecodable file — checked before decoding, so the codec never prints its own warning."""
     if not Path(path).is_file():
         return None, "missing"
@@ -73,6 +73,8 @@ def read_image(path: Path, flags: int) -> tuple[np.ndarray | None, str]:
         data = Path(path).read_bytes()
     except OSError as exc:
         return None, f"unreadable: {exc.strerror}"
+    if not data:
+        return None, "empty file"  # cv2.imdecode asserts on an empty buffer
     end = _END_MARKERS.get(Path(path).suffix.lower())
     if end is not None and not data.rstrip(b"\0\r\n ").endswith(end):
         return None, "truncated"

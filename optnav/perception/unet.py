@@ -130,10 +130,14 @@ CHECKPOINT_KEYS = ("format", "depth", "width", "state")  # what load_checkpoint 
 def save_checkpoint(path: Path, model: UNet, meta: dict) -> None:
     """Weights in float16 (small file) + architecture + metadata, written atomically: a training
     killed mid-save leaves the previous best checkpoint whole (:func:`optnav.files.atomic_path`)."""
+    import io
+
     state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
-    with atomic_path(path) as tmp:
-        torch.save({"format": "optnav-unet-1", "depth": model.depth, "width": model.width, "block": model.block,
-                    "downsample": model.downsample, "outputs": model.outputs, "state": state, "meta": dict(meta, downsample=model.downsample)}, tmp)
+    buf = io.BytesIO()  # serialised in memory, then written as plain bytes: a full disk is an OSError
+    torch.save({"format": "optnav-unet-1", "depth": model.depth, "width": model.width, "block": model.block,
+                "downsample": model.downsample, "outputs": model.outputs, "state": state, "meta": dict(meta, downsample=model.downsample)}, buf)
+    with atomic_path(path) as tmp:  # (torch's own zip writer reports it as a RuntimeError)
+        tmp.write_bytes(buf.getbuffer())
 
 
 def load_checkpoint(path: str | Path) -> tuple[UNet, dict]:

@@ -417,7 +417,7 @@ def load_tune(path: str | Path) -> tuple[TuneConfig, Path]:
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"study file '{p}' does not exist")
-    data = load_toml(p)
+    data = load_toml(p, what="study file")
     fs = data.get("field_set")
     if isinstance(fs, dict) and isinstance(fs.get("file"), str) and fs["file"] and not Path(fs["file"]).is_absolute():
         data["field_set"] = {**fs, "file": str((p.resolve().parent / fs["file"]).resolve())}  # relative to the study file

@@ -136,12 +136,12 @@ CASES: list[Case] = [
     _c("sweep-into-run", "keep", ["sweep", "{sweep_ok_toml}", "--out", "{a_run}", "--no-progress"], "holds an optnav run"),
     _c("dataset-into-dataset", "keep", ["perception", "dataset", "--out", "{dataset}", "--n", "2", "--quiet"], "is not empty", ("dataset",)),
     # ---- issue 30: a full disk, one line, earlier output intact (simulated at the writer) ------------
-    _c("full-disk-run", "disk", [*RUN], "No space left on device", fault="enospc-parquet"),
-    _c("full-disk-run-force", "disk", [*RUN[:3], "{a_run}", "--force", "--no-progress"], "No space left on device", fault="enospc-parquet"),
+    _c("full-disk-run", "disk", [*RUN], "': No space left on device", fault="enospc-parquet"),
+    _c("full-disk-run-force", "disk", [*RUN[:3], "{a_run}", "--force", "--no-progress"], "': No space left on device", fault="enospc-parquet"),
     _c("full-disk-train", "disk", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{a_checkpoint}",
-                                   "--epochs", "1", "--depth", "1", "--width", "2", "--quiet"], "No space left on device", ("dataset",),
+                                   "--epochs", "1", "--depth", "1", "--width", "2", "--quiet"], "': No space left on device", ("dataset",),
        fault="enospc-torch-save"),
-    _c("full-disk-dataset", "disk", ["perception", "dataset", "--out", "{OUT}", "--n", "4", "--quiet"], "No space left on device",
+    _c("full-disk-dataset", "disk", ["perception", "dataset", "--out", "{OUT}", "--n", "4", "--quiet"], "': No space left on device",
        fault="enospc-third-image"),
     # ---- issue 30: paths the OS refuses --------------------------------------------------------------
     _c("out-symlink-loop", "paths", [*RUN[:3], "{symlink_loop}", "--no-progress"], "symlink loop"),
@@ -173,8 +173,8 @@ CASES: list[Case] = [
     _c("perception-mode-unknown", "load", [*RUN, "--set", 'perception.mode="lidar"'], "perception.mode"),
     _c("reference-lookahead-gain-removed", "load", [*RUN, "--set", "reference.lookahead_gain=0.5"], "reference.lookahead_gain"),
     # ---- issue 30, third pass: the rest of the audit's list ------------------------------------------
-    _c("bench-perception-no-torch", "load", ["bench", "perception", "--frames", "2"], "optnav[vision]", fault="no-torch", timeout=120),
-    _c("train-no-torch", "load", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{OUT}.pt", "--quiet",
+    _c("bench-perception-no-torch", "no-extra", ["bench", "perception", "--frames", "2"], "optnav[vision]", fault="no-torch", timeout=120),
+    _c("train-no-torch", "no-extra", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{OUT}.pt", "--quiet",
                                   "--epochs", "1"], "optnav[vision]", ("dataset",), fault="no-torch"),
     _c("gpx-far-library", "library", ["--library", "gpx-far"], "km from the field"),
     _c("gpx-not-xml-library", "library", ["--library", "gpx-not-xml"], "is not valid XML"),
@@ -184,14 +184,14 @@ CASES: list[Case] = [
     _c("sigterm-run-force-staged", "signal", [*RUN[:3], "{a_run_copy}", "--force", "--no-progress", "--set", "field.row_length=30",
                                               "--set", "route.n_paths=4"], "interrupted (SIGTERM)", signal="TERM", expect_rc=143, timeout=180),
     # a real full disk (a tmpfs the campaign mounts in its own mount namespace; skipped where it cannot)
-    _c("tmpfs-run", "tmpfs", [*RUN[:3], "{full}/new_run", "--no-progress", "--set", "experiment.plots=false"], "No space left on device"),
+    _c("tmpfs-run", "tmpfs", [*RUN[:3], "{full}/new_run", "--no-progress", "--set", "experiment.plots=false"], "': No space left on device"),
     _c("tmpfs-run-force", "tmpfs", [*RUN[:3], "{full}/a_run", "--force", "--no-progress", "--set", "field.row_length=30",
-                                    "--set", "route.n_paths=4", "--set", "experiment.plots=false"], "No space left on device"),
+                                    "--set", "route.n_paths=4", "--set", "experiment.plots=false"], "': No space left on device"),
     _c("tmpfs-train", "tmpfs", ["perception", "train", "--data", "{dataset}", "--val", "{dataset}", "--out", "{full}/earlier.pt", "--force",
-                                "--epochs", "1", "--depth", "2", "--width", "8", "--quiet"], "No space left on device", ("dataset",)),
-    _c("tmpfs-dataset", "tmpfs", ["perception", "dataset", "--out", "{full}/new_dataset", "--n", "40", "--quiet"], "No space left on device"),
+                                "--epochs", "1", "--depth", "2", "--width", "8", "--quiet"], "': No space left on device", ("dataset",)),
+    _c("tmpfs-dataset", "tmpfs", ["perception", "dataset", "--out", "{full}/new_dataset", "--n", "40", "--quiet"], "': No space left on device"),
     _c("tmpfs-sweep-every-run-fails", "tmpfs", ["sweep", "{sweep_ok_toml}", "--out", "{full}/sweep", "--no-progress", "--workers", "1"],
-       "No space left on device", timeout=300, may_leave="full/sweep/"),
+       "': No space left on device", timeout=300, may_leave="full/sweep/"),
 ]
 
 

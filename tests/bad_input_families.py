@@ -241,6 +241,8 @@ def option_cases() -> list[Case]:
                 values += [(side, repr(v) if kind is float else str(v)) for side, v in _below_above(kind, b)]
             elif a.choices is not None and not isinstance(a, argparse._SubParsersAction):
                 values += [("choice", "no-such-choice"), ("empty", "")]
+            elif a.type is not None:  # a parser of its own (``--size WxH``)
+                values += [("type", "abc"), ("empty", ""), ("digits-5000", "9" * 5000)]
             for fam, v in values:
                 cases.append(_c(f"opt-{stem}-{fam}", f"gen-option-{fam}", [*path, f"{opt}={v}"], opt, timeout=60))
     return cases

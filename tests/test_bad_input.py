@@ -7,6 +7,7 @@ no traceback and no library warning. The cases are data (``tests/bad_input_cases
 from __future__ import annotations
 
 import json
+import typing
 import os
 import subprocess
 import sys
@@ -160,6 +161,20 @@ def test_checked_at_load(case, fx, capfd, monkeypatch):
     _refused(case, fx, capfd)
 
 
+@pytest.mark.parametrize("case", _cases("no-extra"))
+def test_a_missing_extra_names_it_in_a_fresh_process(case, fx):
+    """An install without torch (the vision extra), simulated in a fresh interpreter before
+    optnav is imported (in this process torch is already loaded): one line naming the extra."""
+    root, files = fx
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONWARNINGS"}
+    head = [sys.executable, "-c", f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import bad_input_cases as b; "
+            "b.inject_forever(sys.argv[1]); from optnav.cli import main; sys.exit(main(sys.argv[2:]))", case.fault]
+    out = root / f"out-{case.id}"
+    p = subprocess.run([*head, *substitute(case.argv, files, out)], capture_output=True, text=True, env=env, timeout=120)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert p.stderr.startswith("optnav: error: ") and case.needle in p.stderr and not any(root.glob(f"out-{case.id}*"))
+
+
 # ---- inputs that are fine once read right -----------------------------------------------------
 
 
@@ -252,3 +267,41 @@ def test_subprocess_one_line(case_id, fx):
     assert p.returncode == 2, p.stderr
     assert len(p.stderr.strip().splitlines()) == 1 and p.stderr.startswith("optnav: error: "), p.stderr
     assert case.needle in p.stderr and not out.exists()
+
+
+# ---- the generated families (tests/bad_input_families.py): complete, and a sample refused here --
+
+
+def _generated():
+    from bad_input_families import generated_cases
+
+    return generated_cases()[0]
+
+
+def test_the_families_cover_every_scenario_key_and_numeric_option():
+    """Every leaf key of the Scenario model has a family of bad values (but the one typed Any,
+    a plug-in's own table), every section an unknown key, every numeric option of every command
+    its not-a-number case; with the named cases the campaign is at least the audit's 449."""
+    from bad_input_families import _leaves, _parsers, _sections
+
+    from optnav.scenario import Scenario
+
+    gen = _generated()
+    keyed = {c.needle for c in gen if c.cls.startswith("gen-key")}
+    leaves = {k for k, ann, _ in _leaves(Scenario) if ann is not typing.Any}
+    assert leaves - keyed == {"sensors.gps.outages"}  # a tuple of tables: its own cases in test_hardening
+    assert {f"{s}.no_such_key" for s in _sections(Scenario)} <= keyed
+    options = {(path, max(a.option_strings, key=len)) for path, p in _parsers() for a in p._actions
+               if a.option_strings and a.type is not None}
+    typed = {(c.argv[:-1], c.needle) for c in gen if c.cls == "gen-option-type"}
+    assert {(path, opt) for path, opt in options} <= {(argv, n) for argv, n in typed}
+    assert len(gen) + len(CASES) >= 449
+
+
+SAMPLE = [c for c in _generated() if c.cls.startswith(("gen-key", "gen-option"))][::53]
+
+
+@pytest.mark.parametrize("case", [pytest.param(c, id=c.id) for c in SAMPLE if c.expect == "refuse"])
+def test_a_sample_of_the_generated_families_is_refused_cleanly(case, fx, capfd):
+    """Every 53rd scenario-key and option case, in this process (the campaign runs them all)."""
+    _refused(case, fx, capfd)

@@ -453,8 +453,7 @@ OUTAGE = ["sim.ideal=true", "perception.mode=oracle", "field.row_length=10", "ro
           "sensors.gps.outages=[{start=8.0, duration=35.0}]"]
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("wait, expect", [(120.0, "resume"), (0.0, "stop")])
+@pytest.mark.parametrize("wait, expect", [(120.0, "resume"), (0.0, "stop")])  # default suite: the wait is guarded
 def test_a_hybrid_trial_waits_out_a_35_s_gps_outage_across_the_headland_and_completes(tmp_path, wait, expect):
     """GPS lost mid-row (t = 8 s) for 35 s, past the headland turn (~15-42 s): vision keeps the
     row, the EKF dead-reckons into the turn until its std passes 0.15 m, the robot holds, and
@@ -465,13 +464,16 @@ def test_a_hybrid_trial_waits_out_a_35_s_gps_outage_across_the_headland_and_comp
     run_experiment(sc, tmp_path / "h")
     (trial,) = sorted((tmp_path / "h").glob("trial_*"))
     m = json.loads((trial / "metrics.json").read_text())
-    events = [e for _, e in json.loads((trial / "events.json").read_text())["events"]]
     if expect == "resume":
-        assert m["stop_reason"] == "path end reached" and m["route_coverage"] > 0.95
+        # the whole route driven (coverage: desired samples within tolerance; 0.96 without the outage,
+        # the dead-reckoned stretch before the hold costs a few per cent)
+        assert m["stop_reason"] == "route end reached" and m["route_end_reached"] and m["route_coverage"] > 0.9
         assert m["waits"] == 1 and 2.0 < m["wait_time_s"] < 35.0
-        waits = [e for e in events if e.startswith("wait: GPS lost")]
-        resumes = [e for e in events if e.startswith("resume after") and "GPS fix back" in e]
+        timed = json.loads((trial / "events.json").read_text())["events"]
+        waits = [t for t, e in timed if e.startswith("wait: GPS lost")]
+        resumes = [t for t, e in timed if e.startswith("resume after") and "GPS fix back" in e]
         assert len(waits) == 1 and len(resumes) == 1
+        assert 8.0 < waits[0] < 43.0 <= resumes[0] < 45.0  # held inside the outage (8 s to 43 s), on again once the fix is back
     else:
         assert m["stop_reason"].startswith("stopped safely: GPS lost") and m["waits"] == 0
         assert m["route_coverage"] < 0.8

@@ -257,9 +257,9 @@ def cmd_segment(args) -> int:
 
     check_out_dir(args.out, "--out")
     images = [Path(p) for p in args.images]
-    for p in images:  # before the model loads: a typo is told at once, in one line
-        if not p.is_file():
-            raise ConfigError(f"image '{p}' {'is a folder' if p.is_dir() else 'does not exist'}")
+    for image in images:  # before the model loads: a typo is told at once, in one line
+        if not image.is_file():
+            raise ConfigError(f"image '{image}' {'is a folder' if image.is_dir() else 'does not exist'}")
     stems = [p.stem for p in images]
     dup = next((s for s in stems if stems.count(s) > 1), None)
     if dup is not None:

@@ -133,11 +133,12 @@ def save_checkpoint(path: Path, model: UNet, meta: dict) -> None:
     import io
 
     state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
-    buf = io.BytesIO()  # serialised in memory, then written as plain bytes: a full disk is an OSError
-    torch.save({"format": "optnav-unet-1", "depth": model.depth, "width": model.width, "block": model.block,
-                "downsample": model.downsample, "outputs": model.outputs, "state": state, "meta": dict(meta, downsample=model.downsample)}, buf)
-    with atomic_path(path) as tmp:  # (torch's own zip writer reports it as a RuntimeError)
-        tmp.write_bytes(buf.getbuffer())
+    with atomic_path(path) as tmp:
+        buf = io.BytesIO()  # serialised in memory, then written as plain bytes: a full disk is an OSError
+        torch.save({"format": "optnav-unet-1", "depth": model.depth, "width": model.width, "block": model.block,
+                    "downsample": model.downsample, "outputs": model.outputs, "state": state,
+                    "meta": dict(meta, downsample=model.downsample)}, buf)
+        tmp.write_bytes(buf.getbuffer())  # (torch's own zip writer on a full disk raises a RuntimeError)
 
 
 def load_checkpoint(path: str | Path) -> tuple[UNet, dict]:

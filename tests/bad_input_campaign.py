@@ -297,7 +297,7 @@ def summary(r: dict) -> str:
     return f"{r['rc']} — {what}{wrote}".replace("|", "\\|")
 
 
-BAD = ("not clean", "traceback", "silent exit 0", "damaged files", "hang")
+BAD = ("not clean", "traceback", "silent exit 0", "damaged files", "hang", "control changed")
 
 
 def all_cases(named_only: bool = False):
@@ -441,8 +441,9 @@ def clean(c, r: dict) -> bool:
 def verdict(c, r: dict) -> str:
     if r.get("skipped"):
         return "skipped"
-    if c.expect == "accept":
-        return "controls"
+    if c.expect == "accept":  # a fine input: it must still run to exit 0, at most one warning line, no traceback
+        ok = r["rc"] == 0 and not r["traceback"] and r["stderr_lines"] <= 1 and not r.get("n_damaged", 0)
+        return "controls" if ok else "control changed"
     if r["rc"] == "timeout":
         return "hang"
     if r["traceback"]:
@@ -458,7 +459,8 @@ def verdicts(cases, results) -> dict[str, list[str]]:
     """Each case as: refused cleanly, a legal value that ran clean (``expect="either"``), not clean
     (a second line, the wrong exit code or no needle, or files left), a traceback, a silent exit 0,
     damaged files (an earlier file changed or removed), a hang (killed at its timeout), a control
-    (a fine input, tested on its own), or skipped (no tmpfs here)."""
+    (a fine input that still runs to exit 0; its numbers are tested on its own) or a control
+    changed, or skipped (no tmpfs here)."""
     by_id = {r["id"]: r for r in results}
     out: dict[str, list[str]] = {k: [] for k in ("refused cleanly", "legal value, ran clean", *BAD, "controls", "skipped")}
     for c in cases:

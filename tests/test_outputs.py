@@ -387,8 +387,8 @@ def test_checkpoints_are_saved_atomically_with_the_umask(tmp_path, monkeypatch):
     good = path.read_bytes()
     assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~_umask()
 
-    def half_then_die(obj, f, *a, **k):
-        Path(f).write_bytes(good[: len(good) // 2])
+    def half_then_die(obj, f, *a, **k):  # half the bytes where torch.save writes (a buffer, then the file), then a full disk
+        (f.write if hasattr(f, "write") else Path(f).write_bytes)(good[: len(good) // 2])
         raise OSError("No space left on device")
 
     monkeypatch.setattr(torch, "save", half_then_die)

@@ -370,7 +370,10 @@ class HybridNavigator:
         """
         path = self.gps.path
         c = self.pp.cfg
-        if c.lookahead_gain > 0.0:
+        turn_ld = self.headland.lookahead if self.headland.enabled else None
+        if turn_ld is not None and self._turn_ahead(s, max(c.lookahead, turn_ld)):
+            ld = turn_ld  # a planned turn: its own look-ahead (headland.lookahead)
+        elif c.lookahead_gain > 0.0:
             ld = self.pp.lookahead_distance(max(v, 0.0))
         else:
             swap = self.cfg.pp_turn_lookahead > 0.0 and self._turn_ahead(s, c.lookahead)
@@ -499,6 +502,7 @@ class HybridNavigator:
             v_target, steer = self._dwa_command(t, s, pose, pose_local, v_est, info)
         steer = min(max(steer, self.last_steer - self.max_dsteer), self.last_steer + self.max_dsteer)
         self.last_steer = steer
+        v_target = min(v_target, self.gps.tracking.planned_speed(s))  # headland.speed_profile: slow where the plan's curvature changes
         info["v_target_hybrid"] = v_target
         info["row_fused"] = float(loc.counters.row_fused)
         motor = self.pid.step(v_target, v_est, self.dt)
@@ -556,7 +560,7 @@ class HybridNavigator:
             v_target, steer = self._mpc_command(pose, v_est, info)
         else:
             v_target, steer = self._pursuit(pose, s, v_est)
-            if self.headland.enabled and self._turn_ahead(s, self.cfg.turn_lookahead):
+            if self.headland.enabled and not self.headland.speed_profile and self._turn_ahead(s, self.cfg.turn_lookahead):
                 v_target = min(v_target, self.headland.speed)  # the planned turn's speed
         if not gps_ok or t < self.blocked_until:
             # dead-reckoning on the EKF, or after a DWA block: slowly along the recorded path

@@ -31,15 +31,37 @@ from optnav.messages import EpisodeContext, Observation, fix_name
 from optnav.navigators.common import gps_counts, make_localizer
 from optnav.planners.global_path import GlobalPath
 from optnav.planners.headland import limits, replan_turns
+from optnav.planners.speed_profile import turn_speed_profile
 
 
-def planned_points(path: GlobalPath, cfg: Any, vehicle: Any) -> tuple[np.ndarray, list, Any]:
+def planned_points(path: GlobalPath, cfg: Any, vehicle: Any, rows: list | None = None) -> tuple[np.ndarray, list, Any]:
     """The points (N, 2) [m, ``path``'s frame] of ``path`` with its turns replaced by clothoid turns within
     the vehicle's steering angle and rate at ``cfg.speed`` (:func:`optnav.planners.headland.replan_turns`),
-    those turns, and the path config a spline through the points takes (its spacing fine enough for them)."""
+    those turns, and the path config a spline through the points takes (its spacing fine enough for them;
+    with ``shape = 'route_arcs'`` an interpolating one: the points are already a smoothed path and exact turns,
+    which a smoothing spline would pull inside their arcs). ``rows``: the planting map's row centrelines
+    (``headland.row_end = 'map'``), in ``path``'s frame."""
     km, sm = limits(vehicle.wheelbase, vehicle.max_steer, vehicle.max_steer_rate, cfg.speed, cfg.margin)
-    xy, turns = replan_turns(path.xy, path.s, path.curvature, cfg, km, sm)
-    return xy, turns, path.cfg.model_copy(update={"min_spacing": min(path.cfg.min_spacing, 0.5 * cfg.resolution)})
+    xy, turns = replan_turns(path.xy, path.s, path.curvature, cfg, km, sm, rows)
+    update: dict[str, Any] = {"min_spacing": min(path.cfg.min_spacing, 0.5 * cfg.resolution)}
+    if cfg.shape == "route_arcs":
+        update["smoothing"] = 0.0
+    return xy, turns, path.cfg.model_copy(update=update)
+
+
+def planned_speed(xy: np.ndarray, turns: list, cfg: Any, vehicle: Any, lead: float) -> tuple[np.ndarray, np.ndarray]:
+    """(share of the path's length (N,) [-], speed (N,) [m/s]) along the planned points ``xy`` (N, 2): the
+    turns' speed profile (:func:`optnav.planners.speed_profile.turn_speed_profile`: margin ``cfg.margin`` of the
+    steering rate keeps up with each planned turn's curvature rate, from ``lead`` [m] before it), ``cfg.max_speed``
+    on the rows."""
+    kappa = np.zeros(len(xy))
+    for turn in turns:  # each turn's samples are in xy as planned (replan_turns splices them in whole)
+        i0 = int(np.flatnonzero(np.all(xy == turn.xy[0], axis=1))[0])
+        kappa[i0 : i0 + len(turn.xy)] = turn.curvature
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    v = turn_speed_profile(s, kappa, vehicle.wheelbase, vehicle.max_steer_rate, cfg.margin, cfg.max_speed, cfg.speed,
+                           cfg.accel, lead)
+    return s / s[-1], v
 
 
 def planned_turns(path: GlobalPath, cfg: Any, vehicle: Any) -> tuple[GlobalPath, list]:
@@ -112,7 +134,7 @@ class GPSPathTracking:
     """EKF localiser + recorded path. ``GPSPathTracking(scenario, waypoints, geo)`` or
     :meth:`from_context` in a controller's ``reset``; then :meth:`update` every tick."""
 
-    def __init__(self, scenario: Any, waypoints: Any, geo: Any, who: str = "this controller") -> None:
+    def __init__(self, scenario: Any, waypoints: Any, geo: Any, who: str = "this controller", field: Any = None) -> None:
         if waypoints is None or (hasattr(waypoints, "__len__") and len(waypoints) == 0):
             raise ConfigError(
                 f"{who} needs recorded waypoints (EpisodeContext.waypoints): record them with the "
@@ -125,14 +147,24 @@ class GPSPathTracking:
         self.geo = geo
         self.path_field = GlobalPath.from_waypoints(waypoints, geo, self.nav.path)  # refused here, before the run
         self._planned: tuple[np.ndarray, Any] | None = None  # (lat/lon (N, 2) [deg], path config) of the planned path
+        self._speed_share: tuple[np.ndarray, np.ndarray] | None = None  # (share of its length, speed) along it
         if self.headland.enabled:
             # planned here, before the run: the turns' solves take seconds, far beyond one 50 ms control
             # step. The clothoids are planned in the field frame (a rigid motion away from the EKF's, so
             # the same turns) and kept as lat/lon; the datum only re-expresses them (one spline fit).
-            xy, self.turns, path_cfg = planned_points(self.path_field, self.headland, self.vehicle)
+            rows = None
+            if self.headland.row_end == "map":  # the planting map's centrelines (the field's, in its own frame = geo's)
+                if field is None:
+                    raise ConfigError(f"{who}: headland.row_end = 'map' needs the field's planting map (EpisodeContext.field)")
+                rows = [field.path_centerline(i, spacing=0.1) for i in range(field.n_paths)]
+            xy, self.turns, path_cfg = planned_points(self.path_field, self.headland, self.vehicle, rows)
             lat, lon = geo.to_latlon(xy[:, 0], xy[:, 1])
             self._planned = (np.column_stack([lat, lon]), path_cfg)
+            if self.headland.speed_profile:
+                lead = self.headland.lookahead or scenario.pure_pursuit.lookahead
+                self._speed_share = planned_speed(xy, self.turns, self.headland, self.vehicle, lead)
         self.path: GlobalPath | None = None  # in the EKF world frame, once the datum is set
+        self.speed: tuple[np.ndarray, np.ndarray] | None = None  # (s [m] on self.path, planned speed [m/s])
         self.localizer = make_localizer(scenario)
         self.hint: int | None = None
         self._enc_speed = 0.0
@@ -144,7 +176,7 @@ class GPSPathTracking:
     @classmethod
     def from_context(cls, scenario: Any, ctx: EpisodeContext, who: str = "this controller") -> "GPSPathTracking":
         """The block for an episode: ``ctx.waypoints`` in ``ctx.geo``."""
-        return cls(scenario, ctx.waypoints, ctx.geo, who)
+        return cls(scenario, ctx.waypoints, ctx.geo, who, field=ctx.field)
 
     def idle_info(self) -> dict[str, float]:
         """:data:`INFO_KEYS` while there is no estimate: NaN, the GPS counters as they stand."""
@@ -167,6 +199,8 @@ class GPSPathTracking:
             return None
         if self.path is None:
             self.path = self.place_path(loc.navsat)
+            if self._speed_share is not None:  # the planned speed by arc length on the placed path
+                self.speed = (self._speed_share[0] * self.path.length, self._speed_share[1])
             self.hint = 0  # start on the path's beginning: search only its first metres
             self._pending.append(f"navsat datum set; path {self.path.length:.1f} m in the EKF world frame")
         events: tuple[str, ...] = ()
@@ -197,6 +231,12 @@ class GPSPathTracking:
         }
         info.update(gps_counts(loc))
         return PathEstimate(pose=pose, speed=float(speed), path=self.path, projection=proj, info=info, events=events)
+
+    def planned_speed(self, s: float) -> float:
+        """The planned speed [m/s] at arc length ``s`` [m] of the path (inf without a speed profile)."""
+        if self.speed is None or not math.isfinite(s):
+            return math.inf
+        return float(np.interp(s, *self.speed))
 
     def place_path(self, navsat: Any) -> GlobalPath:
         """The path in the EKF world frame of ``navsat`` (its datum set): the recording refitted there, or

@@ -44,10 +44,25 @@ class HeadlandConfig(Section):
     row_fit_length: float = Field(3.0, gt=0.3, le=50.0, description="recorded row before its end (and after the next start) that gives the row line [m]")
     max_depth: float = Field(4.0, gt=0.2, le=100.0, description="furthest the turn may reach beyond the row end, along the row [m] (the headland's width less the chassis)")
     resolution: float = Field(0.03, gt=0.001, le=1.0, description="spacing of the sampled turn [m]")
-    shape: Literal["shortest", "recorded_apex"] = Field(
+    shape: Literal["shortest", "recorded_apex", "route_arcs"] = Field(
         "shortest", description="'shortest': the shortest turn within the limits; 'recorded_apex': the one whose apex comes "
-        "closest to the recorded turn's point deepest into the headland (the operator's turn, made drivable)")
+        "closest to the recorded turn's point deepest into the headland (the operator's turn, made drivable); 'route_arcs': "
+        "a coverage route's turn (arcs of 'radius', a straight across the headland or a bulb) with each curvature step spread "
+        "over a clothoid ramp as short as the curvature-rate limit at 'speed' allows (plan_arc_turn)")
     min_turn_deg: float = Field(120.0, gt=0.0, le=180.0, description="a curving stretch of the recording is a headland turn only if the row lines either side differ this much in heading [deg]")
+    radius: float | None = Field(None, gt=0.1, le=100.0, description="shape 'route_arcs': radius of the turn's arcs, the coverage plan's headland turn radius [m] (None: the plan's tightest, 1/kappa_max)")
+    row_end: Literal["recorded", "turn_mean", "map"] = Field(
+        "recorded", description="shape 'route_arcs': where the turn leaves and rejoins the rows: 'recorded' (where the recording starts "
+        "and stops turning, each on its row line), 'turn_mean' (both on one row-end line across the headland, the mean of the two, "
+        "as a coverage route's turns are) or 'map' (the planting map's row centrelines, the map rows_in_ekf reads: each row's end "
+        "and direction, 'entry' beyond it; the recording's last and first 'blend' metres of row are bent onto it)")
+    entry: float = Field(1.0, ge=0.0, le=20.0, description="row_end 'map': straight run beyond each row end before the turn's arcs [m] (the coverage plan's)")
+    blend: float = Field(2.0, gt=0.0, le=20.0, description="row_end 'map': the recorded row is joined to the map's row line over this length before and after a turn [m]")
+    lookahead: float | None = Field(None, gt=0.05, le=10.0, description="pure-pursuit look-ahead on a planned turn [m] (None: the navigator's own)")
+    speed_profile: bool = Field(False, description="slow down where the planned path's curvature changes, to the speed at which margin of the "
+                                "steering rate keeps up (optnav.planners.speed_profile); off: 'speed' wherever a turn is ahead")
+    max_speed: float = Field(0.8, gt=0.05, le=5.0, description="speed_profile: the fastest it plans (the rows' cruise) [m/s]")
+    accel: float = Field(0.3, gt=0.01, le=5.0, description="speed_profile: acceleration / braking it plans with [m/s^2]")
 
 
 @dataclass(frozen=True)
@@ -178,6 +193,123 @@ def plan_turn(start: np.ndarray, end: np.ndarray, kappa_max: float, sigma_max: f
     return _sample(pieces, resolution, km, dk)
 
 
+def _ramped(jumps: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Knots (s, κ) of a piecewise-constant curvature with steps ``jumps`` (M, 2) = (s_j, Δκ_j), each step
+    spread over a linear ramp of slope ``sigma`` [1/m²] (length |Δκ_j| / sigma) centred on it."""
+    sj, dj = jumps[:, 0], jumps[:, 1]
+    rho = np.abs(dj) / sigma
+    knots = np.unique(np.concatenate([sj - 0.5 * rho, sj + 0.5 * rho]))
+    k = (dj[None, :] * np.clip((knots[:, None] - sj[None, :] + 0.5 * rho[None, :]) / rho[None, :], 0.0, 1.0)).sum(axis=1)
+    return knots, k
+
+
+def _chain(pose: tuple[float, float, float], knots: np.ndarray, k: np.ndarray) -> list:
+    """Clothoid pieces (pyclothoids) from ``pose`` through the linear curvature profile (knots, κ)."""
+    from pyclothoids import Clothoid
+
+    x, y, th = pose
+    out = []
+    for i in range(len(knots) - 1):
+        length = float(knots[i + 1] - knots[i])
+        if length <= 1e-9:
+            continue
+        c = Clothoid.StandardParams(x, y, th, float(k[i]), float(k[i + 1] - k[i]) / length, length)
+        out.append(c)
+        x, y, th = c.XEnd, c.YEnd, c.ThetaEnd
+    return out
+
+
+def _arc_jumps(kind: str, p: np.ndarray, k: float, sweep: float) -> np.ndarray:
+    """Curvature steps (s, Δκ) of a coverage turn with arcs of curvature ``k`` (signed: + left) turning ``sweep``
+    [rad] in all: 'u' (p = first arc, straight; the second arc closes the sweep) or 'bulb' (p = the two arcs away
+    from the turn; the middle arc closes it)."""
+    a = abs(k)
+    if kind == "u":
+        a1, ln = p
+        a2 = sweep / a - a1
+        return np.array([[0.0, k], [a1, -k], [a1 + ln, k], [a1 + ln + a2, -k]])
+    b1, b2 = p
+    c = sweep / a + b1 + b2
+    return np.array([[0.0, -k], [b1, 2.0 * k], [b1 + c, -2.0 * k], [b1 + c + b2, k]])
+
+
+def plan_arc_turn(start: np.ndarray, end: np.ndarray, radius: float, kappa_max: float, sigma_max: float,
+                  resolution: float = 0.03) -> Turn:
+    """A coverage route's headland turn from pose ``start`` = (x, y, yaw) to pose ``end`` made drivable:
+    arcs of ``radius`` [m] — a quarter arc, a straight across the headland and a quarter arc where the
+    rows are at least 2·radius apart (U), else three arcs: away, round and back (bulb), as
+    :mod:`optnav.sim2d.route` builds its turns — with every curvature step spread over a clothoid ramp
+    centred on it, as short as |dκ/ds| ≤ ``sigma_max`` [1/m²] allows (the Dubins turn made
+    continuous-curvature: Fraichard & Scheuer 2004; a step of Δκ takes |Δκ| / sigma_max of path). The turn
+    starts half a ramp (to or from the arc) before ``start`` and ends half one after ``end``, along their headings; the arcs' lengths are solved (scipy least squares) for
+    that end pose. ValueError if the arcs are tighter than ``kappa_max`` or no such turn reaches the end."""
+    from scipy.optimize import least_squares, minimize_scalar
+    from scipy.spatial import cKDTree
+
+    start, end = np.asarray(start, float), np.asarray(end, float)
+    k_abs = 1.0 / radius
+    if k_abs > kappa_max * (1 + 1e-9):
+        raise ValueError(f"headland.radius = {radius:.3f} m is tighter than the plan's steering allows (1/kappa_max = {1.0 / kappa_max:.3f} m)")
+    t0 = np.array([math.cos(start[2]), math.sin(start[2])])
+    t1 = np.array([math.cos(end[2]), math.sin(end[2])])
+    rel = end[:2] - start[:2]
+    lateral = float(t0[0] * rel[1] - t0[1] * rel[0])
+    side = 1.0 if lateral >= 0.0 else -1.0
+    k = side * k_abs
+    sweep = float(np.mod(side * (end[2] - start[2]), 2.0 * math.pi))
+    d = abs(lateral)
+    kinds = ["u", "bulb"] if d >= 2.0 * radius else ["bulb", "u"]
+    best = None
+
+    def solve(lead: float, sigma: float) -> tuple[float, str, np.ndarray, np.ndarray]:
+        """(miss [m], kind, arc parameters, start point) of the turn started ``lead`` before ``start`` and
+        ended ``lead`` after ``end``, its ramps at slope ``sigma``."""
+        a = start[:2] - lead * t0
+        b = end[:2] + lead * t1
+        best = None
+        for kind in kinds:
+            def residual(p: np.ndarray, kind: str = kind) -> np.ndarray:
+                pieces = _chain((float(a[0]), float(a[1]), float(start[2])), *_ramped(_arc_jumps(kind, p, k, sweep), sigma))
+                return np.array([pieces[-1].XEnd - b[0], pieces[-1].YEnd - b[1]])
+
+            x0 = np.array([0.5 * sweep * radius, max(d - 2.0 * radius, 0.0)]) if kind == "u" else np.array([0.2 * radius, 0.2 * radius])
+            hi = np.array([sweep * radius, np.inf]) if kind == "u" else np.array([np.inf, np.inf])
+            r = least_squares(residual, x0, bounds=(np.zeros(2), hi), xtol=1e-12, ftol=1e-12, gtol=1e-12)
+            miss = float(np.hypot(*r.fun))
+            if best is None or miss < best[0]:
+                best = (miss, kind, r.x, a)
+            if miss < 1e-4:
+                break
+        return best
+
+    # the arcs' own turn (steps, no ramps): what the drivable one is fitted to
+    miss0, kind0, p0_, a0 = solve(0.0, 1e6)
+    ideal = _sample(_chain((float(a0[0]), float(a0[1]), float(start[2])), *_ramped(_arc_jumps(kind0, p0_, k, sweep), 1e6)),
+                    0.02, k_abs, 1e6).xy
+
+    def misfit(lead: float) -> float:
+        miss, kind, p, a = solve(lead, sigma_max)
+        if miss > 1e-3:
+            return 1e3 + miss
+        xy = _sample(_chain((float(a[0]), float(a[1]), float(start[2])), *_ramped(_arc_jumps(kind, p, k, sweep), sigma_max)),
+                     0.02, k_abs, sigma_max).xy
+        return float(np.mean(cKDTree(xy).query(ideal)[0]))
+
+    ramp = 2.0 * k_abs / sigma_max  # the longest ramp (a reversal of curvature)
+    lead = float(minimize_scalar(misfit, bounds=(0.0, ramp), method="bounded", options={"xatol": 1e-3}).x)
+    miss, kind, p, a = solve(lead, sigma_max)
+    if miss > 1e-3:
+        raise ValueError(f"no headland turn of radius {radius:.2f} m from ({start[0]:.2f}, {start[1]:.2f}) to ({end[0]:.2f}, {end[1]:.2f}) "
+                         f"with clothoid ramps at |dkappa/ds| <= {sigma_max:.3f} 1/m^2: ends {miss:.3f} m off")
+    knots, kk = _ramped(_arc_jumps(kind, p, k, sweep), sigma_max)
+    pieces = _chain((float(a[0]), float(a[1]), float(start[2])), knots, kk)
+    km, dk, _ = _extremes(pieces)
+    if km > kappa_max * (1 + 1e-6) or dk > sigma_max * (1 + 1e-6):
+        raise ValueError(f"headland turn of radius {radius:.2f} m from ({start[0]:.2f}, {start[1]:.2f}): its ramps overlap to "
+                         f"|kappa| {km:.3f} > {kappa_max:.3f} 1/m or |dkappa/ds| {dk:.3f} > {sigma_max:.3f} 1/m^2")
+    return _sample(pieces, resolution, km, dk)
+
+
 def _sample(pieces, resolution: float, km: float, dk: float) -> Turn:
     xs, ys, th, ks, ss = [], [], [], [], []
     s0 = 0.0
@@ -220,10 +352,70 @@ def turn_spans(s: np.ndarray, curvature: np.ndarray, threshold: float, min_turn:
     return [(i, j) for i, j in merged if s[j] - s[i] >= min_turn]
 
 
+def map_row_end(rows: list[np.ndarray], p: np.ndarray, entry: float, leaving: bool) -> tuple[np.ndarray, float]:
+    """The pose (point (2,) [m], heading [rad]) ``entry`` beyond the end of the map's row centreline nearest to
+    ``p``, heading out of the row (``leaving``) or into it. ``rows``: centrelines (M, 2), in ``p``'s frame."""
+    ends = [(float(np.hypot(*(c[e] - p))), c, e) for c in rows for e in (0, -1)]
+    _, c, e = min(ends, key=lambda x: x[0])
+    tail = c[-3:] if e == -1 else c[2::-1]  # the row's last samples, toward the end
+    out = tail[-1] - tail[0]
+    out = out / np.hypot(*out)
+    q = c[e] + entry * out
+    h = out if leaving else -out
+    return q, math.atan2(h[1], h[0])
+
+
+def _route_arc_turn(xy: np.ndarray, i: int, j: int, p0: np.ndarray, yaw0: float, t0: np.ndarray, p1: np.ndarray, yaw1: float,
+                    t1: np.ndarray, cfg: HeadlandConfig, kappa_max: float, sigma_max: float,
+                    rows: list[np.ndarray] | None = None) -> tuple[np.ndarray, Turn, int, int]:
+    """:func:`plan_arc_turn` between the row ends ``p0`` and ``p1`` (moved onto one row-end line with
+    ``row_end = 'turn_mean'``, taken from the map's centrelines ``rows`` with 'map'), the points that replace the
+    recording (the turn; with 'map' also the straight joins to it) and the recorded samples they replace:
+    ``xy[i' .. j']``, every sample from where the replacement starts to where it ends."""
+    join_a = join_b = np.zeros((0, 2))
+    if cfg.row_end == "map":
+        if not rows:
+            raise ValueError("headland.row_end = 'map' needs the planting map's row centrelines (the episode's field)")
+        p0, yaw0 = map_row_end(rows, p0, cfg.entry, leaving=True)
+        p1, yaw1 = map_row_end(rows, p1, cfg.entry, leaving=False)
+        t0 = np.array([math.cos(yaw0), math.sin(yaw0)])
+        t1 = np.array([math.cos(yaw1), math.sin(yaw1)])
+    elif cfg.row_end == "turn_mean":  # the line halfway between where the recording starts and stops turning
+        u1 = float((p1 - p0) @ t0)
+        p0 = p0 + 0.5 * u1 * t0
+        c = float(t1 @ t0)
+        p1 = p1 - (0.5 * u1 / c) * t1 if abs(c) > 0.5 else p1
+    radius = cfg.radius if cfg.radius is not None else 1.0 / kappa_max
+    turn = plan_arc_turn(np.array([*p0, yaw0]), np.array([*p1, yaw1]), radius, kappa_max, sigma_max, cfg.resolution)
+    # the recording is replaced from where the turn starts (half a ramp before the recording turns, or more;
+    # with the map, 'blend' metres before that, joined by a straight line onto the map's row line) ...
+    back = cfg.blend if cfg.row_end == "map" else 0.0
+    reach = 800  # samples searched either side (metres of row at the recording's resolution)
+    lo = max(0, i - reach)
+    past = np.flatnonzero((xy[lo:i] - turn.xy[0]) @ t0 >= -cfg.resolution - back)  # the row's last samples, at or past the start
+    i_new = lo + int(past[0]) if len(past) else i
+    # ... to where it ends (the next row's first samples short of the turn's end are dropped too)
+    hi = min(len(xy), j + 1 + reach)
+    beyond = np.flatnonzero((xy[j + 1 : hi] - turn.xy[-1]) @ t1 > cfg.resolution + back)
+    j_new = j + int(beyond[0]) if len(beyond) else j
+    if back > 0.0:
+        join_a = _straight(xy[i_new - 1], turn.xy[0], cfg.resolution)
+        join_b = _straight(turn.xy[-1], xy[min(j_new + 1, len(xy) - 1)], cfg.resolution)
+    return np.vstack([join_a, turn.xy, join_b]), turn, i_new, j_new
+
+
+def _straight(a: np.ndarray, b: np.ndarray, resolution: float) -> np.ndarray:
+    """Points strictly between ``a`` and ``b`` every ~``resolution`` [m]."""
+    n = max(int(math.ceil(float(np.hypot(*(b - a))) / resolution)), 1)
+    u = np.linspace(0.0, 1.0, n + 1)[1:-1]
+    return a[None, :] + u[:, None] * (b - a)[None, :]
+
+
 def replan_turns(xy: np.ndarray, s: np.ndarray, curvature: np.ndarray, cfg: HeadlandConfig, kappa_max: float,
-                 sigma_max: float) -> tuple[np.ndarray, list[Turn]]:
+                 sigma_max: float, rows: list[np.ndarray] | None = None) -> tuple[np.ndarray, list[Turn]]:
     """A recorded path (samples ``xy`` (N, 2) at arc length ``s``, curvature ``curvature``) with each turn
-    replaced by a planned one between the row lines fitted to the recorded rows either side.
+    replaced by a planned one between the row lines fitted to the recorded rows either side (with
+    ``row_end = 'map'``: between the ends of the map's row centrelines ``rows``, (M, 2) each, same frame).
 
     Returns the new points (the rows' recorded samples, the turns' planned ones) and the turns."""
     spans = turn_spans(s, curvature, cfg.turn_curvature)
@@ -242,13 +434,18 @@ def replan_turns(xy: np.ndarray, s: np.ndarray, curvature: np.ndarray, cfg: Head
         # the row end: the recorded turn's start projected on the row line; the next start likewise
         p0 = c0 + float((xy[i] - c0) @ t0) * t0
         p1 = c1 + float((xy[j] - c1) @ t1) * t1
-        hint = None
-        if cfg.shape == "recorded_apex":  # the recorded turn's point deepest into the headland
-            hint = xy[i + int(np.argmax((xy[i : j + 1] - p0) @ t0))]
-        turn = plan_turn(np.array([*p0, yaw0]), np.array([*p1, yaw1]), kappa_max, sigma_max, cfg.max_depth, cfg.resolution,
-                         apex_hint=hint)
+        if cfg.shape == "route_arcs":
+            points, turn, i, j = _route_arc_turn(xy, i, j, p0, yaw0, t0, p1, yaw1, t1, cfg, kappa_max, sigma_max, rows)
+            i = max(i, k)
+        else:
+            hint = None
+            if cfg.shape == "recorded_apex":  # the recorded turn's point deepest into the headland
+                hint = xy[i + int(np.argmax((xy[i : j + 1] - p0) @ t0))]
+            turn = plan_turn(np.array([*p0, yaw0]), np.array([*p1, yaw1]), kappa_max, sigma_max, cfg.max_depth, cfg.resolution,
+                             apex_hint=hint)
+            points = turn.xy
         parts.append(xy[k:i])
-        parts.append(turn.xy)
+        parts.append(points)
         turns.append(turn)
         k = j + 1
     parts.append(xy[k:])

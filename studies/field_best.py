@@ -51,7 +51,9 @@ BASE, BEST = "paper-hybrid", "field-best"
 GROUPS: dict[str, list[str]] = {
     "estimation": ["ekf.heading_bias.enabled", "ekf.gps.lever_arm_compensation", "ekf.gps.latency_compensation"],
     "rows_in_ekf": ["hybrid.row_measurement"],
-    "planned_turns": ["headland.enabled", "headland.speed", "headland.margin", "headland.shape"],
+    "planned_turns": ["headland.enabled", "headland.speed", "headland.margin", "headland.shape", "headland.radius",
+                      "headland.row_end", "headland.entry", "headland.blend", "headland.lookahead", "headland.speed_profile",
+                      "headland.max_speed", "headland.accel", "headland.curve_speed"],
     "local_planner": ["hybrid.local_planner", "hybrid.row_goal", "hybrid.row_lookahead", "hybrid.goal_max_gap"],
 }
 METRICS = {

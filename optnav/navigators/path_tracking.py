@@ -60,7 +60,7 @@ def planned_speed(xy: np.ndarray, turns: list, cfg: Any, vehicle: Any, lead: flo
         kappa[i0 : i0 + len(turn.xy)] = turn.curvature
     s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
     v = turn_speed_profile(s, kappa, vehicle.wheelbase, vehicle.max_steer_rate, cfg.margin, cfg.max_speed, cfg.speed,
-                           cfg.accel, lead)
+                           cfg.accel, lead, cfg.curve_speed or math.inf)
     return s / s[-1], v
 
 

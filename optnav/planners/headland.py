@@ -63,6 +63,7 @@ class HeadlandConfig(Section):
                                 "steering rate keeps up (optnav.planners.speed_profile); off: 'speed' wherever a turn is ahead")
     max_speed: float = Field(0.8, gt=0.05, le=5.0, description="speed_profile: the fastest it plans (the rows' cruise) [m/s]")
     accel: float = Field(0.3, gt=0.01, le=5.0, description="speed_profile: acceleration / braking it plans with [m/s^2]")
+    curve_speed: float | None = Field(None, gt=0.05, le=5.0, description="speed_profile: the fastest it plans anywhere in a planned turn [m/s] (None: max_speed; the arcs sit near the steering lock)")
 
 
 @dataclass(frozen=True)

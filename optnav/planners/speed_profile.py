@@ -36,14 +36,17 @@ def steering_rate_speed(kappa: np.ndarray, dkappa_ds: np.ndarray, wheelbase: flo
 
 
 def turn_speed_profile(s: np.ndarray, kappa: np.ndarray, wheelbase: float, max_steer_rate: float, margin: float,
-                       v_max: float, v_min: float, accel: float, lead: float = 0.0) -> np.ndarray:
+                       v_max: float, v_min: float, accel: float, lead: float = 0.0, v_curve: float = math.inf) -> np.ndarray:
     """The speed profile v(s) [m/s] along a path sampled at arc length ``s`` (N,) [m] with curvature
-    ``kappa`` (N,) [1/m] (see the module doc). ``accel`` [m/s²] bounds the change of speed along the path."""
+    ``kappa`` (N,) [1/m] (see the module doc). ``accel`` [m/s²] bounds the change of speed along the path;
+    ``v_curve`` caps it wherever the path curves (κ ≠ 0: a turn's arcs, where the steering sits near its lock
+    and a disturbance has little steering left to be corrected with)."""
     s = np.asarray(s, float)
     kappa = np.asarray(kappa, float)
     if len(s) < 3:
         return np.full(len(s), float(v_max))
     v = steering_rate_speed(kappa, np.gradient(kappa, s), wheelbase, max_steer_rate, margin)
+    v = np.where(kappa != 0.0, np.minimum(v, v_curve), v)
     v = np.clip(v, v_min, v_max)
     ds = float(np.median(np.diff(s)))
     if lead > 0.0:

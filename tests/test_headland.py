@@ -12,7 +12,7 @@ pytest.importorskip("pyclothoids")
 
 from optnav.models.vehicle import VehicleParams  # noqa: E402
 from optnav.planners.global_path import GlobalPath  # noqa: E402
-from optnav.planners.headland import HeadlandConfig, limits, plan_turn, replan_turns  # noqa: E402
+from optnav.planners.headland import HeadlandConfig, limits, plan_arc_turn, plan_turn, replan_turns  # noqa: E402
 
 
 def numeric_curvature(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -168,3 +168,76 @@ def test_an_apex_hint_pulls_the_turn_to_the_recorded_apex():
     reach = float(np.max(path.xy[:, 0]))  # the recorded turn reaches 20.97 m
     assert abs(float(np.max(turn.xy[:, 0])) - reach) < 0.1
     assert abs(float(np.max(turn.xy[:, 0])) - reach) < abs(float(np.max(shortest.xy[:, 0])) - reach)
+
+
+def coverage_turn(d: float, radius: float, n: int = 400) -> np.ndarray:
+    """The coverage route's own turn from (0, 0) heading +x to (0, d) heading −x, written out here (independent
+    of the planner): quarter arc, straight, quarter arc for d ≥ 2R; three tangent arcs (away, round, back) else."""
+    if d >= 2 * radius:
+        a = np.linspace(-math.pi / 2, 0.0, n)
+        first = np.column_stack([radius * np.cos(a), radius + radius * np.sin(a)])
+        line = np.column_stack([np.full(n, radius), np.linspace(radius, d - radius, n)])
+        second = np.column_stack([radius * np.cos(-a[::-1]), d - radius + radius * np.sin(-a[::-1])])
+        return np.vstack([first, line, second])
+    c1, c3 = np.array([0.0, -radius]), np.array([0.0, d + radius])  # the away arcs' centres
+    c2 = np.array([math.sqrt(4 * radius**2 - (radius + d / 2) ** 2), d / 2])  # the round arc's, 2R from both
+    p12, p23 = 0.5 * (c1 + c2), 0.5 * (c2 + c3)
+    arc = lambda c, p, q, ccw: (lambda a0, a1: np.column_stack([c[0] + radius * np.cos(t := np.linspace(a0, a0 + (np.mod(a1 - a0, 2 * math.pi) if ccw else -np.mod(a0 - a1, 2 * math.pi)), n)), c[1] + radius * np.sin(t)]))(math.atan2(*(p - c)[::-1]), math.atan2(*(q - c)[::-1]))  # noqa: E731
+    return np.vstack([arc(c1, np.zeros(2), p12, False), arc(c2, p12, p23, True), arc(c3, p23, np.array([0.0, d]), False)])
+
+
+@pytest.mark.parametrize(("rate_deg", "width", "fit_cm"), [(16.2, 1.94, 1.2), (10.0, 1.94, 2.2), (26.0, 0.97, 1.2), (16.2, 4.85, 0.7)])
+def test_an_arc_turn_stays_within_the_limits_and_on_the_routes_arcs(rate_deg, width, fit_cm):
+    """shape 'route_arcs' at the field set's slow actuators (10-26 deg/s) planned for 0.15 m/s: the turn's
+    sampled curvature and curvature rate stay within the limits, it leaves and rejoins the row lines with κ = 0,
+    and it lies within ~1 cm (mean) of the coverage route's arcs (a bulb for the skip-one and adjacent rows,
+    a U for the long return); planned for 0.4 m/s (the ramps 2.7x longer) it does not."""
+    v = VehicleParams()
+    km, sm = limits(v.wheelbase, v.max_steer, math.radians(rate_deg), 0.15, 0.99)
+    turn = plan_arc_turn(np.array([0.0, 0.0, 0.0]), np.array([0.0, width, math.pi]), 1.0, km, sm, 0.01)
+    assert turn.max_curvature <= km * (1 + 1e-6) and turn.max_curvature_rate <= sm * (1 + 1e-6)
+    sm_ = 0.5 * (turn.s[1:] + turn.s[:-1])
+    kh = np.diff(turn.yaw) / np.diff(turn.s)
+    assert np.max(np.abs(kh)) <= km * 1.01 and np.max(np.abs(np.diff(kh) / np.diff(sm_))) <= sm * 1.05
+    assert abs(turn.curvature[0]) < 1e-9 and abs(turn.curvature[-1]) < 1e-6
+    # on the row lines: it starts behind the row end on the first, ends beyond the next's start on the second
+    assert abs(turn.xy[0, 1]) < 1e-6 and turn.xy[0, 0] <= 0.0 and abs(turn.xy[-1, 1] - width) < 1e-3 and turn.xy[-1, 0] <= 1e-3
+    assert abs(turn.yaw[-1] - turn.yaw[0] - math.pi) < 1e-6  # a left turn of half a revolution
+    route = coverage_turn(width, 1.0)
+    from optnav.geometry import Polyline
+
+    assert 100 * float(np.mean(Polyline(turn.xy).distance(route))) < fit_cm
+    km4, sm4 = limits(v.wheelbase, v.max_steer, math.radians(rate_deg), 0.4, 0.99)
+    fast = plan_arc_turn(np.array([0.0, 0.0, 0.0]), np.array([0.0, width, math.pi]), 1.0, km4, sm4, 0.01)
+    assert float(np.mean(Polyline(fast.xy).distance(route))) > 1.5 * float(np.mean(Polyline(turn.xy).distance(route)))
+
+
+def test_an_arc_turn_tighter_than_the_steering_is_refused():
+    v = VehicleParams()
+    km, sm = limits(v.wheelbase, v.max_steer, math.radians(16.2), 0.15, 0.85)
+    with pytest.raises(ValueError, match="radius"):
+        plan_arc_turn(np.array([0.0, 0.0, 0.0]), np.array([0.0, 1.94, math.pi]), 0.8, km, sm)
+
+
+def test_map_row_ends_put_the_turn_on_the_planting_maps_rows_not_the_recordings():
+    """row_end 'map': the turn leaves the map's row centreline 'entry' beyond its end, wherever the recording's
+    rows (here 6 cm off) and its by-eye turn were."""
+    from optnav.planners.headland import map_row_end
+
+    rows = [np.column_stack([np.arange(0.0, 20.01, 0.1), np.zeros(201)]), np.column_stack([np.arange(0.0, 20.01, 0.1), np.full(201, 1.94)])]
+    q, yaw = map_row_end(rows, np.array([20.3, 0.06]), 1.0, leaving=True)
+    assert np.allclose(q, [21.0, 0.0]) and abs(yaw) < 1e-9
+    q, yaw = map_row_end(rows, np.array([20.2, 1.9]), 1.0, leaving=False)
+    assert np.allclose(q, [21.0, 1.94]) and abs(abs(yaw) - math.pi) < 1e-9
+    path = GlobalPath.from_xy(recorded_route() + np.array([0.0, 0.06]))
+    v = VehicleParams()
+    cfg = HeadlandConfig(enabled=True, speed=0.15, margin=0.99, shape="route_arcs", radius=0.97, row_end="map", entry=1.0)
+    km, sm = limits(v.wheelbase, v.max_steer, math.radians(16.2), cfg.speed, cfg.margin)
+    xy, (turn,) = replan_turns(path.xy, path.s, path.curvature, cfg, km, sm, rows)
+    assert float(np.max(turn.xy[:, 0])) == pytest.approx(21.0 + 0.97, abs=0.03)  # the map's row end + entry + R (a U: 1.94 = 2R)
+    assert abs(turn.xy[0, 1]) < 1e-6 and abs(turn.xy[-1, 1] - 1.94) < 1e-3  # on the map's lines, not the recording's
+    # the recording's rows are bent onto the map's lines before the turn (no jump), and kept further back
+    new = GlobalPath.from_xy(xy)
+    assert np.all(np.abs(np.diff(new.xy, axis=0)).max(axis=1) < 0.05)
+    far = new.xy[:, 0] < 15.0
+    assert np.all(np.abs(new.xy[far, 1] - 0.06) < 0.05) or np.all((np.abs(new.xy[far, 1] - 0.06) < 0.05) | (np.abs(new.xy[far, 1] - 2.0) < 0.05))

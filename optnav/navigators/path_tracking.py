@@ -153,7 +153,7 @@ class GPSPathTracking:
             # step. The clothoids are planned in the field frame (a rigid motion away from the EKF's, so
             # the same turns) and kept as lat/lon; the datum only re-expresses them (one spline fit).
             rows = None
-            if self.headland.row_end == "map":  # the planting map's centrelines (the field's, in its own frame = geo's)
+            if self.headland.shape == "route_arcs" and self.headland.row_end == "map":  # the planting map's centrelines (the field's, in its own frame = geo's)
                 if field is None:
                     raise ConfigError(f"{who}: headland.row_end = 'map' needs the field's planting map (EpisodeContext.field)")
                 rows = [field.path_centerline(i, spacing=0.1) for i in range(field.n_paths)]

@@ -48,7 +48,8 @@ def turn_speed_profile(s: np.ndarray, kappa: np.ndarray, wheelbase: float, max_s
     v = steering_rate_speed(kappa, np.gradient(kappa, s), wheelbase, max_steer_rate, margin)
     v = np.where(kappa != 0.0, np.minimum(v, v_curve), v)
     v = np.clip(v, v_min, v_max)
-    ds = float(np.median(np.diff(s)))
+    gaps = np.diff(s)
+    ds = max(float(np.min(gaps)), 0.2 * float(np.median(gaps)))  # the cone in samples: the shortest gap keeps it conservative
     if lead > 0.0:
         v = minimum_filter1d(v, size=2 * int(math.ceil(lead / ds)) + 1, mode="nearest")
     n = int(math.ceil((v_max**2 - v_min**2) / (2.0 * accel * ds)))

@@ -49,16 +49,26 @@ def planned_points(path: GlobalPath, cfg: Any, vehicle: Any, rows: list | None =
     return xy, turns, path.cfg.model_copy(update=update)
 
 
+def turn_shares(xy: np.ndarray, turns: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(arc length (N,) [m] of the planned points ``xy`` (N, 2), their curvature (N,) [1/m]: the planned turns'
+    own, 0 on the recorded rows, and each turn's (start, end) as a share of the path's length (T, 2) [-])."""
+    kappa = np.zeros(len(xy))
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    spans = []
+    for turn in turns:  # each turn's samples are in xy as planned (replan_turns splices them in whole)
+        i0 = int(np.flatnonzero(np.all(xy == turn.xy[0], axis=1))[0])
+        i1 = i0 + len(turn.xy) - 1
+        kappa[i0 : i1 + 1] = turn.curvature
+        spans.append((s[i0] / s[-1], s[i1] / s[-1]))
+    return s, kappa, np.array(spans).reshape(-1, 2)
+
+
 def planned_speed(xy: np.ndarray, turns: list, cfg: Any, vehicle: Any, lead: float) -> tuple[np.ndarray, np.ndarray]:
     """(share of the path's length (N,) [-], speed (N,) [m/s]) along the planned points ``xy`` (N, 2): the
     turns' speed profile (:func:`optnav.planners.speed_profile.turn_speed_profile`: margin ``cfg.margin`` of the
     steering rate keeps up with each planned turn's curvature rate, from ``lead`` [m] before it), ``cfg.max_speed``
     on the rows."""
-    kappa = np.zeros(len(xy))
-    for turn in turns:  # each turn's samples are in xy as planned (replan_turns splices them in whole)
-        i0 = int(np.flatnonzero(np.all(xy == turn.xy[0], axis=1))[0])
-        kappa[i0 : i0 + len(turn.xy)] = turn.curvature
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    s, kappa, _ = turn_shares(xy, turns)
     v = turn_speed_profile(s, kappa, vehicle.wheelbase, vehicle.max_steer_rate, cfg.margin, cfg.max_speed, cfg.speed,
                            cfg.accel, lead, cfg.curve_speed or math.inf)
     return s / s[-1], v
@@ -148,6 +158,8 @@ class GPSPathTracking:
         self.path_field = GlobalPath.from_waypoints(waypoints, geo, self.nav.path)  # refused here, before the run
         self._planned: tuple[np.ndarray, Any] | None = None  # (lat/lon (N, 2) [deg], path config) of the planned path
         self._speed_share: tuple[np.ndarray, np.ndarray] | None = None  # (share of its length, speed) along it
+        self._turn_spans = np.zeros((0, 2))  # each planned turn's (start, end), share of the planned path's length
+        self.turn_spans = np.zeros((0, 2))  # the same in arc length [m] on self.path, once placed
         if self.headland.enabled:
             # planned here, before the run: the turns' solves take seconds, far beyond one 50 ms control
             # step. The clothoids are planned in the field frame (a rigid motion away from the EKF's, so
@@ -160,6 +172,7 @@ class GPSPathTracking:
             xy, self.turns, path_cfg = planned_points(self.path_field, self.headland, self.vehicle, rows)
             lat, lon = geo.to_latlon(xy[:, 0], xy[:, 1])
             self._planned = (np.column_stack([lat, lon]), path_cfg)
+            self._turn_spans = turn_shares(xy, self.turns)[2]
             if self.headland.speed_profile:
                 lead = self.headland.lookahead or scenario.pure_pursuit.lookahead
                 self._speed_share = planned_speed(xy, self.turns, self.headland, self.vehicle, lead)
@@ -201,6 +214,7 @@ class GPSPathTracking:
             self.path = self.place_path(loc.navsat)
             if self._speed_share is not None:  # the planned speed by arc length on the placed path
                 self.speed = (self._speed_share[0] * self.path.length, self._speed_share[1])
+            self.turn_spans = self._turn_spans * self.path.length
             self.hint = 0  # start on the path's beginning: search only its first metres
             self._pending.append(f"navsat datum set; path {self.path.length:.1f} m in the EKF world frame")
         events: tuple[str, ...] = ()
@@ -237,6 +251,11 @@ class GPSPathTracking:
         if self.speed is None or not math.isfinite(s):
             return math.inf
         return float(np.interp(s, *self.speed))
+
+    def planned_turn_ahead(self, s: float, distance: float) -> bool:
+        """Does a planned turn overlap the path from ``s`` to ``s + distance`` [m]? (False without planned turns.)"""
+        sp = self.turn_spans
+        return bool(len(sp)) and math.isfinite(s) and bool(np.any((sp[:, 0] <= s + distance) & (sp[:, 1] >= s)))
 
     def place_path(self, navsat: Any) -> GlobalPath:
         """The path in the EKF world frame of ``navsat`` (its datum set): the recording refitted there, or

@@ -260,7 +260,6 @@ def plan_arc_turn(start: np.ndarray, end: np.ndarray, radius: float, kappa_max: 
     sweep = float(np.mod(side * (end[2] - start[2]), 2.0 * math.pi))
     d = abs(lateral)
     kinds = ["u", "bulb"] if d >= 2.0 * radius else ["bulb", "u"]
-    best = None
 
     def solve(lead: float, sigma: float) -> tuple[float, str, np.ndarray, np.ndarray]:
         """(miss [m], kind, arc parameters, start point) of the turn started ``lead`` before ``start`` and

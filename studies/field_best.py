@@ -53,7 +53,7 @@ GROUPS: dict[str, list[str]] = {
     "rows_in_ekf": ["hybrid.row_measurement"],
     "planned_turns": ["headland.enabled", "headland.speed", "headland.margin", "headland.shape", "headland.radius",
                       "headland.row_end", "headland.entry", "headland.blend", "headland.lookahead", "headland.speed_profile",
-                      "headland.max_speed", "headland.accel", "headland.curve_speed"],
+                      "headland.max_speed", "headland.accel", "headland.curve_speed", "headland.merge_gap"],
     "local_planner": ["hybrid.local_planner", "hybrid.row_goal", "hybrid.row_lookahead", "hybrid.goal_max_gap"],
 }
 METRICS = {

@@ -174,7 +174,7 @@ class GPSPathTracking:
             self._planned = (np.column_stack([lat, lon]), path_cfg)
             self._turn_spans = turn_shares(xy, self.turns)[2]
             if self.headland.speed_profile:
-                lead = self.headland.lookahead or scenario.pure_pursuit.lookahead
+                lead = max(self.headland.lookahead or scenario.pure_pursuit.lookahead, 0.5 * self.headland.blend)
                 self._speed_share = planned_speed(xy, self.turns, self.headland, self.vehicle, lead)
         self.path: GlobalPath | None = None  # in the EKF world frame, once the datum is set
         self.speed: tuple[np.ndarray, np.ndarray] | None = None  # (s [m] on self.path, planned speed [m/s])
@@ -253,9 +253,10 @@ class GPSPathTracking:
         return float(np.interp(s, *self.speed))
 
     def planned_turn_ahead(self, s: float, distance: float) -> bool:
-        """Does a planned turn overlap the path from ``s`` to ``s + distance`` [m]? (False without planned turns.)"""
+        """Does a planned turn, or the first ``headland.blend`` metres after it (the exit onto the row line),
+        overlap the path from ``s`` to ``s + distance`` [m]? (False without planned turns.)"""
         sp = self.turn_spans
-        return bool(len(sp)) and math.isfinite(s) and bool(np.any((sp[:, 0] <= s + distance) & (sp[:, 1] >= s)))
+        return bool(len(sp)) and math.isfinite(s) and bool(np.any((sp[:, 0] <= s + distance) & (sp[:, 1] + self.headland.blend >= s)))
 
     def place_path(self, navsat: Any) -> GlobalPath:
         """The path in the EKF world frame of ``navsat`` (its datum set): the recording refitted there, or

@@ -49,6 +49,8 @@ class HeadlandConfig(Section):
         "closest to the recorded turn's point deepest into the headland (the operator's turn, made drivable); 'route_arcs': "
         "a coverage route's turn (arcs of 'radius', a straight across the headland or a bulb) with each curvature step spread "
         "over a clothoid ramp as short as the curvature-rate limit at 'speed' allows (plan_arc_turn)")
+    merge_gap: float = Field(1.0, gt=0.0, le=50.0, description="curving stretches of the recording closer than this along it are one turn [m] (a by-eye turn's wobbles; "
+                             "set it above the longest straight across the headland, e.g. a coverage route's return turn, to plan that U as one turn)")
     min_turn_deg: float = Field(120.0, gt=0.0, le=180.0, description="a curving stretch of the recording is a headland turn only if the row lines either side differ this much in heading [deg]")
     radius: float | None = Field(None, gt=0.1, le=100.0, description="shape 'route_arcs': radius of the turn's arcs, the coverage plan's headland turn radius [m] (None: the plan's tightest, 1/kappa_max)")
     row_end: Literal["recorded", "turn_mean", "map"] = Field(
@@ -337,15 +339,16 @@ def _row_line(xy: np.ndarray) -> tuple[np.ndarray, float]:
     return c, math.atan2(u[1], u[0])
 
 
-def turn_spans(s: np.ndarray, curvature: np.ndarray, threshold: float, min_turn: float = 1.0) -> list[tuple[int, int]]:
+def turn_spans(s: np.ndarray, curvature: np.ndarray, threshold: float, min_turn: float = 1.0, merge: float = 1.0) -> list[tuple[int, int]]:
     """(first, last) sample indices of each turn of a path: runs of |κ| > ``threshold`` at least
-    ``min_turn`` [m] long, runs closer than 1 m merged (a wobbling by-eye turn)."""
+    ``min_turn`` [m] long, runs closer than ``merge`` [m] merged (a wobbling by-eye turn; a U-turn's
+    two quarter turns either side of its straight across the headland)."""
     hot = np.abs(curvature) > threshold
     edges = np.flatnonzero(np.diff(np.concatenate([[0], hot.astype(int), [0]])))
     runs = [[int(i), int(j) - 1] for i, j in zip(edges[::2], edges[1::2])]
     merged: list[list[int]] = []
     for r in runs:
-        if merged and s[r[0]] - s[merged[-1][1]] < 1.0:
+        if merged and s[r[0]] - s[merged[-1][1]] < merge:
             merged[-1][1] = r[1]
         else:
             merged.append(r)
@@ -418,7 +421,7 @@ def replan_turns(xy: np.ndarray, s: np.ndarray, curvature: np.ndarray, cfg: Head
     ``row_end = 'map'``: between the ends of the map's row centrelines ``rows``, (M, 2) each, same frame).
 
     Returns the new points (the rows' recorded samples, the turns' planned ones) and the turns."""
-    spans = turn_spans(s, curvature, cfg.turn_curvature)
+    spans = turn_spans(s, curvature, cfg.turn_curvature, merge=cfg.merge_gap)
     parts, turns, k = [], [], 0
     for i, j in spans:
         before = (s >= s[i] - cfg.row_fit_length) & (s <= s[i])

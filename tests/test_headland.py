@@ -241,3 +241,29 @@ def test_map_row_ends_put_the_turn_on_the_planting_maps_rows_not_the_recordings(
     assert np.all(np.abs(np.diff(new.xy, axis=0)).max(axis=1) < 0.05)
     far = new.xy[:, 0] < 15.0
     assert np.all(np.abs(new.xy[far, 1] - 0.06) < 0.05) or np.all((np.abs(new.xy[far, 1] - 0.06) < 0.05) | (np.abs(new.xy[far, 1] - 2.0) < 0.05))
+
+
+def test_a_u_turn_with_a_straight_across_the_headland_is_planned_as_one_turn():
+    """The coverage route's return turn: two quarter turns with 2.85 m of straight between them. Neither is a
+    headland turn alone (90 deg < min_turn_deg); with merge_gap above the straight they are one U, and a wobble
+    in the next row is not chained onto it."""
+    rng = np.random.default_rng(2)
+    r = 1.0
+    row1 = np.column_stack([np.arange(0.0, 20.0, 0.05), np.zeros(400)])
+    a = np.linspace(-math.pi / 2, 0.0, 40)
+    q1 = np.column_stack([20.0 + r * np.cos(a), r + r * np.sin(a)])
+    across = np.column_stack([np.full(57, 21.0), np.linspace(r + 0.05, 3.85 - 0.05, 57)])
+    q2 = np.column_stack([20.0 + r * np.cos(-a[::-1]), 3.85 + r * np.sin(-a[::-1])])
+    x2 = np.arange(19.95, 0.0, -0.05)
+    row2 = np.column_stack([x2, 4.85 + 0.03 * np.exp(-((x2 - 16.0) / 0.3) ** 2)])  # a by-eye wobble 4 m into the row
+    xy = np.vstack([row1, q1, across, q2, row2]) + 0.002 * rng.standard_normal((400 + 40 + 57 + 40 + len(x2), 2))
+    path = GlobalPath.from_xy(xy)
+    v = VehicleParams()
+    cfg = HeadlandConfig(enabled=True, speed=0.15, margin=0.99, shape="route_arcs", radius=1.0, row_end="turn_mean")
+    km, sm = limits(v.wheelbase, v.max_steer, math.radians(16.2), cfg.speed, cfg.margin)
+    assert replan_turns(path.xy, path.s, path.curvature, cfg, km, sm)[1] == []  # two quarter turns: kept as recorded
+    _, turns = replan_turns(path.xy, path.s, path.curvature, cfg.model_copy(update={"merge_gap": 5.0}), km, sm)
+    assert len(turns) == 1
+    (turn,) = turns
+    assert abs(turn.yaw[-1] - turn.yaw[0] - math.pi) < 0.02 and abs(turn.xy[-1, 1] - 4.85) < 0.03
+    assert float(np.max(turn.xy[:, 0])) == pytest.approx(21.0, abs=0.2)  # a U about as deep as its arcs (a bulb: 1.3 m deeper)

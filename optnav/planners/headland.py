@@ -49,8 +49,9 @@ class HeadlandConfig(Section):
         "closest to the recorded turn's point deepest into the headland (the operator's turn, made drivable); 'route_arcs': "
         "a coverage route's turn (arcs of 'radius', a straight across the headland or a bulb) with each curvature step spread "
         "over a clothoid ramp as short as the curvature-rate limit at 'speed' allows (plan_arc_turn)")
-    merge_gap: float = Field(1.0, gt=0.0, le=50.0, description="curving stretches of the recording closer than this along it are one turn [m] (a by-eye turn's wobbles; "
-                             "set it above the longest straight across the headland, e.g. a coverage route's return turn, to plan that U as one turn)")
+    merge_gap: float = Field(1.0, gt=0.0, le=50.0, description="a curving stretch that turns less than min_turn_deg is joined with the next one starting within this "
+                             "[m] when the two together turn at least that much: a U-turn's quarter turns either side of its straight across the headland "
+                             "(set it above the longest such straight, e.g. a coverage route's return turn); 1 or less: never")
     min_turn_deg: float = Field(120.0, gt=0.0, le=180.0, description="a curving stretch of the recording is a headland turn only if the row lines either side differ this much in heading [deg]")
     radius: float | None = Field(None, gt=0.1, le=100.0, description="shape 'route_arcs': radius of the turn's arcs, the coverage plan's headland turn radius [m] (None: the plan's tightest, 1/kappa_max)")
     row_end: Literal["recorded", "turn_mean", "map"] = Field(
@@ -414,6 +415,37 @@ def _straight(a: np.ndarray, b: np.ndarray, resolution: float) -> np.ndarray:
     return a[None, :] + u[:, None] * (b - a)[None, :]
 
 
+def _heading_change(xy: np.ndarray, s: np.ndarray, i: int, j: int, fit: float) -> float:
+    """|heading change| [rad] between the row lines fitted before sample i and after sample j (0 if too few samples)."""
+    before = (s >= s[i] - fit) & (s <= s[i])
+    after = (s >= s[j]) & (s <= s[j] + fit)
+    if before.sum() < 5 or after.sum() < 5:
+        return 0.0
+    return abs(float(wrap_angle(_row_line(xy[after])[1] - _row_line(xy[before])[1])))
+
+
+def _join_quarter_turns(spans: list[tuple[int, int]], xy: np.ndarray, s: np.ndarray, cfg: HeadlandConfig) -> list[tuple[int, int]]:
+    """Join a curving stretch that is no headland turn by itself (it turns less than ``min_turn_deg``) with the
+    next one when that starts within ``merge_gap`` [m] and the two together are one: a U-turn's two quarter turns
+    either side of its straight across the headland (a coverage route's long return turn)."""
+    if cfg.merge_gap <= 1.0:
+        return spans
+    least = cfg.min_turn_deg * math.pi / 180.0
+    out: list[tuple[int, int]] = []
+    k = 0
+    while k < len(spans):
+        i, j = spans[k]
+        if (k + 1 < len(spans) and _heading_change(xy, s, i, j, cfg.row_fit_length) < least
+                and s[spans[k + 1][0]] - s[j] < cfg.merge_gap
+                and _heading_change(xy, s, i, spans[k + 1][1], cfg.row_fit_length) >= least):
+            out.append((i, spans[k + 1][1]))
+            k += 2
+        else:
+            out.append((i, j))
+            k += 1
+    return out
+
+
 def replan_turns(xy: np.ndarray, s: np.ndarray, curvature: np.ndarray, cfg: HeadlandConfig, kappa_max: float,
                  sigma_max: float, rows: list[np.ndarray] | None = None) -> tuple[np.ndarray, list[Turn]]:
     """A recorded path (samples ``xy`` (N, 2) at arc length ``s``, curvature ``curvature``) with each turn
@@ -421,7 +453,7 @@ def replan_turns(xy: np.ndarray, s: np.ndarray, curvature: np.ndarray, cfg: Head
     ``row_end = 'map'``: between the ends of the map's row centrelines ``rows``, (M, 2) each, same frame).
 
     Returns the new points (the rows' recorded samples, the turns' planned ones) and the turns."""
-    spans = turn_spans(s, curvature, cfg.turn_curvature, merge=cfg.merge_gap)
+    spans = _join_quarter_turns(turn_spans(s, curvature, cfg.turn_curvature), xy, s, cfg)
     parts, turns, k = [], [], 0
     for i, j in spans:
         before = (s >= s[i] - cfg.row_fit_length) & (s <= s[i])

@@ -236,8 +236,8 @@ def comparison_md(comp: dict[str, Any], phi: dict[str, dict[str, float]], st: di
         met = comp["met_recording_turns"]
         lines.append("- field-best on the recording's turns (planned turns off): "
                      + ", ".join(f"{k} {'met' if v else 'missed'}" for k, v in met.items())
-                     + ". The truth measure scores a turn against the route's 1 m arcs, which a continuous-curvature turn "
-                     "within the plan's share of the steering cannot follow (it bulges into the headland).")
+                     + ". The truth measure scores a turn against the route's arcs: the recording's turns are the operator's, "
+                     "driven by eye (and widened where the slow actuator cannot follow them at walking pace).")
     return "\n".join(lines) + "\n"
 
 

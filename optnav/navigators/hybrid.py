@@ -370,7 +370,8 @@ class HybridNavigator:
         """
         path = self.gps.path
         c = self.pp.cfg
-        turn_ld = self.headland.lookahead if self.headland.enabled else None
+        hl = getattr(self, "headland", None)  # (a navigator built without reset in a unit test has none)
+        turn_ld = hl.lookahead if hl is not None and hl.enabled else None
         if turn_ld is not None and self.gps.tracking.planned_turn_ahead(s, max(c.lookahead, turn_ld)):
             ld = turn_ld  # a planned turn (not the recording's curves elsewhere): its own look-ahead (headland.lookahead)
         elif c.lookahead_gain > 0.0:

@@ -51,7 +51,9 @@ BASE, BEST = "paper-hybrid", "field-best"
 GROUPS: dict[str, list[str]] = {
     "estimation": ["ekf.heading_bias.enabled", "ekf.gps.lever_arm_compensation", "ekf.gps.latency_compensation"],
     "rows_in_ekf": ["hybrid.row_measurement"],
-    "planned_turns": ["headland.enabled", "headland.speed", "headland.margin", "headland.shape"],
+    "planned_turns": ["headland.enabled", "headland.speed", "headland.margin", "headland.shape", "headland.radius",
+                      "headland.row_end", "headland.entry", "headland.blend", "headland.lookahead", "headland.speed_profile",
+                      "headland.max_speed", "headland.accel", "headland.curve_speed", "headland.merge_gap"],
     "local_planner": ["hybrid.local_planner", "hybrid.row_goal", "hybrid.row_lookahead", "hybrid.goal_max_gap"],
 }
 METRICS = {
@@ -234,8 +236,8 @@ def comparison_md(comp: dict[str, Any], phi: dict[str, dict[str, float]], st: di
         met = comp["met_recording_turns"]
         lines.append("- field-best on the recording's turns (planned turns off): "
                      + ", ".join(f"{k} {'met' if v else 'missed'}" for k, v in met.items())
-                     + ". The truth measure scores a turn against the route's 1 m arcs, which a continuous-curvature turn "
-                     "within the plan's share of the steering cannot follow (it bulges into the headland).")
+                     + ". The truth measure scores a turn against the route's arcs: the recording's turns are the operator's, "
+                     "driven by eye (and widened where the slow actuator cannot follow them at walking pace).")
     return "\n".join(lines) + "\n"
 
 

@@ -77,8 +77,8 @@ def gps_runs():
     deferred = run_episode(sc, seed=sc.seed + 1, waypoints=rec.waypoints)
     init = path_tracking.GPSPathTracking.__init__
 
-    def per_tick(self, scenario, waypoints, geo, who="this controller", log_hooks=None):
-        init(self, scenario, waypoints, geo, who, None)  # no hook: the conversion every tick
+    def per_tick(self, scenario, waypoints, geo, who="this controller", log_hooks=None, field=None):
+        init(self, scenario, waypoints, geo, who, None, field=field)  # no hook: the conversion every tick
 
     path_tracking.GPSPathTracking.__init__ = per_tick
     try:

@@ -1,5 +1,5 @@
-"""No function in ``optnav/`` runs over 100 lines (a maintainer reads one job per function), but the
-simulator's documented hot loop, ``World.step`` (issue 30)."""
+"""No function in ``optnav/`` runs over 100 lines (a maintainer reads one job per function; issue 30).
+The simulator's hot loop is no exception: ``World.step`` drives the force code of ``optnav.sim2d.world_tick``."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 LIMIT = 100
-EXEMPT = {("optnav/sim2d/world.py", "World.step")}  # the hot loop: scalar locals, no call per substep
+EXEMPT: set[tuple[str, str]] = set()  # (file, Class.function) allowed over LIMIT: none
 
 
 def long_functions(root: Path, limit: int = LIMIT) -> list[tuple[str, str, int]]:
@@ -26,7 +26,7 @@ def long_functions(root: Path, limit: int = LIMIT) -> list[tuple[str, str, int]]
     return out
 
 
-def test_no_function_over_100_lines_but_the_world_step():
+def test_no_function_over_100_lines():
     found = [f for f in long_functions(ROOT / "optnav") if (f[0], f[1]) not in EXEMPT]
     assert not found, found
 

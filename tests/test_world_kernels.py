@@ -35,7 +35,14 @@ def _worlds(overrides):
     return out
 
 
-@pytest.mark.parametrize("overrides", [ROUGH, ["field.n_plots=1", "field.row_length=12.0", "route.n_paths=2"]], ids=["rough", "flat"])
+BASE = ["field.n_plots=1", "field.row_length=12.0", "route.n_paths=2"]
+# wheels that spin at the friction limit, and exactly level ground with motors without back-EMF:
+# with "rough" and "default" every branch of optnav.sim2d.world_tick and footprint runs
+SPIN = ROUGH + ["terrain.friction=0.15", "terrain.loose_soil_friction=0.1", "physics.motor_force=3000"]
+LEVEL = BASE + ["terrain.roughness=0.0", "physics.motor_back_emf=0.0", "physics.steer_backlash_deg=3.0"]
+
+
+@pytest.mark.parametrize("overrides", [ROUGH, BASE, SPIN, LEVEL], ids=["rough", "default", "spin", "level"])
 def test_compiled_world_equals_reference_bit_for_bit(overrides):
     ref, fast = _worlds(overrides)
     assert fast._kern is not None and ref._kern is None

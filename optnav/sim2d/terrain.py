@@ -46,7 +46,8 @@ zero slope, zero height.
 
 Queries: :meth:`Terrain.sample` is vectorized (``scipy.ndimage.map_coordinates``, bilinear);
 :meth:`Terrain.point` / :meth:`Terrain.footprint` are the same bilinear interpolation for one
-point / a few body-frame points in plain Python (tested equal to the library path),
+point / a few body-frame points in plain Python (tested equal to the library path; the footprint
+is :func:`optnav.sim2d.footprint.sample`, which the compiled world runs jitted),
 because the simulator asks for a handful of points every control tick and scipy's per-call
 overhead (~5–10 µs per channel) would dominate its time budget.
 """
@@ -61,6 +62,7 @@ from scipy import fft as sfft
 from scipy.ndimage import fourier_gaussian, map_coordinates
 
 from optnav.sim2d.config import TerrainConfig
+from optnav.sim2d.footprint import sample
 
 GRAVITY = 9.81  # [m/s^2]
 _MAX_CELLS = 4_000_000  # grid size cap; the cell is coarsened beyond it
@@ -142,6 +144,7 @@ class Terrain:
             self._add_bumps(rng_b, xs, ys)
 
         self.loose: np.ndarray | None = None  # (ny, nx) 1 in loose soil, 0 elsewhere
+        self._loose_flat: memoryview | None = None
         if cfg.loose_soil_fraction > 0.0:
             from scipy.special import ndtri
 
@@ -159,6 +162,7 @@ class Terrain:
         self._inv_h = 1.0 / h
         self._xmax_idx = nx - 1.000001
         self._ymax_idx = ny - 1.000001
+        self._geom = (x0, y0, self._inv_h, nx, self._xmax_idx, self._ymax_idx)  # footprint.sample's grid geometry
 
     # -- construction ---------------------------------------------------------------------
 
@@ -257,21 +261,10 @@ class Terrain:
         mu0 = self.cfg.friction
         if self.loose is None:
             return [mu0] * len(offsets)
-        d_mu = self.cfg.loose_soil_friction - mu0
-        g = self._loose_flat
-        x0, y0 = self.origin
-        inv_h, nx = self._inv_h, self._nx
-        xmax, ymax = self._xmax_idx, self._ymax_idx
-        out = []
-        for dx, dy in offsets:
-            fx = min(max((x + dx * c - dy * s - x0) * inv_h, 0.0), xmax)
-            fy = min(max((y + dx * s + dy * c - y0) * inv_h, 0.0), ymax)
-            i, j = int(fx), int(fy)
-            tx, ty = fx - i, fy - j
-            k = j * nx + i
-            share = (1.0 - ty) * ((1.0 - tx) * g[k] + tx * g[k + 1]) + ty * ((1.0 - tx) * g[k + nx] + tx * g[k + nx + 1])
-            out.append(mu0 + d_mu * share)
-        return out
+        mu = [0.0] * len(offsets)
+        sample(self._flat, self._loose_flat, self._geom, [v for xy in offsets for v in xy], x, y, c, s, mu0,
+               self.cfg.loose_soil_friction - mu0, True, [0.0] * (4 * len(offsets)), mu)
+        return mu
 
     def sample(self, x, y) -> TerrainSample:
         """Bilinear ground properties at world points (scalars or arrays)."""
@@ -294,38 +287,12 @@ class Terrain:
 
     def footprint(self, x: float, y: float, c: float, s: float, offsets) -> list[tuple[float, float, float, float]]:
         """:meth:`point` at body-frame ``offsets`` [(dx, dy), ...] of a body at (x, y) with
-        heading (cos, sin) = (c, s); one call for the wheels of the rover (hot path)."""
+        heading (cos, sin) = (c, s) (:func:`optnav.sim2d.footprint.sample`, the simulator's lookup)."""
         if self._flat_value is not None:
             return [self._flat_value] * len(offsets)
-        g = self._flat
-        x0, y0 = self.origin
-        inv_h = self._inv_h
-        nx = self._nx
-        row = nx * 4
-        xmax, ymax = self._xmax_idx, self._ymax_idx
-        out = []
-        for dx, dy in offsets:
-            fx = (x + dx * c - dy * s - x0) * inv_h
-            fy = (y + dx * s + dy * c - y0) * inv_h
-            fx = 0.0 if fx < 0.0 else (xmax if fx > xmax else fx)
-            fy = 0.0 if fy < 0.0 else (ymax if fy > ymax else fy)
-            i = int(fx)
-            j = int(fy)
-            tx = fx - i
-            ty = fy - j
-            k00 = (j * nx + i) * 4
-            k01 = k00 + row
-            w10 = tx * (1.0 - ty)
-            w00 = (1.0 - ty) - w10
-            w11 = tx * ty
-            w01 = ty - w11
-            out.append((
-                w00 * g[k00] + w10 * g[k00 + 4] + w01 * g[k01] + w11 * g[k01 + 4],
-                w00 * g[k00 + 1] + w10 * g[k00 + 5] + w01 * g[k01 + 1] + w11 * g[k01 + 5],
-                w00 * g[k00 + 2] + w10 * g[k00 + 6] + w01 * g[k01 + 2] + w11 * g[k01 + 6],
-                w00 * g[k00 + 3] + w10 * g[k00 + 7] + w01 * g[k01 + 3] + w11 * g[k01 + 7],
-            ))
-        return out
+        g = [0.0] * (4 * len(offsets))
+        sample(self._flat, None, self._geom, [v for xy in offsets for v in xy], x, y, c, s, 0.0, 0.0, False, g, None)
+        return [(g[k], g[k + 1], g[k + 2], g[k + 3]) for k in range(0, len(g), 4)]
 
     def point(self, x: float, y: float) -> tuple[float, float, float, float]:
         """(crr, ∂h/∂x, ∂h/∂y, h) at one world point; plain-float bilinear (hot path)."""

@@ -54,12 +54,15 @@ the wheel rim speeds (slip included), and roll / pitch of the chassis from the g
 under the four wheels: roll > 0 when the left side is higher, pitch > 0 nose *down*
 (right-handed rotation about body y pointing left).
 
-Performance: the per-substep force code uses plain Python floats; one control tick with the
-default 2 substeps costs a few tens of µs (see ``optnav bench sim``).
+Code: the force code and the ground lookup are written once (:mod:`optnav.sim2d.world_tick`,
+:mod:`optnav.sim2d.footprint`) as plain Python that numba compiles unchanged
+(:mod:`optnav.sim2d.world_kernels`, ``physics.backend = "numba"``, the default); ``"python"`` runs
+them as Python, the oracle, to the last bit the same numbers (see ``optnav bench sim``).
 """
 
 from __future__ import annotations
 
+import array
 import math
 from typing import Any
 
@@ -67,20 +70,13 @@ import pymunk
 
 from optnav.messages import TrueState, builder
 from optnav.models.vehicle import ackermann_wheel_angles
+from optnav.sim2d import footprint, world_tick
 from optnav.sim2d.terrain import GRAVITY, Terrain
 from optnav.sim2d.config import WorldConfig
 
 WHEEL, CHASSIS, PLANT = 1, 2, 3
 _TRUE_STATE = builder(TrueState)
 _SHAPE_STEER_STEP = math.radians(1.0)  # re-turn the front tyre footprints after this much steering
-
-
-def friction_circle(fy: float, limit: float, fx: float) -> float:
-    """Lateral tyre force ``fy`` [N] clipped to what traction ``fx`` leaves of the axle's
-    friction limit ``limit`` = μN [N]: |fy| ≤ √(limit² − fx²) (0 when traction takes it all)."""
-    lim = limit * limit - fx * fx
-    lim = math.sqrt(lim) if lim > 0.0 else 0.0
-    return lim if fy > lim else (-lim if fy < -lim else fy)
 
 
 class World:
@@ -171,46 +167,51 @@ class World:
         )
         self._slopes = not self.terrain.flat
         self._loose = self.terrain.loose is not None  # per-wheel friction (else the scalar mu)
-        self._mu4 = [self.mu] * 4
         self._half_play = 0.5 * math.radians(phy.steer_backlash_deg)
         self._steer_offset = math.radians(phy.steer_offset_deg)
         self._linkage = self._half_play > 0.0 or self._steer_offset != 0.0
         self._inv_2w = 0.5 / veh.track_width
         self._inv_2l = 0.5 / L
-        self._ground: Any = None  # the ground under the wheels, set by _sample_ground
         self._roll = self._pitch = 0.0
         self._cp: Any = None  # chipmunk's lib, body and space (the compiled tick)
-        self._kern: Any = None  # the compiled tick (physics.backend = "numba"); None: the reference below
-        if phy.backend == "numba":
-            self._init_compiled()
+        self._kern: Any = None  # the compiled tick (physics.backend = "numba"); None: the reference, as Python
+        self._init_tick(phy.backend == "numba")
         self.reset()
 
-    def _init_compiled(self) -> None:
-        """The arrays of the compiled tick (:mod:`optnav.sim2d.world_kernels`) and direct handles to
-        chipmunk's body and space (pymunk's own ``lib``: its property wrappers are most of a call's cost)."""
-        import numpy as np
-
-        from optnav.sim2d import world_kernels as wk
-
+    def _init_tick(self, compiled: bool) -> None:
+        """The tick's functions and buffers (:mod:`optnav.sim2d.world_tick`, :mod:`optnav.sim2d.footprint`):
+        as Python on ``array.array`` buffers and the terrain's ``memoryview``\\ s (the reference), or
+        ``compiled`` (:mod:`optnav.sim2d.world_kernels`, the same functions jitted) on NumPy arrays, with
+        direct handles to chipmunk's body and space (pymunk's own ``lib``: its property wrappers
+        are most of a call's cost)."""
         ter = self.terrain
-        self._K = wk.constants(self._k, self._slopes, self._loose, self._linkage, self._half_play, self._steer_offset)
-        self._T = np.zeros(wk.T_SIZE)
-        self._S = np.zeros(wk.S_SIZE)
-        self._G = np.zeros((4, 4))
-        self._MU = np.full(4, float(self.mu))
-        self._offsets = np.array(self._wheels_from_rear, dtype=float)
-        if self._slopes:
-            self._grid = ter.grid.reshape(-1)
-            self._loose_grid = ter.loose.reshape(-1) if ter.loose is not None else np.zeros(1)
-            self._geom = np.array([ter.origin[0], ter.origin[1], ter._inv_h, ter._nx, ter._xmax_idx, ter._ymax_idx], dtype=float)
-            self._d_mu = float(ter.cfg.loose_soil_friction - ter.cfg.friction)
-        try:  # pymunk's cffi layer; the public properties do the same calls
-            from pymunk._chipmunk import lib
+        k = world_tick.constants(self._k, self._slopes, self._loose, self._linkage, self._half_play, self._steer_offset)
+        ground = list(ter._flat_value) * 4 if ter._flat_value is not None else [0.0] * 16  # flat: constant
+        buffers = (k, [0.0] * world_tick.T_SIZE, [0.0] * world_tick.S_SIZE, ground,
+                   [float(self.mu)] * 4, [v for xy in self._wheels_from_rear for v in xy])
+        self._mu0, self._d_mu = float(ter.cfg.friction), float(ter.cfg.loose_soil_friction - ter.cfg.friction)
+        grids: Any = (ter._flat, ter._loose_flat, ter._geom)  # the terrain's grid, loose-soil mask and geometry
+        if not compiled:
+            arrays: Any = [array.array("d", b) for b in buffers]
+            self._tick_fns = (world_tick.begin_tick, world_tick.substep, footprint.sample, footprint.attitude)
+        else:
+            import numpy as np
 
-            self._cp = (lib, self.body._body, self.space._space)
-        except (ImportError, AttributeError):  # pragma: no cover - another pymunk layout
-            self._cp = None
-        self._kern = wk
+            from optnav.sim2d import world_kernels as wk
+
+            arrays = [np.array(b, dtype=float) for b in buffers]
+            self._tick_fns = (wk.begin_tick, wk.substep, wk.sample, wk.attitude)
+            loose = ter.loose.reshape(-1) if ter.loose is not None else np.zeros(1)
+            grids = (ter.grid.reshape(-1), loose, np.array(ter._geom, dtype=float))
+            self._kern = wk
+            try:  # pymunk's cffi layer; the public properties do the same calls
+                from pymunk._chipmunk import lib
+
+                self._cp = (lib, self.body._body, self.space._space)
+            except (ImportError, AttributeError):  # pragma: no cover - another pymunk layout
+                self._cp = None
+        self._K, self._T, self._S, self._G, self._MU, self._offsets = arrays
+        self._grid, self._loose_grid, self._geom = grids
 
     # -- contacts -------------------------------------------------------------------------
 
@@ -273,29 +274,15 @@ class World:
         return self.state
 
     def _sample_ground(self, x: float, y: float, c: float, s: float) -> None:
-        """Terrain at the four wheels of a rover with rear axle at (x, y), heading (c, s)."""
-        if self._kern is not None:
-            G = self._G
-            if not self._slopes:  # flat ground: constants
-                G[:] = self.terrain.footprint(x, y, c, s, self._wheels_from_rear)
-                self._roll = self._pitch = 0.0
-            else:
-                self._roll, self._pitch = self._kern.ground(
-                    self._grid, self._loose_grid, self._geom, self._offsets, x, y, c, s, self.mu, self._d_mu, self._loose,
-                    self._inv_2w, self._inv_2l, G, self._MU)
-            self._ground = G
+        """Terrain at the four wheels of a rover with rear axle at (x, y), heading (c, s), into
+        ``self._G`` (and ``self._MU`` on loose soil), and the chassis roll and pitch from it."""
+        if not self._slopes:  # flat ground: constant G, level chassis
             return
-        if not self._slopes:
-            self._ground = self.terrain.footprint(x, y, c, s, self._wheels_from_rear)
-            self._roll = self._pitch = 0.0
-            return
-        g = self.terrain.footprint(x, y, c, s, self._wheels_from_rear)
-        self._ground = g
-        if self._loose:
-            self._mu4 = self.terrain.friction_footprint(x, y, c, s, self._wheels_from_rear)
-        h_rl, h_rr, h_fl, h_fr = g[0][3], g[1][3], g[2][3], g[3][3]
-        self._roll = math.atan((h_rl + h_fl - h_rr - h_fr) * self._inv_2w)
-        self._pitch = -math.atan((h_fl + h_fr - h_rl - h_rr) * self._inv_2l)
+        _, _, sample, attitude = self._tick_fns
+        G = self._G
+        sample(self._grid, self._loose_grid, self._geom, self._offsets, x, y, c, s, self._mu0, self._d_mu, self._loose,
+               G, self._MU)
+        self._roll, self._pitch = attitude(G, self._inv_2w, self._inv_2l)
 
     def _make_state(self, ax: float, ay: float) -> TrueState:
         body = self.body
@@ -320,175 +307,16 @@ class World:
         """Advance ``dt`` [s] with motor command ``motor`` ∈ [−1, 1] (clipped) and steering
         set-point ``steer_cmd`` [rad] (clamped to ±max_steer); returns the new true state.
 
-        The simulator's hot loop, one function on purpose (the one exception to the 100-line
-        rule): every substep's tyre, drive and contact forces on scalar locals unpacked once from
-        ``self._k``, with no call per substep (``optnav bench sim`` times it)."""
+        The simulator's hot loop (``optnav bench sim`` times it): the tick's force code
+        (:mod:`optnav.sim2d.world_tick`) once per substep, as Python (``physics.backend = "python"``,
+        the body read and pushed through pymunk's properties) or jitted
+        (:mod:`optnav.sim2d.world_kernels`, through chipmunk's ``lib``): the same numbers."""
         if not 0.0 < dt < math.inf:
             raise ValueError(f"World.step: dt = {dt!r} must be a positive number of seconds")
         if not (-math.inf < motor < math.inf and -math.inf < steer_cmd < math.inf):
             raise ValueError(f"World.step: motor = {motor!r} and steer_cmd = {steer_cmd!r} must be finite")
-        if self._kern is not None:
-            return self._step_compiled(float(motor), float(steer_cmd), float(dt))
-        (n_sub, m, inertia, a, b, hw, m_wr, m_wf, n_wr, n_wf, motor_force, bemf, cx, c_alpha, vmin,
-         mu, radius, max_steer, tau, max_rate) = self._k
-        h = dt / n_sub
-        inv_h = 1.0 / h
-        if self._servo_cache[0] != h:
-            self._servo_cache = (h, 1.0 - math.exp(-h / tau) if tau > 0.0 else 1.0, max_rate * h)
-        _, lag, max_dstep = self._servo_cache
-        target = max_steer if steer_cmd > max_steer else (-max_steer if steer_cmd < -max_steer else steer_cmd)
-        f0 = motor_force * (1.0 if motor > 1.0 else (-1.0 if motor < -1.0 else motor)) / 4.0
-        m_wr_h = m_wr * inv_h  # wheel masses over the substep [kg/s]
-        m_wf_h = m_wf * inv_h
-        fmax_wr = mu * n_wr  # friction limits of a rear / front wheel [N]
-        fmax_wf = mu * n_wf
-        fy_lim_r = 2.0 * fmax_wr  # per axle
-        fy_lim_f = 2.0 * fmax_wf
-        fm_rl = fm_rr = fmax_wr
-        fm_fl = fm_fr = fmax_wf
-        if self._loose:  # loose-soil patches: each wheel its own friction limit
-            mu_rl, mu_rr, mu_fl, mu_fr = self._mu4
-            fm_rl, fm_rr, fm_fl, fm_fr = mu_rl * n_wr, mu_rr * n_wr, mu_fl * n_wf, mu_fr * n_wf
-            fy_lim_r, fy_lim_f = fm_rl + fm_rr, fm_fl + fm_fr
-
-        body = self.body
-        space = self.space
-        yaw0 = body.angle
-        vx0, vy0 = body.velocity
-        r0 = body.angular_velocity
-        c0, s0 = math.cos(yaw0), math.sin(yaw0)
-        pvx0 = vx0 + r0 * a * s0  # rear-axle point velocity, world
-        pvy0 = vy0 - r0 * a * c0
-
-        # ground under the wheels (sampled at the end of the previous tick), body frame at yaw0
-        (crr_rl, gx_rl, gy_rl, _), (crr_rr, gx_rr, gy_rr, _), (crr_fl, gx_fl, gy_fl, _), (crr_fr, gx_fr, gy_fr, _) = self._ground
-        rr_rl, rr_rr, rr_fl, rr_fr = crr_rl * n_wr, crr_rr * n_wr, crr_fl * n_wf, crr_fr * n_wf
-        if self._slopes:  # gravity along the slope, −N ∇h, rotated into the body frame
-            sx_rl = -n_wr * (c0 * gx_rl + s0 * gy_rl)
-            sy_rl = -n_wr * (-s0 * gx_rl + c0 * gy_rl)
-            sx_rr = -n_wr * (c0 * gx_rr + s0 * gy_rr)
-            sy_rr = -n_wr * (-s0 * gx_rr + c0 * gy_rr)
-            sx_fl = -n_wf * (c0 * gx_fl + s0 * gy_fl)
-            sy_fl = -n_wf * (-s0 * gx_fl + c0 * gy_fl)
-            sx_fr = -n_wf * (c0 * gx_fr + s0 * gy_fr)
-            sy_fr = -n_wf * (-s0 * gx_fr + c0 * gy_fr)
-            slope_x = sx_rl + sx_rr + sx_fl + sx_fr
-            slope_y = sy_rl + sy_rr + sy_fl + sy_fr
-            slope_m = -a * (sy_rl + sy_rr) + b * (sy_fl + sy_fr) - hw * (sx_rl - sx_rr + sx_fl - sx_fr)
-        else:
-            sx_rl = sy_rl = sx_rr = sy_rr = sx_fl = sy_fl = sx_fr = sy_fr = 0.0
-            slope_x = slope_y = slope_m = 0.0
-
-        def wheel(ul: float, g_long: float, rr: float, fmax_w: float, mw_h: float) -> tuple[float, float, float]:
-            """DC motor + tyre slip + Coulomb rolling resistance of one wheel rolling at ``ul``
-            (contact speed along the wheel, with ``g_long`` gravity along it): returns
-            (total longitudinal force, tyre traction force, rim speed)."""
-            kx = cx / (ul if ul > vmin else (-ul if -ul > vmin else vmin))
-            if bemf > 0.0:
-                w = (f0 + kx * ul) / (bemf + kx)  # motor force = tyre force
-                fx = kx * (w - ul)
-                if fx > fmax_w:
-                    fx = fmax_w
-                    w = (f0 - fx) / bemf
-                elif fx < -fmax_w:
-                    fx = -fmax_w
-                    w = (f0 - fx) / bemf
-            else:
-                fx = f0 if -fmax_w <= f0 <= fmax_w else (fmax_w if f0 > 0.0 else -fmax_w)
-                w = ul + fx / kx
-            need = -(fx + g_long + mw_h * ul)  # force that would stop the wheel this substep
-            if -rr <= need <= rr:  # rolling resistance holds the wheel: it stands still
-                return fx + need, fx, 0.0
-            return fx + (rr if need > 0.0 else -rr), fx, w
-
-        servo = self.servo
-        steer = self.steer
-        linkage = self._linkage
-        half_play = self._half_play
-        play = self._play
-        wl = self.wheel_angle_left
-        wr = self.wheel_angle_right
-        w_rl = w_rr = w_fl = w_fr = 0.0
-        for _ in range(n_sub):
-            d = (target - servo) * lag
-            if d > max_dstep:
-                d = max_dstep
-            elif d < -max_dstep:
-                d = -max_dstep
-            servo += d
-            if linkage:  # the wheels move once the servo has taken up the play
-                if servo - play > half_play:
-                    play = servo - half_play
-                elif servo - play < -half_play:
-                    play = servo + half_play
-                steer = play + self._steer_offset
-            else:
-                steer = servo
-            cd = math.cos(steer)
-            sd = math.sin(steer)
-
-            yaw = body.angle
-            vxw, vyw = body.velocity
-            r = body.angular_velocity
-            c = math.cos(yaw)
-            s = math.sin(yaw)
-            u = c * vxw + s * vyw  # CoM velocity, body frame
-            v = -s * vxw + c * vyw
-
-            # longitudinal: wheels at (-a, ±hw) and (b, ±hw); front ones along the steer angle
-            ul_left = u - r * hw
-            ul_right = u + r * hw
-            v_front = v + r * b
-            fl_rl, fx_rl, w_rl = wheel(ul_left, sx_rl, rr_rl, fm_rl, m_wr_h)
-            fl_rr, fx_rr, w_rr = wheel(ul_right, sx_rr, rr_rr, fm_rr, m_wr_h)
-            fl_fl, fx_fl, w_fl = wheel(cd * ul_left + sd * v_front, cd * sx_fl + sd * sy_fl, rr_fl, fm_fl, m_wf_h)
-            fl_fr, fx_fr, w_fr = wheel(cd * ul_right + sd * v_front, cd * sx_fr + sd * sy_fr, rr_fr, fm_fr, m_wf_h)
-            fl_f = fl_fl + fl_fr
-            fx_b = fl_rl + fl_rr + cd * fl_f + slope_x
-            fy_b = sd * fl_f + slope_y
-            mz = hw * (fl_rr - fl_rl + cd * (fl_fr - fl_fl)) + b * sd * fl_f + slope_m
-
-            # lateral slip of the axles, implicit in (v, r) over the substep
-            uf = cd * u + sd * v_front
-            kr = c_alpha / (u if u > vmin else (-u if -u > vmin else vmin))
-            kf = c_alpha / (uf if uf > vmin else (-uf if -uf > vmin else vmin))
-            kfc = kf * cd * cd
-            a11 = m + h * (kfc + kr)
-            a12 = h * (m * u + kfc * b - kr * a)
-            a21 = h * (kfc * b - kr * a)
-            a22 = inertia + h * (kfc * b * b + kr * a * a)
-            q1 = m * v + h * (kf * cd * sd * u + fy_b)
-            q2 = inertia * r + h * (kf * b * cd * sd * u + mz)
-            det = a11 * a22 - a12 * a21
-            v1 = (q1 * a22 - a12 * q2) / det
-            r1 = (a11 * q2 - a21 * q1) / det
-            fyf = -kf * (cd * (v1 + b * r1) - sd * u)
-            fyr = -kr * (v1 - a * r1)
-            fyf = friction_circle(fyf, fy_lim_f, fx_fl + fx_fr)
-            fyr = friction_circle(fyr, fy_lim_r, fx_rl + fx_rr)
-            fx_b -= sd * fyf
-            fy_b += cd * fyf + fyr
-            mz += b * cd * fyf - a * fyr
-
-            body.force = (c * fx_b - s * fy_b, s * fx_b + c * fy_b)
-            body.torque = mz
-            space.step(h)
-            wl += w_rl * h / radius
-            wr += w_rr * h / radius
-
-        self._store_actuators(servo, play, steer, wl, wr, [w_rl, w_rr, w_fl, w_fr], dt)
-
-        yaw1 = body.angle
-        vx1, vy1 = body.velocity
-        r1_ = body.angular_velocity
-        c1, s1 = math.cos(yaw1), math.sin(yaw1)
-        px, py = body.position
-        return self._finish_tick(yaw1, c1, s1, px, py, vx1, vy1, r1_, pvx0, pvy0, dt)
-
-    def _step_compiled(self, motor: float, steer_cmd: float, dt: float) -> TrueState:
-        """:meth:`step` with the force code and the ground compiled (:mod:`optnav.sim2d.world_kernels`):
-        the same operations in the same order, so the same numbers."""
-        wk = self._kern
+        motor, steer_cmd, dt = float(motor), float(steer_cmd), float(dt)
+        begin_tick, substep, _, _ = self._tick_fns
         K, T, S = self._K, self._T, self._S
         n_sub = self._k[0]
         h = dt / n_sub
@@ -501,12 +329,11 @@ class World:
         if cp is not None and getattr(space, "_bodies_to_check", None):  # pymunk checks a new body's mass on its first step
             cp = None
         S[0], S[1], S[2], S[3], S[4] = self.servo, self._play, self.steer, self.wheel_angle_left, self.wheel_angle_right
-        substep = wk.substep
         if cp is not None:
             lib, bp, sp = cp
             v = lib.cpBodyGetVelocity(bp)
-            wk.begin_tick(K, self._G, self._MU, T, motor, steer_cmd, dt, lag, lib.cpBodyGetAngle(bp), v.x, v.y,
-                          lib.cpBodyGetAngularVelocity(bp))
+            begin_tick(K, self._G, self._MU, T, motor, steer_cmd, dt, lag, lib.cpBodyGetAngle(bp), v.x, v.y,
+                       lib.cpBodyGetAngularVelocity(bp))
             for _ in range(n_sub):
                 v = lib.cpBodyGetVelocity(bp)
                 fx, fy, mz = substep(K, T, S, lib.cpBodyGetAngle(bp), v.x, v.y, lib.cpBodyGetAngularVelocity(bp))
@@ -519,9 +346,9 @@ class World:
             r1_ = lib.cpBodyGetAngularVelocity(bp)
             p = lib.cpBodyGetPosition(bp)
             px, py = p.x, p.y
-        else:
+        else:  # the reference: pymunk's public properties
             vx0, vy0 = body.velocity
-            wk.begin_tick(K, self._G, self._MU, T, motor, steer_cmd, dt, lag, body.angle, vx0, vy0, body.angular_velocity)
+            begin_tick(K, self._G, self._MU, T, motor, steer_cmd, dt, lag, body.angle, vx0, vy0, body.angular_velocity)
             for _ in range(n_sub):
                 vxw, vyw = body.velocity
                 fx, fy, mz = substep(K, T, S, body.angle, vxw, vyw, body.angular_velocity)
@@ -536,7 +363,8 @@ class World:
         self._store_actuators(servo, play, steer, wl, wr, [w_rl, w_rr, w_fl, w_fr], dt)
 
         c1, s1 = math.cos(yaw1), math.sin(yaw1)
-        return self._finish_tick(yaw1, c1, s1, px, py, vx1, vy1, r1_, float(T[wk.T_PVX0]), float(T[wk.T_PVY0]), dt)
+        return self._finish_tick(yaw1, c1, s1, px, py, vx1, vy1, r1_, float(T[world_tick.T_PVX0]),
+                                 float(T[world_tick.T_PVY0]), dt)
 
     def _store_actuators(self, servo: float, play: float, steer: float, wl: float, wr: float,
                          speeds: list[float], dt: float) -> None:

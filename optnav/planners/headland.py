@@ -283,6 +283,7 @@ def plan_arc_turn(start: np.ndarray, end: np.ndarray, radius: float, kappa_max: 
                 best = (miss, kind, r.x, a)
             if miss < 1e-4:
                 break
+        assert best is not None  # kinds is never empty
         return best
 
     # the arcs' own turn (steps, no ramps): what the drivable one is fitted to

@@ -82,6 +82,8 @@ nav:
       - Hybrid predicted from the field set: results/calibrate_field_hybrid.md
       - Rankings across the field set: results/field_set_rankings.md
       - Error budget, paper-gps: results/error_budget_paper-gps.md
+      - Error budget, paper-vision: results/error_budget_paper-vision.md
+      - Error budget, paper-hybrid: results/error_budget_paper-hybrid.md
       - Sensitivity (Sobol): results/sensitivity.md
       - Field-best comparison: results/field-best/comparison.md
       - Field-best components: results/field-best-components/components.md

@@ -7,7 +7,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import os
+
 import pytest
+from hypothesis import settings
+
+# property tests draw the same examples every run (CI, reruns: same inputs, same verdict);
+# HYPOTHESIS_PROFILE=explore draws new ones to hunt for counterexamples
+settings.register_profile("repeatable", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 INTEGRATION_MODULES = frozenset({
     "test_bad_input", "test_bench_sim", "test_camera_latency", "test_cli", "test_crdld", "test_ema",

@@ -25,7 +25,7 @@ CIRCLES = SMALL.model_copy(update={"footprint": "circles"})
 FIELD = DWAConfig(v_samples=3, steer_samples=5, footprint="circles", obstacle_mode="field", field_resolution=0.05,
                   field_extent=(-1.0, 4.0, -2.0, 2.0))
 PLANNERS = {name: DWA(cfg, VEH) for name, cfg in (("rect", SMALL), ("circles", CIRCLES), ("field", FIELD))}
-PROP = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROP = settings(max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])  # the same examples every run
 
 coord = st.floats(-1.0, 4.0, allow_nan=False, width=32)
 lat = st.floats(-2.0, 2.0, allow_nan=False, width=32)
@@ -74,7 +74,9 @@ def _compare(name: str, v0: float, d0: float, g: tuple[float, float], pts: list[
         elif span > 0:
             conditioned = False
     if conditioned:
-        np.testing.assert_allclose(out["total"][adm], ref["total"][adm], rtol=tol, atol=tol)
+        # total = Σ w·term, each term within tol + tol·|term| ≤ 2 tol: the total is held to what those allow
+        wsum = sum(getattr(dwa.cfg.critics, term).weight for term in scales)
+        np.testing.assert_allclose(out["total"][adm], ref["total"][adm], rtol=0, atol=2 * wsum * tol)
         top = np.sort(ref["total"][adm])[::-1]
         if len(top) == 1 or top[0] - top[1] > 1e-4:
             assert int(out["best"]) == int(ref["best"])

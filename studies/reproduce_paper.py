@@ -122,16 +122,17 @@ def lateral_table(table: pd.DataFrame | None, missing: dict[str, str]) -> pd.Dat
                 continue  # e.g. turns of the within-row vision runs
             done = ok["metric.route_completed"] if "metric.route_completed" in ok else pd.Series(dtype=object)
             ran = ok["metric.trials_ran_to_end"] if "metric.trials_ran_to_end" in ok else pd.Series(dtype=object)
+            ran_all = pd.to_numeric(ran, errors="coerce").fillna(0).ge(1)  # each run is one trial
             notes = []
             if len(ok) < len(runs):
                 notes.append(f"{len(runs) - len(ok)} failed: {runs.loc[runs['status'] != 'ok', 'error'].iloc[0]}")
             if "metric.stop_reason" in ok and ran.notna().any():  # why a trial did not run to the route's end
-                stops = ok.loc[pd.to_numeric(ran, errors="coerce").fillna(0).lt(1), "metric.stop_reason"].dropna().unique().tolist()
+                stops = ok.loc[~ran_all, "metric.stop_reason"].dropna().unique().tolist()
                 notes += [r if r.startswith("stopped") else f"stopped: {r}" for r in stops]
             entry.update(
                 ours_cm=fmt_mean_std(vals.mean() if len(vals) else None, vals.std() if len(vals) > 1 else None),
                 per_trial_cm=", ".join(f"{v:.1f}" for v in vals),
-                completed=(f"{int(pd.to_numeric(ran, errors='coerce').fillna(0).ge(1).sum())}/{len(runs)} ran to the end, "
+                completed=(f"{int(ran_all.sum())}/{len(runs)} ran to the end, "
                            f"{int(done.astype(object).eq(True).sum())} within 0.4 m over ≥ 98 %") if ran.notna().any() else f"{len(ok)}/{len(runs)} ran",
                 note="; ".join(notes),
             )

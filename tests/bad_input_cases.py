@@ -205,6 +205,12 @@ def _write_csv(path: Path, latlon: np.ndarray) -> Path:
     return path
 
 
+def _tune_toml(name: str, n_paths: int, metric: str) -> str:
+    """A small pure-pursuit tuning study on the default scenario (``metric`` its objective)."""
+    return (f'name = "{name}"\nbase = "default"\nseeds = 1\nn_trials = 2\n[set]\n"route.n_paths" = {n_paths}\n"field.row_length" = 5\n'
+            f'[space]\n"pure_pursuit.lookahead" = {{low = 0.5, high = 2.0}}\n[objective]\nmetric = "{metric}"\n')
+
+
 def _sweep(path: Path, body: str) -> Path:
     path.write_text('name = "bad"\nbase = "default"\n' + body)
     return path
@@ -421,10 +427,7 @@ def make_fixtures(tmp: Path, needs: set[str] | None = None) -> dict[str, Path]:
     fx["far_gpx"] = tmp / "far.gpx"
     fx["far_gpx"].write_text(f'<gpx version="1.1"><trk><trkseg>{gpx_pts}</trkseg></trk></gpx>')
     fx["tune_ok_toml"] = tmp / "tune_ok.toml"
-    fx["tune_ok_toml"].write_text(
-        'name = "ok"\nbase = "default"\nseeds = 1\nn_trials = 2\n[set]\n"route.n_paths" = 1\n"field.row_length" = 5\n'
-        '[space]\n"pure_pursuit.lookahead" = {low = 0.5, high = 2.0}\n[objective]\nmetric = "lateral_error_mean_cm"\n'
-    )
+    fx["tune_ok_toml"].write_text(_tune_toml("ok", 1, "lateral_error_mean_cm"))
     fx["a_file"] = tmp / "a_file"
     fx["a_file"].write_text("not a folder\n")
     fx["a_folder"] = tmp / "a_folder"
@@ -445,10 +448,7 @@ def make_fixtures(tmp: Path, needs: set[str] | None = None) -> dict[str, Path]:
     fx["a_checkpoint"] = tmp / "earlier.pt"
     fx["a_checkpoint"].write_bytes(b"PK\x03\x04 an earlier checkpoint")
     fx["tune_bad_metric_toml"] = tmp / "tune_bad.toml"
-    fx["tune_bad_metric_toml"].write_text(
-        'name = "bad"\nbase = "default"\nseeds = 1\nn_trials = 2\n[set]\n"route.n_paths" = 2\n"field.row_length" = 5\n'
-        '[space]\n"pure_pursuit.lookahead" = {low = 0.5, high = 2.0}\n[objective]\nmetric = "lateral_eror_mean_cm"\n'
-    )
+    fx["tune_bad_metric_toml"].write_text(_tune_toml("bad", 2, "lateral_eror_mean_cm"))
 
     if needs & {"dataset", "torch"}:
         fx.update(_datasets(tmp))

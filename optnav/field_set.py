@@ -54,6 +54,25 @@ def candidate_values(data: dict[str, Any], candidate: dict[str, Any]) -> dict[st
     return {**data.get("set", {}), **candidate["values"]}
 
 
+def distinct_fields(data: dict[str, Any], ignore: tuple[str, ...]) -> dict[int, list[int]]:
+    """Candidates that differ only in keys under the ``ignore`` prefixes, grouped: representative
+    (the group's first candidate, in file order) → every candidate of the group, itself included.
+
+    A study that cannot read those keys (a GPS tracker study reads no ``perception.*``) gives the
+    same numbers on every candidate of a group, so it need run only the representatives."""
+    groups: dict[str, list[int]] = {}
+    for cand in feasible(data):
+        kept = {k: v for k, v in candidate_values(data, cand).items() if not k.startswith(ignore)}
+        groups.setdefault(json.dumps(kept, sort_keys=True, default=str), []).append(int(cand["candidate"]))
+    return {members[0]: members for members in groups.values()}
+
+
+def subset(data: dict[str, Any], candidates: list[int]) -> dict[str, Any]:
+    """The field set with only the listed candidates (same ``set``, same order as the file)."""
+    keep = set(candidates)
+    return {**data, "candidates": [c for c in data["candidates"] if int(c["candidate"]) in keep]}
+
+
 def as_overrides(values: dict[str, Any]) -> list[str]:
     """``KEY=VALUE`` overrides (TOML values) for :func:`optnav.scenario.load_scenario`."""
     def toml(v: Any) -> str:

@@ -8,6 +8,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from optnav.config import ConfigError
@@ -225,3 +226,23 @@ def test_refocusing_redraws_only_the_camera_and_keeps_the_parents_gps_runs():
     for child, gp, k in zip(pts[4:], gps_pts[4:], parent[4:]):
         assert gp == points[k]  # its GPS runs are the parent's
         assert {key for key in child if child[key] != points[k][key]} <= {"perception.error_model_scale"}
+
+
+def test_candidates_differing_only_in_unread_keys_are_grouped_and_expanded_back():
+    from optnav.field_set import distinct_fields, subset
+    import field_set_rankings as fr
+
+    data = {"set": {"vehicle.steer_actuator": "linear"}, "candidates": [
+        {"candidate": 3, "values": {"sensors.gps.latency": 0.1, "perception.error_model_scale": 0.02}},
+        {"candidate": 5, "values": {"sensors.gps.latency": 0.2, "perception.error_model_scale": 0.02}},
+        {"candidate": 7, "values": {"sensors.gps.latency": 0.1, "perception.error_model_scale": 0.09}},
+    ]}
+    groups = distinct_fields(data, ("perception.",))
+    assert groups == {3: [3, 7], 5: [5]}
+    # a key outside the ignored prefixes separates candidates
+    assert distinct_fields(data, ("camera.",)) == {3: [3], 5: [5], 7: [7]}
+    assert [c["candidate"] for c in subset(data, [7, 3])["candidates"]] == [3, 7]
+    rep = pd.DataFrame({"a": [1.0, 2.0], "b": [4.0, 3.0]}, index=[3, 5])
+    full = fr.expand(rep, groups)
+    assert list(full.index) == [3, 5, 7]
+    assert full.loc[7].tolist() == [1.0, 4.0] and full.loc[5].tolist() == [2.0, 3.0]

@@ -48,7 +48,7 @@ UNREAD = ("perception.",)
 def expand(values: pd.DataFrame, groups: dict[int, list[int]]) -> pd.DataFrame:
     """Representative rows → one row per candidate of its group."""
     rows = {m: values.loc[rep] for rep, members in groups.items() if rep in values.index for m in members}
-    return pd.DataFrame(rows).T.sort_index().astype(float)
+    return pd.DataFrame(rows).T.sort_index().astype(float).rename_axis("candidate")
 
 
 def sibling_check(cfg: SweepConfig, data: dict, groups: dict[int, list[int]], rep_table: pd.DataFrame, out: Path,
@@ -70,7 +70,7 @@ def sibling_check(cfg: SweepConfig, data: dict, groups: dict[int, list[int]], re
                          "the study reads those keys; run it without the grouping")
     return (f"Candidates that differ only under {', '.join(f'`{u}*`' for u in UNREAD)} (which neither ranking reads) are one "
             f"field here: {len(groups)} distinct fields were run, and each candidate takes its field's numbers. Checked: "
-            f"candidate {sib} was run too and gives candidate {rep}'s numbers exactly ({len(a)} runs).")
+            f"candidate {sib} was run too and gives candidate {rep}'s numbers exactly ({len(a)} run{'s' if len(a) != 1 else ''}).")
 
 
 def candidate_of(variant: str) -> int:

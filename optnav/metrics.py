@@ -38,7 +38,7 @@ def fmt_value(v: Any, spec: str = ".2f", missing: str = "–") -> str:
     return format(v, spec) if isinstance(v, float) else str(v)
 COVERAGE_TOLERANCE = 0.40  # [m] a desired sample counts as driven when within this distance
 END_TOLERANCE = 0.50  # [m] the route end counts as reached when the driven path comes this close
-COMPLETION_FRACTION = 0.98  # coverage needed (with the end reached) for route_completed
+COVERAGE_FRACTION = 0.98  # coverage needed (with the end reached) for route_covered (an accuracy threshold)
 
 
 def path_length(xy: np.ndarray) -> float:
@@ -123,8 +123,10 @@ def trajectory_metrics(
     Keys: ``lateral_error_{mean,max,rms,p95}_cm`` overall, ``lateral_error_rows_{mean,max}_cm``,
     ``lateral_error_turns_{mean,max}_cm``, ``route_coverage`` (fraction of desired samples
     within ``coverage_tolerance`` m of the driven path), ``route_end_reached`` (driven path
-    within ``end_tolerance`` m of the desired end), ``route_completed`` (end reached and
-    coverage ≥ 98 %), ``distance_m`` (driven), ``desired_length_m``, ``crop_contacts``.
+    within ``end_tolerance`` m of the desired end), ``route_covered`` (end reached and
+    coverage ≥ 98 %: a threshold on the error, not completion — ``route_completed``, the route
+    driven to its end, needs the stop reason and is the episode's:
+    :mod:`optnav.experiments.completion`), ``distance_m`` (driven), ``desired_length_m``, ``crop_contacts``.
     """
     driven_xy = np.asarray(driven_xy, dtype=float)
     desired_xy = np.asarray(desired_xy, dtype=float)
@@ -147,7 +149,7 @@ def trajectory_metrics(
         "lateral_error_p95_cm": float(np.percentile(e, 95) * 100.0),
         "route_coverage": coverage,
         "route_end_reached": bool(end_reached),
-        "route_completed": bool(end_reached and coverage >= COMPLETION_FRACTION),
+        "route_covered": bool(end_reached and coverage >= COVERAGE_FRACTION),
         "distance_m": path_length(driven_xy),
         "desired_length_m": path_length(desired_xy),
         "samples": int(len(e)),

@@ -18,10 +18,10 @@
    Pukelsheim's 3σ rule, so I ≤ 3 ⇔ within ±15 %):
    GPS 8.3 cm under (rows + turns)/2 *and* length-weighted; vision 4.8 cm. Two hard
    observations rule a candidate out at any violation: GPS turns ≥ 1.3 × rows (§3.1: errors
-   "peak around turning locations"), and every trial and run completes (a GPS trial: it ran to the
-   route's end, neither stopped nor stuck — the paper's robot "followed the pre-recorded GPS
-   coordinates"; how closely is the means' job, so the 98 %-within-0.4 m ``route_completed``
-   count is printed, not a rule). A candidate is kept when
+   "peak around turning locations"), and every trial and run completes (a GPS trial: it completed
+   the route, ``route_completed``, driven to its end, neither stopped nor stuck — the paper's robot
+   "followed the pre-recorded GPS coordinates"; how closely is the means' job, so the
+   98 %-within-0.4 m ``route_covered`` count is printed, not a rule). A candidate is kept when
    max I ≤ 3 and both hold. Plants run over are reported per candidate, never an observation
    (the paper reports none; the tyre-plant clearance rests on assumed sizes).
 4. **Writes** ``docs/results/calibrate_field.{md,csv,png}`` (every candidate, the prior and
@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from optnav.experiments.trials import ran_to_end
+from optnav.experiments.completion import migrate_metrics
 from optnav.provenance import code_version, scenario_hash
 from optnav.scenario import load_scenario
 from optnav.sweep.design import SweepConfig, run_id_for
@@ -120,8 +120,8 @@ def candidate_table(table: pd.DataFrame, points: list[dict], gps_variant: str = 
     The paper's "average lateral deviation" has two readings, (rows + turns)/2 and length-weighted;
     which one the paper used is itself unknown, so a candidate is consistent with the GPS mean when
     it lies within the band under *either* reading (``gps_readings`` names which). Completion:
-    every GPS trial ran to the route's end (``trials_ran_to_end``; ``gps_accurate`` counts those
-    also within 0.4 m of the route over 98 % of it, printed only); every vision run drives at least
+    every GPS trial completed the route (``trials_completed``; ``gps_covered`` counts those
+    also within 0.4 m of the route over 98 % of it, ``trials_covered``, printed only); every vision run drives at least
     ``VISION_ROW_DONE`` of its row (a run the DWA blocks in mid-row has not completed).
     ``gps_points``: where a candidate's GPS runs are those of another point (a refocused child that
     differs from its parent only in keys the GPS experiment does not read), that point.
@@ -138,7 +138,7 @@ def candidate_table(table: pd.DataFrame, points: list[dict], gps_variant: str = 
             "gps_status": gr.get("status", "missing"), "vision_status": vr.get("status", "missing"),
             "gps_mean_cm": m(gr, "paper_measure_mean_cm"), "gps_weighted_cm": m(gr, "paper_measure_weighted_mean_cm"),
             "gps_rows_cm": m(gr, "paper_measure_rows_mean_cm"), "gps_turns_cm": m(gr, "paper_measure_turns_mean_cm"),
-            "gps_completed": m(gr, "trials_ran_to_end"), "gps_accurate": m(gr, "trials_completed"), "gps_trials": m(gr, "n_trials"),
+            "gps_completed": m(gr, "trials_completed"), "gps_covered": m(gr, "trials_covered"), "gps_trials": m(gr, "n_trials"),
             "gps_plants_run_over": m(gr, "plants_run_over"),
             "vision_cm": m(vr, "paper_measure_mean_cm"), "vision_row_fraction_min": m(vr, "row_fraction_driven_min"),
             "vision_trials": m(vr, "n_runs"), "vision_plants_run_over": m(vr, "plants_run_over"),
@@ -283,7 +283,7 @@ def write_report(priors, df, meta, wall_s, args) -> None:
     n_f = int(df.feasible.sum())
     df = df.assign(steer_rate_deg_s=np.degrees(df["vehicle.steer_stroke_speed"] / df["vehicle.steer_arm"]),
                    gps_completed_of=[f"{a:.0f}/{b:.0f}" if b == b else "" for a, b in zip(df.gps_completed, df.gps_trials)],
-                   gps_accurate_of=[f"{a:.0f}/{b:.0f}" if b == b else "" for a, b in zip(df.gps_accurate, df.gps_trials)])
+                   gps_covered_of=[f"{a:.0f}/{b:.0f}" if b == b else "" for a, b in zip(df.gps_covered, df.gps_trials)])
     cols = ["candidate", "parent", "perception.error_model_scale", "steer_rate_deg_s", "pure_pursuit.lookahead", "sensors.imu1.declination_deg", "sensors.gps.latency",
             "vehicle.antenna_x"]
     if "screen_passed" in df:
@@ -291,7 +291,7 @@ def write_report(priors, df, meta, wall_s, args) -> None:
                                for m, t, r, c, n in zip(df.screen_gps_mean_cm, df.screen_gps_turns_cm, df.screen_gps_rows_cm,
                                                         df.screen_gps_completed, df.screen_gps_trials)])
         cols.append("screen")
-    cols += ["gps_mean_cm", "gps_weighted_cm", "gps_rows_cm", "gps_turns_cm", "turns_over_rows", "gps_completed_of", "gps_accurate_of", "gps_readings",
+    cols += ["gps_mean_cm", "gps_weighted_cm", "gps_rows_cm", "gps_turns_cm", "turns_over_rows", "gps_completed_of", "gps_covered_of", "gps_readings",
              "gps_plants_run_over", "vision_cm", "vision_row_fraction_min", "I_max", "feasible"]
     full = df[(df.gps_status != "missing") & (df.parent < 0)]
     stages = []
@@ -335,8 +335,8 @@ def write_report(priors, df, meta, wall_s, args) -> None:
         "",
         f"Observations: GPS {GPS_CM} cm ±{TOL:.0%} under (rows+turns)/2 *or* length-weighted (the paper's reading of "
         f"'average' is unknown, so either is allowed; the table names which hold); vision {VISION_CM} cm ±{TOL:.0%} "
-        f"(implausibility I = |z−y|/(0.05 y), kept at I ≤ {CUT:g}); GPS turns ≥ {RATIO_MIN} × rows; every GPS trial runs to the "
-        f"route's end (`gps_completed_of`; `gps_accurate_of`: of those, ≥ 98 % of the route within 0.4 m, printed, not a rule) "
+        f"(implausibility I = |z−y|/(0.05 y), kept at I ≤ {CUT:g}); GPS turns ≥ {RATIO_MIN} × rows; every GPS trial completes the "
+        f"route, driven to its end (`gps_completed_of`; `gps_covered_of`: of those, ≥ 98 % of the route within 0.4 m, printed, not a rule) "
         f"and every vision run drives ≥ {VISION_ROW_DONE:.0%} of its row. Plants run over: reported, not an observation.",
         "",
         *[f"- {x}" for x in stages],
@@ -431,14 +431,15 @@ def predict_hybrid(data: dict, args) -> None:
     rows, turns, per = [], [], []
     for c, pt in zip(data["candidates"], pts):
         trials = trial_metrics(out, run_id_for("hybrid", pt, 0))
-        done = [t for t in trials if ran_to_end(t)]
-        accurate = [t for t in done if t.get("route_completed")]
+        trials = [migrate_metrics(t) for t in trials]  # a cached run's trials in today's meaning
+        done = [t for t in trials if t.get("route_completed")]
+        covered = [t for t in done if t.get("route_covered")]
         tr = [t["paper_measure_rows_mean_cm"] for t in trials]
         tt = [t["paper_measure_turns_mean_cm"] for t in trials]
         rows += tr
         turns += tt
         c["hybrid"] = {"rows_cm": float(np.mean(tr)) if tr else None, "turns_cm": float(np.mean(tt)) if tt else None,
-                       "completed": len(done), "accurate": len(accurate), "trials": len(trials),
+                       "completed": len(done), "covered": len(covered), "trials": len(trials),
                        "plants_run_over": float(np.mean([t.get("plants_run_over", math.nan) for t in trials])) if trials else None}
         per.append((c["candidate"], c["hybrid"]))
     q = lambda a: (float(np.percentile(a, 5)), float(np.percentile(a, 95))) if a else (math.nan, math.nan)  # noqa: E731
@@ -458,9 +459,9 @@ def predict_hybrid(data: dict, args) -> None:
         f"| rows [cm] | {HYBRID_ROWS_CM} | {q(rows)[0]:.1f} – {q(rows)[1]:.1f} |",
         f"| turns [cm] | {HYBRID_TURNS_CM} | {q(turns)[0]:.1f} – {q(turns)[1]:.1f} |",
         "",
-        "| candidate | rows [cm] | turns [cm] | ran to the end | of those ≥ 98 % within 0.4 m | plants run over |",
+        "| candidate | rows [cm] | turns [cm] | completed | of those covered (≥ 98 % within 0.4 m) | plants run over |",
         "|---|---|---|---|---|---|",
-        *[f"| {c}{' (medoid)' if c == data['medoid'] else ''} | {h['rows_cm']:.2f} | {h['turns_cm']:.2f} | {h['completed']}/{h['trials']} | {h.get('accurate', '—')} | {h['plants_run_over']:.0f} |"
+        *[f"| {c}{' (medoid)' if c == data['medoid'] else ''} | {h['rows_cm']:.2f} | {h['turns_cm']:.2f} | {h['completed']}/{h['trials']} | {h.get('covered', '—')} | {h['plants_run_over']:.0f} |"
           for c, h in per if h["rows_cm"] is not None],
         "",
     ]

@@ -26,11 +26,11 @@ quantiles (with every run complete: the t interval of the per-seed φ, which the
 numbers make whole games).
 
 **Runs that did not complete are reported, not averaged in.** A run completes when the
-experiment's ``completed`` metric reaches its threshold (GPS/hybrid: the trial ran to the route's
-end, ``trials_ran_to_end``, neither stopped nor stuck; vision: the camera lost the path with <= 2 m
-of row left) and its status is ok. A run that did not complete is NaN in its cell (the cell's mean
+experiment's ``completed`` metric reaches its threshold (GPS/hybrid: the trial completed the route,
+``trials_completed``: driven to its end, neither stopped nor stuck; vision: the camera lost the path
+with <= 2 m of row left) and its status is ok. A run that did not complete is NaN in its cell (the cell's mean
 is over the others) and listed in ``DIR/<experiment>_incomplete.csv`` and in the report.
-Completion is not ``route_completed`` (≥ 98 % of the route within 0.4 m): that is a threshold on
+Completion is not ``route_covered`` (≥ 98 % of the route within 0.4 m): that is a threshold on
 the very error the budget splits, so dropping the runs it fails would select on the outcome and
 bias the noisier cells' means down. The report counts those runs beside (averaged in).
 
@@ -75,7 +75,7 @@ class Group(Section):
 class Completed(Section):
     """When a run counts as completed: ``metric`` ≥ ``min``."""
 
-    metric: str = Field("trials_ran_to_end", min_length=1)
+    metric: str = Field("trials_completed", min_length=1)
     min: float = 1.0
 
 
@@ -322,9 +322,9 @@ def budget_tables(table: pd.DataFrame, name: str, exp: Experiment, cs: list[froz
 
 
 def inaccurate_runs(table: pd.DataFrame, exp: Experiment) -> int:
-    """Counted runs whose trial missed ``route_completed`` (the accuracy threshold), where completion is another metric."""
-    col = METRIC_PREFIX + "trials_completed"
-    if exp.completed.metric == "trials_completed" or col not in table:
+    """Counted runs whose trial missed ``route_covered`` (the accuracy threshold), where completion is another metric."""
+    col = METRIC_PREFIX + "trials_covered"
+    if exp.completed.metric == "trials_covered" or col not in table:
         return 0
     return int((completed_mask(table, exp) & (pd.to_numeric(table[col], errors="coerce") < 1)).sum())
 
@@ -338,7 +338,7 @@ def report_block(name: str, exp: Experiment, tables: dict[Game, pd.DataFrame], i
     else:
         out += [f"All {n_runs} runs completed.", ""]
     if inaccurate:
-        out += [f"{inaccurate} of the counted runs ran to the end with < 98 % of the route within 0.4 m (`route_completed` "
+        out += [f"{inaccurate} of the counted runs completed the route with < 98 % of it within 0.4 m (`route_covered` "
                 "false). They are averaged in: that threshold is on the error being split, so dropping them would select on the outcome.", ""]
     for g, df in tables.items():
         paper = exp.paper.get(g.place)

@@ -145,7 +145,7 @@ def report(df: pd.DataFrame, argv: list[str], started: datetime, wall_s: float, 
         "The paper's measure (logged GPS track against the recorded path) [cm]; Δ against the shipped medoid; "
         "`recording`: the operator's recorded path against the route (true rear axle) [cm]; "
         "`completed`: trials driven to the route's end.", "",
-        f"| variant | mechanism | change | rows | Δ rows | turns | Δ turns | rows per trial | turns per trial | recording rows / turns | completed |",
+        "| variant | mechanism | change | rows | Δ rows | turns | Δ turns | rows per trial | turns per trial | recording rows / turns | completed |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
         f"| **paper** (§3.2.3) | | | **{PAPER_ROWS_CM}** | | **{PAPER_TURNS_CM}** | | | | | |",
     ]

@@ -103,8 +103,8 @@ def check_solutions() -> tuple[dict[str, str], dict[str, str]]:
 
 def lateral_table(table: pd.DataFrame | None, missing: dict[str, str]) -> pd.DataFrame:
     """One row per (solution, part) that the paper reports or we measured: paper vs ours, with
-    each trial's value, how many trials ran to the route's end (and of them how many stayed within 0.4 m
-    of it over ≥ 98 %: ``route_completed``) and why the others stopped."""
+    each trial's value, how many trials completed the route (driven to its end: ``route_completed``;
+    and of them how many covered it, ≥ 98 % within 0.4 m: ``route_covered``) and why the others stopped."""
     rows = []
     for sol, (_scen, title) in SOLUTIONS.items():
         for part, metric in PARTS.items():
@@ -120,20 +120,20 @@ def lateral_table(table: pd.DataFrame | None, missing: dict[str, str]) -> pd.Dat
             vals = ok[col].dropna() if col in ok else pd.Series(dtype=float)
             if not len(vals) and paper is None:
                 continue  # e.g. turns of the within-row vision runs
-            done = ok["metric.route_completed"] if "metric.route_completed" in ok else pd.Series(dtype=object)
-            ran = ok["metric.trials_ran_to_end"] if "metric.trials_ran_to_end" in ok else pd.Series(dtype=object)
+            covered = ok["metric.route_covered"] if "metric.route_covered" in ok else pd.Series(dtype=object)
+            ran = ok["metric.trials_completed"] if "metric.trials_completed" in ok else pd.Series(dtype=object)
             ran_all = pd.to_numeric(ran, errors="coerce").fillna(0).ge(1)  # each run is one trial
             notes = []
             if len(ok) < len(runs):
                 notes.append(f"{len(runs) - len(ok)} failed: {runs.loc[runs['status'] != 'ok', 'error'].iloc[0]}")
-            if "metric.stop_reason" in ok and ran.notna().any():  # why a trial did not run to the route's end
+            if "metric.stop_reason" in ok and ran.notna().any():  # why a trial did not complete the route
                 stops = ok.loc[~ran_all, "metric.stop_reason"].dropna().unique().tolist()
                 notes += [r if r.startswith("stopped") else f"stopped: {r}" for r in stops]
             entry.update(
                 ours_cm=fmt_mean_std(vals.mean() if len(vals) else None, vals.std() if len(vals) > 1 else None),
                 per_trial_cm=", ".join(f"{v:.1f}" for v in vals),
-                completed=(f"{int(ran_all.sum())}/{len(runs)} ran to the end, "
-                           f"{int(done.astype(object).eq(True).sum())} within 0.4 m over ≥ 98 %") if ran.notna().any() else f"{len(ok)}/{len(runs)} ran",
+                completed=(f"{int(ran_all.sum())}/{len(runs)} completed, "
+                           f"{int(covered.astype(object).eq(True).sum())} covered (≥ 98 % within 0.4 m)") if ran.notna().any() else f"{len(ok)}/{len(runs)} ran",
                 note="; ".join(notes),
             )
             rows.append(entry)

@@ -46,7 +46,7 @@ HERE = Path(__file__).resolve().parent
 
 
 class Completed(Section):
-    metric: str = Field("trials_ran_to_end", min_length=1)
+    metric: str = Field("trials_completed", min_length=1)
     min: float = 1.0
 
 

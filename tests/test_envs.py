@@ -156,7 +156,7 @@ def test_a_replaced_reward_function_is_used():
 def _step(**kw):
     truth = TrueState(0.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0)
     base = dict(dt=0.05, progress=0.02, s=1.0, lateral=0.0, heading_error=0.0, speed=0.4, v_ref=0.8, crop_contacts=0,
-                route_completed=False, failed=False, terminated=False, truncated=False, reason="", action=np.zeros(2),
+                end_crossed=False, failed=False, terminated=False, truncated=False, reason="", action=np.zeros(2),
                 truth=truth)
     return StepInfo(**{**base, **kw})
 
@@ -169,7 +169,7 @@ def test_reward_law_and_weights():
     assert r(_step(progress=-0.02, lateral=0.3)) == pytest.approx(-0.5)  # driving back: penalised, not scaled
     assert r(_step(progress=0.0)) == 0.0  # standing still
     assert r(_step(crop_contacts=3)) == pytest.approx(0.5 - 0.5)  # one crop cost per tick with contacts
-    assert r(_step(route_completed=True)) == 1.0 and r(_step(failed=True)) == -1.0
+    assert r(_step(end_crossed=True)) == 1.0 and r(_step(failed=True)) == -1.0
     assert r.range == (-1.5, 1.0)
     for bad in ({"lateral_scale": 0.0}, {"crop": 2.0}, {"goal": -1.0}, {"failure": math.nan}):
         with pytest.raises(ValueError, match="reward weights"):

@@ -69,14 +69,14 @@ def test_cells_switch_groups_between_ideal_and_calibrated():
 
 def _table(groups, seeds, metrics, completed=None, accurate=None):
     """A fake sweep table: every coalition × seed, metric columns from ``metrics[name](coalition, seed)``;
-    ``completed(c, k)`` the run ran to the end, ``accurate(c, k)`` it also met ``route_completed``."""
+    ``completed(c, k)`` the run completed the route (driven to its end), ``accurate(c, k)`` it was also covered (``route_covered``)."""
     rows = []
     for r in range(len(groups) + 1):
         for c in itertools.combinations(groups, r):
             for k in seeds:
                 row = {"status": "ok", "variant": eb.variant_name(frozenset(c)), "seed": k, "error": None,
-                       "metric.trials_ran_to_end": 1 if completed is None else completed(frozenset(c), k),
-                       "metric.trials_completed": 1 if accurate is None else accurate(frozenset(c), k)}
+                       "metric.trials_completed": 1 if completed is None else completed(frozenset(c), k),
+                       "metric.trials_covered": 1 if accurate is None else accurate(frozenset(c), k)}
                 row.update({f"metric.{m}": f(frozenset(c), k) for m, f in metrics.items()})
                 rows.append(row)
     return pd.DataFrame(rows)
@@ -126,8 +126,8 @@ def test_incomplete_runs_are_reported_not_averaged_in():
     assert len(eb.incomplete_runs(failed, exp)) == 2
 
 
-def test_a_run_that_ran_to_the_end_counts_however_inaccurate():
-    """Completion is running to the route's end, not the 98 %-within-0.4 m accuracy threshold: a run
+def test_a_run_that_completed_the_route_counts_however_inaccurate():
+    """Completion is driving the route to its end, not the 98 %-within-0.4 m accuracy threshold: a run
     of {a} that ran to the end but missed that threshold (its larger error is the point) is averaged
     in and counted in the report; one that stopped is left out. Dropping the inaccurate run (the old
     rule) would pull φ_a down from 3.5 to 3 cm: selection on the outcome."""
@@ -145,8 +145,8 @@ def test_a_run_that_ran_to_the_end_counts_however_inaccurate():
     assert eb.inaccurate_runs(table, exp) == 1
     block = eb.report_block("x", exp, {eb.games("x", exp)[0]: df.reset_index()}, eb.incomplete_runs(table, exp), len(table),
                             inaccurate=eb.inaccurate_runs(table, exp))
-    assert "1 of the counted runs ran to the end" in block
-    old_rule = exp.model_copy(update={"completed": eb.Completed(metric="trials_completed")})
+    assert "1 of the counted runs completed the route with < 98 % of it within 0.4 m" in block
+    old_rule = exp.model_copy(update={"completed": eb.Completed(metric="trials_covered")})
     (old_df,) = eb.budget_tables(table, "x", old_rule, cs, orders).values()
     assert old_df.set_index("row").loc["a", "Shapley [cm]"] < df.loc["a", "Shapley [cm]"]
 

@@ -175,7 +175,7 @@ SMALL = ["field.n_plots=1", "field.row_length=10.0", "route.n_paths=2", "experim
 def test_eight_seed_statistics_do_not_move():
     """Issue 29's numerical policy: over 8 trial seeds on one recording, the means of the paper's
     measure, plants touched and completion (route coverage: the 10 m field's headland turns are too tight
-    for ``route_completed``'s 98 %) with the compiled kernels move by < 1 % (or less than
+    for ``route_covered``'s 98 %) with the compiled kernels move by < 1 % (or less than
     the seed spread) from the NumPy reference's."""
     from optnav.experiments.episode import run_episode
     from optnav.experiments.trials import paper_measure, record

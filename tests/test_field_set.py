@@ -180,21 +180,21 @@ def _table(rows: list[tuple[str, dict, dict]]):
 
 def test_history_matching_allows_either_reading_needs_the_shape_and_counts_a_blocked_vision_run_as_incomplete():
     gps = dict(paper_measure_rows_mean_cm=6.5, paper_measure_turns_mean_cm=10.5, paper_measure_mean_cm=8.5,
-               paper_measure_weighted_mean_cm=7.0, trials_ran_to_end=4, trials_completed=4, n_trials=4, plants_run_over=12.0)
+               paper_measure_weighted_mean_cm=7.0, trials_completed=4, trials_covered=4, n_trials=4, plants_run_over=12.0)
     vision = dict(paper_measure_mean_cm=4.6, row_fraction_driven_min=0.979, n_runs=4, plants_run_over=0.0)
     pts = [{"k": i} for i in range(5)]
     rows = [("gps", pts[i], gps) for i in range(5)]
     rows[1] = ("gps", pts[1], {**gps, "paper_measure_turns_mean_cm": 7.0, "paper_measure_mean_cm": 6.75})  # rows > turns / 1.3
     rows[2] = ("gps", pts[2], {**gps, "paper_measure_mean_cm": 11.0, "paper_measure_weighted_mean_cm": 8.0})  # only weighted fits
-    rows[3] = ("gps", pts[3], {**gps, "trials_ran_to_end": 3, "trials_completed": 3})  # one trial stopped before the end
-    rows[0] = ("gps", pts[0], {**gps, "trials_completed": 2})  # all ran to the end, 2 under 98 % within 0.4 m: still feasible
+    rows[3] = ("gps", pts[3], {**gps, "trials_completed": 3, "trials_covered": 3})  # one trial stopped before the end
+    rows[0] = ("gps", pts[0], {**gps, "trials_covered": 2})  # all completed the route, 2 not covered (98 % within 0.4 m): still feasible
     rows += [("vision", pts[i], vision) for i in (0, 2, 3)]
     rows.append(("vision", pts[4], {**vision, "row_fraction_driven_min": 0.11}))  # one run blocked mid-row
     df = calibrate_field.candidate_table(_table(rows), pts)
     assert df.feasible.tolist() == [True, False, True, False, False]
     assert df.gps_readings.tolist()[:3] == ["mean", "-", "weighted"]  # 7.0 is 15.7 % below 8.3: out under that reading
     assert not df.shape_ok[1] and not df.gps_completed_ok[3] and not df.vision_completed_ok[4] and df.gps_ok[4]
-    assert df.gps_completed_ok[0] and df.gps_accurate[0] == 2  # the accuracy threshold is printed, not a rule
+    assert df.gps_completed_ok[0] and df.gps_covered[0] == 2  # the accuracy threshold is printed, not a rule
     # the screening wave keeps what a looser cut allows, never an incomplete candidate
     assert calibrate_field.screened(df, cut=6.0, ratio=1.0) == [0, 1, 2, 4]
     assert calibrate_field.screened(df, cut=3.0, ratio=1.3) == [0, 2, 4]

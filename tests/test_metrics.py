@@ -25,7 +25,8 @@ def test_known_offset_measured_as_that_offset():
     m = trajectory_metrics(desired, driven)
     assert m["lateral_error_mean_cm"] == pytest.approx(10.0, abs=0.01)  # 0.1 mm
     assert m["lateral_error_max_cm"] == pytest.approx(10.0, abs=0.01)
-    assert m["route_coverage"] == 1.0 and m["route_completed"] is True
+    assert m["route_coverage"] == 1.0 and m["route_covered"] is True
+    assert "route_completed" not in m  # completion needs the stop reason: the episode's (optnav.experiments.completion)
 
 
 def test_identical_paths_give_zero():
@@ -81,7 +82,7 @@ def test_coverage_and_completion_for_unfinished_run():
     driven = _line(0.0, 6.0)
     m = trajectory_metrics(desired, driven)
     assert m["route_coverage"] == pytest.approx(0.64, abs=0.02)  # 6 m + 0.4 m tolerance of 10 m
-    assert m["route_end_reached"] is False and m["route_completed"] is False
+    assert m["route_end_reached"] is False and m["route_covered"] is False
     assert m["distance_m"] == pytest.approx(6.0, abs=0.03)
 
 

@@ -56,28 +56,14 @@ def test_vision_paper_measure_is_the_antenna_track_against_the_ideal_centre_line
 
 
 def test_trials_summary_counts_the_completed_trials():
-    """Every trial experiment (GPS, hybrid, tracker arms) reports how many of its trials completed."""
+    """Every trial experiment (GPS, hybrid, tracker arms) reports how many of its trials completed
+    the route (driven to its end) and how many also covered it (tests/test_completion.py)."""
     from optnav.experiments.trials import Trials
 
-    t = Trials(metrics=[{"route_completed": True, "lateral_error_mean_cm": 1.0},
-                        {"route_completed": False, "lateral_error_mean_cm": 3.0},
-                        {"route_completed": True, "lateral_error_mean_cm": 2.0}])
+    t = Trials(metrics=[{"route_completed": True, "route_covered": True, "lateral_error_mean_cm": 1.0},
+                        {"route_completed": False, "route_covered": False, "lateral_error_mean_cm": 3.0},
+                        {"route_completed": True, "route_covered": False, "lateral_error_mean_cm": 2.0}])
     s = t.summary()
-    assert s["n_trials"] == 3 and s["trials_completed"] == 2
+    assert s["n_trials"] == 3 and s["trials_completed"] == 2 and s["trials_covered"] == 1
     assert isinstance(s["trials_completed"], int)
     assert s["route_completed"] is False  # the run completed only if every trial did
-
-
-def test_trials_ran_to_end_counts_the_route_end_not_the_accuracy_threshold():
-    """``trials_ran_to_end``: the stop reason is the route's end and the end is within reach, however
-    inaccurate the trial; a stopped or stuck trial (even one whose loop brought it near the end) is not."""
-    from optnav.experiments.termination import ROUTE_END
-    from optnav.experiments.trials import Trials, ran_to_end
-
-    wide = {"route_completed": False, "route_end_reached": True, "stop_reason": ROUTE_END}
-    stuck_near_end = {"route_completed": False, "route_end_reached": True, "stop_reason": "stuck: less than 0.25 m of progress"}
-    stopped = {"route_completed": False, "route_end_reached": False, "stop_reason": "stopped safely"}
-    done = {"route_completed": True, "route_end_reached": True, "stop_reason": ROUTE_END}
-    assert [ran_to_end(t) for t in (wide, stuck_near_end, stopped, done)] == [True, False, False, True]
-    s = Trials(metrics=[wide, stuck_near_end, stopped, done]).summary()
-    assert (s["trials_ran_to_end"], s["trials_completed"]) == (2, 1)

@@ -4,7 +4,7 @@ Each (scenario, seed) is one ``optnav run`` of ``optnav/scenarios/<name>.toml`` 
 ``seed = 101 … 120`` and one trial (``experiment.trials = 1``: the recording plus one trial
 for the record-then-trials experiments, one run for the others), in-process. Every episode it
 drives — the recording, each trial of each arm — must complete its route
-(``route_completed``); a visual-navigation run, which has no turn and stops where the camera
+(``route_completed``: driven to its end, however accurately); a visual-navigation run, which has no turn and stops where the camera
 loses the path at the row's end, completes when it stopped for that reason with less than
 :data:`VISION_END` of the row left (the camera's goal is 2 m ahead). The vision scenarios run with the
 oracle perception (``perception.mode = "oracle"``): the U-Net makes 120 runs take hours on

@@ -164,7 +164,7 @@ def cmd_run(args) -> int:
 
 
 FIELD_SET_KEYS = ("paper_measure_mean_cm", "paper_measure_rows_mean_cm", "paper_measure_turns_mean_cm",
-                  "paper_measure_weighted_mean_cm", "plants_run_over", "trials_completed")
+                  "paper_measure_weighted_mean_cm", "plants_run_over", "trials_completed", "trials_covered")
 
 
 def _run_field_set(args, out: Path, waypoints) -> int:
@@ -204,7 +204,7 @@ def _print_summary(scenario: Scenario, out: Path, metrics: dict[str, Any]) -> No
         "paper_measure_mean_cm", "paper_measure_rows_mean_cm", "paper_measure_turns_mean_cm",
         "paper_measure_weighted_mean_cm", "true_vs_recording_mean_cm",
         "lateral_error_mean_cm", "lateral_error_rows_mean_cm", "lateral_error_turns_mean_cm",
-        "lateral_error_max_cm", "crop_contacts", "plants_touched", "plants_run_over", "route_completed", "distance_m", "sim_time_s", "wall_time_s",
+        "lateral_error_max_cm", "crop_contacts", "plants_touched", "plants_run_over", "route_completed", "route_covered", "distance_m", "sim_time_s", "wall_time_s",
     )
     # the controller's own name (a plug-in's `name`, not the file it came from)
     log.info(f"scenario '{scenario.name}' (seed {scenario.seed}, controller {metrics.get('controller') or scenario.controller.kind})")

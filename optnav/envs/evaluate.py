@@ -11,14 +11,14 @@ from typing import Any
 
 import numpy as np
 
-from optnav.experiments.termination import ROUTE_END
+from optnav.experiments.completion import route_completed
 from optnav.metrics import trajectory_metrics
 
 
 def episode_metrics(env, seed: int, policy: Callable[[dict[str, np.ndarray]], np.ndarray]) -> dict[str, Any]:
     """Run one episode of ``env`` (a RowFieldEnv or a wrapper of one) from ``reset(seed=seed)``.
 
-    Returns ``seed``, ``return``, ``steps``, ``completed`` (the route's end reached),
+    Returns ``seed``, ``return``, ``steps``, ``completed`` (the route driven to its end: :func:`optnav.experiments.completion.route_completed`),
     ``stop_reason``, ``plants_touched``, ``crop_contacts``, ``lateral_error_mean_cm``
     (truth vs route, the paper's sampling) and ``lateral_error_max_cm``.
     """
@@ -38,7 +38,7 @@ def episode_metrics(env, seed: int, policy: Callable[[dict[str, np.ndarray]], np
     m = trajectory_metrics(route.xy, driven, route.is_turn, route.path_index)
     return {
         "seed": int(seed), "return": total, "steps": steps,
-        "completed": info["stop_reason"] == ROUTE_END, "stop_reason": info["stop_reason"],
+        "completed": route_completed(info["stop_reason"], m["route_end_reached"], ep.gate.open), "stop_reason": info["stop_reason"],
         "plants_touched": int(info["plants_touched"]), "crop_contacts": int(info["crop_contacts"]),
         "lateral_error_mean_cm": m["lateral_error_mean_cm"], "lateral_error_max_cm": m["lateral_error_max_cm"],
     }

@@ -7,7 +7,7 @@ a tick's reward lies in ``[-1 - crop, 1]`` (``Reward.range``; ``[-1.5, 1]`` by d
     progress  =  p · exp(-½ (e / lateral_scale)²)   if p > 0,   else p,
                  p = clip(Δs / (v_ref · dt), -1, 1)
     crop      = -crop · [a new plant contact this tick]
-    goal      = +goal     (the tick the route is completed, instead of the two above)
+    goal      = +goal     (the tick the robot crosses the route's end, instead of the two above)
     failure   = -failure  (the tick the episode fails: stuck, off the route, physics not finite)
 
 with Δs the arc length gained along the route this tick [m], v_ref the route's reference
@@ -52,9 +52,9 @@ class StepInfo:
     speed: float  # true forward speed [m/s]
     v_ref: float  # the route's reference speed at the foot point [m/s]
     crop_contacts: int  # new plant contacts this tick
-    route_completed: bool  # the robot crossed the end of the route this tick
+    end_crossed: bool  # the robot crossed the route's end gate this tick (not the run's route_completed)
     failed: bool  # the episode ends in failure this tick (stuck, off route, state not finite)
-    terminated: bool  # Gymnasium's terminated (route completed or failed)
+    terminated: bool  # Gymnasium's terminated (end crossed or failed)
     truncated: bool  # Gymnasium's truncated (the time limit)
     reason: str  # why the episode ends ("" while it goes on)
     action: np.ndarray  # the action applied (clipped to the action space)
@@ -67,7 +67,7 @@ class Reward:
 
     lateral_scale: float = 0.25  # [m] > 0: the offset at which progress keeps exp(-½) = 61 %
     crop: float = 0.5  # [0, 1]: cost of a tick with a new plant contact
-    goal: float = 1.0  # [0, 1]: once, when the route is completed
+    goal: float = 1.0  # [0, 1]: once, when the robot crosses the route's end
     failure: float = 1.0  # [0, 1]: once, when the episode fails
 
     def __post_init__(self) -> None:
@@ -86,7 +86,7 @@ class Reward:
     def terms(self, step: StepInfo) -> dict[str, float]:
         """Each term's contribution this tick (their sum is the reward)."""
         out = {"progress": 0.0, "crop": 0.0, "goal": 0.0, "failure": 0.0}
-        if step.route_completed:
+        if step.end_crossed:
             out["goal"] = self.goal
             return out
         if step.failed:

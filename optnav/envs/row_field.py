@@ -217,13 +217,13 @@ class RowFieldEnv(gym.Env):
         new_contacts = int(ep.world.crop_contacts) - self._contacts
         self._contacts += new_contacts
 
-        completed = done == ROUTE_END
+        end_crossed = done == ROUTE_END
         reason = done or cut
         if not reason and proj is not None and abs(proj.lateral) > self.max_lateral:
             reason = f"off route: {abs(proj.lateral):.2f} m from it (max_lateral {self.max_lateral:g} m)"
         truncated = reason == MAX_TIME
         terminated = bool(reason) and not truncated
-        failed = terminated and not completed
+        failed = terminated and not end_crossed
         self._ended = terminated or truncated
         if finite:
             self._obs = self._observe(proj)  # else: the last observation stands (the state has no reading)
@@ -232,7 +232,7 @@ class RowFieldEnv(gym.Env):
             lateral=float(proj.lateral) if proj is not None else math.nan,
             heading_error=float(wrap_angle(truth.yaw - proj.heading)) if proj is not None else math.nan,
             speed=float(truth.vx), v_ref=float(self.route.along(self._s, self.route.speed)[0]),
-            crop_contacts=new_contacts, route_completed=completed, failed=failed,
+            crop_contacts=new_contacts, end_crossed=end_crossed, failed=failed,
             terminated=terminated, truncated=truncated, reason=reason, action=a, truth=truth,
         )
         reward = float(self.reward_fn(step))

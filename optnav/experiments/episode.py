@@ -55,6 +55,7 @@ import pandas as pd
 
 from optnav.config import ConfigError
 from optnav.messages import Action, Camera, CameraFrame, Controller, EpisodeContext, GPSFix, Observation, TrueState, builder
+from optnav.experiments.completion import route_completed
 from optnav.metrics import crop_damage, reference_offset, reference_point_metrics, reference_track, wait_metrics
 from optnav.experiments.boundary import ControllerBoundary, build_controller
 from optnav.experiments.termination import (
@@ -519,6 +520,8 @@ def _episode_metrics(ep: Episode, log: pd.DataFrame, controller_name: str, seed:
         route.xy, driven, yaw, reference_offset(point, scenario.vehicle), route.is_turn, route.path_index,
         crop_contacts=int(world.crop_contacts),
     )
+    # completed: driven to the route's end however accurately (optnav.experiments.completion)
+    metrics["route_completed"] = route_completed(ep.stop_reason, metrics["route_end_reached"], ep.gate.open)
     metrics.update(
         {
             "sim_time_s": float(ep.t_end),

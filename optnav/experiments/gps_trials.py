@@ -27,7 +27,8 @@ import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from optnav.experiments.trials import Arm, completion_text, fmt_cm, record_then_trials
+from optnav.experiments.completion import completion_text
+from optnav.experiments.trials import Arm, fmt_cm, record_then_trials
 from optnav.files import write_json
 
 if TYPE_CHECKING:  # for the annotations only: no import of the scenario layer at run time

@@ -23,7 +23,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from optnav.experiments.trials import Arm, completion_text, fmt_cm, record_then_trials
+from optnav.experiments.completion import completion_text
+from optnav.experiments.trials import Arm, fmt_cm, record_then_trials
 from optnav.field_set import hybrid_interval
 from optnav.files import write_json
 

@@ -22,6 +22,7 @@ END_LATERAL = 1.0  # [m] the end-of-route gate is this wide either side of the r
 END_WINDOW = 3.0  # [m] the gate only opens within this arc length of the end
 
 ROUTE_END = "route end reached"  # stop reasons the env (optnav.envs) tells apart
+PATH_END = "path end reached"  # a navigator's own path ended (gps, stanley, mpc, hybrid: Action.stop_reason)
 MAX_TIME = "max_time"
 
 

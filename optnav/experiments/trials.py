@@ -41,7 +41,6 @@ import numpy as np
 
 from optnav.config import ConfigError
 from optnav.experiments.episode import EpisodeResult, log_units, run_episode
-from optnav.experiments.termination import ROUTE_END
 from optnav.files import write_json, write_log_parquet
 from optnav.figures.runs import plot_run
 from optnav.messages import Controller
@@ -91,19 +90,6 @@ def write_episode(result: EpisodeResult, out_dir: Path) -> dict[str, Any]:
     return result.metrics
 
 
-def ran_to_end(trial: dict[str, Any]) -> bool:
-    """The trial drove to the route's end (its stop reason, and the end within reach), however far it
-    strayed on the way: the condition under which its whole-route error means are defined."""
-    return trial.get("stop_reason") == ROUTE_END and bool(trial.get("route_end_reached"))
-
-
-def completion_text(metrics: dict[str, Any]) -> str:
-    """'R of N trials ran to the route's end, C completed it (…)' for a run's printed summary."""
-    n = metrics.get("n_trials")
-    return (f"{metrics.get('trials_ran_to_end')} of {n} trials ran to the route's end, {metrics.get('trials_completed')} of {n} "
-            "completed it (≥ 98 % of the route within 0.4 m)")
-
-
 @dataclass
 class Trials:
     """One controller's trials: the episodes and their (extended) metrics, in seed order."""
@@ -113,14 +99,14 @@ class Trials:
 
     def summary(self) -> dict[str, Any]:
         """The single-run keys holding the mean over trials (:func:`~optnav.metrics.mean_over_trials`),
-        ``n_trials``, ``trials_completed`` (trials with ``route_completed``: the end reached *and*
-        ≥ 98 % of the route within 0.4 m, an accuracy criterion), ``trials_ran_to_end`` (trials the
-        navigator drove to the route's end, however accurately: neither stopped nor stuck) and
+        ``n_trials``, ``trials_completed`` (trials with ``route_completed``: driven to the route's
+        end, however accurately; :mod:`optnav.experiments.completion`), ``trials_covered`` (trials
+        with ``route_covered``: also ≥ 98 % of the route within 0.4 m, an accuracy threshold) and
         ``trials`` (each trial's metrics)."""
         out = mean_over_trials(self.metrics)
         out["n_trials"] = len(self.metrics)
         out["trials_completed"] = int(sum(bool(t.get("route_completed")) for t in self.metrics))
-        out["trials_ran_to_end"] = int(sum(ran_to_end(t) for t in self.metrics))
+        out["trials_covered"] = int(sum(bool(t.get("route_covered")) for t in self.metrics))
         out["trials"] = self.metrics
         return out
 

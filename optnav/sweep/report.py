@@ -35,8 +35,8 @@ log = logging.getLogger(__name__)
 STUDIES_DIR = Path(__file__).resolve().parents[2] / "studies"
 # the paper's measure first (the headline wherever a run has one), then the truth-based ones
 PAPER_METRICS = ("paper_measure_mean_cm", "paper_measure_rows_mean_cm", "paper_measure_turns_mean_cm")
-MAIN_METRICS = PAPER_METRICS + ("lateral_error_mean_cm", "lateral_error_rows_mean_cm", "lateral_error_turns_mean_cm", "crop_contacts", "route_completed")
-PLOT_METRICS = tuple(m for m in MAIN_METRICS if m != "route_completed")  # plot_dir's default (a share is no figure)
+MAIN_METRICS = PAPER_METRICS + ("lateral_error_mean_cm", "lateral_error_rows_mean_cm", "lateral_error_turns_mean_cm", "crop_contacts", "route_completed", "route_covered")
+PLOT_METRICS = tuple(m for m in MAIN_METRICS if m not in ("route_completed", "route_covered"))  # plot_dir's default (a share is no figure)
 
 
 markdown = markdown_table  # the name the study scripts import (optnav.files.markdown_table)
@@ -52,7 +52,7 @@ def summarize(table: pd.DataFrame, by: Sequence[str], metrics: Sequence[str] = M
     t = table.assign(_all="all") if by == ["_all"] else table
     cols = [METRIC_PREFIX + m for m in metrics if METRIC_PREFIX + m in t.columns]
     ok = t[t["status"] == "ok"].copy()
-    for c in cols:  # booleans (route_completed) average to the fraction of runs
+    for c in cols:  # booleans (route_completed, route_covered) average to the fraction of runs
         if ok[c].dtype == object or pd.api.types.is_bool_dtype(ok[c]):
             ok[c] = pd.to_numeric(ok[c].map(lambda v: float(v) if isinstance(v, (bool, int, float)) else None), errors="coerce")
     g_all = t.groupby(by, sort=False, dropna=False)

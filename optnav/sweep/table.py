@@ -5,7 +5,8 @@ Layout of ``DIR``: each finished run's row is its own Parquet part ``DIR/runs/<r
 ``DIR/results.parquet``. A row holds the meta columns (:data:`META_COLUMNS`; ``trial`` only in a
 tuning study's table), every swept value
 under its dotted key, and every scalar metric as ``metric.<dotted key>``
-(:func:`flatten_metrics`). ``seed`` is the run's scenario seed (trial i of a run drives with
+(:func:`flatten_metrics`; completion keys of rows written before they had one meaning are read
+in it, :func:`optnav.experiments.completion.migrate_table`). ``seed`` is the run's scenario seed (trial i of a run drives with
 seed + i; each trial's own seed is in its ``metrics.json``, not in the table).
 :func:`tidy` gives the table with query-friendly names (``lateral_error_mean_cm``,
 ``pure_pursuit_lookahead``).
@@ -29,6 +30,7 @@ from typing import Any, Iterable, Mapping
 
 import pandas as pd
 
+from optnav.experiments.completion import migrate_table
 from optnav.files import atomic_path
 from optnav.metrics import METRIC_PREFIX
 from optnav.provenance import code_version
@@ -179,7 +181,7 @@ def read_parts(runs_dir: Path, report: bool = True) -> pd.DataFrame:
         warnings.simplefilter("ignore", FutureWarning)
         df = pd.concat(frames, ignore_index=True, sort=False)
     df = df.sort_values("finished_at").drop_duplicates("run_id", keep="last")
-    return df
+    return migrate_table(df)  # rows written before "completed" had one meaning, read in it (the parts stay as written)
 
 
 def _assemble(df: pd.DataFrame, specs: Iterable[RunSpec] | None) -> pd.DataFrame:
@@ -229,7 +231,9 @@ def load_results(out_dir: str | Path) -> pd.DataFrame:
         raise FileNotFoundError(f"'{out_dir}' holds no sweep results ({RESULTS_FILE} or {RUNS_DIR}/)")
     if res.exists() and not any(p.stat().st_mtime > res.stat().st_mtime for p in parts):
         try:
-            return pd.read_parquet(res)
+            table = pd.read_parquet(res)
         except Exception as exc:  # damaged outside the engine: the parts still hold every run
             log.warning("optnav: warning: '%s' is unreadable (%s); rebuilt from %s/", res, type(exc).__name__, RUNS_DIR)
+        else:
+            return migrate_table(table)  # a table consolidated before "completed" had one meaning
     return _in_memory(_assemble(read_parts(runs), None))

@@ -14,8 +14,10 @@ shipped changes.
 
 Mechanisms (:data:`VARIANTS`), each with the paper's sentence it rests on:
 
-* **(a) the recording's wander** (``operator.*``): "the GPS coordinates were not as straight"
-  and the average "skewed … by the pre-recorded GPS points not making a smooth straight path";
+* **(a) the recording's wander** (``operator.*``) and how far the robot follows it in the rows
+  (``hybrid.goal_corridor``): "the path profiles for all the runs look the same because they were
+  trying to go straight forced by the DWA local planner while the GPS coordinates were not as
+  straight", and the average "skewed … by the pre-recorded GPS points not making a smooth straight path";
 * **(b) the row-end hand-over** (``hybrid.vision_timeout``, ``hybrid.vision_confirm``): "when
   the robot does not detect the path, at the end of the rows, the robot uses GPS only solution to
   navigate until it detects the path again";
@@ -64,13 +66,21 @@ VARIANTS: dict[str, Variant] = {
     "wander_slow": Variant("(a)", "operator wander correlation τ 10 s (the prior's upper end: long, smooth bends)",
                            {"operator.perception_tau": 10.0}),
     "wander_8cm_slow": Variant("(a)", "σ 8 cm and τ 10 s together", {"operator.lateral_sigma": 0.08, "operator.perception_tau": 10.0}),
+    "straight_rows": Variant("(a)", "DWA goal on the seen centreline, not the recording (goal corridor 0; shipped 5 cm): the robot goes straight",
+                             {"hybrid.goal_corridor": 0.0}),
+    "straight_rows_8cm": Variant("(a)", "goal corridor 0 and operator row wander σ 8 cm",
+                                 {"hybrid.goal_corridor": 0.0, "operator.lateral_sigma": 0.08}),
     "turn_wander_30cm": Variant("(a)", "operator turn wander σ 30 cm (the prior's upper end; shipped 15 cm)",
                                 {"operator.turn_lateral_sigma": 0.30}),
     "handover_at_once": Variant("(b)", "hand over to GPS at the first frame without a path (vision timeout 0.2 s)",
                                 {"hybrid.vision_timeout": 0.2}),
+    "handover_2s": Variant("(b)", "later hand-over: DWA drives 2 s on the last boundaries seen (vision timeout 2 s)",
+                           {"hybrid.vision_timeout": 2.0}),
     "handover_late": Variant("(b)", "late hand-over: DWA drives 2.5 s on the last boundaries seen (vision timeout 2.5 s)",
                              {"hybrid.vision_timeout": 2.5}),
     "reentry_late": Variant("(b)", "late re-entry: 10 frames (2 s) with a path before DWA takes the row", {"hybrid.vision_confirm": 10}),
+    "straight_wander5_handover2s": Variant("(a)+(b)", "goal corridor 0, wander σ 5 cm (the prior's end), vision timeout 2 s",
+                                           {"hybrid.goal_corridor": 0.0, "operator.lateral_sigma": 0.05, "hybrid.vision_timeout": 2.0}),
     "camera_latency": Variant("(c)", "camera frame 0.4 s old at the planner (shipped 0.182 s inference)", {"camera.latency": 0.4}),
     "loose_headland": Variant("(c)", "half the ground loose soil (shipped 0.2; friction 0.5, more rolling resistance)",
                               {"terrain.loose_soil_fraction": 0.5}),

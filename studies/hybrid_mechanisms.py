@@ -60,7 +60,7 @@ class Variant(NamedTuple):
 
 
 VARIANTS: dict[str, Variant] = {
-    SHIPPED: Variant("—", "the medoid as shipped (operator σ 3.6 cm, 1.5°, τ 3 s; vision timeout 1 s)", {}),
+    SHIPPED: Variant("—", "the medoid as shipped (optnav/scenarios/paper-field.toml; vision timeout 1 s, goal corridor 5 cm)", {}),
     "wander_5cm": Variant("(a)", "operator row wander σ 5 cm (the prior's upper end)", {"operator.lateral_sigma": 0.05}),
     "wander_8cm": Variant("(a)", "operator row wander σ 8 cm (beyond the prior)", {"operator.lateral_sigma": 0.08}),
     "wander_slow": Variant("(a)", "operator wander correlation τ 10 s (the prior's upper end: long, smooth bends)",
@@ -105,6 +105,25 @@ def trial_metrics(out: Path, run_id: str) -> list[dict]:
     return json.loads(p.read_text()).get("trials", []) if p.exists() else []
 
 
+def handover_past_row_end(run_dir: Path) -> float:
+    """Mean distance [m] past the row's end (+: into the headland) at which the hybrid hands over
+    from DWA to GPS pure pursuit, over every row end of every trial of the run in ``run_dir``.
+
+    The simulator's rows run along x from 0 to ``field.row_length``; a switch counts when it is
+    within 3 m of a row end, heading out of the row (|cos yaw| > 0.7). The route's turn arc starts
+    ``route.row_entry`` past the row end."""
+    past = []
+    for trial in sorted(run_dir.glob("trial_*")):
+        length = float(json.loads((trial / "scenario.json").read_text())["field"]["row_length"])
+        log = pd.read_parquet(trial / "log.parquet", columns=["x", "yaw", "mode"])
+        mode, x, c = log["mode"].astype(str).to_numpy(), log["x"].to_numpy(), np.cos(log["yaw"].to_numpy())
+        i = np.flatnonzero((mode[:-1] == "dwa") & (mode[1:] == "gps")) + 1
+        out_far = (x[i] > length - 3.0) & (c[i] > 0.7)
+        out_near = (x[i] < 3.0) & (c[i] < -0.7)
+        past += list(x[i][out_far] - length) + list(-x[i][out_near])
+    return float(np.mean(past)) if past else float("nan")
+
+
 def variant_rows(table: pd.DataFrame, out: Path) -> pd.DataFrame:
     """One row per variant: the paper's measure in rows / turns (mean and per trial), the recording's
     own error against the route, completion, and the change against the shipped medoid."""
@@ -129,6 +148,7 @@ def variant_rows(table: pd.DataFrame, out: Path) -> pd.DataFrame:
             "recording_turns_cm": r.get(METRIC_PREFIX + "recording.lateral_error_turns_mean_cm"),
             "true_rows_cm": r.get(METRIC_PREFIX + "lateral_error_rows_mean_cm"),
             "true_turns_cm": r.get(METRIC_PREFIX + "lateral_error_turns_mean_cm"),
+            "handover_m": handover_past_row_end(out / ARTIFACTS_DIR / r["run_id"]),
             "completed": done["trials_completed"], "n_trials": done["n_trials"],
             "plants_run_over": r.get(METRIC_PREFIX + "plants_run_over"),
             "code_version": r.get("code_version"),
@@ -157,10 +177,12 @@ def report(df: pd.DataFrame, argv: list[str], started: datetime, wall_s: float, 
         f"- runs made with code {', '.join(sorted({str(c) for c in df.get('code_version', pd.Series(dtype=str)).dropna()}))}", "",
         "The paper's measure (logged GPS track against the recorded path) [cm]; Δ against the shipped medoid; "
         "`recording`: the operator's recorded path against the route (true rear axle) [cm]; "
+        "`hand-over`: where DWA hands over to GPS pure pursuit at a row end, metres past the row's end, mean over "
+        "every row end (the route's turn arc starts 1 m past it: `route.row_entry`); "
         "`completed`: trials driven to the route's end.", "",
-        "| variant | mechanism | change | rows | Δ rows | turns | Δ turns | rows per trial | turns per trial | recording rows / turns | completed |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-        f"| **paper** (§3.2.3) | | | **{PAPER_ROWS_CM}** | | **{PAPER_TURNS_CM}** | | | | | |",
+        "| variant | mechanism | change | rows | Δ rows | turns | Δ turns | rows per trial | turns per trial | recording rows / turns | hand-over [m] | completed |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        f"| **paper** (§3.2.3) | | | **{PAPER_ROWS_CM}** | | **{PAPER_TURNS_CM}** | | | | | | |",
     ]
     body = []
     for name, r in df.iterrows():
@@ -168,9 +190,16 @@ def report(df: pd.DataFrame, argv: list[str], started: datetime, wall_s: float, 
         body.append(
             f"| {name} | {r['mechanism']} | {r['what']} | {_f(r.get('rows_cm'))} | {_f(r.get('d_rows_cm'), '+.2f')} | "
             f"{_f(r.get('turns_cm'))} | {_f(r.get('d_turns_cm'), '+.2f')} | {per(r.get('rows_per_trial'))} | "
-            f"{per(r.get('turns_per_trial'))} | {_f(r.get('recording_rows_cm'))} / {_f(r.get('recording_turns_cm'))} | "
+            f"{per(r.get('turns_per_trial'))} | {_f(r.get('recording_rows_cm'))} / {_f(r.get('recording_turns_cm'))} | {_f(r.get('handover_m'), '+.2f')} | "
             f"{_f(r.get('completed'), '.0f')}/{_f(r.get('n_trials'), '.0f')} |")
-    return "\n".join(head + body) + "\n"
+    tail = ["", "Largest move per mechanism (single-mechanism variants; Δ against the shipped medoid, cm):", ""]
+    for mech in ("(a)", "(b)", "(c)"):
+        sub = df[df["mechanism"] == mech]
+        if not len(sub) or sub["d_rows_cm"].isna().all():
+            continue
+        r, t = sub["d_rows_cm"].idxmax(), sub["d_turns_cm"].idxmax()
+        tail.append(f"- {mech}: rows {sub.loc[r, 'd_rows_cm']:+.2f} (`{r}`), turns {sub.loc[t, 'd_turns_cm']:+.2f} (`{t}`)")
+    return "\n".join(head + body + tail) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:

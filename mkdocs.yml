@@ -80,6 +80,7 @@ nav:
       - Paper reproduction: results/reproduce_paper.md
       - Field calibration: results/calibrate_field.md
       - Hybrid predicted from the field set: results/calibrate_field_hybrid.md
+      - The hybrid's missing mechanism: results/hybrid_mechanisms.md
       - Rankings across the field set: results/field_set_rankings.md
       - Error budget, paper-gps: results/error_budget_paper-gps.md
       - Error budget, paper-vision: results/error_budget_paper-vision.md

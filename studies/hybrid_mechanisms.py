@@ -192,12 +192,12 @@ def report(df: pd.DataFrame, argv: list[str], started: datetime, wall_s: float, 
             f"{_f(r.get('turns_cm'))} | {_f(r.get('d_turns_cm'), '+.2f')} | {per(r.get('rows_per_trial'))} | "
             f"{per(r.get('turns_per_trial'))} | {_f(r.get('recording_rows_cm'))} / {_f(r.get('recording_turns_cm'))} | {_f(r.get('handover_m'), '+.2f')} | "
             f"{_f(r.get('completed'), '.0f')}/{_f(r.get('n_trials'), '.0f')} |")
-    tail = ["", "Largest move per mechanism (single-mechanism variants; Δ against the shipped medoid, cm):", ""]
+    tail = ["", "Largest move per mechanism (the largest |Δ| of its single-mechanism variants, against the shipped medoid, cm):", ""]
     for mech in ("(a)", "(b)", "(c)"):
         sub = df[df["mechanism"] == mech]
         if not len(sub) or sub["d_rows_cm"].isna().all():
             continue
-        r, t = sub["d_rows_cm"].idxmax(), sub["d_turns_cm"].idxmax()
+        r, t = sub["d_rows_cm"].abs().idxmax(), sub["d_turns_cm"].abs().idxmax()
         tail.append(f"- {mech}: rows {sub.loc[r, 'd_rows_cm']:+.2f} (`{r}`), turns {sub.loc[t, 'd_turns_cm']:+.2f} (`{t}`)")
     return "\n".join(head + body + tail) + "\n"
 

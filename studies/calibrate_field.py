@@ -431,7 +431,7 @@ def predict_hybrid(data: dict, args) -> None:
     rows, turns, per = [], [], []
     for c, pt in zip(data["candidates"], pts):
         trials = trial_metrics(out, run_id_for("hybrid", pt, 0))
-        trials = [migrate_metrics(t) for t in trials]  # a cached run's trials in today's meaning
+        trials = [migrate_metrics(t) for t in trials]  # a cached run's trials in the one meaning
         done = [t for t in trials if t.get("route_completed")]
         covered = [t for t in done if t.get("route_covered")]
         tr = [t["paper_measure_rows_mean_cm"] for t in trials]

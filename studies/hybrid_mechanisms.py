@@ -3,7 +3,7 @@
     .venv/bin/python studies/hybrid_mechanisms.py [--trials 2] [--workers 1] [--out runs/hybrid_mechanisms]
         [--report docs/results/hybrid_mechanisms.md]
 
-The calibrated field's untuned hybrid prediction misses the paper (issue 25): the feasible set's
+The calibrated field's untuned hybrid prediction misses the paper: the feasible set's
 5–95 % interval is rows 5.2–9.4, turns 8.6–12.9 cm against Mwitta & Rains (2024) §3.2.3's
 9.5 / 14.6 cm (``docs/results/calibrate_field_hybrid.md``). This study is *not* a tuning: it runs
 ``paper-hybrid`` at the shipped medoid (``optnav/scenarios/paper-field.toml``), full field, the

@@ -16,7 +16,7 @@ A trial experiment's summary counts them as ``trials_completed`` and ``trials_co
 **Files written before this meaning** (sweep tables, a run's ``metrics.json``, calibration
 caches) used ``route_completed`` / ``trials_completed`` for what is now *covered*, and some
 carried ``trials_ran_to_end`` for what is now *completed*. :func:`migrate_table` (and
-:func:`migrate_metrics` for one dict) reads them in today's meaning; the sweep table's reader
+:func:`migrate_metrics` for one dict) reads them in the one meaning; the sweep table's reader
 calls it, so every study sees one vocabulary. Nothing on disk is rewritten.
 """
 
@@ -130,7 +130,7 @@ def _plain(v: Any) -> Any:
 
 
 def migrate_metrics(metrics: Mapping[str, Any]) -> dict[str, Any]:
-    """One metrics dict (a trial's, a summary's, a table row's) read in today's meaning (:func:`migrate_table`);
+    """One metrics dict (a trial's, a summary's, a table row's) read in the one meaning (:func:`migrate_table`);
     lists and nested dicts pass through untouched."""
     flat = {k: v for k, v in metrics.items() if not isinstance(v, (list, dict, tuple))}
     if not _prefixes(flat):

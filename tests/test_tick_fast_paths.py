@@ -148,3 +148,96 @@ def test_operator_rollout_kernel_is_the_reference_bit_for_bit():
         u = np.column_stack([rng.uniform(-0.2, 1.2, 7), rng.normal(0.0, 0.3, 7)])[: rng.integers(1, 8)]
         assert rollout_end(*(float(v) for v in s0), u, 0.05, 0.9) == tuple(rollout(s0, u, 0.05, 0.9)[-1].tolist())
     assert rollout_end(0.0, 0.0, 0.0, np.array([[1.0, 0.2]]), 1.0, 0.9)[2] > 0.2  # it turns left for δ > 0
+
+
+def test_fused_tick_is_the_separate_kernels_bit_for_bit():
+    """The localiser's step and the projection as one compiled call (:mod:`optnav.navigators.tracking_kernel`,
+    :meth:`Localizer.fused_begin` / ``fused_end``) against :meth:`Localizer.step` on the compiled kernels and
+    :func:`~optnav.planners.path_kernels.track`: the same states, covariances, gate decisions, re-anchoring,
+    kept history and foot points, bit for bit, with the lever arm on (a tilted mast) and off. (A stale numba
+    cache of ``tick`` after an edit of the kernels it calls fails here too.)"""
+    from optnav.planners.global_path import GlobalPath, GlobalPathConfig
+    from optnav.planners.path_kernels import columns
+
+    s = np.linspace(0.0, 60.0, 1200)
+    cols = columns(GlobalPath.from_xy(np.column_stack([s * math.cos(0.4), s * math.sin(0.4) + np.sin(s / 7.0)]), GlobalPathConfig()))
+    for ekf, antenna_z in (({"gps": {"gate_reset_after": 0.5}}, 0.0), ({"gps": {"lever_arm_compensation": True, "gate_reset_after": 0.5}}, 1.2)):
+        _fused_against_step(cols, ekf, antenna_z)
+
+
+def _fused_against_step(cols, ekf, antenna_z):
+    from test_fast_kernels import _drive
+
+    from optnav.estimation import EKFConfig, Localizer, WheelOdometry
+    from optnav.estimation.localizer import IO_OUT
+    from optnav.navigators import tracking_kernel as tk
+    from optnav.planners.path_kernels import track
+
+    cfg = EKFConfig(backend="numba", **ekf)
+    a, b = (Localizer(cfg, WheelOdometry(1024, 0.15, 0.6, 0.9), antenna_x=0.4, antenna_z=antenna_z) for _ in range(2))
+    for loc in (a, b):
+        loc.keep_history = True
+    calls = {"fused": 0, "changed": 0}
+    hint = [0]
+    step = Localizer.step
+
+    def fused_step(self, t, gps=None, imu1=None, imu2=None, encoders=None):
+        if self is not b or not self.fusable:
+            return step(self, t, gps, imu1, imu2, encoders)
+        state, const, io = self.fused_begin(t, gps, imu1, imu2, encoders)
+        io[tk.T_HINT], io[tk.T_BEHIND], io[tk.T_AHEAD] = hint[0], 1.0, 3.0
+        tk.tick(state, const, io, cols)
+        out = io[IO_OUT:].tolist()
+        changed = self.fused_end(t, out)
+        calls["fused"] += 1
+        calls["changed"] += changed
+        x, y = self.global_.x[:2].tolist()
+        want = track(cols, x, y, hint[0], 1.0, 3.0)
+        if not changed:  # a re-anchored tick is projected again by its caller (GPSPathTracking._update_fused)
+            got = out[tk.T_OUT - IO_OUT:tk.T_OUT - IO_OUT + 11]
+            assert got[:4] == self.global_.x[:4].tolist() and got[4] == self.global_.position_sigma
+            assert tuple(got[5:]) == (float(want[0]), *want[1:])
+        hint[0] = int(want[0])
+
+    Localizer.step = fused_step
+    try:
+        states = _drive([a, b], n=700, attitude=antenna_z > 0)
+    finally:
+        Localizer.step = step
+    assert calls["fused"] > 600 and calls["changed"] >= 1  # the fused path ran, through a re-anchoring
+    for sa, sb in states:
+        assert (sa is None) == (sb is None)
+        if sa is not None:
+            for u, w in zip(sa, sb):
+                np.testing.assert_array_equal(w, u)
+    assert a.counters == b.counters and a.counters.gps_rejected > 0 and a.counters.gps_reanchored > 0
+    for f, g in ((a.local, b.local), (a.global_, b.global_)):
+        assert (f.accepted, f.rejected, f.t) == (g.accepted, g.rejected, g.t)
+    assert list(a._history) == list(b._history) and a._course_max_w == b._course_max_w
+    assert a._attitude == b._attitude and a.antenna_offset() == b.antenna_offset()
+
+
+def test_fused_tracking_gives_the_unfused_log(gps_runs):
+    """A paper-gps trial through :meth:`GPSPathTracking._update_fused` against the same trial with the fused
+    tick switched off (:attr:`Localizer.fusable` False: a step of separate kernels): the same log and metrics."""
+    from optnav.estimation.localizer import Localizer
+    from optnav.experiments.episode import run_episode
+    from optnav.experiments.trials import record
+    from optnav.scenario import load_scenario
+
+    fused, _ = gps_runs
+    sc = load_scenario("paper-gps", SMALL)
+    rec = record(sc)
+    prop = Localizer.fusable
+    Localizer.fusable = property(lambda self: False)
+    try:
+        plain = run_episode(sc, seed=sc.seed + 1, waypoints=rec.waypoints)
+    finally:
+        Localizer.fusable = prop
+    a, b = fused.log, plain.log
+    assert list(a.columns) == list(b.columns)
+    for c in a.columns:
+        if not c.endswith("_ms"):
+            assert a[c].equals(b[c]), c
+    strip = lambda m: {k: v for k, v in m.items() if "wall" not in k and "cpu" not in k}  # noqa: E731
+    assert strip(fused.metrics) == strip(plain.metrics)

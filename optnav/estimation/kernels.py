@@ -239,3 +239,39 @@ def update_position(x: np.ndarray, P: np.ndarray, zx: float, zy: float, sigma: f
         for b in range(n):
             P[a, b] += r * (K[a, 0] * K[b, 0] + K[a, 1] * K[b, 1])
     return True, d
+
+
+_IO_OUT = 18  # optnav.estimation.localizer.IO_OUT (a test holds the two equal)
+
+
+@njit(cache=True)
+def fused_fuse(state: np.ndarray, const: np.ndarray, io: np.ndarray) -> None:
+    """One localiser tick of the 6-state filters (:data:`optnav.estimation.localizer.FUSED_LAYOUT`):
+    :func:`fuse_both` on ``io``'s dt, slot values and present bits, then ``io``'s fix (if any) by
+    :func:`update_position` on the global filter — the calls :meth:`Localizer.step` makes, in its order —
+    with the counts written into ``io`` from ``IO_OUT``. For a caller's own compiled tick to call first."""
+    x1 = state[0:6]
+    P1 = state[6:42].reshape((6, 6))
+    x2 = state[42:48]
+    P2 = state[48:84].reshape((6, 6))
+    q1 = const[0:6]
+    q2 = const[6:12]
+    slots = const[12:52].reshape((8, 5))
+    z = io[3:11]
+    present = int(io[2])
+    a1, r1, i1 = predict_and_fuse(x1, P1, q1, io[0], slots, z, present, -1)
+    a2, r2, i2 = predict_and_fuse(x2, P2, q2, io[1], slots, z, present, -1)
+    o = _IO_OUT
+    io[o] = a1
+    io[o + 1] = r1
+    io[o + 2] = a2
+    io[o + 3] = r2
+    io[o + 4] = i1 + i2
+    io[o + 5] = io[11]
+    io[o + 6] = 0.0
+    io[o + 7] = x2[W]
+    if io[11] != 0.0:
+        io[11] = 0.0  # read: the next tick has no fix unless fused_begin writes one
+        ok, _ = update_position(x2, P2, io[12], io[13], io[14], io[15], io[17], io[16])
+        io[o + 6] = 1.0 if ok else 0.0
+

@@ -45,6 +45,21 @@ from optnav.geometry import wrap_angle
 from optnav.messages import EncoderReading, GPSFix, IMUReading
 from optnav.models.camera import attitude_matrix
 
+# The fused tick (:meth:`Localizer.fused_begin`, :func:`optnav.estimation.kernels.fused_fuse`,
+# :meth:`Localizer.fused_end`): the 6-state filters' x (6,) and P (6, 6) of the local then the global filter
+# in one (84,) state array; constants (52,): the local then the global q² (6 each) and the slot table (8 × 5,
+# :meth:`Localizer._init_slots`); the io array: inputs dt local, dt global [s], the present bits, the 8 slot
+# values (odometry v, ω; IMU 1 ω, ψ, a; IMU 2 ω, ψ, a; only the present readings' are read), fix to fuse (1/0),
+# its world x, y [m], std [m], antenna x, y [m, body], gate; outputs from IO_OUT: accepted 1, rejected 1,
+# accepted 2, rejected 2 (without the fix), rejected IMU slots, fix tried, fix accepted, global ω before the
+# fix [rad/s]; from IO_CALLER, IO_CALLER_SIZE slots for the caller's own kernel.
+N_FUSED = 6
+IO_OUT = 18
+IO_CALLER = IO_OUT + 8
+IO_CALLER_SIZE = 16
+IO_SIZE = IO_CALLER + IO_CALLER_SIZE
+FUSED_LAYOUT = "state (84,) = x1, P1, x2, P2; constants (52,) = q1², q2², slots (8, 5); io (IO_SIZE,)"
+
 HISTORY_S = 3.0  # local poses kept for latency compensation (GPS age, camera age) [s]
 
 
@@ -86,6 +101,7 @@ class Localizer:
         # the compiled kernels (any state size: the heading-bias state too; any ground-plane antenna
         # point: the tilted mast's lever arm too); the NumPy reference with backend = "numpy"
         self._fast = cfg.backend == "numba"
+        self._fusable = False
         if self._fast:
             self._init_slots()
 
@@ -209,6 +225,10 @@ class Localizer:
             on,
         ]).astype(float)
         self._z = np.zeros(8)
+        self._io = np.zeros(IO_SIZE)  # the fused tick's in/out array (FUSED_LAYOUT)
+        self._fused_state: np.ndarray | None = None  # (84,): both filters' x and P (fused_arrays)
+        self._fusable = c.gps.latency_compensation <= 0.0 and not c.heading_bias.enabled
+        self._lever_arm = c.gps.lever_arm_compensation and self.antenna_z > 0.0  # antenna_offset's own test
 
     def _predict_and_fuse(self, t: float, odo: OdometryReading | None, imu1: IMUReading | None, imu2: IMUReading | None) -> None:
         present = 0
@@ -237,6 +257,141 @@ class Localizer:
         gf.accepted += ag
         gf.rejected += rg
         self.counters.imu_rejected += ri
+
+    # ------------------------------------------------------------------ the fused tick (one compiled call with the caller's own work)
+
+    @property
+    def fusable(self) -> bool:
+        """Can a tick run as one compiled call (:meth:`fused_begin` → a kernel that calls
+        :func:`optnav.estimation.kernels.fused_fuse` → :meth:`fused_end`)? The compiled backend, initialised,
+        the navsat datum set, and no option that reads the filters between their fusion and the GPS fix
+        (``gps.latency_compensation``, ``heading_bias``: the 6-state filters only)."""
+        return self._fusable and self.global_ is not None and self.navsat._fwd is not None
+
+    def fused_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(state, constants, io) of the fused tick (:data:`FUSED_LAYOUT`): ``state`` (84,) holds both filters'
+        x and P, which the :class:`EKF` objects then read as views of it; a filter whose arrays were replaced
+        since (a NumPy update rebinds them) is copied back in first."""
+        st = self._fused_state
+        if st is None:
+            st = self._fused_state = np.empty(2 * (N_FUSED + N_FUSED * N_FUSED))
+            q = np.concatenate([self.local.q2, self.global_.q2, self._slots.ravel()])
+            self._fused_const = q
+            self._fused_views: tuple[np.ndarray, ...] = ()
+            io = self._io
+            io[11] = 0.0  # no fix yet
+            io[15], io[16] = self.antenna_x, 0.0  # antenna_offset without the lever arm (fused_begin sets it with)
+            io[17] = self.cfg.gps.gate
+        lf, gf = self.local, self.global_
+        v = self._fused_views
+        if not v or lf.x is not v[0] or lf.P is not v[1] or gf.x is not v[2] or gf.P is not v[3]:
+            views = []
+            for f, o in ((lf, 0), (gf, N_FUSED + N_FUSED * N_FUSED)):
+                st[o:o + N_FUSED] = f.x
+                st[o + N_FUSED:o + N_FUSED + N_FUSED * N_FUSED] = f.P.ravel()
+                f.x = st[o:o + N_FUSED]
+                f.P = st[o + N_FUSED:o + N_FUSED + N_FUSED * N_FUSED].reshape(N_FUSED, N_FUSED)
+                views += [f.x, f.P]
+            self._fused_views = tuple(views)
+        return st, self._fused_const, self._io
+
+    def fused_begin(self, t: float, gps: GPSFix | None, imu1: IMUReading | None, imu2: IMUReading | None,
+                    encoders: EncoderReading | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The first half of :meth:`step` on the fused path (only while :attr:`fusable`): the odometry, the
+        attitude, the fix's checks and its world position (pyproj), into the io array; returns
+        :meth:`fused_arrays` for the kernel (inputs of :data:`FUSED_LAYOUT` filled)."""
+        arrays = self.fused_arrays()
+        io = arrays[2]
+        odo = self.odometry.update(encoders) if encoders is not None else None
+        present = 0
+        if odo is not None:
+            self.last_odom = odo
+            present = 1
+            io[3] = odo.speed
+            io[4] = odo.yaw_rate
+        if imu1 is not None:
+            present |= 2
+            io[5] = imu1.gyro_z
+            io[6] = imu1.heading
+            io[7] = imu1.accel_x
+        if imu2 is not None:
+            present |= 4
+            io[8] = imu2.gyro_z
+            io[9] = imu2.heading
+            io[10] = imu2.accel_x
+        if self._lever_arm:  # the attitude tilts the mast (antenna_offset); read by nothing else
+            for imu in (imu2, imu1):  # imu1's attitude wins when both have one
+                if imu is not None and math.isfinite(imu.roll) and math.isfinite(imu.pitch):
+                    self._attitude = (imu.roll, imu.pitch)
+        io[2] = present  # the kernel reads only the slots of the readings present
+        lf, gf = self.local, self.global_
+        dl = t - lf.t
+        dg = t - gf.t
+        io[0] = dl
+        io[1] = dg
+        if dl > 0.0:
+            lf.t = float(t)
+        if dg > 0.0:
+            gf.t = float(t)
+        if gps is not None:  # the fix slots (the kernel clears the flag): the antenna and the gate are set once, in fused_arrays
+            g = self.cfg.gps
+            lat, lon = gps.lat, gps.lon
+            if not (math.isfinite(lat) and math.isfinite(lon)):
+                self.counters.gps_dropped_nan += 1
+            elif gps.quality not in g.fix_qualities or gps.quality == 0:
+                self.counters.gps_dropped_quality += 1
+            elif g.enabled:
+                x, y = self.navsat.to_world(lat, lon)
+                sigma = gps.sigma
+                sigma = sigma if (g.use_reported_sigma and math.isfinite(sigma) and sigma > 0) else g.sigma
+                io[11] = 1.0
+                io[12] = x
+                io[13] = y
+                io[14] = max(sigma * g.sigma_scale, g.sigma_floor)
+                if self._lever_arm:
+                    io[15], io[16] = self.antenna_offset()
+        return arrays
+
+    def fused_end(self, t: float, out: list[float]) -> bool:
+        """The second half of :meth:`step` after the kernel ran: ``out`` the io array's outputs from
+        ``IO_OUT`` (a list: accepted 1, rejected 1, accepted 2, rejected 2, rejected IMU, fix tried, fix
+        accepted, ω before the fix, …). The counters, the kept history, a re-anchoring after a run of
+        gated-out fixes. Returns whether the global state changed after the kernel read it (re-anchored)."""
+        acc1, rej1, acc2, rej2, rej_imu, fix, ok, w = out[:8]
+        lf, gf = self.local, self.global_
+        lf.accepted += int(acc1)
+        lf.rejected += int(rej1)
+        if rej_imu:
+            self.counters.imu_rejected += int(rej_imu)
+        if self.keep_history:
+            h = self._history
+            lx = lf.x
+            h.append((t, float(lx[X]), float(lx[Y]), float(lx[YAW])))
+            while len(h) > 2 and h[0][0] < t - HISTORY_S:
+                h.popleft()
+            self._course_max_w = max(self._course_max_w, abs(w))
+        if not fix:
+            gf.accepted += int(acc2)
+            gf.rejected += int(rej2)
+            return False
+        if ok:
+            gf.accepted += int(acc2) + 1
+            gf.rejected += int(rej2)
+            self.counters.gps_fused += 1
+            self._reject_since = None
+            return False
+        gf.accepted += int(acc2)
+        gf.rejected += int(rej2) + 1
+        self.counters.gps_rejected += 1
+        if self._reject_since is None:
+            self._reject_since = t
+        elif t - self._reject_since >= self.cfg.gps.gate_reset_after:
+            io = self._io
+            gf.reset_position((float(io[12]), float(io[13])), float(io[14]), float(io[15]))
+            self.counters.gps_reanchored += 1
+            self._reject_since = None
+            return True
+        return False
 
     def _update_position(self, xy: tuple[float, float], sigma: float, gate: float, ax: float, ay: float) -> bool:
         f = self.global_

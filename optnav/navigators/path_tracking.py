@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from optnav.config import ConfigError
+from optnav.estimation.localizer import IO_OUT
 from optnav.geometry import Projection, wrap_angle
 from optnav.messages import EpisodeContext, Observation, fix_name
 from optnav.navigators.common import gps_counts, make_localizer
@@ -140,6 +141,9 @@ class PathEstimate:
         return self.path.project(self.body_point(forward, left), hint=int(self.projection.index), window=window)
 
 
+_new = object.__new__
+
+
 class GPSPathTracking:
     """EKF localiser + recorded path. ``GPSPathTracking(scenario, waypoints, geo)`` or
     :meth:`from_context` in a controller's ``reset``; then :meth:`update` every tick."""
@@ -189,6 +193,8 @@ class GPSPathTracking:
         # the logged estimate in the field frame (two PROJ calls a tick) deferred to the episode's end,
         # where a runner takes the hook: (t, EKF x, y, yaw, true x, y, yaw) per estimate, converted at once
         self._deferred: list[tuple[float, ...]] | None = None
+        self._fused: tuple[Any, np.ndarray, int, int] | None = None  # (the compiled tick, the path's arrays, the hint's io slot, its outputs' offset), once placed
+        self._speed_ekf = True
         if self._fast and log_hooks is not None:
             self._deferred = []
             log_hooks.append(self.finish_log)
@@ -206,6 +212,8 @@ class GPSPathTracking:
 
     def update(self, obs: Observation) -> PathEstimate | None:
         """Fuse the tick's readings; the estimate on the path, or None while the filter is not ready."""
+        if self._fused is not None:  # placed, the compiled path with the log deferred: one compiled call a tick
+            return self._update_fused(obs)
         loc = self.localizer
         loc.step(obs.t, obs.gps, obs.imu1, obs.imu2, obs.encoders)
         if loc.last_odom is not None:
@@ -228,6 +236,13 @@ class GPSPathTracking:
         if self._pending:  # rare: no allocation on the 20 Hz path otherwise
             events, self._pending = tuple(self._pending), []
         if self._deferred is not None:  # the compiled path, the logged estimate deferred: plain floats throughout
+            if loc.fusable:  # every later tick in one compiled call (optnav.navigators.tracking_kernel)
+                from optnav.navigators import tracking_kernel as tk
+
+                io = loc.fused_arrays()[2]
+                io[tk.T_BEHIND], io[tk.T_AHEAD] = self.path.window
+                self._fused = (tk.tick, self.columns, tk.T_HINT, tk.T_OUT - IO_OUT)
+                self._speed_ekf = self.nav.speed_source == "ekf"
             return self._update_fast(obs, loc, events)
         pose = loc.pose
         speed = loc.speed if self.nav.speed_source == "ekf" else self._enc_speed
@@ -286,6 +301,69 @@ class GPSPathTracking:
         }
         proj = Projection(i, sf, np.array([fx, fy]), lateral, heading)
         return PathEstimate(pose=np.array([x, y, yaw]), speed=float(speed), path=self.path, projection=proj, info=info, events=events)
+
+    def _update_fused(self, obs: Observation) -> PathEstimate:
+        """:meth:`update` once the path is placed, on the compiled path with the log deferred and an EKF
+        set-up the fused tick covers (:attr:`Localizer.fusable`): the localiser's step and the projection in
+        one compiled call (:func:`optnav.navigators.tracking_kernel.tick`), the same values as
+        :meth:`_update_fast` after :meth:`Localizer.step`."""
+        loc = self.localizer
+        t = obs.t
+        gps = obs.gps
+        state, const, io = loc.fused_begin(t, gps, obs.imu1, obs.imu2, obs.encoders)
+        tick, cols, hint, out_from = self._fused
+        io[hint] = self.hint
+        tick(state, const, io, cols)
+        out = io[IO_OUT:].tolist()  # the localiser's outputs, then the kernel's (tracking_kernel's slots)
+        x, y, yaw, v, sigma, i, sf, fx, fy, lateral, heading = out[out_from:out_from + 11]
+        if loc.fused_end(t, out):  # re-anchored after the kernel read the state: read and project again
+            g = loc.global_
+            x, y, yaw, v = g.x[:4].tolist()
+            sigma = g.position_sigma
+            track, _, behind, ahead = self._track
+            i, sf, fx, fy, lateral, heading = track(cols, x, y, self.hint, behind, ahead)
+        if loc.last_odom is not None:
+            self._enc_speed = loc.last_odom.speed
+        events: tuple[str, ...] = ()
+        if gps is not None:  # a receiver's status changes are logged, as a navsat driver's are
+            q = int(gps.quality)
+            if self._quality is not None and q != self._quality:
+                events = (f"GPS fix quality {fix_name(self._quality)} -> {fix_name(q)}",)
+            self._quality = q
+        speed = v if self._speed_ekf else self._enc_speed
+        self.hint = i = int(i)
+        tr = obs.truth
+        self._deferred.append((t, x, y, yaw, tr.x, tr.y, tr.yaw))
+        nan = math.nan
+        c = loc.counters
+        info = {
+            "est_x": nan, "est_y": nan, "est_yaw": nan, "est_err_m": nan, "est_yaw_err": nan,  # finish_log's
+            "est_sigma_m": sigma,  # EKF.position_sigma
+            "v_est": speed,
+            "path_s": sf,
+            "path_lateral": lateral,
+            "path_heading_err": wrap_angle(yaw - heading),
+            "gps_fused": float(c.gps_fused),
+            "gps_rejected": float(c.gps_rejected),
+            "gps_dropped": float(c.gps_dropped_nan + c.gps_dropped_quality),
+        }
+        # the frozen dataclasses filled as optnav.messages.builder does, one dict entry a field
+        proj = _new(Projection)
+        d = proj.__dict__
+        d["index"] = i
+        d["s"] = sf
+        d["point"] = np.array((fx, fy))
+        d["lateral"] = lateral
+        d["heading"] = heading
+        est = _new(PathEstimate)
+        d = est.__dict__
+        d["pose"] = np.array((x, y, yaw))
+        d["speed"] = speed
+        d["path"] = self.path
+        d["projection"] = proj
+        d["info"] = info
+        d["events"] = events
+        return est
 
     def finish_log(self, log: Any) -> None:
         """Fill the deferred ``est_x``, ``est_y``, ``est_yaw`` (field frame), ``est_err_m`` and

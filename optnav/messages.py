@@ -200,12 +200,10 @@ def builder(cls: type) -> Callable[..., Any]:
     assignment) without the generated ``__init__``'s ``object.__setattr__`` per field (a
     ``TrueState`` a tick: 14 of them, a few µs). No validation: for the simulator's own messages."""
     names = tuple(f.name for f in fields(cls))
-    new = object.__new__
-
-    def build(*values: Any) -> Any:
-        o: Any = new(cls)
-        o.__dict__.update(zip(names, values))
-        return o
-
-    build.__name__ = f"build_{cls.__name__}"
-    return build
+    # generated, as dataclasses generates __init__: one named parameter and one dict entry a field
+    # (a third cheaper than filling the dict from zip(names, values))
+    assert all(n.isidentifier() for n in names)
+    fill = "".join(f"    d[{n!r}] = {n}\n" for n in names)
+    ns: dict[str, Any] = {"_new": object.__new__, "_cls": cls}
+    exec(f"def build_{cls.__name__}({', '.join(names)}):\n    o = _new(_cls)\n    d = o.__dict__\n{fill}    return o\n", ns)
+    return ns[f"build_{cls.__name__}"]

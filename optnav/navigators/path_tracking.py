@@ -28,7 +28,7 @@ import numpy as np
 from optnav.config import ConfigError
 from optnav.estimation.localizer import IO_OUT
 from optnav.geometry import Projection, wrap_angle
-from optnav.messages import EpisodeContext, Observation, fix_name
+from optnav.messages import EpisodeContext, Observation, builder, fix_name
 from optnav.navigators.common import gps_counts, make_localizer
 from optnav.planners.global_path import GlobalPath
 from optnav.planners.headland import limits, replan_turns
@@ -141,7 +141,8 @@ class PathEstimate:
         return self.path.project(self.body_point(forward, left), hint=int(self.projection.index), window=window)
 
 
-_new = object.__new__
+_PROJECTION = builder(Projection)  # the per-tick constructors (every field, in order; optnav.messages.builder)
+_PATH_ESTIMATE = builder(PathEstimate)
 
 
 class GPSPathTracking:
@@ -347,23 +348,8 @@ class GPSPathTracking:
             "gps_rejected": float(c.gps_rejected),
             "gps_dropped": float(c.gps_dropped_nan + c.gps_dropped_quality),
         }
-        # the frozen dataclasses filled as optnav.messages.builder does, one dict entry a field
-        proj = _new(Projection)
-        d = proj.__dict__
-        d["index"] = i
-        d["s"] = sf
-        d["point"] = np.array((fx, fy))
-        d["lateral"] = lateral
-        d["heading"] = heading
-        est = _new(PathEstimate)
-        d = est.__dict__
-        d["pose"] = np.array((x, y, yaw))
-        d["speed"] = speed
-        d["path"] = self.path
-        d["projection"] = proj
-        d["info"] = info
-        d["events"] = events
-        return est
+        proj = _PROJECTION(i, sf, np.array((fx, fy)), lateral, heading)
+        return _PATH_ESTIMATE(np.array((x, y, yaw)), speed, self.path, proj, info, events)
 
     def finish_log(self, log: Any) -> None:
         """Fill the deferred ``est_x``, ``est_y``, ``est_yaw`` (field frame), ``est_err_m`` and

@@ -206,4 +206,5 @@ def builder(cls: type) -> Callable[..., Any]:
     fill = "".join(f"    d[{n!r}] = {n}\n" for n in names)
     ns: dict[str, Any] = {"_new": object.__new__, "_cls": cls}
     exec(f"def build_{cls.__name__}({', '.join(names)}):\n    o = _new(_cls)\n    d = o.__dict__\n{fill}    return o\n", ns)
-    return ns[f"build_{cls.__name__}"]
+    build: Callable[..., Any] = ns[f"build_{cls.__name__}"]
+    return build

@@ -21,8 +21,9 @@ error-model camera; ``paper-hybrid-unet``: paper-hybrid with ``perception.mode =
   path tracking, perception, the rest of the controller, logging): ``perf_counter`` timers
   around those calls (≈ 0.2 µs a call each; wall µs a tick, and the same scaled by the
   instrumented loop's CPU / wall ratio as the CPU estimate); ``estimator_us_median`` is the
-  median of :meth:`GPSPathTracking.update` per tick. Both runs give the same numbers (the
-  metrics are compared).
+  median of :meth:`GPSPathTracking.update` per tick (``…_gps_ticks`` / ``…_other_ticks``: of the
+  ticks with a GPS fix and the others, the two populations it sits between). Both runs give the
+  same numbers (the metrics are compared).
 * **output**: writing the trial's folder (:func:`optnav.experiments.trials.write_episode`),
   without and with its figure;
 * ``cold_run_s``: ``optnav run SCENARIO --set experiment.trials=1`` in a fresh process
@@ -78,11 +79,12 @@ class _Timers:
         self.total: dict[str, float] = {}
         self.calls: dict[str, int] = {}
         self.estimator: list[float] = []
+        self.estimator_gps: list[bool] = []  # whether that tick's observation carried a GPS fix
 
     def wrap(self, cls: type, name: str, part: str, keep: bool = False):
         original = getattr(cls, name)
         perf = time.perf_counter
-        total, calls, each = self.total, self.calls, self.estimator
+        total, calls, each, gps = self.total, self.calls, self.estimator, self.estimator_gps
         total.setdefault(part, 0.0)
         calls.setdefault(part, 0)
 
@@ -94,6 +96,7 @@ class _Timers:
             calls[part] += 1
             if keep:
                 each.append(dt)
+                gps.append(len(a) > 1 and getattr(a[1], "gps", None) is not None)
             return out
 
         setattr(cls, name, timed)
@@ -202,10 +205,18 @@ def _trial(scenario, seed: int, waypoints, backend: str) -> dict[str, Any]:
         "split_us_per_tick_wall": split,
         "estimator_us_median": 1e6 * statistics.median(est) if est else None,
         "estimator_us_p90": 1e6 * sorted(est)[int(0.9 * (len(est) - 1))] if est else None,
+        # the two populations the median sits between: the ticks with a GPS fix (its pyproj conversion and
+        # position update) and those without
+        "estimator_us_median_gps_ticks": _median_us([d for d, g in zip(est, timers.estimator_gps) if g]),
+        "estimator_us_median_other_ticks": _median_us([d for d, g in zip(est, timers.estimator_gps) if not g]),
         "setup_wall_s": res.extras["setup_wall_s"],
         "metrics": {k: res.metrics.get(k) for k in METRIC_KEYS},
         "_result": res,
     }
+
+
+def _median_us(seconds: list[float]) -> float | None:
+    return 1e6 * statistics.median(seconds) if seconds else None
 
 
 def _imports() -> dict[str, Any]:
@@ -231,6 +242,12 @@ def _cold(name: str) -> dict[str, Any]:
                 "cpu_s": (c1.children_user - c0.children_user) + (c1.children_system - c0.children_system)}
 
 
+def _split(t: dict[str, Any]) -> str:
+    """' (GPS ticks a / others b)' for a result that has the two medians, else ''."""
+    a, b = t.get("estimator_us_median_gps_ticks"), t.get("estimator_us_median_other_ticks")
+    return "" if a is None or b is None else f" ({a:.1f} / {b:.1f})"
+
+
 def _rtf(rec: dict[str, Any] | None) -> str:
     return "—" if rec is None else f"{rec['rtf_cpu']:.0f}×"
 
@@ -248,10 +265,10 @@ def table(result: dict[str, Any]) -> str:
               f"imports {result['imports']['import_s']:.2f} s (heavy modules loaded: {', '.join(result['imports']['heavy']) or 'none'})", "",
               "numpy = the old code (ekf.backend = numpy, physics.backend = python, the camera's colour render for every perception; "
               "changes that need no backend switch run in both: the DWA's goal and obstacles only on a planning tick, "
-              "polyfit2, one OpenCV thread), numba = the compiled kernels (the EKF, the path projection, pure pursuit's goal, "
+              "polyfit2, one OpenCV thread), numba = the compiled kernels (the EKF and the path projection in one call, pure pursuit's goal, "
               "the logged estimate converted once at the end) and the mask-only camera of a mask perception; "
               "RTF = simulated s / loop s of a plain run; the split is µs a tick of an instrumented run (wall × its CPU / wall ratio)", "",
-              "| scenario | backend | sim s | ticks | CPU s | RTF CPU | RTF wall | µs/tick CPU | estimator µs median (wall) | "
+              "| scenario | backend | sim s | ticks | CPU s | RTF CPU | RTF wall | µs/tick CPU | estimator µs median (wall; GPS ticks / others) | "
               "world | sensors | camera | estimator | perception | controller rest | logging | runner rest |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in result["scenarios"].items():
@@ -260,7 +277,7 @@ def table(result: dict[str, Any]) -> str:
             est = t["estimator_us_median"]
             lines.append(
                 f"| {name} | {b} | {t['sim_time_s']:.1f} | {t['ticks']} | {t['loop_cpu_s']:.2f} | {t['rtf_cpu']:.0f}× | {t['rtf_wall']:.0f}× | "
-                f"{t['us_per_tick_cpu']:.0f} | {'—' if est is None else f'{est:.1f}'} | "
+                f"{t['us_per_tick_cpu']:.0f} | {'—' if est is None else f'{est:.1f}'}{_split(t)} | "
                 + " | ".join(f"{sp.get(k, 0.0):.0f}" for k in ("world", "sensors", "camera", "estimator", "perception", "controller_rest",
                                                               "logging", "runner_rest"))
                 + " |")
@@ -347,6 +364,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             plain["split_us_per_tick_cpu_est"] = inst["split_us_per_tick_cpu_est"]
             plain["estimator_us_median"] = inst["estimator_us_median"]
             plain["estimator_us_p90"] = inst["estimator_us_p90"]
+            plain["estimator_us_median_gps_ticks"] = inst["estimator_us_median_gps_ticks"]
+            plain["estimator_us_median_other_ticks"] = inst["estimator_us_median_other_ticks"]
             plain["same_metrics_instrumented"] = plain["metrics"] == inst["metrics"]
             trials[b] = plain
         res = trials[backends[-1]].pop("_result")

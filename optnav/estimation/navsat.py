@@ -67,6 +67,7 @@ class NavSatTransform:
         self._c, self._s = float(self._R[0, 0]), float(self._R[1, 0])
         self._e0, self._n0 = float(self._utm0[0]), float(self._utm0[1])
         self._x0, self._y0 = float(self._world0[0]), float(self._world0[1])
+        self._scalars = (self._c, self._s, self.scale, self._e0, self._n0, self._x0, self._y0)  # to_world's, one read
 
     def _need(self) -> None:
         if not self.ready:
@@ -74,12 +75,13 @@ class NavSatTransform:
 
     def to_world(self, lat: Any, lon: Any) -> tuple[Any, Any]:
         """lat/lon [deg] → world (x, y) [m]; scalars or arrays."""
+        fwd = self._fwd
+        if fwd is not None and isinstance(lat, float) and isinstance(lon, float):  # one fix a tick: float arithmetic, the same operations
+            e, n = fwd.transform(lon, lat)
+            c, s, k, e0, n0, x0, y0 = self._scalars
+            de, dn = e - e0, n - n0
+            return (c * de - s * dn) / k + x0, (s * de + c * dn) / k + y0
         self._need()
-        if isinstance(lat, float) and isinstance(lon, float):  # one fix a tick: float arithmetic, the same operations
-            e, n = self._fwd.transform(lon, lat)
-            c, s, k = self._c, self._s, self.scale
-            de, dn = e - self._e0, n - self._n0
-            return (c * de - s * dn) / k + self._x0, (s * de + c * dn) / k + self._y0
         e, n = self._fwd.transform(lon, lat)
         c, s, k = self._R[0, 0], self._R[1, 0], self.scale
         de, dn = np.asarray(e, dtype=float) - self._utm0[0], np.asarray(n, dtype=float) - self._utm0[1]

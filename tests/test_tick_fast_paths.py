@@ -241,3 +241,25 @@ def test_fused_tracking_gives_the_unfused_log(gps_runs):
             assert a[c].equals(b[c]), c
     strip = lambda m: {k: v for k, v in m.items() if "wall" not in k and "cpu" not in k}  # noqa: E731
     assert strip(fused.metrics) == strip(plain.metrics)
+
+
+def test_navsat_point_path_is_pyprojs_transform():
+    """:meth:`NavSatTransform.to_world` of one fix calls pyproj's point path directly (the one
+    ``Transformer.transform`` takes for two floats): the same numbers as the public call, and the
+    public fallback gives them too."""
+    from optnav.estimation import navsat as N
+
+    geo = GeoReference(LAT0, LON0)
+    nav = N.NavSatTransform()
+    lat0, lon0 = geo.to_latlon(3.0, -2.0)
+    nav.set_datum(float(lat0), float(lon0), 0.7, (0.5, -0.3, 0.65), 0.4)
+    rng = np.random.default_rng(5)
+    lat, lon = geo.to_latlon(rng.uniform(-300.0, 300.0, 500), rng.uniform(-300.0, 300.0, 500))
+    c, s, k, e0, n0, x0, y0 = nav._scalars
+    public = N._public_point(nav._fwd)
+    for a, b in zip(lat.tolist(), lon.tolist()):
+        e, n = nav._fwd.transform(b, a)
+        want = ((c * (e - e0) - s * (n - n0)) / k + x0, (s * (e - e0) + c * (n - n0)) / k + y0)
+        assert nav.to_world(a, b) == want
+        assert public(inx=b, iny=a, inz=None, intime=None, direction=N._FORWARD, radians=False, errcheck=False) == (e, n)
+    assert nav._fwd_point is not None and abs(nav.to_world(float(lat0), float(lon0))[0] - 0.5 - 0.4 * math.cos(0.65)) < 1e-6

@@ -22,9 +22,21 @@ from typing import Any
 
 import numpy as np
 from pyproj import Proj, Transformer
+from pyproj.enums import TransformDirection
 
 from optnav.geo import utm_crs_for
 from optnav.geometry import wrap_angle
+
+
+_FORWARD = TransformDirection.FORWARD
+
+
+def _public_point(tf: Transformer) -> Any:
+    """``tf.transform`` of one (x, y) with the point path's keyword arguments."""
+    def point(inx: float, iny: float, inz: None, intime: None, direction: Any, radians: bool, errcheck: bool) -> Any:
+        return tf.transform(inx, iny, direction=direction, radians=radians, errcheck=errcheck)
+
+    return point
 
 
 class NavSatTransform:
@@ -38,6 +50,7 @@ class NavSatTransform:
         self._utm0 = np.zeros(2)
         self._world0 = np.zeros(2)
         self._fwd: Transformer | None = None
+        self._fwd_point: Any = None  # the forward transform of one point (see set_datum)
         self._inv: Transformer | None = None
 
     @property
@@ -52,6 +65,10 @@ class NavSatTransform:
         self.crs = utm_crs_for(lat, lon)
         self._fwd = Transformer.from_crs("EPSG:4326", self.crs, always_xy=True)
         self._inv = Transformer.from_crs(self.crs, "EPSG:4326", always_xy=True)
+        # the point path Transformer.transform itself takes for two floats (pyproj ≥ 3.1), called without
+        # that Python wrapper: ≈ 0.5 µs of a GPS tick's ≈ 3; the public call where a pyproj lacks it
+        # (tests/test_tick_fast_paths.py holds the two equal)
+        self._fwd_point = getattr(getattr(self._fwd, "_transformer", None), "_transform_point", None) or _public_point(self._fwd)
         factors = Proj(self.crs).get_factors(lon, lat)
         self.convergence = math.radians(factors.meridian_convergence)
         self.scale = float(factors.meridional_scale)
@@ -75,9 +92,9 @@ class NavSatTransform:
 
     def to_world(self, lat: Any, lon: Any) -> tuple[Any, Any]:
         """lat/lon [deg] → world (x, y) [m]; scalars or arrays."""
-        fwd = self._fwd
-        if fwd is not None and isinstance(lat, float) and isinstance(lon, float):  # one fix a tick: float arithmetic, the same operations
-            e, n = fwd.transform(lon, lat)
+        point = self._fwd_point
+        if point is not None and isinstance(lat, float) and isinstance(lon, float):  # one fix a tick: float arithmetic, the same operations
+            e, n = point(inx=lon, iny=lat, inz=None, intime=None, direction=_FORWARD, radians=False, errcheck=False)
             c, s, k, e0, n0, x0, y0 = self._scalars
             de, dn = e - e0, n - n0
             return (c * de - s * dn) / k + x0, (s * de + c * dn) / k + y0

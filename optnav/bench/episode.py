@@ -166,6 +166,7 @@ def _plain(scenario, seed: int, waypoints, backend: str) -> dict[str, Any]:
             "metrics": {k: res.metrics.get(k) for k in METRIC_KEYS}}
 
 
+ESTIMATOR_KEYS = ("estimator_us_median", "estimator_us_p90", "estimator_us_median_gps_ticks", "estimator_us_median_other_ticks")
 METRIC_KEYS = ("paper_measure_mean_cm", "lateral_error_mean_cm", "plants_touched", "route_completed", "stop_reason")
 
 
@@ -362,10 +363,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             plain["instrumented"] = inst
             plain["split_us_per_tick_wall"] = inst["split_us_per_tick_wall"]
             plain["split_us_per_tick_cpu_est"] = inst["split_us_per_tick_cpu_est"]
-            plain["estimator_us_median"] = inst["estimator_us_median"]
-            plain["estimator_us_p90"] = inst["estimator_us_p90"]
-            plain["estimator_us_median_gps_ticks"] = inst["estimator_us_median_gps_ticks"]
-            plain["estimator_us_median_other_ticks"] = inst["estimator_us_median_other_ticks"]
+            for k in ESTIMATOR_KEYS:
+                plain[k] = inst[k]
             plain["same_metrics_instrumented"] = plain["metrics"] == inst["metrics"]
             trials[b] = plain
         res = trials[backends[-1]].pop("_result")

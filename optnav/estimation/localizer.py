@@ -51,8 +51,8 @@ from optnav.models.camera import attitude_matrix
 # :meth:`Localizer._init_slots`); the io array: inputs dt local, dt global [s], the present bits, the 8 slot
 # values (odometry v, ω; IMU 1 ω, ψ, a; IMU 2 ω, ψ, a; only the present readings' are read), fix to fuse (1/0),
 # its world x, y [m], std [m], antenna x, y [m, body], gate; outputs from IO_OUT: accepted 1, rejected 1,
-# accepted 2, rejected 2 (without the fix), rejected IMU slots, fix tried, fix accepted, global ω before the
-# fix [rad/s]; from IO_CALLER, IO_CALLER_SIZE slots for the caller's own kernel.
+# accepted 2, rejected 2 (without the fix), rejected IMU slots, fix tried, fix accepted, global ω ahead of the
+# GPS update [rad/s]; from IO_CALLER, IO_CALLER_SIZE slots for the caller's own kernel.
 N_FUSED = 6
 IO_OUT = 18
 IO_CALLER = IO_OUT + 8
@@ -355,7 +355,7 @@ class Localizer:
     def fused_end(self, t: float, out: list[float]) -> bool:
         """The second half of :meth:`step` after the kernel ran: ``out`` the io array's outputs from
         ``IO_OUT`` (a list: accepted 1, rejected 1, accepted 2, rejected 2, rejected IMU, fix tried, fix
-        accepted, ω before the fix, …). The counters, the kept history, a re-anchoring after a run of
+        accepted, ω ahead of the GPS update, …). The counters, the kept history, a re-anchoring after a run of
         gated-out fixes. Returns whether the global state changed after the kernel read it (re-anchored)."""
         acc1, rej1, acc2, rej2, rej_imu, fix, ok, w = out[:8]
         lf, gf = self.local, self.global_

@@ -167,7 +167,8 @@ def _plain(scenario, seed: int, waypoints, backend: str) -> dict[str, Any]:
 
 
 ESTIMATOR_KEYS = ("estimator_us_median", "estimator_us_p90", "estimator_us_median_gps_ticks", "estimator_us_median_other_ticks")
-METRIC_KEYS = ("paper_measure_mean_cm", "lateral_error_mean_cm", "plants_touched", "route_completed", "stop_reason")
+# one episode's own metrics (the paper's measure is a trial set's, made by the trial experiments)
+METRIC_KEYS = ("lateral_error_mean_cm", "plants_touched", "route_completed", "stop_reason")
 
 
 def _trial(scenario, seed: int, waypoints, backend: str) -> dict[str, Any]:

@@ -330,6 +330,22 @@ def test_segment_refuses_what_it_cannot_read(tmp_path, capsys):
     assert "two images are named 'x'" in capsys.readouterr().err
 
 
+def test_the_perception_cli_only_parses():
+    """Issue 30: `optnav perception` hands its batch segmentation and CSV writing to perception/
+    (``segment_files``, ``write_residuals``): the CLI module loads no image, array or CSV library."""
+    import ast
+
+    import optnav.cli.perception as cli
+
+    tree = ast.parse(Path(cli.__file__).read_text(encoding="utf-8"))
+    imported = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    imported |= {n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+    assert not imported & {"cv2", "numpy", "csv", "torch", "time"}, imported
+    defined = {f.name for f in ast.walk(tree) if isinstance(f, ast.FunctionDef)}
+    called = {n.func.id for n in ast.walk(tree) if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)}
+    assert "write_residuals" not in defined and {"segment_files", "write_residuals"} <= called
+
+
 # ---- optional extras ------------------------------------------------------------------------
 
 

@@ -126,33 +126,13 @@ def cmd_train(args) -> int:
     return 0
 
 
-RESIDUAL_COLUMNS = ("name", "ok", "source", "tie", "band", "heading_true_deg", "heading_pred_deg", "heading_residual_deg",
-                    "offset_true_frac", "offset_pred_frac", "offset_residual_frac",
-                    "heading_true_strict_deg", "heading_residual_strict_deg", "offset_true_strict_frac", "offset_residual_strict_frac")
-
-
-def write_residuals(path: Path, frames: list[dict]) -> None:
-    """One CSV row per image: the labelled and predicted centre lane and residual (prediction − label),
-    side-tolerant (``band``: the band a tie frame was scored on) and strict (``*_strict*``: the label's
-    band); the prediction's columns are empty where it gave no path (ok = 0)."""
-    import csv
-
-    from optnav.files import atomic_path
-
-    with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, RESIDUAL_COLUMNS, restval="")
-        w.writeheader()
-        for f in frames:
-            w.writerow({k: (int(v) if isinstance(v, bool) else f"{v:.6g}" if isinstance(v, float) else v) for k, v in f.items()})
-
-
 def cmd_eval(args) -> int:
     weights = Path(args.weights) if args.weights else DEFAULT_WEIGHTS[args.dataset]
     if args.dir is None:  # before torch is imported: a missing folder is refused at once
         if args.dataset != "crdld":
             raise ConfigError("perception eval: give the dataset folder DIR (made by `optnav perception dataset`)")
         args.dir = str(crdld_root(args.data_root) / "val")
-    from optnav.perception.evaluate import evaluate_crdld, evaluate_synthetic
+    from optnav.perception.evaluate import evaluate_crdld, evaluate_synthetic, write_residuals
 
     if args.residuals:
         from optnav.files import check_out_file
@@ -247,13 +227,7 @@ def cmd_error_model(args) -> int:
 
 def cmd_segment(args) -> int:
     """Masks and overlays of image files (:mod:`optnav.perception.segment`) into ``--out``."""
-    import time
-
-    import cv2
-    import numpy as np
-
-    from optnav.files import METRIC_DIGITS, atomic_path, check_out_dir, write_json
-    from optnav.perception.datasets import read_image
+    from optnav.files import METRIC_DIGITS, check_out_dir, write_json
 
     check_out_dir(args.out, "--out")
     images = [Path(p) for p in args.images]
@@ -270,7 +244,7 @@ def cmd_segment(args) -> int:
         from optnav.scenario import load_scenario
 
         scenario = load_scenario(args.scenario or "default", list(args.set or []))
-    from optnav.perception.segment import ImageSegmenter, overlay
+    from optnav.perception.segment import ImageSegmenter, segment_files
 
     try:
         seg = ImageSegmenter(weights, scenario.camera if scenario else None, scenario.perception if scenario else None)
@@ -278,41 +252,10 @@ def cmd_segment(args) -> int:
         raise ConfigError(str(exc)) from None
     out = Path(args.out)
     created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
-    rows, skipped = [], []
-    for path in images:
-        bgr, why = read_image(path, cv2.IMREAD_COLOR)
-        if bgr is None:
-            skipped.append(f"{path} ({why})")
-            continue
-        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-        t0 = time.perf_counter()
-        try:
-            result = seg(rgb)
-        except ValueError as exc:
-            raise ConfigError(f"'{path}': {exc}") from None
-        ms = (time.perf_counter() - t0) * 1e3
-        files = {"mask": out / f"{path.stem}_mask.png", "overlay": out / f"{path.stem}_overlay.png"}
-        pictures = {"mask": result.mask.astype(np.uint8) * 255, "overlay": cv2.cvtColor(overlay(rgb, result), cv2.COLOR_RGB2BGR)}
-        for key, f in files.items():
-            ok, buf = cv2.imencode(".png", pictures[key])
-            with atomic_path(f) as tmp:
-                tmp.write_bytes(buf.tobytes())
-        row = {"image": str(path), "mask": files["mask"].name, "overlay": files["overlay"].name,
-               "width_px": int(rgb.shape[1]), "height_px": int(rgb.shape[0]),
-               "path_fraction": float(result.mask.mean()), "ms": ms}
-        lane = ""
-        if result.path is not None:  # the bird's-eye pipeline's fit (robot frame)
-            p = result.path
-            row.update(path_found=bool(p.ok), reason=p.reason, lateral_offset_m=p.lateral_offset,
-                       heading_error_deg=float(np.degrees(p.heading_error)), path_width_m=p.width)
-        else:  # the image's centre lane (perspective pixels; `perception eval`'s measure)
-            ln = result.lane
-            row.update(path_found=ln is not None, lane_heading_deg=None if ln is None else ln.heading_deg,
-                       lane_offset_frac=None if ln is None else ln.offset_frac)
-            lane = "; no lane (no two boundaries)" if ln is None else f"; lane {ln.heading_deg:+.1f} deg, offset {ln.offset_frac:+.3f} of the width"
-        rows.append(row)
-        log.info(f"{path}: path {100 * row['path_fraction']:.1f} % of the image{lane} → {files['mask'].name}, {files['overlay'].name}")
+    try:
+        rows, skipped = segment_files(seg, images, out)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     if not rows:  # the error alone: no warning line before it, and no empty --out left behind
         if created:
             out.rmdir()

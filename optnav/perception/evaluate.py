@@ -3,12 +3,14 @@ with the centre-lane heading / offset errors against the labelled row lines."""
 
 from __future__ import annotations
 
+import csv
 import math
 import time
 from pathlib import Path
 
 import numpy as np
 
+from optnav.files import atomic_path
 from optnav.perception.boundaries import fit_boundaries
 from optnav.perception.metrics import confusion, scores, timing
 
@@ -192,3 +194,19 @@ def evaluate_crdld(split_dir: Path, weights: Path, limit: int | None = None, bac
         frames=frames,
     )
     return res
+
+
+RESIDUAL_COLUMNS = ("name", "ok", "source", "tie", "band", "heading_true_deg", "heading_pred_deg", "heading_residual_deg",
+                    "offset_true_frac", "offset_pred_frac", "offset_residual_frac",
+                    "heading_true_strict_deg", "heading_residual_strict_deg", "offset_true_strict_frac", "offset_residual_strict_frac")
+
+
+def write_residuals(path: Path, frames: list[dict]) -> None:
+    """One CSV row per image: the labelled and predicted centre lane and residual (prediction − label),
+    side-tolerant (``band``: the band a tie frame was scored on) and strict (``*_strict*``: the label's
+    band); the prediction's columns are empty where it gave no path (ok = 0)."""
+    with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, RESIDUAL_COLUMNS, restval="")
+        w.writeheader()
+        for f in frames:
+            w.writerow({k: (int(v) if isinstance(v, bool) else f"{v:.6g}" if isinstance(v, float) else v) for k, v in f.items()})

@@ -20,19 +20,26 @@ Images are RGB ``uint8`` (H, W, 3); masks ``bool`` (H, W).
 
 from __future__ import annotations
 
+import logging
+import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 
+from optnav.files import atomic_path
 from optnav.models.camera import CameraConfig
 from optnav.perception.config import PerceptionConfig
+from optnav.perception.datasets import read_image
 from optnav.perception.lane import Lane, lane_from_mask, lane_line
 from optnav.perception.pipeline import PathPerception, PerceptionResult, cached_segmenter
 from optnav.perception.row_lines import ROWS, path_from_row_prob
 
 OVERLAY_RGB = (0, 114, 178)  # the figures' first colour (Okabe–Ito blue, optnav.figures.style.PALETTE)
+log = logging.getLogger(__name__)
+
 CENTRE_RGB = (230, 159, 0)  # Okabe–Ito orange: the fitted centreline and goal (bird's-eye pipeline)
 OVERLAY_ALPHA = 0.45
 
@@ -109,3 +116,51 @@ def overlay(image: np.ndarray, seg: Segmentation) -> np.ndarray:
         pts = np.round(seg.centre_uv).astype(np.int32).reshape(-1, 1, 2)
         cv2.polylines(out, [pts], False, CENTRE_RGB, 2 * thick, lineType=cv2.LINE_AA)
     return out
+
+
+def _lane_row(result: Segmentation) -> tuple[dict[str, Any], str]:
+    """The row's fit columns and the log line's lane text: the bird's-eye pipeline's fit (robot
+    frame), else the image's centre lane (perspective pixels; ``perception eval``'s measure)."""
+    if result.path is not None:
+        p = result.path
+        return dict(path_found=bool(p.ok), reason=p.reason, lateral_offset_m=p.lateral_offset,
+                    heading_error_deg=float(np.degrees(p.heading_error)), path_width_m=p.width), ""
+    ln = result.lane
+    row = dict(path_found=ln is not None, lane_heading_deg=None if ln is None else ln.heading_deg,
+               lane_offset_frac=None if ln is None else ln.offset_frac)
+    return row, "; no lane (no two boundaries)" if ln is None else f"; lane {ln.heading_deg:+.1f} deg, offset {ln.offset_frac:+.3f} of the width"
+
+
+def segment_files(seg: ImageSegmenter, images: list[Path], out: Path) -> tuple[list[dict[str, Any]], list[str]]:
+    """Each readable image's mask (0/255 PNG) and overlay into ``out`` (made if missing), each PNG
+    written atomically: the rows of ``segment.json`` (``ms``: the segmentation's wall time) and the
+    images skipped as unreadable, "PATH (why)". A ValueError names the image it came from."""
+    out.mkdir(parents=True, exist_ok=True)
+    rows: list[dict[str, Any]] = []
+    skipped: list[str] = []
+    for path in images:
+        bgr, why = read_image(path, cv2.IMREAD_COLOR)
+        if bgr is None:
+            skipped.append(f"{path} ({why})")
+            continue
+        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        t0 = time.perf_counter()
+        try:
+            result = seg(rgb)
+        except ValueError as exc:
+            raise ValueError(f"'{path}': {exc}") from None
+        ms = (time.perf_counter() - t0) * 1e3
+        files = {"mask": out / f"{path.stem}_mask.png", "overlay": out / f"{path.stem}_overlay.png"}
+        pictures = {"mask": result.mask.astype(np.uint8) * 255, "overlay": cv2.cvtColor(overlay(rgb, result), cv2.COLOR_RGB2BGR)}
+        for key, f in files.items():
+            _, buf = cv2.imencode(".png", pictures[key])
+            with atomic_path(f) as tmp:
+                tmp.write_bytes(buf.tobytes())
+        row: dict[str, Any] = {"image": str(path), "mask": files["mask"].name, "overlay": files["overlay"].name,
+               "width_px": int(rgb.shape[1]), "height_px": int(rgb.shape[0]),
+               "path_fraction": float(result.mask.mean()), "ms": ms}
+        fit, lane = _lane_row(result)
+        row.update(fit)
+        rows.append(row)
+        log.info(f"{path}: path {100 * row['path_fraction']:.1f} % of the image{lane} → {files['mask'].name}, {files['overlay'].name}")
+    return rows, skipped

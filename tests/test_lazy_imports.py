@@ -6,6 +6,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 HEAVY = ("torch", "jax", "casadi", "matplotlib")
 
 
@@ -34,3 +36,20 @@ def test_version_imports_no_heavy_library():
 
 def test_dwa_still_loads_jax_when_used():
     assert _loaded("from optnav.planners.dwa import DWA") == ["jax"]
+
+
+def test_the_public_api_is_lazy_and_names_the_real_objects():
+    """``import optnav`` loads none of the API's modules; each name, used, is its module's own object."""
+    code = "import optnav"
+    assert _loaded(code, ("optnav.scenario", "optnav.experiments", "optnav.messages", *HEAVY)) == []
+    import optnav
+    from optnav.experiments import run_experiment
+    from optnav.experiments.episode import run_episode
+    from optnav.messages import Action, Controller
+    from optnav.scenario import load_scenario
+
+    assert (optnav.load_scenario, optnav.run, optnav.run_episode) == (load_scenario, run_experiment, run_episode)
+    assert (optnav.Controller, optnav.Action) == (Controller, Action)
+    assert set(optnav.__all__) == {"__version__", *optnav._LAZY} and set(optnav.__all__) <= set(dir(optnav))
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        optnav.nope  # noqa: B018

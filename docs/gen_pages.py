@@ -80,7 +80,9 @@ with mkdocs_gen_files.open("guide/keys.md", "w") as f:
 # ---- API reference ------------------------------------------------------------------------------
 
 modules = sorted(m.name for m in pkgutil.walk_packages(optnav.__path__, "optnav.") if not m.name.endswith("__main__"))
-lines = ["# API reference", "", "Generated from the docstrings. Layers, lowest first: see the [architecture](../architecture.md).", ""]
+lines = ["# API reference", "", "Generated from the docstrings. Start from the public API, [`optnav`](optnav.md) "
+         "(`load_scenario`, `run`, `run_episode`, `Controller`, `Action`, ...); layers, lowest first: see the "
+         "[architecture](../architecture.md).", ""]
 for name in ["optnav"] + modules:
     rel = Path("reference", *name.split(".")[1:]) if name != "optnav" else Path("reference", "optnav")
     page = rel.with_suffix(".md") if name != "optnav" else Path("reference", "optnav.md")

@@ -77,3 +77,27 @@ def test_the_world_reads_only_its_sections():
     field = SimpleNamespace(plants=np.zeros((0, 2)), plant_radius=0.05, bounds=(-5.0, -5.0, 5.0, 5.0))
     w = World(sc.world, field, seed=0)
     assert not hasattr(w, "scenario") and set(w.cfg._fields) == {"vehicle", "physics", "terrain"}
+
+
+# The scenario parameters above the simulator typed (issue 30, item 6): a `scenario` (or `sc`)
+# parameter says `Scenario`, so that mypy checks what is read off it. bench/ is the throughput
+# branch's, typed there (listed by name so that each is seen, and removed from here once typed).
+UNTYPED_ALLOWED = {"optnav/bench/env.py: _vector", "optnav/bench/episode.py: _with_backend", "optnav/bench/episode.py: _controller",
+                   "optnav/bench/episode.py: _plain", "optnav/bench/episode.py: _trial"}
+
+
+def untyped_scenario_parameters(root: Path) -> set[str]:
+    out = set()
+    for p in sorted((root / "optnav").rglob("*.py")):
+        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                if any(a.arg in NAMES and a.annotation is None for a in [*node.args.posonlyargs, *node.args.args, *node.args.kwonlyargs]):
+                    out.add(f"{p.relative_to(root).as_posix()}: {node.name}")
+    return out
+
+
+def test_every_scenario_parameter_is_typed(tmp_path):
+    assert untyped_scenario_parameters(ROOT) <= UNTYPED_ALLOWED, untyped_scenario_parameters(ROOT) - UNTYPED_ALLOWED
+    (tmp_path / "optnav").mkdir()
+    (tmp_path / "optnav" / "m.py").write_text("def f(scenario: 'Scenario', x): pass\ndef g(sc, y: int): pass\n")
+    assert untyped_scenario_parameters(tmp_path) == {"optnav/m.py: g"}  # the check sees one

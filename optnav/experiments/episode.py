@@ -92,7 +92,7 @@ GROUND_CACHE_SIZE = 4  # fields a process keeps (a sweep worker runs many cells 
 _GROUND_CACHE: dict[tuple, tuple] = {}
 
 
-def field_route_terrain(scenario, ground: int) -> tuple[Any, Any, Any]:
+def field_route_terrain(scenario: Scenario, ground: int) -> tuple[Any, Any, Any]:
     """The field, its coverage route and its terrain for field seed ``ground``, built once per
     process and reused while the keys they depend on are the same (``field``, ``route``,
     ``vehicle``, ``terrain`` and the seed): the recording and every trial of an experiment, and

@@ -40,12 +40,16 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 from optnav.config import ConfigError
 from optnav.files import atomic_path, read_log_metadata
+
+if TYPE_CHECKING:  # for the annotations only
+    from optnav.scenario import Scenario
 
 MAP, BASE = "map", "base_link"
 ROW_RGBA = (0.18, 0.55, 0.24, 1.0)
@@ -67,7 +71,7 @@ def _recorded_path(run: Path) -> Path | None:
     return None
 
 
-def mode_names(scenario) -> dict[float, str]:
+def mode_names(scenario: Scenario) -> dict[float, str]:
     """Mode code → name for the scenario's navigator (the hybrid's :data:`MODES`), else empty."""
     if scenario.controller.kind == "hybrid":
         from optnav.navigators.hybrid import MODES
@@ -161,7 +165,7 @@ def _col(log: pd.DataFrame, name: str) -> np.ndarray:
     return log[name].to_numpy(float) if name in log.columns else np.full(len(log), math.nan)
 
 
-def _ticks(w, log: pd.DataFrame, scenario) -> None:
+def _ticks(w, log: pd.DataFrame, scenario: Scenario) -> None:
     m = w.msgs
     t, x, y, yaw = (_col(log, c) for c in ("t", "x", "y", "yaw"))
     v, vy, r = _col(log, "v"), _col(log, "vy"), _col(log, "yaw_rate")
@@ -208,7 +212,7 @@ def mode_changes(mode: np.ndarray) -> np.ndarray:
     return idx[np.concatenate([[True], vals[1:] != vals[:-1]])]
 
 
-def _camera(w, log: pd.DataFrame, scenario, fld, seed: int) -> None:
+def _camera(w, log: pd.DataFrame, scenario: Scenario, fld, seed: int) -> None:
     import cv2
 
     from optnav.experiments.episode import derive_seed, episode_camera

@@ -62,7 +62,7 @@ from scipy import fft as sfft
 from scipy.ndimage import fourier_gaussian, map_coordinates
 
 from optnav.sim2d.config import TerrainConfig
-from optnav.sim2d.footprint import sample
+from optnav.sim2d.footprint import sample as sample_footprint
 
 GRAVITY = 9.81  # [m/s^2]
 _MAX_CELLS = 4_000_000  # grid size cap; the cell is coarsened beyond it
@@ -262,8 +262,8 @@ class Terrain:
         if self.loose is None:
             return [mu0] * len(offsets)
         mu = [0.0] * len(offsets)
-        sample(self._flat, self._loose_flat, self._geom, [v for xy in offsets for v in xy], x, y, c, s, mu0,
-               self.cfg.loose_soil_friction - mu0, True, [0.0] * (4 * len(offsets)), mu)
+        sample_footprint(self._flat, self._loose_flat, self._geom, [v for xy in offsets for v in xy], x, y, c, s, mu0,
+                         self.cfg.loose_soil_friction - mu0, True, [0.0] * (4 * len(offsets)), mu)
         return mu
 
     def sample(self, x, y) -> TerrainSample:
@@ -291,7 +291,7 @@ class Terrain:
         if self._flat_value is not None:
             return [self._flat_value] * len(offsets)
         g = [0.0] * (4 * len(offsets))
-        sample(self._flat, None, self._geom, [v for xy in offsets for v in xy], x, y, c, s, 0.0, 0.0, False, g, None)
+        sample_footprint(self._flat, None, self._geom, [v for xy in offsets for v in xy], x, y, c, s, 0.0, 0.0, False, g, None)
         return [(g[k], g[k + 1], g[k + 2], g[k + 3]) for k in range(0, len(g), 4)]
 
     def point(self, x: float, y: float) -> tuple[float, float, float, float]:

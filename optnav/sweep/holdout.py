@@ -21,7 +21,7 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from optnav.files import atomic_path, write_json
+from optnav.files import atomic_path, markdown_table, write_json
 from optnav.sweep.design import RunSpec
 from optnav.sweep.engine import ARTIFACTS_DIR, Cluster, prepare_runs_dir, record
 from optnav.sweep.study import TuneConfig, field_specs, score
@@ -147,5 +147,5 @@ def markdown(cfg: TuneConfig, report: Mapping[str, Any]) -> str:
     df = pd.DataFrame(rows)
     head = (f"Held-out report of study '{cfg.name}': {report['objective']}; tuned on field-set positions "
             f"{report['split']['tune_index']}, held out {report['split']['holdout_index']}.\n\n")
-    return head + df.to_markdown(index=False, floatfmt=".4g") + "\n"
+    return head + markdown_table(df, ".4g") + "\n"
 

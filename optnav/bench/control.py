@@ -24,7 +24,9 @@ SCENARIOS = ("paper-hybrid", "field-best")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--row-length", type=bounded(float, gt=1.0, le=2000.0), default=20.0, help="row length [m] (default 20)")
-    parser.add_argument("--perception", choices=("error-model", "oracle", "unet"), default="error-model")
+    from optnav.perception.config import PERCEPTION_MODES  # the modes' one list
+
+    parser.add_argument("--perception", choices=tuple(PERCEPTION_MODES), default="error-model")
     parser.add_argument("--scenarios", nargs="+", choices=SCENARIOS, default=list(SCENARIOS))
     parser.add_argument("--seed", type=bounded(int, ge=0, le=2**31 - 1), default=0)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override in every scenario")

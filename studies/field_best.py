@@ -53,7 +53,8 @@ GROUPS: dict[str, list[str]] = {
     "rows_in_ekf": ["hybrid.row_measurement"],
     "planned_turns": ["headland.enabled", "headland.speed", "headland.margin", "headland.shape", "headland.radius",
                       "headland.row_end", "headland.entry", "headland.blend", "headland.lookahead", "headland.speed_profile",
-                      "headland.max_speed", "headland.accel", "headland.curve_speed", "headland.merge_gap"],
+                      "headland.max_speed", "headland.accel", "headland.curve_speed", "headland.merge_gap",
+                      "headland.tracker", "headland.ff_distance", "headland.ff_damping", "headland.ff_preview", "headland.settle"],
     "local_planner": ["hybrid.local_planner", "hybrid.row_goal", "hybrid.row_lookahead", "hybrid.goal_max_gap"],
 }
 METRICS = {
@@ -88,19 +89,30 @@ def stamp() -> dict[str, str]:
     return {"commit": commit, **{f"scenario_{n}": v for n, v in h.items()}}
 
 
-def field_set_fields(path: str | None, half: str, n: int | None) -> tuple[dict[str, Any], dict[str, Any]]:
+def parent_key(cand: dict[str, Any]) -> str:
+    """A candidate's GPS parent: its values without the camera's (``perception.*``), which the calibration
+    draws per parent (candidates of one parent share the field, the vehicle and the sensors)."""
+    vals = cand.get("values", {})
+    return json.dumps({k: v for k, v in vals.items() if not k.startswith("perception.")}, sort_keys=True, default=str)
+
+
+def field_set_fields(path: str | None, half: str, n: int | None, one_per_parent: bool = False) -> tuple[dict[str, Any], dict[str, Any]]:
     """(a field set holding only the chosen candidates, what was chosen): ``half`` = 'holdout' (the odd
     positions: the half ``optnav tune``'s even split holds out, studies/tune_field_best.toml), 'tune'
-    (the even ones) or 'all'; the first ``n`` of them (all: None)."""
+    (the even ones) or 'all'; with ``one_per_parent`` only the first of each GPS parent (:func:`parent_key`);
+    the first ``n`` of them (all: None)."""
     from optnav.field_set import feasible, load_field_set
 
     data = load_field_set(path or None)
     cands = feasible(data, path or None)
     idx = {"holdout": list(range(1, len(cands), 2)), "tune": list(range(0, len(cands), 2)), "all": list(range(len(cands)))}[half]
+    if one_per_parent:
+        seen: set[str] = set()
+        idx = [i for i in idx if not (parent_key(cands[i]) in seen or seen.add(parent_key(cands[i])))]
     if not idx:
         raise ConfigError(f"field set '{path or 'shipped'}': its {half} half is empty ({len(cands)} candidate(s))")
     idx = idx[:n] if n else idx
-    chosen = {"file": path or "optnav/scenarios/field_set.json", "half": half, "positions": idx,
+    chosen = {"file": path or "optnav/scenarios/field_set.json", "half": half, "one_per_parent": one_per_parent, "positions": idx,
               "candidates": [cands[i].get("candidate", i) for i in idx], "n_in_set": len(cands)}
     return {**data, "candidates": [cands[i] for i in idx]}, chosen
 
@@ -111,12 +123,14 @@ def base_of(variant: Any) -> str:
 
 
 def build_sweep(seeds: int, trials: int, extra: dict[str, Any], ends_only: bool = False,
-                fields: dict[str, Any] | None = None) -> tuple[SweepConfig, list[frozenset], list[str]]:
+                fields: dict[str, Any] | None = None, pair_only: bool = False) -> tuple[SweepConfig, list[frozenset], list[str]]:
     over = group_values()
     groups = list(GROUPS)
     cs, _ = coalitions(groups, 0, 0)
     if ends_only:  # the comparison alone: the paper's system, field-best, and field-best on the recording's turns
         cs = [frozenset(), frozenset(groups), frozenset(groups) - {"planned_turns"}]
+        if pair_only:  # the two systems alone: a third fewer runs on the full field
+            cs = cs[:2]
     variants = {}
     for c in cs:
         v: dict[str, Any] = {}
@@ -267,11 +281,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override in every cell")
     p.add_argument("--comparison-only", action="store_true", help="run only the paper's system and field-best (no Shapley table)")
+    p.add_argument("--pair-only", action="store_true",
+                   help="with --comparison-only: the paper's system and field-best alone (not field-best on the recording's turns)")
     p.add_argument("--field-set", nargs="?", const="", default=None, metavar="JSON",
                    help="run on a field set's candidates (default file: optnav/scenarios/field_set.json)")
     p.add_argument("--half", choices=("holdout", "tune", "all"), default="holdout",
                    help="which half of the field set (holdout: odd positions, the half optnav tune's even split holds out)")
     p.add_argument("--candidates", type=int, default=None, metavar="K", help="the first K candidates of that half")
+    p.add_argument("--one-per-parent", action="store_true",
+                   help="only the first candidate of each GPS parent in that half (candidates of one parent differ only in the camera's error scale)")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     try:
@@ -279,8 +297,8 @@ def main(argv: list[str] | None = None) -> int:
         for kv in args.set:
             keys, value = parse_override(kv)  # TOML-typed, as `optnav run --set`
             extra[".".join(keys)] = value
-        fields, chosen = field_set_fields(args.field_set, args.half, args.candidates) if args.field_set is not None else (None, None)
-        sweep, cs, groups = build_sweep(args.seeds, args.trials, extra, args.comparison_only, fields)
+        fields, chosen = field_set_fields(args.field_set, args.half, args.candidates, args.one_per_parent) if args.field_set is not None else (None, None)
+        sweep, cs, groups = build_sweep(args.seeds, args.trials, extra, args.comparison_only, fields, args.pair_only)
         table, summary = run_sweep(sweep, Path(args.work), workers=args.workers, progress=not args.no_progress, retry_failed=True)
         print(summary.line())
         phi: dict[str, dict[str, float]] = {}

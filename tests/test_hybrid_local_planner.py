@@ -77,3 +77,46 @@ def test_centerline_gap_measures_a_goal_against_the_seen_row():
     nav = SimpleNamespace(memory=seen(0.1))
     assert HybridNavigator._centerline_gap(nav, np.array([1.0, 0.3]), np.zeros(3)) == pytest.approx(0.2)
     assert HybridNavigator._centerline_gap(nav, np.array([2.0, 0.1]), np.zeros(3)) == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("left", [0.06, -0.04])
+def test_map_row_goal_steers_the_estimate_onto_the_planting_maps_row_whatever_the_camera_sees(left):
+    """row_goal 'map': the rover estimated ``left`` of the map's row (along +x, driven either way) steers back
+    onto it, toward the row's point row_lookahead ahead; the camera's centreline (here 0.2 m off) is not the goal."""
+    from optnav.estimation.row_map import RowMap
+
+    row = np.column_stack([np.linspace(-5.0, 5.0, 101), np.zeros(101)])
+    for yaw in (0.0, math.pi):
+        y = left if yaw == 0.0 else -left  # the rover's own left, driving east or west
+        nav = SimpleNamespace(memory=seen(0.2), cfg=SimpleNamespace(row_lookahead=1.0, row_goal="map"), row_map=RowMap([row]),
+                              path_width=0.97, pp=PurePursuit(PurePursuitConfig(), VehicleParams()))
+        pose = np.array([0.3, y, yaw])
+        v, steer = HybridNavigator._row_pursuit(nav, np.zeros(3), 0.5, pose, 0.0)
+        want = PurePursuit(PurePursuitConfig(), VehicleParams()).command(pose, np.array([0.3 + math.cos(yaw), 0.0])).steer
+        assert steer == pytest.approx(want, abs=1e-9)
+        assert np.sign(steer) == -np.sign(left) and abs(steer) > math.radians(1.0)
+    # off every map row (beyond its ends): the camera's centreline again
+    nav.row_map = RowMap([row + np.array([20.0, 0.0])])
+    _, steer = HybridNavigator._row_pursuit(nav, np.zeros(3), 0.5, np.array([0.3, 0.0, 0.0]), 0.0)
+    assert steer > math.radians(2.0)  # toward the camera's row, 0.2 m to the left
+
+
+def test_feedforward_turn_tracker_is_what_steers_a_planned_turn():
+    """headland.tracker 'feedforward': on a planned turn the hybrid's GPS-mode steering is the plan's curvature
+    (read ahead) plus feedback, not pure pursuit: on the path with no error it is atan(L kappa_ahead)."""
+    L = VehicleParams().wheelbase
+    kappa = 0.8
+    path = SimpleNamespace(point_at=lambda s: np.array([0.0, 0.0]), heading_at=lambda s: 0.0, length=10.0)
+    tracking = SimpleNamespace(planned_turn_ahead=lambda s, d: True, planned_curvature=lambda s: kappa if s > 0.0 else 0.0)
+    hl = SimpleNamespace(enabled=True, tracker="feedforward", lookahead=0.5, ff_preview=0.0, ff_distance=0.6, ff_damping=0.9)
+    nav = SimpleNamespace(gps=SimpleNamespace(path=path, tracking=tracking), headland=hl, dt=0.05,
+                          scenario=SimpleNamespace(vehicle=VehicleParams()), pp=PurePursuit(PurePursuitConfig(), VehicleParams()),
+                          cfg=SimpleNamespace(pp_turn_lookahead=0.0))
+    nav._turn_feedforward = lambda pose, s, v: HybridNavigator._turn_feedforward(nav, pose, s, v)
+    _, steer = HybridNavigator._pursuit(nav, np.zeros(3), 0.0, 0.2)
+    assert steer == pytest.approx(math.atan(L * kappa))
+    _, left = HybridNavigator._pursuit(nav, np.array([0.0, 0.05, 0.0]), 0.0, 0.2)  # 5 cm left of the path: less left steer
+    assert left < steer - math.radians(2.0)
+    hl.tracker = "pure_pursuit"  # the paper's law: the goal 0.5 m ahead on the path (here its origin: straight ahead)
+    _, pp = HybridNavigator._pursuit(nav, np.array([-0.5, 0.0, 0.0]), 0.0, 0.2)
+    assert pp == pytest.approx(0.0, abs=1e-9)

@@ -98,9 +98,11 @@ class HybridConfig(Section):
         "dwa", description="what drives the rows from the camera: 'dwa' (the paper), 'pure_pursuit' on the perceived centreline, "
         "'nmpc' (which then also drives the turns on the GPS path, planning speed through them)")
     row_lookahead: float = Field(1.0, gt=0.1, le=10.0, description="local_planner 'pure_pursuit': look-ahead on the perceived centreline [m]")
-    row_goal: Literal["seen", "gps_bounded"] = Field(
+    row_goal: Literal["seen", "gps_bounded", "map"] = Field(
         "seen", description="local_planner 'pure_pursuit': its goal is the perceived centreline's point row_lookahead ahead ('seen'), "
-        "or the GPS path's point there moved to within goal_corridor of it ('gps_bounded', the DWA goal's rule)")
+        "or the GPS path's point there moved to within goal_corridor of it ('gps_bounded', the DWA goal's rule), or ('map', with "
+        "row_measurement) the planting map's centreline point there from the EKF's estimate, which the camera's row measurement "
+        "and GPS correct by their covariances (the camera fused, not followed frame by frame); 'seen' where no map row is near")
     goal_max_gap: float | None = Field(
         None, gt=0.0, le=5.0,
         description="row_goal 'gps_bounded': a GPS goal farther than this from the seen centreline is kept as it is, not "
@@ -249,6 +251,16 @@ class HybridNavigator:
         centreline point ``row_lookahead`` ahead (robot frame), or with ``row_goal = 'gps_bounded'`` the GPS
         path's point there bounded to ``goal_corridor`` of the centreline; the speed the pure-pursuit law's."""
         ld = self.cfg.row_lookahead
+        if self.cfg.row_goal == "map" and pose is not None and self.row_map is not None:
+            hit = self.row_map.line_at(pose[:2], 0.35 * self.path_width)
+            if hit is not None:  # the map row's point ld ahead of the estimate's foot point, in the direction of travel
+                p0, h = hit
+                c, sn = math.cos(h), math.sin(h)
+                if c * math.cos(float(pose[2])) + sn * math.sin(float(pose[2])) < 0.0:
+                    c, sn = -c, -sn
+                along = (float(pose[0]) - float(p0[0])) * c + (float(pose[1]) - float(p0[1])) * sn + ld
+                out = self.pp.command(pose, np.array([float(p0[0]) + along * c, float(p0[1]) + along * sn]))
+                return out.speed, out.steer
         if self.cfg.row_goal == "gps_bounded" and pose is not None and math.isfinite(s):
             path = self.gps.path
             goal_w = to_frame(pose, np.asarray(path.point_at(min(s + ld, path.length)), dtype=float)[None])[0]
@@ -373,6 +385,8 @@ class HybridNavigator:
         c = self.pp.cfg
         hl = getattr(self, "headland", None)  # (a navigator built without reset in a unit test has none)
         turn_ld = hl.lookahead if hl is not None and hl.enabled else None
+        if hl is not None and hl.enabled and hl.tracker == "feedforward" and self.gps.tracking.planned_turn_ahead(s, max(c.lookahead, turn_ld or 0.0)):
+            return self._turn_feedforward(pose, s, v)
         if turn_ld is not None and self.gps.tracking.planned_turn_ahead(s, max(c.lookahead, turn_ld)):
             ld = turn_ld  # a planned turn (not the recording's curves elsewhere): its own look-ahead (headland.lookahead)
         elif c.lookahead_gain > 0.0:
@@ -383,6 +397,24 @@ class HybridNavigator:
         goal = path.point_at(min(s + ld, path.length))
         out = self.pp.command(pose, goal)
         return out.speed, out.steer
+
+    def _turn_feedforward(self, pose: np.ndarray, s: float, v: float) -> tuple[float, float]:
+        """(target speed, steer) on a planned turn with ``headland.tracker = 'feedforward'``: the plan's curvature
+        read ahead by the actuator's lag and one tick, plus feedback on the offset from and heading to the path
+        (:func:`optnav.planners.feedforward.feedforward_steer`); the speed the pure-pursuit law's for that steer."""
+        from optnav.planners.feedforward import feedforward_steer, read_ahead
+        from optnav.planners.pure_pursuit import speed_law
+
+        path, hl, veh = self.gps.path, self.headland, self.scenario.vehicle
+        fx, fy = path.point_at(s).tolist()
+        h = float(path.heading_at(s))
+        dx, dy = float(pose[0]) - fx, float(pose[1]) - fy
+        lateral = -math.sin(h) * dx + math.cos(h) * dy
+        kappa = self.gps.tracking.planned_curvature(s + read_ahead(v, veh.steer_time_constant, self.dt, hl.ff_preview))
+        steer = feedforward_steer(kappa, lateral, float(wrap_angle(float(pose[2]) - h)), veh.wheelbase, hl.ff_distance, hl.ff_damping)
+        steer = min(max(steer, -veh.max_steer), veh.max_steer)
+        c = self.pp.cfg
+        return speed_law(steer, c.speed_gain, c.v_min, min(c.v_max, veh.max_speed)), steer
 
     def _aligned_with_path(self, pose: np.ndarray, s: float) -> tuple[bool, float]:
         """Robot heading vs the GPS path heading at ``s`` within ``entry_heading_deg``? (and the gap [deg])."""
@@ -532,6 +564,8 @@ class HybridNavigator:
             aligned, dh_path = self._aligned_with_path(pose, s)
             if self._turn_ahead(s, self.cfg.turn_lookahead):
                 vis_ok, vis_reason = False, "turn ahead on the GPS path"
+            elif self.headland.enabled and self.headland.settle and self.gps.tracking.planned_turn_ahead(s, 0.0):
+                vis_ok, vis_reason = False, "settling onto the row line after a planned turn"
             elif dh > self.cfg.entry_heading_deg or not aligned:
                 vis_ok, vis_reason = False, f"path detected, aligning with the row first ({max(dh, dh_path):.0f} deg off)"
         if t < self.blocked_until:

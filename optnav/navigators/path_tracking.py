@@ -161,6 +161,8 @@ class GPSPathTracking:
         self._speed_share: tuple[np.ndarray, np.ndarray] | None = None  # (share of its length, speed) along it
         self._turn_spans = np.zeros((0, 2))  # each planned turn's (start, end), share of the planned path's length
         self.turn_spans = np.zeros((0, 2))  # the same in arc length [m] on self.path, once placed
+        self._kappa_share: tuple[np.ndarray, np.ndarray] | None = None  # (share of its length, planned curvature [1/m])
+        self.kappa: tuple[np.ndarray, np.ndarray] | None = None  # (s [m] on self.path, the planned turns' curvature [1/m], 0 on the rows)
         if self.headland.enabled:
             # planned here, before the run: the turns' solves take seconds, far beyond one 50 ms control
             # step. The clothoids are planned in the field frame (a rigid motion away from the EKF's, so
@@ -173,7 +175,8 @@ class GPSPathTracking:
             xy, self.turns, path_cfg = planned_points(self.path_field, self.headland, self.vehicle, rows)
             lat, lon = geo.to_latlon(xy[:, 0], xy[:, 1])
             self._planned = (np.column_stack([lat, lon]), path_cfg)
-            self._turn_spans = turn_shares(xy, self.turns)[2]
+            s_pl, k_pl, self._turn_spans = turn_shares(xy, self.turns)
+            self._kappa_share = (s_pl / s_pl[-1], k_pl)
             if self.headland.speed_profile:
                 lead = max(self.headland.lookahead or scenario.pure_pursuit.lookahead, 0.5 * self.headland.blend)
                 self._speed_share = planned_speed(xy, self.turns, self.headland, self.vehicle, lead)
@@ -222,6 +225,8 @@ class GPSPathTracking:
             if self._speed_share is not None:  # the planned speed by arc length on the placed path
                 self.speed = (self._speed_share[0] * self.path.length, self._speed_share[1])
             self.turn_spans = self._turn_spans * self.path.length
+            if self._kappa_share is not None:
+                self.kappa = (self._kappa_share[0] * self.path.length, self._kappa_share[1])
             self.hint = 0  # start on the path's beginning: search only its first metres
             self._pending.append(f"navsat datum set; path {self.path.length:.1f} m in the EKF world frame")
         events: tuple[str, ...] = ()
@@ -315,6 +320,13 @@ class GPSPathTracking:
         if self.speed is None or not math.isfinite(s):
             return math.inf
         return float(np.interp(s, *self.speed))
+
+    def planned_curvature(self, s: float) -> float:
+        """The planned turns' own curvature [1/m] (+ = left) at arc length ``s`` [m] of the path: the clothoids'
+        exact κ, 0 on the rows (0 without planned turns)."""
+        if self.kappa is None or not math.isfinite(s):
+            return 0.0
+        return float(np.interp(s, *self.kappa))
 
     def planned_turn_ahead(self, s: float, distance: float) -> bool:
         """Does a planned turn, or the first ``headland.blend`` metres after it (the exit onto the row line),

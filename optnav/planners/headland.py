@@ -67,6 +67,14 @@ class HeadlandConfig(Section):
     max_speed: float = Field(0.8, gt=0.05, le=5.0, description="speed_profile: the fastest it plans (the rows' cruise) [m/s]")
     accel: float = Field(0.3, gt=0.01, le=5.0, description="speed_profile: acceleration / braking it plans with [m/s^2]")
     curve_speed: float | None = Field(None, gt=0.05, le=5.0, description="speed_profile: the fastest it plans anywhere in a planned turn [m/s] (None: max_speed; the arcs sit near the steering lock)")
+    tracker: Literal["pure_pursuit", "feedforward"] = Field(
+        "pure_pursuit", description="steering on a planned turn and the blend after it: 'pure_pursuit' (at 'lookahead') or 'feedforward' "
+        "(the plan's curvature read ahead by the actuator's lag, plus feedback on the offset and heading: optnav.planners.feedforward)")
+    ff_distance: float = Field(0.6, gt=0.05, le=20.0, description="tracker 'feedforward': the feedback's convergence distance d [m] (k_e = 1/d^2, k_theta = 2 zeta/d)")
+    ff_damping: float = Field(0.9, gt=0.0, le=5.0, description="tracker 'feedforward': the feedback's damping zeta [-]")
+    ff_preview: float = Field(0.0, ge=0.0, le=2.0, description="tracker 'feedforward': read-ahead time beyond the actuator's lag and one control tick [s]")
+    settle: bool = Field(False, description="keep the planned turn's tracker until the rover is past the turn's end and the blend after it, before the "
+                         "camera's row tracker takes over (settle onto the row line before the first plants)")
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,10 @@ targets 6.05 / 4.75 / 7.3 cm = half the paper's 12.1 / 9.5 / 14.6 cm and which a
 ``components.{csv,md}`` (Shapley share of each group), ``components.{png,pdf}`` (the figure), every
 file stamped with the git commit and the scenarios' hashes. The sweep itself goes to
 ``--work`` (default ``results/studies/field_best``).
+
+On a field set (``--field-set``): ``--half`` picks the held-out or tuning half, ``--one-per-parent`` the first
+candidate of each GPS parent in it (candidates of one parent differ only in the camera's error scale),
+``--candidates K`` the first K; ``--comparison-only --pair-only`` runs only the paper's system and field-best.
 """
 
 from __future__ import annotations

@@ -20,8 +20,7 @@ k_e = 1/d² and k_θ = 2ζ/d for a convergence distance d [m] and damping ζ:
 
 Pure pursuit with a look-ahead l_d, the law it replaces on the turns (``headland.tracker``), steers
 from the geometry of its goal alone: it starts every curvature ramp about l_d / 2 early and leaves
-the slow actuator lagging it (the turn exits 5–8 cm off the row line on the field set's 16°/s actuator,
-``docs/notes/2026-12-25-field-best-3.md``).
+the slow actuator lagging it (the turn exits 5–8 cm off the row line on the field set's 16°/s actuator).
 """
 
 from __future__ import annotations

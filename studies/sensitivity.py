@@ -88,7 +88,8 @@ def load_config(path: Path) -> tuple[Sensitivity, dict[str, Prior], str]:
         # the calibration's file: its [set] (the paper's fixed look-ahead, the linear actuator, …)
         # holds in every run, under each experiment's own set
         priors, shared = load_priors_and_set(pf)
-        src = str(pf)
+        # the page names the file as the repository does, not this checkout's absolute path
+        src = str(pf.resolve().relative_to(HERE.parent)) if pf.resolve().is_relative_to(HERE.parent) else str(pf)
         cfg = cfg.model_copy(update={"experiments": {
             n: e.model_copy(update={"set": {**shared, **e.set}}) for n, e in cfg.experiments.items()}})
     elif cfg.priors:

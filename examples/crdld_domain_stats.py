@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from optnav.perception.config import crdld_root
-from optnav.perception.datasets import trace_lines, crdld_lane, load_crdld, path_mask_from_row_lines
+from optnav.perception.network.datasets import trace_lines, crdld_lane, load_crdld, path_mask_from_row_lines
 
 BINS = (0.0, 0.03, 0.06, 0.10, 0.20, 1.0)
 
@@ -57,8 +57,8 @@ def split_stats(split_dir) -> dict:
 def iou_by_distance(weights: str, val_dir) -> list[dict]:
     import torch
 
-    from optnav.perception.row_lines import predict_paths
-    from optnav.perception.unet import Segmenter
+    from optnav.perception.runtime.row_lines import predict_paths
+    from optnav.perception.network.unet import Segmenter
 
     torch.set_num_threads(1)
     seg = Segmenter(weights, backend="torch")

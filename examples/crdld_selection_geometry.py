@@ -28,11 +28,11 @@ import cv2
 import numpy as np
 import torch
 
-from optnav.perception.augment import augment_batch
+from optnav.perception.network.augment import augment_batch
 from optnav.perception.config import crdld_root
-from optnav.perception.datasets import crdld_selection, load_crdld
-from optnav.perception.row_lines import predict_paths
-from optnav.perception.unet import Segmenter
+from optnav.perception.network.datasets import crdld_selection, load_crdld
+from optnav.perception.runtime.row_lines import predict_paths
+from optnav.perception.network.unet import Segmenter
 
 KEYPOINTS = A.KeypointParams(format="xy", label_fields=["line_id"], remove_invisible=False)
 
@@ -60,9 +60,9 @@ def selection_sets(size: tuple[int, int], data_root: str | None) -> dict:
 
 def rows_report(seg, size: tuple[int, int], data_root: str | None) -> dict:
     """Both paths' IoU and the bottom-row line position error of a two-output checkpoint on the blocks."""
-    from optnav.perception.datasets import fit_keypoint_lines
-    from optnav.perception.row_lines import ROWS, path_from_row_prob, trace_scale
-    from optnav.perception.train import selection_scores
+    from optnav.perception.network.datasets import fit_keypoint_lines
+    from optnav.perception.runtime.row_lines import ROWS, path_from_row_prob, trace_scale
+    from optnav.perception.network.train import selection_scores
 
     d = load_crdld(crdld_root(data_root) / "train", size=size)
     s = d.subset(crdld_selection(d.names))

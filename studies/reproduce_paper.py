@@ -146,7 +146,7 @@ def segmentation_table(out: Path, n_images: int) -> pd.DataFrame:
     try:
         from optnav.perception.config import CRDLD_ROOT, DEFAULT_WEIGHTS
         from optnav.sim2d.datasets import write_synthetic
-        from optnav.perception.evaluate import evaluate_crdld, evaluate_synthetic
+        from optnav.perception.network.evaluate import evaluate_crdld, evaluate_synthetic
     except Exception as exc:
         return pd.DataFrame([{"data": "—", "note": f"not run: perception evaluation unavailable ({type(exc).__name__}: {exc})"}])
 

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from optnav.perception.augment import augment_batch, make_augment
+from optnav.perception.network.augment import augment_batch, make_augment
 
 
 def _scene(n=6, size=64):
@@ -42,7 +42,7 @@ def _line_set(xs=(40, 100, 160, 220), size=256, thick=7):
     """A CRDLD-like sample: vertical row lines at columns ``xs``, its derived mask and line points."""
     import cv2
 
-    from optnav.perception.datasets import line_keypoints, path_mask_from_row_lines
+    from optnav.perception.network.datasets import line_keypoints, path_mask_from_row_lines
 
     lab = np.zeros((size, size), np.uint8)
     for x in xs:
@@ -52,7 +52,7 @@ def _line_set(xs=(40, 100, 160, 220), size=256, thick=7):
 
 
 def test_line_points_give_the_loaded_mask_back():
-    from optnav.perception.datasets import mask_from_keypoints
+    from optnav.perception.network.datasets import mask_from_keypoints
 
     mask, (pts, ids, degs) = _line_set()
     again = mask_from_keypoints(pts, ids, degs, *mask.shape)

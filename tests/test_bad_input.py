@@ -182,7 +182,7 @@ def test_mask_0_1_reads_as_path(fx, capfd):
     """A 0/1 mask (value 1 = path) is read as path, not as background: the set whose first mask is
     0/1 scores exactly as the same set stored 0/255; grey levels are refused."""
     _, files = fx
-    from optnav.perception.datasets import load_synthetic, path_mask
+    from optnav.perception.network.datasets import load_synthetic, path_mask
 
     a, b = load_synthetic(files["dataset"]), load_synthetic(files["mixed_mask_dataset"])
     assert a.masks[0].any() and np.array_equal(a.masks, b.masks)
@@ -205,7 +205,7 @@ def test_truncated_jpeg_skipped_and_counted(fx, capfd):
     root, files = fx
     if "truncated_crdld" not in files:
         pytest.skip("CRDLD data not present")
-    from optnav.perception.datasets import load_crdld
+    from optnav.perception.network.datasets import load_crdld
 
     data = load_crdld(files["truncated_crdld"])
     assert data.unreadable == ["image/1.jpg (truncated)"] and data.names == ["0", "3"]

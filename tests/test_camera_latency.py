@@ -10,7 +10,7 @@ from optnav.config import ConfigError, validate
 from optnav.experiments.episode import derive_seed, episode_camera, run_episode
 from optnav.messages import Action, Controller
 from optnav.models.camera import CameraConfig
-from optnav.perception.oracle import OraclePerception
+from optnav.perception.modes.oracle import OraclePerception
 from optnav.scenario import load_scenario
 from optnav.sim2d.field import generate_field
 

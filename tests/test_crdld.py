@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from optnav.perception.datasets import load_crdld, path_mask_from_row_lines
+from optnav.perception.network.datasets import load_crdld, path_mask_from_row_lines
 
 ROOT = Path(__file__).resolve().parents[2] / "shared" / "data" / "crdld"
 needs_data = pytest.mark.skipif(not (ROOT / "val" / "image").is_dir(), reason="CRDLD folder absent")
@@ -98,7 +98,7 @@ CRDLD_W = Path(__file__).resolve().parents[1] / "optnav" / "perception" / "check
 @needs_data
 @pytest.mark.skipif(not CRDLD_W.is_file(), reason="CRDLD checkpoint not present")
 def test_eval_keys_on_a_few_val_images():
-    from optnav.perception.evaluate import evaluate_crdld
+    from optnav.perception.network.evaluate import evaluate_crdld
 
     res = evaluate_crdld(ROOT / "val", CRDLD_W, limit=8)
     for k in ("iou", "f1", "precision", "recall", "pixel_accuracy", "heading_error_deg", "offset_error_frac",
@@ -114,7 +114,7 @@ def test_eval_keys_on_a_few_val_images():
 
 
 def test_model_selection_holds_out_whole_blocks_of_train():
-    from optnav.perception.datasets import crdld_selection
+    from optnav.perception.network.datasets import crdld_selection
 
     names = [str(i) for i in range(750)]
     sel = crdld_selection(names)
@@ -153,10 +153,10 @@ def test_tie_frames_are_scored_on_either_band():
     """A labelled line 2 px (< 3 %) right of the bottom centre is a tie: a prediction of the band on
     its right is scored on that band (IoU ~1, its lane the truth), one of the label's band on the
     label's; 20 px away (no tie) the right band's prediction stays scored on the label's band (IoU 0)."""
-    from optnav.perception.datasets import band_between_lines
-    from optnav.perception.evaluate import side_tolerant, tolerant_truth
-    from optnav.perception.lane import Lane, lane_from_boundaries
-    from optnav.perception.row_lines import PathEstimate
+    from optnav.perception.network.datasets import band_between_lines
+    from optnav.perception.network.evaluate import side_tolerant, tolerant_truth
+    from optnav.perception.runtime.lane import Lane, lane_from_boundaries
+    from optnav.perception.runtime.row_lines import PathEstimate
 
     S = 128
 
@@ -190,9 +190,9 @@ def test_tie_frames_are_scored_on_either_band():
 def test_shipped_checkpoint_on_a_selection_block():
     """The shipped CRDLD network on the first held-out block of train/ (files 125-149, never
     trained on): the path as `perception eval` takes it, IoU well above the checkpoint before (README)."""
-    from optnav.perception.datasets import crdld_selection
-    from optnav.perception.row_lines import predict_paths
-    from optnav.perception.unet import Segmenter
+    from optnav.perception.network.datasets import crdld_selection
+    from optnav.perception.runtime.row_lines import predict_paths
+    from optnav.perception.network.unet import Segmenter
 
     seg = Segmenter(CRDLD_W)
     data = load_crdld(ROOT / "train", size=tuple(seg.input_size), limit=150)
@@ -209,7 +209,7 @@ def test_eval_measures_both_lanes_in_the_image_s_own_pixels(tmp_path):
     """The same frames stored at 256 x 144 instead of 512 x 512: the network sees the same 128 x 128
     input, and both the predicted and the labelled lane are read in the stretched image's pixels
     (heading tangent x 16/9) — not the prediction in the network's square and the label in the image's."""
-    from optnav.perception.evaluate import evaluate_crdld
+    from optnav.perception.network.evaluate import evaluate_crdld
 
     names = sorted((p.name for p in (ROOT / "val" / "image").glob("*.jpg")), key=lambda s: (len(s), s))[:6]  # eval's order
     for d in ("image", "label"):

@@ -7,7 +7,7 @@ torch = pytest.importorskip("torch")
 
 @pytest.fixture(scope="module")
 def small_set(tmp_path_factory):
-    from optnav.perception.datasets import load_synthetic
+    from optnav.perception.network.datasets import load_synthetic
     from optnav.sim2d.datasets import write_synthetic
 
     root = write_synthetic(tmp_path_factory.mktemp("syn") / "ds", 8, seed=4, progress=False)
@@ -16,8 +16,8 @@ def small_set(tmp_path_factory):
 
 def _saved_vs_init(small_set, tmp_path, ema: float) -> float:
     """Largest |saved − initial| weight after two epochs of 4 steps (one-cycle to lr 0.1)."""
-    from optnav.perception.train import train
-    from optnav.perception.unet import UNet, load_checkpoint
+    from optnav.perception.network.train import train
+    from optnav.perception.network.unet import UNet, load_checkpoint
 
     out = tmp_path / f"ema{ema}.pt"
     train(small_set, small_set, out, depth=2, width=4, epochs=2, batch=2, lr=0.1, seed=3, progress=False, ema=ema)
@@ -40,7 +40,7 @@ def test_checkpoint_holds_the_average_not_the_trained_weights(small_set, tmp_pat
 
 def test_bad_decay_is_refused(small_set, tmp_path, capsys):
     from optnav.cli import main
-    from optnav.perception.train import train
+    from optnav.perception.network.train import train
 
     with pytest.raises(ValueError, match="ema = 1.0"):
         train(small_set, small_set, tmp_path / "w.pt", depth=2, width=4, epochs=1, progress=False, ema=1.0)

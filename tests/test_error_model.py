@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from optnav.perception.error_model import DEFAULT_MODEL, ErrorModelPerception, ErrorProcess, load_model, model_statistics, perturbed
-from optnav.perception.error_model_fit import fit, image_to_ground
-from optnav.perception.oracle import OraclePerception
+from optnav.perception.modes.error_model import DEFAULT_MODEL, ErrorModelPerception, ErrorProcess, load_model, model_statistics, perturbed
+from optnav.perception.modes.error_model_fit import fit, image_to_ground
+from optnav.perception.modes.oracle import OraclePerception
 
 
 def _constant_model(offset: float, heading: float, no_path: float = 0.0) -> dict:
@@ -117,7 +117,7 @@ def test_default_model_is_the_shipped_checkpoint_s_and_the_calibrated_scenarios_
     from optnav.config import ConfigError
     from optnav.field_set import load_field_set
     from optnav.perception.config import DEFAULT_WEIGHTS, error_model_path
-    from optnav.perception.error_model_fit import file_sha256
+    from optnav.perception.modes.error_model_fit import file_sha256
     from optnav.scenario import load_scenario
 
     if DEFAULT_WEIGHTS["crdld"].is_file():
@@ -192,14 +192,14 @@ def test_fit_residuals_are_the_eval_lane_residuals():
     """`error-model --fit` measures the lane as `perception eval` does: the same signed residuals per image."""
     pytest.importorskip("torch")
     from optnav.perception.config import DEFAULT_WEIGHTS
-    from optnav.perception.error_model_fit import crdld_residuals
-    from optnav.perception.evaluate import evaluate_crdld
+    from optnav.perception.modes.error_model_fit import crdld_residuals
+    from optnav.perception.network.evaluate import evaluate_crdld
 
     res = crdld_residuals(CRDLD_VAL, DEFAULT_WEIGHTS["crdld"], limit=12)
     ev = evaluate_crdld(CRDLD_VAL, DEFAULT_WEIGHTS["crdld"], limit=12)
     ok = [f for f in ev["frames"] if f["ok"]]
     assert res["images"] == ev["images"] and res["no_path"] == ev["no_path_frames"] and len(ok) >= 8
-    from optnav.perception.error_model_fit import file_sha256
+    from optnav.perception.modes.error_model_fit import file_sha256
 
     assert res["weights_sha256"] == file_sha256(DEFAULT_WEIGHTS["crdld"])  # the checkpoint, whatever its name
     np.testing.assert_allclose(res["heading_deg"], [f["heading_residual_deg"] for f in ok], atol=1e-9)
@@ -212,7 +212,7 @@ def test_the_model_says_whether_it_was_fitted_to_the_shipped_checkpoint(tmp_path
     shipped CRDLD checkpoint's (None where a fit recorded none)."""
     from optnav.cli import main
     from optnav.perception.config import DEFAULT_WEIGHTS
-    from optnav.perception.error_model_fit import file_sha256, save
+    from optnav.perception.modes.error_model_fit import file_sha256, save
 
     if not DEFAULT_WEIGHTS["crdld"].is_file():
         pytest.skip("CRDLD checkpoint not present")

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from optnav.perception.config import PerceptionConfig
-from optnav.perception.error_model import ErrorModelPerception, ErrorProcess, load_model, model_statistics
-from optnav.perception.oracle import OraclePerception
+from optnav.perception.modes.error_model import ErrorModelPerception, ErrorProcess, load_model, model_statistics
+from optnav.perception.modes.oracle import OraclePerception
 
 
 def _masks(n: int = 40):

@@ -399,7 +399,7 @@ def test_plot_into_a_read_only_folder_is_one_line(capsys):
 
 def test_a_missing_onnx_names_the_extra(capsys, monkeypatch):
     pytest.importorskip("torch")
-    from optnav.perception.unet import UNet, onnx_bytes
+    from optnav.perception.network.unet import UNet, onnx_bytes
 
     monkeypatch.setitem(sys.modules, "onnx", None)  # an install without it: find_spec says None
     with pytest.raises(ModuleNotFoundError) as err:

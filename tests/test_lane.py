@@ -1,4 +1,4 @@
-"""Centre-lane measure (optnav.perception.lane): heading of the lower-half mid-line, bottom offset."""
+"""Centre-lane measure (optnav.perception.runtime.lane): heading of the lower-half mid-line, bottom offset."""
 
 import math
 
@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from optnav.perception.datasets import crdld_lane, path_mask_from_row_lines
-from optnav.perception.lane import lane_from_boundaries, lane_from_mask, lane_line
+from optnav.perception.network.datasets import crdld_lane, path_mask_from_row_lines
+from optnav.perception.runtime.lane import lane_from_boundaries, lane_from_mask, lane_line
 
 
 def _band(H, W, left, right):
@@ -76,7 +76,7 @@ def test_segment_draws_the_lane_where_it_is_measured():
 def test_a_lane_measured_at_the_network_input_reads_the_same_in_the_image():
     """A 256 x 144 band measured on its 64 x 64 resize and carried back (lane_resized) is the
     band's own lane: the heading's tangent scales with the aspect (0.5625 here), the offset is kept."""
-    from optnav.perception.lane import lane_resized
+    from optnav.perception.runtime.lane import lane_resized
 
     H, W = 144, 256
     left = lambda r: 70 - 0.8 * (r - (H - 1))  # noqa: E731  leans right going up, 38.7 deg in these pixels

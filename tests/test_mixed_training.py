@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from optnav.perception.datasets import synthetic_for_crdld
+from optnav.perception.network.datasets import synthetic_for_crdld
 
 CRDLD = Path(__file__).resolve().parents[2] / "shared" / "data" / "crdld"
 
@@ -18,7 +18,7 @@ def renders(tmp_path_factory):
 
 
 def test_renders_at_the_crdld_size_keep_only_paths_holding_the_bottom_centre(renders):
-    from optnav.perception.datasets import load_synthetic
+    from optnav.perception.network.datasets import load_synthetic
 
     full = load_synthetic(renders, view="image")
     s = synthetic_for_crdld(renders, (64, 48))
@@ -32,7 +32,7 @@ def test_renders_at_the_crdld_size_keep_only_paths_holding_the_bottom_centre(ren
 
 def test_loss_skips_the_row_target_of_samples_without_one():
     torch = pytest.importorskip("torch")
-    from optnav.perception.train import dice_bce, loss_fn
+    from optnav.perception.network.train import dice_bce, loss_fn
 
     g = torch.Generator().manual_seed(1)
     logits = torch.randn(4, 2, 16, 16, generator=g)
@@ -50,9 +50,9 @@ def test_loss_skips_the_row_target_of_samples_without_one():
 @pytest.mark.skipif(not (CRDLD / "train" / "image").is_dir(), reason="CRDLD folder absent")
 def test_mixed_training_adds_the_share_of_renders_each_epoch(renders, tmp_path, monkeypatch):
     pytest.importorskip("torch")
-    import optnav.perception.train as T
-    from optnav.perception.datasets import load_crdld
-    from optnav.perception.unet import load_checkpoint
+    import optnav.perception.network.train as T
+    from optnav.perception.network.datasets import load_crdld
+    from optnav.perception.network.unet import load_checkpoint
 
     data = load_crdld(CRDLD / "train", size=(64, 64), limit=12)
     mix = synthetic_for_crdld(renders, (64, 64))

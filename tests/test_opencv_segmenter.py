@@ -6,7 +6,7 @@ import pytest
 from optnav.config import ConfigError, validate
 from optnav.models.camera import CameraConfig
 from optnav.perception.config import DEFAULT_WEIGHTS, PerceptionConfig
-from optnav.perception.pipeline import PathPerception, cached_segmenter
+from optnav.perception.runtime.pipeline import PathPerception, cached_segmenter
 from optnav.sim2d.camera import SyntheticCamera
 from optnav.sim2d.layouts import row_layout
 
@@ -42,8 +42,8 @@ def test_opencv_backend_matches_torch_with_downsample(views, tmp_path):
     """A downsample-2 U-Net (area pooling in, bilinear logits out) on cv2.dnn, ONNX Runtime and
     torch: the same full-resolution probabilities, not the downsample-1 net's."""
     torch = pytest.importorskip("torch")
-    from optnav.perception.opencv_segmenter import OpenCVSegmenter
-    from optnav.perception.unet import Segmenter, UNet, save_checkpoint
+    from optnav.perception.runtime.opencv_segmenter import OpenCVSegmenter
+    from optnav.perception.network.unet import Segmenter, UNet, save_checkpoint
 
     torch.manual_seed(3)
     m = UNet(depth=4, width=4, downsample=2).train()

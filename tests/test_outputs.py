@@ -380,7 +380,7 @@ def test_written_files_and_run_folders_honour_the_umask(tmp_path, umask, file_mo
 def test_checkpoints_are_saved_atomically_with_the_umask(tmp_path, monkeypatch):
     import torch
 
-    from optnav.perception.unet import UNet, load_checkpoint, save_checkpoint
+    from optnav.perception.network.unet import UNet, load_checkpoint, save_checkpoint
 
     path = tmp_path / "unet.pt"
     save_checkpoint(path, UNet(1, 2), {"epoch": 1})

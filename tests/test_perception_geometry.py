@@ -9,12 +9,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from optnav.perception.birdseye import BirdsEyeView
+from optnav.perception.runtime.birdseye import BirdsEyeView
 from optnav.models.camera import CameraModel
 from optnav.models.camera import CameraConfig
 from optnav.perception.config import PerceptionConfig
-from optnav.perception.oracle import OraclePerception
-from optnav.perception.pipeline import OBSTACLE_PAD, MaskToPath
+from optnav.perception.modes.oracle import OraclePerception
+from optnav.perception.runtime.pipeline import OBSTACLE_PAD, MaskToPath
 from optnav.sim2d.layouts import row_layout
 from optnav.sim2d.camera import SyntheticCamera
 
@@ -171,7 +171,7 @@ def test_oracle_noise_and_dropout_seeded():
 def test_oracle_does_not_import_torch():
     code = (
         "import sys\n"
-        "from optnav.perception.oracle import OraclePerception\n"
+        "from optnav.perception.modes.oracle import OraclePerception\n"
         "from optnav.sim2d.layouts import row_layout\n"
         "from optnav.sim2d.camera import SyntheticCamera\n"
         "m = SyntheticCamera(row_layout(n_rows=6)).render(5.0, 2.4, 0.0)[1]\n"

@@ -1,12 +1,12 @@
-"""The path from predicted row lines (optnav.perception.row_lines), the row-line target and output."""
+"""The path from predicted row lines (optnav.perception.runtime.row_lines), the row-line target and output."""
 
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from optnav.perception.datasets import band_between_lines, row_line_mask
-from optnav.perception.row_lines import ROW_LINE_WIDTH, ROWS, path_estimates, path_from_row_prob
+from optnav.perception.network.datasets import band_between_lines, row_line_mask
+from optnav.perception.runtime.row_lines import ROW_LINE_WIDTH, ROWS, path_estimates, path_from_row_prob
 
 H = W = 128
 
@@ -89,8 +89,8 @@ def test_estimates_fall_back_to_the_path_output():
 def test_augmented_row_targets_follow_the_moved_lines():
     import albumentations as A
 
-    from optnav.perception.augment import augment_batch
-    from optnav.perception.datasets import line_keypoints
+    from optnav.perception.network.augment import augment_batch
+    from optnav.perception.network.datasets import line_keypoints
 
     fits = _fits([30.0, 100.0])
     lines = [(f.coeffs.tolist(), 12.0, 127.0) for f in fits]
@@ -109,7 +109,7 @@ def test_augmented_row_targets_follow_the_moved_lines():
 
 def test_two_output_network_and_checkpoint(tmp_path):
     torch = pytest.importorskip("torch")
-    from optnav.perception.unet import UNet, Segmenter, load_checkpoint, save_checkpoint
+    from optnav.perception.network.unet import UNet, Segmenter, load_checkpoint, save_checkpoint
 
     torch.manual_seed(0)
     net = UNet(2, 4, outputs=2)
@@ -143,8 +143,8 @@ def test_two_output_network_and_checkpoint(tmp_path):
 def test_opencv_backend_gives_the_row_lines(tmp_path):
     torch = pytest.importorskip("torch")
     pytest.importorskip("onnx")
-    from optnav.perception.opencv_segmenter import OpenCVSegmenter
-    from optnav.perception.unet import Segmenter, UNet, save_checkpoint
+    from optnav.perception.runtime.opencv_segmenter import OpenCVSegmenter
+    from optnav.perception.network.unet import Segmenter, UNet, save_checkpoint
 
     torch.manual_seed(1)
     p = tmp_path / "two.pt"
@@ -161,9 +161,9 @@ CRDLD = Path(__file__).resolve().parents[2] / "shared" / "data" / "crdld"
 @pytest.mark.skipif(not (CRDLD / "train" / "image").is_dir(), reason="CRDLD folder absent")
 def test_training_with_row_lines_learns_both_outputs(tmp_path):
     pytest.importorskip("torch")
-    from optnav.perception.datasets import load_crdld
-    from optnav.perception.train import train
-    from optnav.perception.unet import load_checkpoint
+    from optnav.perception.network.datasets import load_crdld
+    from optnav.perception.network.train import train
+    from optnav.perception.network.unet import load_checkpoint
 
     data = load_crdld(CRDLD / "train", size=(64, 64), limit=12)
     out = tmp_path / "rl.pt"
@@ -171,7 +171,7 @@ def test_training_with_row_lines_learns_both_outputs(tmp_path):
           aug_masks="lines", row_lines=True)
     model, meta = load_checkpoint(out)
     assert model.outputs == 2 and meta["row_lines"] is True
-    from optnav.perception.train import PATH_SOURCES
+    from optnav.perception.network.train import PATH_SOURCES
 
     h = res["history"][meta["epoch"]]
     assert meta["path_from"] in PATH_SOURCES and meta["path_from"] == h["path_from"] and h["iou"] == max(h["iou_path_output"], h["iou_row_lines"])
@@ -181,9 +181,9 @@ def test_training_with_row_lines_learns_both_outputs(tmp_path):
 
 def test_selection_scores_both_paths_and_the_checkpoint_says_which(tmp_path):
     pytest.importorskip("torch")
-    from optnav.perception.row_lines import predict_paths
-    from optnav.perception.train import selection_scores
-    from optnav.perception.unet import Segmenter, UNet, save_checkpoint
+    from optnav.perception.runtime.row_lines import predict_paths
+    from optnav.perception.network.train import selection_scores
+    from optnav.perception.network.unet import Segmenter, UNet, save_checkpoint
 
     rows, fits = _rows_prob([30.0, 100.0])
     truth = band_between_lines(fits, [12.0, 12.0], H, W)[0]
@@ -207,7 +207,7 @@ def test_selection_scores_both_paths_and_the_checkpoint_says_which(tmp_path):
 
 def test_loss_counts_the_row_line_output():
     torch = pytest.importorskip("torch")
-    from optnav.perception.train import dice_bce, loss_fn
+    from optnav.perception.network.train import dice_bce, loss_fn
 
     g = torch.Generator().manual_seed(0)
     logits = torch.randn(2, 2, 16, 16, generator=g)
@@ -233,8 +233,8 @@ def test_segment_command_uses_the_row_lines(tmp_path):
     predicted lines, at the image's own size — not the path output."""
     torch = pytest.importorskip("torch")
     pytest.importorskip("onnx")
-    from optnav.perception.segment import ImageSegmenter
-    from optnav.perception.unet import UNet, save_checkpoint
+    from optnav.perception.runtime.segment import ImageSegmenter
+    from optnav.perception.network.unet import UNet, save_checkpoint
 
     torch.manual_seed(2)
     p = tmp_path / "two.pt"
@@ -255,7 +255,7 @@ def test_segment_command_uses_the_row_lines(tmp_path):
 def test_broken_predicted_line_is_joined_and_the_band_reaches_up():
     """A row line with a 20-row gap: its pieces are one line again (the band is filled up to
     where both lines were seen), while a piece off the line's course is not joined."""
-    from optnav.perception.datasets import join_collinear
+    from optnav.perception.network.datasets import join_collinear
 
     prob, fits = _rows_prob([30.0, 100.0])
     prob[60:80] = np.where(np.arange(W) < 64, 0.0, prob[60:80])  # the left line broken over rows 60-79

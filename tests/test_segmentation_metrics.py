@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis.extra.numpy import arrays
 
-from optnav.perception.metrics import confusion, scores, segmentation_metrics, timing
+from optnav.perception.network.metrics import confusion, scores, segmentation_metrics, timing
 
 
 def test_hand_counted():
@@ -70,9 +70,9 @@ def test_false_positives_and_false_negatives_are_not_interchangeable():
 def test_evaluation_passes_the_prediction_first(monkeypatch):
     """``optnav perception eval`` scores prediction against truth, not the reverse: a network that
     calls every pixel path has recall 1 and precision = the path's share of the image."""
-    import optnav.perception.datasets as datasets
-    import optnav.perception.unet as unet
-    from optnav.perception.evaluate import evaluate_synthetic
+    import optnav.perception.network.datasets as datasets
+    import optnav.perception.network.unet as unet
+    from optnav.perception.network.evaluate import evaluate_synthetic
 
     h, w = 8, 6
     masks = np.zeros((2, h, w), bool)

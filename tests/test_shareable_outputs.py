@@ -305,7 +305,7 @@ def test_segment_writes_masks_and_overlays(tmp_path, capsys):
     written = cv2.imread(str(out / "crdld" / "big_mask.png"), cv2.IMREAD_UNCHANGED)
     assert written.shape == (300, 400)
     # its centre lane is the written mask's, by `perception eval`'s measure, in the image's pixels
-    from optnav.perception.lane import lane_from_mask
+    from optnav.perception.runtime.lane import lane_from_mask
 
     row = json.loads((out / "crdld" / "segment.json").read_text())["images"][0]
     lane = lane_from_mask(written > 0)

@@ -106,7 +106,7 @@ def test_deferred_estimate_log_is_the_per_tick_log(gps_runs):
 
 
 def test_polyfit2_and_median_are_numpys():
-    from optnav.perception.boundaries import _median32, polyfit2
+    from optnav.perception.runtime.boundaries import _median32, polyfit2
 
     rng = np.random.default_rng(1)
     for n in (3, 20, 32, 301):

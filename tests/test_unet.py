@@ -10,9 +10,9 @@ torch = pytest.importorskip("torch")
 from optnav.models.camera import CameraConfig  # noqa: E402
 
 from optnav.perception.config import PerceptionConfig  # noqa: E402
-from optnav.perception.datasets import ImageSet  # noqa: E402
+from optnav.perception.network.datasets import ImageSet  # noqa: E402
 from optnav.sim2d.datasets import make_sample  # noqa: E402
-from optnav.perception.unet import Segmenter, UNet, load_checkpoint, save_checkpoint, to_tensor  # noqa: E402
+from optnav.perception.network.unet import Segmenter, UNet, load_checkpoint, save_checkpoint, to_tensor  # noqa: E402
 
 SHIPPED = Path(__file__).resolve().parents[1] / "optnav" / "perception" / "checkpoints" / "unet_small.pt"
 
@@ -57,7 +57,7 @@ def test_checkpoint_round_trip_and_bad_files(tmp_path):
 
 
 def _bev_samples(n, split, seed):
-    from optnav.perception.birdseye import BirdsEyeView
+    from optnav.perception.runtime.birdseye import BirdsEyeView
     from optnav.models.camera import CameraModel
 
     bev = BirdsEyeView.from_config(CameraModel.from_config(CameraConfig()), PerceptionConfig())
@@ -70,7 +70,7 @@ def _bev_samples(n, split, seed):
 
 
 def test_tiny_training_learns_and_checkpoints(tmp_path):
-    from optnav.perception.train import train
+    from optnav.perception.network.train import train
 
     data = _bev_samples(12, "train", 100)
     out = tmp_path / "tiny.pt"
@@ -87,7 +87,7 @@ def test_tiny_training_learns_and_checkpoints(tmp_path):
 @pytest.mark.skipif(not SHIPPED.is_file(), reason="shipped checkpoint not present")
 def test_shipped_checkpoint_segments_heldout_conditions():
     """Fresh renders with the held-out (strongest shadows, densest weeds) conditions."""
-    from optnav.perception.metrics import segmentation_metrics
+    from optnav.perception.network.metrics import segmentation_metrics
 
     seg = Segmenter(SHIPPED)
     data = _bev_samples(12, "heldout", 9000)
@@ -98,7 +98,7 @@ def test_shipped_checkpoint_segments_heldout_conditions():
 
 @pytest.mark.skipif(not SHIPPED.is_file(), reason="shipped checkpoint not present")
 def test_pipeline_with_unet_and_wrong_image():
-    from optnav.perception.pipeline import PathPerception
+    from optnav.perception.runtime.pipeline import PathPerception
 
     pipe = PathPerception()
     img, _, _ = make_sample(4242, "train", CameraConfig())
@@ -238,7 +238,7 @@ def test_onnx_backend_matches_torch_with_downsample(tmp_path, downsample):
 
 
 def test_train_downsample_records_it_and_checks_the_size(tmp_path):
-    from optnav.perception.train import train
+    from optnav.perception.network.train import train
 
     data = _bev_samples(4, "train", 200)
     out = tmp_path / "ds.pt"

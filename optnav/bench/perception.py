@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from optnav.models.camera import CameraConfig
     from optnav.perception.config import PerceptionConfig
     from optnav.sim2d.datasets import make_sample
-    from optnav.perception.pipeline import PathPerception
+    from optnav.perception.runtime.pipeline import PathPerception
 
     cam = CameraConfig()
     try:
@@ -87,7 +87,7 @@ def _compare_backends(pipe, frames: list, args: argparse.Namespace) -> dict[str,
 
     if not importlib.util.find_spec("onnxruntime"):
         return {"network_ms_torch": None, "network_ms_onnx": None, "network_ms_opencv": None, "onnx_speedup": None, "opencv_speedup": None}
-    from optnav.perception.pipeline import cached_segmenter
+    from optnav.perception.runtime.pipeline import cached_segmenter
 
     weights = str(pipe.segmenter_weights)
     segs = {b: cached_segmenter(weights, args.threads, b) for b in ("torch", "onnx", "opencv")}

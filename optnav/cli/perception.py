@@ -22,7 +22,7 @@ from optnav.config import ConfigError, bounded
 
 from optnav.perception.config import CHECKPOINTS, DEFAULT_WEIGHTS, crdld_root
 
-MAX_DOWNSAMPLE = 8  # optnav.perception.unet.MAX_DOWNSAMPLE, not imported: that module imports torch
+MAX_DOWNSAMPLE = 8  # optnav.perception.network.unet.MAX_DOWNSAMPLE, not imported: that module imports torch
 
 log = logging.getLogger(__name__)
 
@@ -54,7 +54,7 @@ def cmd_dataset(args) -> int:
 
 
 def _load_sets(args):
-    from optnav.perception.datasets import crdld_selection, load_crdld, load_synthetic
+    from optnav.perception.network.datasets import crdld_selection, load_crdld, load_synthetic
 
     if args.dataset == "crdld":  # val/ is reported once, never used to pick a model
         data = load_crdld((Path(args.data) if args.data else crdld_root(args.data_root)) / "train", size=args.size)
@@ -97,14 +97,14 @@ def cmd_train(args) -> int:
         raise ConfigError(f"--mix '{args.mix}': not a synthetic set (no dataset.json; make one with `optnav perception dataset`)")
     if args.dataset == "crdld" and (args.size[0] % m or args.size[1] % m):
         raise ConfigError(f"--size {args.size[0]}x{args.size[1]}: width and height must be multiples of --downsample x 2^--depth = {m}")
-    from optnav.perception.train import train
+    from optnav.perception.network.train import train
 
     check_checkpoint_out(Path(args.out), args.force)  # before any data is read
     try:
         tr, va = _load_sets(args)
         mix = None
         if args.mix:
-            from optnav.perception.datasets import synthetic_for_crdld
+            from optnav.perception.network.datasets import synthetic_for_crdld
 
             mix = synthetic_for_crdld(Path(args.mix), args.size)
         meta = {"dataset": args.dataset, "command": "optnav perception " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else ""}
@@ -132,7 +132,7 @@ def cmd_eval(args) -> int:
         if args.dataset != "crdld":
             raise ConfigError("perception eval: give the dataset folder DIR (made by `optnav perception dataset`)")
         args.dir = str(crdld_root(args.data_root) / "val")
-    from optnav.perception.evaluate import evaluate_crdld, evaluate_synthetic, write_residuals
+    from optnav.perception.network.evaluate import evaluate_crdld, evaluate_synthetic, write_residuals
 
     if args.residuals:
         from optnav.files import check_out_file
@@ -165,12 +165,12 @@ def cmd_eval(args) -> int:
 def cmd_error_model(args) -> int:
     """Fit (``--fit``) or show the perception error model, its statistics beside the real-image ones."""
     from optnav.perception.config import PerceptionConfig, error_model_path
-    from optnav.perception.error_model import DEFAULT_MODEL, load_model, model_statistics
+    from optnav.perception.modes.error_model import DEFAULT_MODEL, load_model, model_statistics
 
     path = error_model_path(args.model or "")
     try:
         if args.fit:
-            from optnav.perception.error_model_fit import crdld_residuals, fit, save
+            from optnav.perception.modes.error_model_fit import crdld_residuals, fit, save
 
             weights = Path(args.weights) if args.weights else DEFAULT_WEIGHTS["crdld"]
             out = Path(args.out) if args.out else path
@@ -190,7 +190,7 @@ def cmd_error_model(args) -> int:
     shipped = DEFAULT_WEIGHTS["crdld"]
     same = None  # was it fitted to the shipped CRDLD checkpoint? (None: the fit did not record its checkpoint)
     if src.get("weights_sha256") and shipped.is_file():
-        from optnav.perception.error_model_fit import file_sha256
+        from optnav.perception.modes.error_model_fit import file_sha256
 
         same = src["weights_sha256"] == file_sha256(shipped)
     res = {"model_file": str(path), "source": params.get("source"), "fitted_to_shipped_checkpoint": same, "tau_s": tau, "scale": args.scale,
@@ -226,7 +226,7 @@ def cmd_error_model(args) -> int:
 
 
 def cmd_segment(args) -> int:
-    """Masks and overlays of image files (:mod:`optnav.perception.segment`) into ``--out``."""
+    """Masks and overlays of image files (:mod:`optnav.perception.runtime.segment`) into ``--out``."""
     from optnav.files import METRIC_DIGITS, check_out_dir, write_json
 
     check_out_dir(args.out, "--out")
@@ -244,7 +244,7 @@ def cmd_segment(args) -> int:
         from optnav.scenario import load_scenario
 
         scenario = load_scenario(args.scenario or "default", list(args.set or []))
-    from optnav.perception.segment import ImageSegmenter, segment_files
+    from optnav.perception.runtime.segment import ImageSegmenter, segment_files
 
     try:
         seg = ImageSegmenter(weights, scenario.camera if scenario else None, scenario.perception if scenario else None)
@@ -317,7 +317,7 @@ def register(subparsers) -> None:
                    "width of the bottom centre (a camera over a crop row; 0 to 1, default 0)")
     t.add_argument("--row-lines", action="store_true",
                    help="with --aug-masks lines: a second output learns the labelled row lines, and the path is derived "
-                   "from them as the labels' masks are (optnav.perception.row_lines)")
+                   "from them as the labels' masks are (optnav.perception.runtime.row_lines)")
     t.add_argument("--mix", metavar="DIR",
                    help="with --dataset crdld: mix in the perspective renders of this synthetic set (`optnav perception dataset`), "
                    "resized to --size; only those whose path holds the bottom centre")

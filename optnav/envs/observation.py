@@ -164,7 +164,7 @@ class SensorHold:
 
 
 def perception_vector(result, scales: Scales) -> np.ndarray:
-    """A :class:`optnav.perception.pipeline.PerceptionResult` → the ``perception`` entry."""
+    """A :class:`optnav.perception.runtime.pipeline.PerceptionResult` → the ``perception`` entry."""
     if result is None or not result.ok:
         return np.zeros(6, dtype=np.float32)
     k = scales

@@ -155,7 +155,7 @@ class SeenPath:
 
     t: float
     pose: np.ndarray  # local odometry (x, y, yaw) at the frame
-    result: Any  # optnav.perception.pipeline.PerceptionResult
+    result: Any  # optnav.perception.runtime.pipeline.PerceptionResult
 
     @property
     def obstacles(self) -> np.ndarray:

@@ -125,7 +125,7 @@ def row_measurement_sigma(perception, rate_hz: float) -> tuple[float, float]:
     persist for τ = ``error_model_tau``, so successive frames are not independent; Bar-Shalom et al.,
     *Estimation with Applications to Tracking and Navigation*, 2001, §8.2 on coloured noise). Floored at
     1 cm / 0.5 deg (the ground mapping's own resolution, the oracle's residual)."""
-    from optnav.perception.error_model import load_model
+    from optnav.perception.modes.error_model import load_model
 
     params = load_model(perception.error_model)
     scale = perception.error_scale

@@ -29,18 +29,18 @@ class PerceptionMode:
 
 
 PERCEPTION_MODES: dict[str, PerceptionMode] = {
-    "unet": PerceptionMode("U-Net", "optnav.perception.pipeline:PathPerception", False, "image", 1.0,
+    "unet": PerceptionMode("U-Net", "optnav.perception.runtime.pipeline:PathPerception", False, "image", 1.0,
                            "the network on the camera image"),
-    "oracle": PerceptionMode("oracle perception", "optnav.perception.oracle:OraclePerception", True, "frame", 0.0,
+    "oracle": PerceptionMode("oracle perception", "optnav.perception.modes.oracle:OraclePerception", True, "frame", 0.0,
                              "the ground-truth mask"),
-    "error-model": PerceptionMode("error-model perception", "optnav.perception.error_model:ErrorModelPerception", True, "frame",
-                                  None, "the ground-truth mask + real-image errors, optnav.perception.error_model; no torch"),
+    "error-model": PerceptionMode("error-model perception", "optnav.perception.modes.error_model:ErrorModelPerception", True, "frame",
+                                  None, "the ground-truth mask + real-image errors, optnav.perception.modes.error_model; no torch"),
 }
 """The perception modes, listed once: the config's choices, the navigators' dispatch, the figures' names."""
 
 
 ERROR_MODEL_KEYS = ("levels", "offset_m_quantiles", "heading_rad_quantiles", "no_path_rate", "copula_correlation")
-"""What a fitted error model JSON must hold (:func:`optnav.perception.error_model.load_model`)."""
+"""What a fitted error model JSON must hold (:func:`optnav.perception.modes.error_model.load_model`)."""
 
 
 def error_model_path(value: str) -> Path:

@@ -1,7 +1,7 @@
 """Labelled synthetic datasets: camera frames of random small fields with their ground-truth path masks.
 
 Layout written by :func:`write_synthetic` (``optnav perception dataset``; read back by
-:func:`optnav.perception.datasets.load_synthetic`)::
+:func:`optnav.perception.network.datasets.load_synthetic`)::
 
     DIR/images/000000.png   RGB camera frame (camera.width × camera.height)
     DIR/masks/000000.png    path mask, 0 / 255

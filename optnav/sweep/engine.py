@@ -12,7 +12,7 @@ A tuning study (:mod:`optnav.sweep.tune`) runs its candidates through the same p
 Workers stay alive across runs and execute :func:`execute_run`, whose experiment lookup and
 scenario build are cached per worker process (``functools.lru_cache``); the planners cache
 their compiled JAX functions and loaded networks per process the same way
-(``optnav.planners.dwa.planner.cached_dwa``, ``optnav.perception.pipeline.cached_segmenter``), so a
+(``optnav.planners.dwa.planner.cached_dwa``, ``optnav.perception.runtime.pipeline.cached_segmenter``), so a
 worker compiles and loads once and every later run reuses it. The engine itself imports
 neither torch nor JAX; oracle-perception runs never import torch.
 

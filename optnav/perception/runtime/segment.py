@@ -6,12 +6,12 @@ What ``optnav perception segment`` runs, through the same parts as the robot:
   the image resized to the network input (OpenCV, area), :meth:`Segmenter.predict`, the
   probability resized back (bilinear) and thresholded — any image size; a checkpoint whose
   path comes from its row-line output (``path_from``) gives the band derived from its predicted
-  lines where they give one (:mod:`optnav.perception.row_lines`, as ``perception eval`` scores it);
-  the centre lane of that mask (:func:`optnav.perception.lane.lane_from_mask`, the measure
+  lines where they give one (:mod:`optnav.perception.runtime.row_lines`, as ``perception eval`` scores it);
+  the centre lane of that mask (:func:`optnav.perception.runtime.lane.lane_from_mask`, the measure
   ``perception eval`` reports: heading of the lower-half mid-line, offset at the bottom row),
   measured in the image's own pixels;
 - a bird's-eye checkpoint (``view = "birdseye"``, the shipped synthetic ``unet_small.pt``):
-  the paper's pipeline :class:`~optnav.perception.pipeline.PathPerception` (bird's-eye warp →
+  the paper's pipeline :class:`~optnav.perception.runtime.pipeline.PathPerception` (bird's-eye warp →
   U-Net → boundaries → centreline and goal, robot frame), and the bird's-eye mask warped back
   into the camera image with the same homography — camera images of ``camera.width × height``.
 
@@ -32,10 +32,10 @@ import numpy as np
 from optnav.files import atomic_path
 from optnav.models.camera import CameraConfig
 from optnav.perception.config import PerceptionConfig
-from optnav.perception.datasets import read_image
-from optnav.perception.lane import Lane, lane_from_mask, lane_line
-from optnav.perception.pipeline import PathPerception, PerceptionResult, cached_segmenter
-from optnav.perception.row_lines import ROWS, path_from_row_prob
+from optnav.perception.network.datasets import read_image
+from optnav.perception.runtime.lane import Lane, lane_from_mask, lane_line
+from optnav.perception.runtime.pipeline import PathPerception, PerceptionResult, cached_segmenter
+from optnav.perception.runtime.row_lines import ROWS, path_from_row_prob
 
 OVERLAY_RGB = (0, 114, 178)  # the figures' first colour (Okabe–Ito blue, optnav.figures.style.PALETTE)
 log = logging.getLogger(__name__)

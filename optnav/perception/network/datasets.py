@@ -117,7 +117,7 @@ def load_synthetic(root: Path, view: str = "birdseye", perception: PerceptionCon
     number of images than its ``n``, a missing, truncated or unreadable sample, a mask that is
     not 0/255 or 0/1."""
     from optnav.config import validate
-    from optnav.perception.birdseye import BirdsEyeView
+    from optnav.perception.runtime.birdseye import BirdsEyeView
     from optnav.models.camera import CameraModel
 
     root = Path(root)
@@ -278,7 +278,7 @@ def path_mask_from_row_lines(label: np.ndarray, min_points: int = 12, join: tupl
     """Derive the path mask between the two row lines either side of the image's bottom centre.
 
     ``label``: (H, W) bool centre-line label (or a thresholded row-line prediction,
-    :mod:`optnav.perception.row_lines`). ``min_points``: the fewest rows a traced line spans.
+    :mod:`optnav.perception.runtime.row_lines`). ``min_points``: the fewest rows a traced line spans.
     ``join`` = (max gap [px], tolerance [fraction of the width]): pieces of one line broken by a
     gap are joined first (:func:`join_collinear`; for predictions — the labels are drawn whole).
     Returns (mask or None, info) where info has the two fitted lines as polynomial coefficients
@@ -377,9 +377,9 @@ def mask_from_keypoints(pts: np.ndarray, ids: np.ndarray, degs: np.ndarray, H: i
 
 
 def crdld_lane(info: dict, H: int, W: int):
-    """The labelled centre lane (:func:`optnav.perception.lane.lane_from_boundaries`) between the two
+    """The labelled centre lane (:func:`optnav.perception.runtime.lane.lane_from_boundaries`) between the two
     fitted row lines of :func:`path_mask_from_row_lines` (``info``), over the rows they were traced."""
-    from optnav.perception.lane import lane_from_boundaries
+    from optnav.perception.runtime.lane import lane_from_boundaries
 
     return lane_from_boundaries(info["left"], info["right"], H, W, info["y_top"])
 

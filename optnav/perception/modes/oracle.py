@@ -12,7 +12,7 @@ import numpy as np
 from optnav.models.camera import CameraConfig
 
 from optnav.perception.config import PerceptionConfig
-from optnav.perception.pipeline import N_CENTRE, MaskToPath, PerceptionResult, no_path
+from optnav.perception.runtime.pipeline import N_CENTRE, MaskToPath, PerceptionResult, no_path
 
 
 class OraclePerception:

@@ -1,8 +1,8 @@
-"""Fit the perception error model (:mod:`optnav.perception.error_model`) to a real-image evaluation.
+"""Fit the perception error model (:mod:`optnav.perception.modes.error_model`) to a real-image evaluation.
 
 From a checkpoint's CRDLD evaluation: the *signed* centre-lane residuals of every image
 (prediction − label, with the same centre-lane definition and the same side-tolerant scoring of
-tie frames as ``perception eval``'s headline, :func:`optnav.perception.evaluate.tolerant_truth`;
+tie frames as ``perception eval``'s headline, :func:`optnav.perception.network.evaluate.tolerant_truth`;
 the strict residuals' statistics are stored beside) and the share of images with no path. The
 image residuals (heading [deg] from the image vertical, bottom offset [fraction of width])
 are carried to the ground through the paper's camera (:class:`~optnav.models.camera.CameraConfig`
@@ -11,7 +11,7 @@ point is unprojected, and its lateral offset at the robot origin [m] and heading
 ground residuals. *Assumption*, stated: CRDLD's camera is not the paper's; its pixels are read
 as if they were (same field of view fractions), which keeps the error's share of the view.
 
-Stored (JSON, :data:`optnav.perception.error_model.DEFAULT_MODEL`): the empirical quantiles of
+Stored (JSON, :data:`optnav.perception.modes.error_model.DEFAULT_MODEL`): the empirical quantiles of
 both ground residuals (their marginals, tails included), their rank correlation, the no-path
 rate, the image-space statistics the fit came from, and where it came from (weights, images).
 How long an error persists cannot be measured from single images: the persistence time is a
@@ -40,10 +40,10 @@ def crdld_residuals(split_dir: Path, weights: Path, limit: int | None = None) ->
     Returns {'heading_deg': (N,), 'offset_frac': (N,), 'heading_deg_strict': (N,), 'offset_frac_strict': (N,),
     'tie_frames': int, 'tie_scored_on_other_band': int, 'images': int, 'no_path': int, 'weights': str, 'dataset': str,
     'weights_sha256': str}; images whose prediction has no path are counted, not in the arrays. The residuals the model
-    is fitted to are the side-tolerant ones (a tie frame scored on either band, :func:`~optnav.perception.evaluate.tolerant_truth`);
+    is fitted to are the side-tolerant ones (a tie frame scored on either band, :func:`~optnav.perception.network.evaluate.tolerant_truth`);
     the ``*_strict`` ones (the labels' band everywhere) are kept beside.
     """
-    from optnav.perception.evaluate import evaluate_crdld
+    from optnav.perception.network.evaluate import evaluate_crdld
 
     res = evaluate_crdld(Path(split_dir), Path(weights), limit=limit)  # the centre-lane measure `perception eval` reports
     ok = [f for f in res["frames"] if f["ok"]]

@@ -1,8 +1,8 @@
 """The U-Net run by OpenCV's DNN module (``perception.backend = "opencv"``).
 
-The checkpoint is loaded as for PyTorch (:func:`optnav.perception.unet.load_checkpoint`), exported
+The checkpoint is loaded as for PyTorch (:func:`optnav.perception.network.unet.load_checkpoint`), exported
 once to ONNX in memory (``torch.onnx.export``, which needs the ``onnx`` package) and read with
-``cv2.dnn.readNetFromONNX``. Same contract as :class:`optnav.perception.unet.Segmenter`
+``cv2.dnn.readNetFromONNX``. Same contract as :class:`optnav.perception.network.unet.Segmenter`
 (probabilities within 1e-4 of PyTorch's); on this CPU, one thread, a 96 × 128 bird's-eye view
 takes ≈ 6 ms of CPU instead of ≈ 15 ms (``optnav bench perception --backend …``): a tiny network's
 time on a CPU is mostly per-layer overhead, which OpenCV's fused layers avoid.
@@ -15,7 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from optnav.perception.unet import Segmenter, check_channel, load_checkpoint, onnx_bytes
+from optnav.perception.network.unet import Segmenter, check_channel, load_checkpoint, onnx_bytes
 
 
 class OpenCVSegmenter(Segmenter):

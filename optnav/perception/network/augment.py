@@ -79,7 +79,7 @@ def augment_batch(aug: A.Compose, images: np.ndarray, masks: np.ndarray, lines: 
                   rows_width: float | None = None) -> tuple[np.ndarray, ...]:
     """(N, H, W, 3) uint8 and (N, H, W) bool → augmented copies (library call per sample).
 
-    ``lines`` (CRDLD, :func:`optnav.perception.datasets.line_keypoints` per sample): the row
+    ``lines`` (CRDLD, :func:`optnav.perception.network.datasets.line_keypoints` per sample): the row
     lines move with the image and the path mask is derived again from them — the band either
     side of the *augmented* image's bottom centre, as the labels define it — instead of warping
     the mask (a shifted or zoomed view can put another band at the bottom centre). Where the
@@ -92,9 +92,9 @@ def augment_batch(aug: A.Compose, images: np.ndarray, masks: np.ndarray, lines: 
     ``CENTRE_MAX_SHIFT`` of the centre are shifted.
 
     ``rows_width`` [px] (with ``lines``): also return the moved row lines drawn that wide
-    (:func:`optnav.perception.datasets.row_line_mask`), the row-line output's target: then
+    (:func:`optnav.perception.network.datasets.row_line_mask`), the row-line output's target: then
     (images, masks, rows)."""
-    from optnav.perception.datasets import band_between_lines, fit_keypoint_lines, row_line_mask
+    from optnav.perception.network.datasets import band_between_lines, fit_keypoint_lines, row_line_mask
 
     if centre and (lines is None or rng is None):
         raise ValueError("augment_batch: centre > 0 needs lines and rng")

@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from optnav.perception.birdseye import BirdsEyeView
-from optnav.perception.boundaries import Boundaries, fit_boundaries, polyfit2
+from optnav.perception.runtime.birdseye import BirdsEyeView
+from optnav.perception.runtime.boundaries import Boundaries, fit_boundaries, polyfit2
 from optnav.models.camera import CameraModel
 from optnav.models.camera import CameraConfig
 from optnav.perception.config import PerceptionConfig
@@ -106,14 +106,14 @@ class MaskToPath:
 @functools.lru_cache(maxsize=8)
 def cached_segmenter(weights: str, threads: int | None = None, backend: str = "opencv"):
     """The process's one U-Net segmenter per checkpoint and backend (``perception.backend``:
-    ``opencv``, :class:`~optnav.perception.opencv_segmenter.OpenCVSegmenter` on cv2.dnn; ``onnx``
-    (ONNX Runtime), ``torch`` or ``auto``, :class:`~optnav.perception.unet.Segmenter`): sweep
+    ``opencv``, :class:`~optnav.perception.runtime.opencv_segmenter.OpenCVSegmenter` on cv2.dnn; ``onnx``
+    (ONNX Runtime), ``torch`` or ``auto``, :class:`~optnav.perception.network.unet.Segmenter`): sweep
     workers and repeated episodes reuse the loaded model (torch is imported only here)."""
     if backend == "opencv":
-        from optnav.perception.opencv_segmenter import OpenCVSegmenter
+        from optnav.perception.runtime.opencv_segmenter import OpenCVSegmenter
 
         return OpenCVSegmenter(weights, threads)
-    from optnav.perception.unet import Segmenter
+    from optnav.perception.network.unet import Segmenter
 
     return Segmenter(weights, threads, backend)
 

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from optnav.files import atomic_path
-from optnav.perception.boundaries import fit_boundaries
-from optnav.perception.metrics import confusion, scores, timing
+from optnav.perception.runtime.boundaries import fit_boundaries
+from optnav.perception.network.metrics import confusion, scores, timing
 
 
 def _network_ms(seg, images: np.ndarray, time_images: int = 50) -> float:
@@ -27,8 +27,8 @@ def _network_ms(seg, images: np.ndarray, time_images: int = 50) -> float:
 
 def evaluate_synthetic(root: Path, weights: Path, limit: int | None = None, backend: str = "auto") -> dict:
     """Metrics on the bird's-eye (or image) view the checkpoint was trained on."""
-    from optnav.perception.datasets import load_synthetic
-    from optnav.perception.unet import Segmenter
+    from optnav.perception.network.datasets import load_synthetic
+    from optnav.perception.network.unet import Segmenter
 
     seg = Segmenter(weights, backend=backend)
     data = load_synthetic(root, view=seg.view)
@@ -64,10 +64,10 @@ SIDE_MARGIN = 0.03  # [fraction of the width] a labelled line this near the bott
 def other_side_band(info: dict, size: tuple[int, int]) -> tuple[np.ndarray, dict] | None:
     """Where the labelled row line nearest the bottom centre lies within :data:`SIDE_MARGIN` of it:
     the band on that line's other side (mask at ``size`` = (width, height), and its band info at
-    the label's resolution); else None. ``info``: :func:`~optnav.perception.datasets.load_crdld`'s."""
+    the label's resolution); else None. ``info``: :func:`~optnav.perception.network.datasets.load_crdld`'s."""
     import cv2
 
-    from optnav.perception.datasets import band_between_lines
+    from optnav.perception.network.datasets import band_between_lines
 
     H, W = info["height"], info["width"]
     fits = [np.poly1d(c) for c, _, _ in info["lines"]]
@@ -88,8 +88,8 @@ def tolerant_truth(est: list, masks: np.ndarray, infos: list[dict], size: tuple[
     pixels) whichever of the two bands beside that line the prediction overlaps more (frame IoU);
     elsewhere the label's band. Returns (truth masks at ``size``, truth lanes in the image's own
     pixels, tie flags, scored-on-the-other-band flags)."""
-    from optnav.perception.datasets import crdld_lane
-    from optnav.perception.lane import lane_from_boundaries
+    from optnav.perception.network.datasets import crdld_lane
+    from optnav.perception.runtime.lane import lane_from_boundaries
 
     truth, lanes, tie, other = [], [], np.zeros(len(est), bool), np.zeros(len(est), bool)
     for i, (e, m, info) in enumerate(zip(est, masks, infos)):
@@ -122,20 +122,20 @@ def side_tolerant(est: list, masks: np.ndarray, infos: list[dict], size: tuple[i
 
 def evaluate_crdld(split_dir: Path, weights: Path, limit: int | None = None, backend: str = "auto") -> dict:
     """Metrics on masks derived from the labelled row lines (see datasets.path_mask_from_row_lines),
-    and the centre lane (:mod:`optnav.perception.lane`) of the prediction against the labelled one.
+    and the centre lane (:mod:`optnav.perception.runtime.lane`) of the prediction against the labelled one.
     The headline keys are side-tolerant (:func:`tolerant_truth`: a tie frame, whose labelled line lies
     within :data:`SIDE_MARGIN` of the bottom centre, has no defined side and is scored on either
     band); ``strict`` beside them holds the same keys under the labels' rule in every frame.
     A checkpoint whose path comes from its row-line output (``path_from``, chosen by its model
     selection) is scored on the path derived from its predicted lines the same way
-    (:mod:`optnav.perception.row_lines`; its path output where they give none).
+    (:mod:`optnav.perception.runtime.row_lines`; its path output where they give none).
 
     ``frames`` in the result: one row per image (name, lanes, signed residuals prediction − label,
     ``source`` of the predicted path)."""
-    from optnav.perception.datasets import crdld_lane, load_crdld
-    from optnav.perception.lane import lane_resized
-    from optnav.perception.row_lines import predict_paths
-    from optnav.perception.unet import Segmenter
+    from optnav.perception.network.datasets import crdld_lane, load_crdld
+    from optnav.perception.runtime.lane import lane_resized
+    from optnav.perception.runtime.row_lines import predict_paths
+    from optnav.perception.network.unet import Segmenter
 
     seg = Segmenter(weights, backend=backend)
     if seg.view != "image":

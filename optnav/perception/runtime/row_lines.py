@@ -1,9 +1,9 @@
 """The path from predicted crop-row lines: the labels' own derivation applied to the network's row-line output.
 
-A CRDLD checkpoint trained with ``--row-lines`` (:class:`optnav.perception.unet.UNet` with two
+A CRDLD checkpoint trained with ``--row-lines`` (:class:`optnav.perception.network.unet.UNet` with two
 outputs) predicts, beside the path, what the CRDLD labels draw: the crop-row centre lines. The
 path is then derived from the predicted lines exactly as the label masks are derived from the
-labelled ones (:func:`optnav.perception.datasets.path_mask_from_row_lines`: trace each line,
+labelled ones (:func:`optnav.perception.network.datasets.path_mask_from_row_lines`: trace each line,
 fit it, extend it to the bottom, fill the band between the two lines either side of the bottom
 centre). Which band holds the bottom centre is thereby decided by where the fitted lines cross
 the bottom row, as for the labels — not left to the path output, which must guess the side
@@ -13,12 +13,12 @@ The row-line probability is up-sampled (bilinear, an integer factor) to about ``
 px before it is thresholded and traced, so the tracer's tolerances [px] mean what they mean on
 the labels (512-px images; at the 128-px network input a label line is 2 px wide) and the
 lines are placed to sub-pixel precision of the input. Pieces of one line broken by a gap are
-joined first (:func:`optnav.perception.datasets.join_collinear`), and pieces shorter than
+joined first (:func:`optnav.perception.network.datasets.join_collinear`), and pieces shorter than
 ``MIN_LINE_EXTENT`` of the height are dropped (weed blobs). Where no band can be derived (fewer
 than two lines, none on one side of the bottom centre), the path output is used instead.
 
 Whether a checkpoint's path comes from its lines at all or from its path output is decided by
-its model selection on the held-out ``train/`` blocks (:func:`optnav.perception.train.selection_scores`;
+its model selection on the held-out ``train/`` blocks (:func:`optnav.perception.network.train.selection_scores`;
 ``path_from`` in the checkpoint's metadata), never by ``val/``.
 """
 
@@ -29,8 +29,8 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from optnav.perception.datasets import crdld_lane, path_mask_from_row_lines
-from optnav.perception.lane import Lane, lane_from_mask
+from optnav.perception.network.datasets import crdld_lane, path_mask_from_row_lines
+from optnav.perception.runtime.lane import Lane, lane_from_mask
 
 ROWS = 1  # the row-line output channel of a two-output checkpoint (channel 0: the path)
 TRACE_SIZE = 512  # px: the labels' size, which the tracer's tolerances were set on (a 128-px input is traced 4x up-sampled)
@@ -41,7 +41,7 @@ ROW_LINE_WIDTH = 0.025  # the row-line target's width [fraction of the input wid
 
 class PathEstimate(NamedTuple):
     """One image's path: ``mask`` (H, W) bool at the network input, its centre ``lane``
-    (:mod:`optnav.perception.lane`; None: no path found), and ``source``: ``"row lines"``
+    (:mod:`optnav.perception.runtime.lane`; None: no path found), and ``source``: ``"row lines"``
     (derived from the predicted lines), ``"path output"`` (the path channel's mask) or ``"none"``
     (the path channel's mask, in which no lane was found)."""
 
@@ -59,7 +59,7 @@ def path_from_row_prob(prob: np.ndarray, threshold: float = 0.5, scale: int | No
     """The path mask (H, W) bool derived from a row-line probability map (H, W), or (None, info
     with ``reason``). ``info`` is :func:`path_mask_from_row_lines`'s at ``scale`` × the input
     (default :func:`trace_scale`; ``height`` and ``width`` added), so
-    :func:`optnav.perception.datasets.crdld_lane` reads it."""
+    :func:`optnav.perception.network.datasets.crdld_lane` reads it."""
     H, W = prob.shape
     scale = trace_scale(H, W) if scale is None else int(scale)
     if scale < 1:
@@ -76,7 +76,7 @@ def path_from_row_prob(prob: np.ndarray, threshold: float = 0.5, scale: int | No
 def path_estimates(path_prob: np.ndarray, rows_prob: np.ndarray | None, threshold: float = 0.5) -> list[PathEstimate]:
     """Per image (``path_prob``, ``rows_prob``: (N, H, W) probabilities; ``rows_prob`` None for a
     path-only checkpoint): the path from the predicted row lines where they give one, else from
-    the path output (its boundaries by :func:`optnav.perception.lane.lane_from_mask`)."""
+    the path output (its boundaries by :func:`optnav.perception.runtime.lane.lane_from_mask`)."""
     out = []
     for k, p in enumerate(path_prob):
         if rows_prob is not None:
@@ -91,7 +91,7 @@ def path_estimates(path_prob: np.ndarray, rows_prob: np.ndarray | None, threshol
 
 
 def predict_paths(seg, images: np.ndarray, batch: int = 32) -> list[PathEstimate]:
-    """:func:`path_estimates` of a segmenter (:class:`optnav.perception.unet.Segmenter` or its
+    """:func:`path_estimates` of a segmenter (:class:`optnav.perception.network.unet.Segmenter` or its
     OpenCV twin) on (N, H, W, 3) uint8 images, one network pass per batch, from its row lines
     where its model selection chose them (``seg.path_from``)."""
     use = seg.path_from == "row lines"

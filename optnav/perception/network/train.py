@@ -1,6 +1,6 @@
 """Training and evaluation of the path U-Net (CPU-friendly: small inputs, few threads).
 
-Augmentation per sample with albumentations (:mod:`optnav.perception.augment`: geometry,
+Augmentation per sample with albumentations (:mod:`optnav.perception.network.augment`: geometry,
 colour and light, shadows, blur, noise, JPEG). Loss: binary cross-entropy + soft Dice
 (Milletari et al. 2016). AdamW with a one-cycle learning rate. Early stopping on the
 validation (model-selection) IoU; the best epoch's weights are kept (float16 checkpoint).
@@ -17,11 +17,11 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from optnav.perception.augment import augment_batch, make_augment
-from optnav.perception.datasets import ImageSet
-from optnav.perception.metrics import confusion, scores
-from optnav.perception.row_lines import ROW_LINE_WIDTH, ROWS, path_estimates
-from optnav.perception.unet import UNet, save_checkpoint, to_tensor
+from optnav.perception.network.augment import augment_batch, make_augment
+from optnav.perception.network.datasets import ImageSet
+from optnav.perception.network.metrics import confusion, scores
+from optnav.perception.runtime.row_lines import ROW_LINE_WIDTH, ROWS, path_estimates
+from optnav.perception.network.unet import UNet, save_checkpoint, to_tensor
 
 
 def dice_bce(logits: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
@@ -55,7 +55,7 @@ PATH_SOURCES = ("path output", "row lines")
 def selection_scores(prob: np.ndarray, masks: np.ndarray) -> dict[str, dict]:
     """Table-1 scores of each way a checkpoint can give the path (:data:`PATH_SOURCES`): the path
     output thresholded at 0.5, and, with a row-line output, the path derived from the predicted
-    lines (:mod:`optnav.perception.row_lines`; the path output where they give none)."""
+    lines (:mod:`optnav.perception.runtime.row_lines`; the path output where they give none)."""
     out = {"path output": scores(confusion(prob[:, 0] > 0.5, masks))}
     if prob.shape[1] > ROWS:
         out["row lines"] = scores(confusion(np.stack([e.mask for e in path_estimates(prob[:, 0], prob[:, ROWS])]), masks))
@@ -90,23 +90,23 @@ def train(
     """Train a U-Net, keep the best validation-IoU epoch in ``out`` (checkpoint file). Returns history.
 
     ``downsample`` = d: the network pools its input by d inside and up-samples its logits back
-    (:class:`optnav.perception.unet.UNet`), so images, masks and the loss stay at full resolution.
+    (:class:`optnav.perception.network.unet.UNet`), so images, masks and the loss stay at full resolution.
 
     ``aug_masks``: ``"warp"`` moves the path mask with the image; ``"lines"`` (CRDLD, a set with
     ``lines``) moves the labelled row lines and derives the path mask again after the geometry
-    (:func:`optnav.perception.augment.augment_batch`; the geometry's border is then black, not
+    (:func:`optnav.perception.network.augment.augment_batch`; the geometry's border is then black, not
     mirrored). ``min_scale``: the smallest zoom of the
     perspective view's augmentation (< 1 zooms out). ``centre`` (with ``"lines"``): the share of
     samples shifted so that a row line lies within ±3 % of the width of the bottom centre.
 
     ``row_lines`` (with ``"lines"``): a second output learns the labelled row lines (drawn
-    :data:`optnav.perception.row_lines.ROW_LINE_WIDTH` of the width wide; loss: the same BCE +
+    :data:`optnav.perception.runtime.row_lines.ROW_LINE_WIDTH` of the width wide; loss: the same BCE +
     Dice, added). Each epoch is then scored both on its path output and on the path derived from
     its predicted lines (:func:`selection_scores`); the better of the two is the epoch's
     selection IoU, and the checkpoint records which (``path_from``), so `eval` scores that one.
 
     ``mix`` (an :class:`ImageSet` of the same size and view, e.g.
-    :func:`optnav.perception.datasets.synthetic_for_crdld`): mixed training — each epoch adds
+    :func:`optnav.perception.network.datasets.synthetic_for_crdld`): mixed training — each epoch adds
     renders drawn afresh from ``mix`` (seeded, without replacement) so that they make up
     ``mix_share`` of its samples; they are augmented alike with their masks warped (they have
     no row lines: the row-line loss counts only the real samples).

@@ -1,14 +1,14 @@
 """Error-model perception (``perception.mode = "error-model"``): the pipeline on the
 ground-truth mask, then the errors a real camera + network makes, drawn over time. No torch.
 
-The true lane of each frame (the oracle's :class:`~optnav.perception.pipeline.MaskToPath` on
+The true lane of each frame (the oracle's :class:`~optnav.perception.runtime.pipeline.MaskToPath` on
 the rendered ground-truth mask) is moved by a lateral offset o [m] and turned by a heading
 error h [rad] about the pivot c = (``pivot_x_m``, 0), the ground point of the image's bottom
 row where the real-image offsets were measured (every point p → c + R(h)(p − c) + (0, o):
 goal, centreline, boundary obstacles), and a frame reports no path while a no-path episode lasts.
 
 Where the numbers come from (the fitted JSON, :data:`DEFAULT_MODEL`; refit it with
-``optnav perception error-model --fit DIR``, see :mod:`optnav.perception.error_model_fit`):
+``optnav perception error-model --fit DIR``, see :mod:`optnav.perception.modes.error_model_fit`):
 
 * **size and tails**: o and h have exactly the empirical distributions (stored quantiles) of
   the real-image residuals of a checkpoint's CRDLD evaluation, mapped to the ground;
@@ -43,14 +43,14 @@ from scipy.special import ndtr
 
 from optnav.models.camera import CameraConfig
 from optnav.perception.config import DEFAULT_ERROR_MODEL, ERROR_MODEL_KEYS, PerceptionConfig, error_model_path
-from optnav.perception.pipeline import MaskToPath, PerceptionResult, no_path
+from optnav.perception.runtime.pipeline import MaskToPath, PerceptionResult, no_path
 
 DEFAULT_MODEL = DEFAULT_ERROR_MODEL  # the fit of the shipped CRDLD checkpoint
 
 
 @lru_cache(maxsize=8)
 def load_model(path: str = "") -> dict:
-    """The fitted parameters (see :mod:`optnav.perception.error_model_fit`) of the file ``path``
+    """The fitted parameters (see :mod:`optnav.perception.modes.error_model_fit`) of the file ``path``
     names (:func:`optnav.perception.config.error_model_path`; '' = the shipped fit)."""
     p = error_model_path(path)
     try:

@@ -4,7 +4,7 @@ Encoder: ``depth`` stages of a block + 2×2 max-pool, channels ``width · 2^k``;
 bilinear up-sampling (as in the paper's FCN), concatenation with the skip, the same block; a
 1×1 conv gives ``outputs`` logits per pixel: channel 0 the path (vs not); a CRDLD checkpoint
 trained with ``--row-lines`` has a channel 1, the crop-row centre lines as the labels draw them
-(:mod:`optnav.perception.row_lines` derives the path from them). Input (N, 3, H, W) float in
+(:mod:`optnav.perception.runtime.row_lines` derives the path from them). Input (N, 3, H, W) float in
 [0, 1]; H and W must be divisible by downsample · 2^depth.
 
 ``downsample`` = d > 1 runs the U-Net at 1/d of the input resolution: the input is reduced by
@@ -31,7 +31,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from optnav.files import atomic_path
-from optnav.perception.row_lines import ROWS
+from optnav.perception.runtime.row_lines import ROWS
 
 
 def _block(cin: int, cout: int) -> nn.Sequential:
@@ -260,7 +260,7 @@ class Segmenter:
     @property
     def path_from(self) -> str:
         """Where the checkpoint's path comes from: ``"row lines"`` (derived from its row-line
-        output, :mod:`optnav.perception.row_lines`) or ``"path output"`` — what its model
+        output, :mod:`optnav.perception.runtime.row_lines`) or ``"path output"`` — what its model
         selection chose (``meta["path_from"]``; a two-output checkpoint without it: its lines;
         a path-only one: always its path output)."""
         return self.meta.get("path_from", "row lines") if self.has_rows else "path output"

@@ -61,8 +61,8 @@ def lane_line(lane: Lane, height: int, width: int) -> np.ndarray:
 
 def lane_from_mask(mask: np.ndarray) -> Lane | None:
     """:class:`Lane` of a boolean perspective path mask (boundaries by Canny + 2nd-order fits,
-    :func:`optnav.perception.boundaries.fit_boundaries`), or None when it holds no path."""
-    from optnav.perception.boundaries import fit_boundaries
+    :func:`optnav.perception.runtime.boundaries.fit_boundaries`), or None when it holds no path."""
+    from optnav.perception.runtime.boundaries import fit_boundaries
 
     b = fit_boundaries(mask)
     if not b.ok:

@@ -1,0 +1,1 @@
+"""The simulated camera modes: oracle perception and the real-image error model (no torch)."""

@@ -289,24 +289,8 @@ class GPSPathTracking:
             self.columns  # noqa: B018 - builds the path's arrays once
         track, cols, behind, ahead = self._track
         i, sf, fx, fy, lateral, heading = track(cols, x, y, self.hint, behind, ahead)
-        self.hint = i = int(i)
-        tr = obs.truth
-        self._deferred.append((obs.t, x, y, yaw, tr.x, tr.y, tr.yaw))
-        nan = math.nan
-        c = loc.counters
-        info = {
-            "est_x": nan, "est_y": nan, "est_yaw": nan, "est_err_m": nan, "est_yaw_err": nan,  # finish_log's
-            "est_sigma_m": math.sqrt(max(P[0, 0] + P[1, 1], 0.0)),  # EKF.position_sigma
-            "v_est": float(speed),
-            "path_s": sf,
-            "path_lateral": lateral,
-            "path_heading_err": wrap_angle(yaw - heading),
-            "gps_fused": float(c.gps_fused),
-            "gps_rejected": float(c.gps_rejected),
-            "gps_dropped": float(c.gps_dropped_nan + c.gps_dropped_quality),
-        }
-        proj = Projection(i, sf, np.array([fx, fy]), lateral, heading)
-        return PathEstimate(pose=np.array([x, y, yaw]), speed=float(speed), path=self.path, projection=proj, info=info, events=events)
+        sigma = math.sqrt(max(P[0, 0] + P[1, 1], 0.0))  # EKF.position_sigma
+        return self._deferred_estimate(obs, loc, x, y, yaw, speed, sigma, (i, sf, fx, fy, lateral, heading), events)
 
     def _update_fused(self, obs: Observation) -> PathEstimate:
         """:meth:`update` once the path is placed, on the compiled path with the log deferred and an EKF
@@ -337,24 +321,32 @@ class GPSPathTracking:
                 events = (f"GPS fix quality {fix_name(self._quality)} -> {fix_name(q)}",)
             self._quality = q
         speed = v if self._speed_ekf else self._enc_speed
+        return self._deferred_estimate(obs, loc, x, y, yaw, speed, sigma, (i, sf, fx, fy, lateral, heading), events)
+
+    def _deferred_estimate(self, obs: Observation, loc: Any, x: float, y: float, yaw: float, speed: float, sigma: float,
+                           foot: tuple, events: tuple[str, ...]) -> PathEstimate:
+        """The compiled paths' estimate (EKF frame) with the logged field-frame estimate deferred to
+        :meth:`finish_log`; ``foot``: the projection (index, s [m], foot x, y [m], lateral [m], heading [rad])."""
+        i, sf, fx, fy, lateral, heading = foot
         self.hint = i = int(i)
         tr = obs.truth
-        self._deferred.append((t, x, y, yaw, tr.x, tr.y, tr.yaw))
+        self._deferred.append((obs.t, x, y, yaw, tr.x, tr.y, tr.yaw))
         nan = math.nan
         c = loc.counters
         info = {
             "est_x": nan, "est_y": nan, "est_yaw": nan, "est_err_m": nan, "est_yaw_err": nan,  # finish_log's
-            "est_sigma_m": sigma,  # EKF.position_sigma
-            "v_est": speed,
+            "est_sigma_m": sigma,
+            "v_est": float(speed),
             "path_s": sf,
             "path_lateral": lateral,
             "path_heading_err": wrap_angle(yaw - heading),
+            # common.gps_counts, written into the one dict: this runs every tick
             "gps_fused": float(c.gps_fused),
             "gps_rejected": float(c.gps_rejected),
             "gps_dropped": float(c.gps_dropped_nan + c.gps_dropped_quality),
         }
         proj = _PROJECTION(i, sf, np.array((fx, fy)), lateral, heading)
-        return _PATH_ESTIMATE(np.array((x, y, yaw)), speed, self.path, proj, info, events)
+        return _PATH_ESTIMATE(np.array((x, y, yaw)), float(speed), self.path, proj, info, events)
 
     def finish_log(self, log: Any) -> None:
         """Fill the deferred ``est_x``, ``est_y``, ``est_yaw`` (field frame), ``est_err_m`` and

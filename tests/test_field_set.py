@@ -4,7 +4,6 @@ sweep engine, the field set and the paper's fixed look-ahead."""
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -17,8 +16,8 @@ from optnav.navigators.gps import GPSNavigator
 from optnav.planners.pure_pursuit import PurePursuit
 from optnav.scenario import load_scenario
 from optnav.sweep.design import SweepConfig, across_field_set
+from repo_paths import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "studies"))
 import calibrate_field  # noqa: E402
 

@@ -258,7 +258,7 @@ def table(result: dict[str, Any]) -> str:
     """A Markdown summary of a result of :func:`run`: per scenario and backend the CPU and wall
     real-time factors, µs a tick, the estimator's median, and the per-tick split."""
     lines = []
-    if result.get("code_version"):  # the stamp of a results page (tests/test_docs.py reads it)
+    if result.get("code_version"):  # the stamp of a results page (tests/project/test_docs.py reads it)
         lines += [f"- commit: `{result['code_version']}`", f"- date: {result.get('date', '')}",
                   f"- machine: {result.get('machine', '')}", f"- command: `{result.get('command', '')}`"]
         lines += [f"- scenario `{n}`: hash `{r['scenario_hash']}`" for n, r in result["scenarios"].items() if r.get("scenario_hash")]

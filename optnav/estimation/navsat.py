@@ -67,7 +67,7 @@ class NavSatTransform:
         self._inv = Transformer.from_crs(self.crs, "EPSG:4326", always_xy=True)
         # the point path Transformer.transform itself takes for two floats (pyproj ≥ 3.1), called without
         # that Python wrapper: ≈ 0.5 µs of a GPS tick's ≈ 3; the public call where a pyproj lacks it
-        # (tests/test_tick_fast_paths.py holds the two equal)
+        # (tests/navigators/test_tick_fast_paths.py holds the two equal)
         self._fwd_point = getattr(getattr(self._fwd, "_transformer", None), "_transform_point", None) or _public_point(self._fwd)
         factors = Proj(self.crs).get_factors(lon, lat)
         self.convergence = math.radians(factors.meridian_convergence)

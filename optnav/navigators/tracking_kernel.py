@@ -4,7 +4,7 @@
 and direct observations, then the fix) and :func:`optnav.planners.path_kernels.track` (the global estimate's
 foot point on the path) in one dispatch: the compiled functions
 :meth:`optnav.navigators.path_tracking.GPSPathTracking.update` otherwise calls one by one, in that order, so
-the same numbers bit for bit (``tests/test_tick_fast_paths.py``). The Python around it
+the same numbers bit for bit (``tests/navigators/test_tick_fast_paths.py``). The Python around it
 (:meth:`Localizer.fused_begin` / :meth:`~Localizer.fused_end`: the fix's checks and its pyproj conversion,
 the counters) stays Python. Why one call: each compiled call costs ≈ 0.2 µs an argument to dispatch, and
 a tick of separate calls spent more in their dispatch and the Python between them than in the filters.

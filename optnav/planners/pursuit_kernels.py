@@ -9,7 +9,7 @@ robot frame, α = atan2(y_g, x_g)) as one function over the path's arrays
 rate-limited from the last command, v = clip(k/|δ|, v_min, v_max)) on plain floats: it needs the
 goal's distance ``math.hypot``, and CPython's differs from the C library's that numba calls in the
 last bit now and then, which a closed loop carries on. Together: the reference's numbers bit for
-bit (``tests/test_tick_fast_paths.py``); the Python methods stay the reference.
+bit (``tests/navigators/test_tick_fast_paths.py``); the Python methods stay the reference.
 """
 
 from __future__ import annotations

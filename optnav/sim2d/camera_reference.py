@@ -5,7 +5,7 @@ sees (plant canopies, weeds, plant and robot shadows, the path label; one ``cv2.
 leaf), intersects every pixel's ray with the ground, and looks the colours up with
 ``cv2.remap`` (soil from the periodic texture at each pixel's own world point). Same field
 look, seeds and conditions as :class:`optnav.sim2d.camera.SyntheticCamera`, so the two can be
-compared frame by frame (``tests/test_camera.py``) and timed side by side on the same poses
+compared frame by frame (``tests/sim2d/test_camera.py``) and timed side by side on the same poses
 (``optnav bench sim --camera unet``: ≈ 17.5 ms of CPU per 320 × 180 frame against ≈ 2.5 ms).
 """
 

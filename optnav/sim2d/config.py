@@ -82,7 +82,7 @@ class PhysicsConfig(Section):
     backend: Literal["numba", "python"] = Field(
         "numba",
         description="the world's tick: 'numba' = the compiled force code and ground sampling (optnav.sim2d.world_kernels), "
-        "'python' = the reference; the same numbers to the last bit (tests/test_world_kernels.py)",
+        "'python' = the reference; the same numbers to the last bit (tests/sim2d/test_world_kernels.py)",
     )
 
 

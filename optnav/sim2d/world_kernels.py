@@ -5,7 +5,7 @@ ground lookup of :mod:`optnav.sim2d.footprint` are written once, as plain Python
 compiles unchanged, and run as Python in ``physics.backend = "python"`` (the oracle, and the old
 code ``optnav bench episode`` times beside the new). No ``fastmath``, so no reassociation and
 no fused multiply-adds: the two backends give the same numbers to the last bit
-(``tests/test_world_kernels.py`` checks it).
+(``tests/sim2d/test_world_kernels.py`` checks it).
 
 Why: the force code is ~100 float operations a substep and the ground ~60 a wheel; as Python
 bytecode that is tens of µs a tick, compiled it is well under one, plus one dispatch a call.

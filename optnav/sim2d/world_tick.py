@@ -5,7 +5,7 @@ Plain Python on flat float buffers, so that it runs as is in the reference backe
 ``array.array`` buffers, Python floats throughout) and compiled in the default one
 (``physics.backend = "numba"``: :mod:`optnav.sim2d.world_kernels` jits these very functions and
 calls them on NumPy arrays): one law, two speeds, the same IEEE operations in the same order, so
-the same numbers to the last bit (``tests/test_world_kernels.py``). The model is
+the same numbers to the last bit (``tests/sim2d/test_world_kernels.py``). The model is
 :mod:`optnav.sim2d.world`'s module doc. Both functions are leaves (they call nothing of their
 own), which is what lets numba jit them unchanged.
 

@@ -1,7 +1,7 @@
 """A slow, obviously-correct NumPy (float64) DWA with the same scoring as ``optnav.planners.dwa.planner``.
 
 Written as plain loops over candidates and sample times, with the equations in the open,
-so the JAX planner can be checked against it (tests/test_dwa.py). Do not use it to drive.
+so the JAX planner can be checked against it (tests/planners/test_dwa.py). Do not use it to drive.
 """
 
 from __future__ import annotations

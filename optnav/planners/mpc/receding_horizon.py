@@ -11,7 +11,7 @@ frame), so it does not depend on how the global path was made. Each control tick
    the NMPC) instead of hiding the path ahead. (Points that followed the previous plan's own
    speeds, floored at half the reference speed, let a slowing plan see less and less of the
    path, and in a recorded turn tighter than the rover's minimum radius standing still became
-   its optimum: a stall, ``tests/test_mpc_tracker.py``.) Near the end the reference
+   its optimum: a stall, ``tests/navigators/test_mpc_tracker.py``.) Near the end the reference
    speed ramps down to zero just past the end;
 3. warm-start the solver from the previous plan shifted by the control period (fractional
    shifts interpolate);

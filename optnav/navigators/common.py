@@ -216,7 +216,7 @@ class DWAStep:
     planner runs at that rate, not at every 50 ms control tick (``__call__`` with ``t``)."""
 
     def __init__(self, scenario: Scenario) -> None:
-        from optnav.planners.dwa.planner import cached_dwa
+        from optnav.planners.dwa import cached_dwa
 
         self.cfg: DWAConfig = scenario.dwa
         self.dwa = cached_dwa(self.cfg, scenario.vehicle)  # compiled once per process, not per episode

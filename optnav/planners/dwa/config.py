@@ -56,6 +56,9 @@ class DWAConfig(Section):
     (v, ω = v tan δ / L). The objective's terms are in ``critics`` (:class:`DWACriticsConfig`).
     """
 
+    backend: Literal["numba", "jax"] = Field(
+        "numba", description="'numba': the compiled loop nest (float64, optnav.planners.dwa.kernel); 'jax': the JAX-vectorised "
+        "planner (float32, XLA); the same plans to float32 round-off (tests/test_dwa_numba.py)")
     v_samples: int = Field(20, ge=1, le=4096, description="speed samples across the dynamic window")
     steer_samples: int = Field(100, ge=1, le=65536, description="steering (curvature) samples across the window")
     interval: float = Field(0.2, gt=0.0, le=5.0, description="control interval of the dynamic window [s] (paper: camera rate, 5 fps)")

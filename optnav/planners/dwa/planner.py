@@ -36,9 +36,6 @@ once per call, so the O(poses × points) inner loop carries no mask.
 
 from __future__ import annotations
 
-import functools
-import math
-from dataclasses import dataclass
 from typing import Any
 
 import jax
@@ -56,46 +53,12 @@ from optnav.planners.dwa.clearance import (
     rect_clearance,
 )
 from optnav.planners.dwa.critics import Rollouts, score
+from optnav.planners.dwa.window import DWAPlan, arc_lengths, brake_plan, grid_fractions, steer_from_omega, window_bounds
+
+__all__ = ["DWA", "DWAPlan", "arc_at", "arc_lengths", "cached_dwa", "covered_samples", "grid_fractions", "steer_from_omega",
+           "window_bounds"]  # the window's JAX-free parts live in window.py
 
 _FAR = 1.0e4  # where masked-out obstacles are parked [m]
-
-
-@dataclass(frozen=True)
-class DWAPlan:
-    """The chosen command. ``ok`` is False when no candidate is admissible (then: brake)."""
-
-    v: float  # target forward speed [m/s]
-    omega: float  # yaw rate [rad/s]
-    steer: float  # δ = atan(ω L / v) [rad]
-    index: int  # best candidate (-1 if none admissible)
-    score: float
-    n_admissible: int
-    clearance: float  # of the chosen arc [m]
-    ok: bool
-    reason: str = ""
-
-
-def window_bounds(cfg: DWAConfig, vehicle: VehicleParams, v0: Any, steer0: Any, xp: Any = jnp) -> tuple[Any, Any, Any, Any]:
-    """(v_lo, v_hi, δ_lo, δ_hi) of the dynamic window from speed v0 [m/s] and steering δ0 [rad]."""
-    v_max = cfg.speed_cap(vehicle.max_speed)
-    v_min = min(cfg.v_min, v_max)
-    i = cfg.interval
-    v_lo = xp.clip(v0 - vehicle.max_decel * i, v_min, v_max)
-    v_hi = xp.clip(v0 + vehicle.max_accel * i, v_min, v_max)
-    d_max, dd = vehicle.max_steer, vehicle.max_steer_rate * i
-    d_lo = xp.clip(steer0 - dd, -d_max, d_max)
-    d_hi = xp.clip(steer0 + dd, -d_max, d_max)
-    return v_lo, v_hi, d_lo, d_hi
-
-
-def grid_fractions(n: int, single: float) -> np.ndarray:
-    """n evenly spaced fractions in [0, 1] (``single`` when n = 1)."""
-    return np.array([single]) if n == 1 else np.linspace(0.0, 1.0, n)
-
-
-def arc_lengths(cfg: DWAConfig, vehicle: VehicleParams) -> np.ndarray:
-    """Clearance sample arc lengths s_j = j·ds, j = 0 … J [m] (shared by every curvature)."""
-    return cfg.clearance_ds * np.arange(cfg.n_arc_samples(vehicle.max_speed))
 
 
 def covered_samples(v: Any, cfg: DWAConfig, n_samples: int, xp: Any = jnp) -> Any:
@@ -145,7 +108,7 @@ class DWA:
     # -- the traced computation -------------------------------------------------------------
     def _evaluate(self, v0: Any, steer0: Any, goal: Any, obstacles: Any) -> dict[str, Any]:
         cfg, fp, L = self.cfg, self.footprint, self.vehicle.wheelbase
-        v_lo, v_hi, d_lo, d_hi = window_bounds(cfg, self.vehicle, v0, steer0)
+        v_lo, v_hi, d_lo, d_hi = window_bounds(cfg, self.vehicle, v0, steer0, xp=jnp)
         v_col = v_lo + (v_hi - v_lo) * jnp.asarray(self._fv)  # (n_v,)
         d_row = d_lo + (d_hi - d_lo) * jnp.asarray(self._fd)  # (n_δ,)
         k_row = jnp.tan(d_row) / L
@@ -194,7 +157,7 @@ class DWA:
 
     def _drop_inside(self, pts: Any) -> Any:
         """Park obstacles already within the safety margin of the footprint at the origin far away."""
-        d0 = footprint_distance(pts, self.footprint, self.cfg.footprint)
+        d0 = footprint_distance(pts, self.footprint, self.cfg.footprint, xp=jnp)
         return jnp.where((d0 <= self.cfg.safety_margin)[:, None], _FAR, pts)
 
     def _evaluate_best(self, v0: Any, steer0: Any, goal: Any, obstacles: Any) -> Any:
@@ -255,26 +218,14 @@ class DWA:
         packed = np.asarray(self._choose(np.float32(v0), np.float32(steer0), g, self._obstacle_input(obstacles, mask)))
         best, n_adm = int(packed[0]), int(packed[1])
         if n_adm == 0:
-            # nothing can stop in time: brake as hard as the window allows, keep the wheel
-            v_lo, _, d_lo, d_hi = window_bounds(self.cfg, self.vehicle, float(v0), float(steer0), xp=np)
-            d = float(np.clip(steer0, d_lo, d_hi))
-            return DWAPlan(v=float(v_lo), omega=float(v_lo) * math.tan(d) / self.vehicle.wheelbase, steer=d,
-                           index=-1, score=-math.inf, n_admissible=0, clearance=0.0, ok=False,
-                           reason="no admissible velocity: every arc collides before it can stop")
+            return brake_plan(self.cfg, self.vehicle, v0, steer0)
         v, omega, steer, total, clear = (float(a) for a in packed[2:])
         return DWAPlan(v=v, omega=omega, steer=steer, index=best, score=total, n_admissible=n_adm,
                        clearance=clear, ok=True)
 
 
-def steer_from_omega(v: float, omega: float, wheelbase: float) -> float:
-    """δ = atan(ω L / v) [rad]; 0 when v = 0 (the arc is undefined at rest)."""
-    if abs(v) < 1e-9:
-        return 0.0
-    return math.atan(omega * wheelbase / v)
+def cached_dwa(cfg: DWAConfig, vehicle: VehicleParams):
+    """The process's one planner for (config, vehicle), of ``cfg.backend``: :func:`optnav.planners.dwa.cached_dwa`."""
+    from optnav.planners.dwa import cached_dwa as cached
 
-
-@functools.lru_cache(maxsize=32)
-def cached_dwa(cfg: DWAConfig, vehicle: VehicleParams) -> DWA:
-    """The process's one :class:`DWA` for (config, vehicle): every episode of a sweep worker
-    reuses its compiled functions instead of tracing and compiling them again (seconds)."""
-    return DWA(cfg, vehicle)
+    return cached(cfg, vehicle)

@@ -1,7 +1,7 @@
 """A slow, obviously-correct NumPy (float64) DWA with the same scoring as ``optnav.planners.dwa.planner``.
 
 Written as plain loops over candidates and sample times, with the equations in the open,
-so the JAX planner can be checked against it (tests/test_dwa.py). Do not use it to drive.
+so the JAX and the compiled planners can be checked against it (tests/test_dwa.py, tests/test_dwa_numba.py). Do not use it to drive.
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ import numpy as np
 
 from optnav.geometry import wrap_angle
 from optnav.models.vehicle import VehicleParams
-from optnav.planners.dwa.clearance import Footprint, distance_field
-from optnav.planners.dwa.planner import grid_fractions, window_bounds
+from optnav.planners.dwa.footprint import Footprint, distance_field
+from optnav.planners.dwa.window import grid_fractions, window_bounds
 from optnav.planners.dwa.config import DWAConfig
 
 

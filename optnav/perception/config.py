@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, field_validator, model_validator
 
@@ -91,6 +92,10 @@ class PerceptionConfig(Section):
     canny_low: int = Field(50, ge=0, le=255, description="Canny lower hysteresis threshold")
     canny_high: int = Field(150, ge=0, le=255, description="Canny upper hysteresis threshold")
     threshold: float = Field(0.5, gt=0.0, lt=1.0, description="path probability threshold")
+    fit_backend: Literal["compiled", "numpy"] = Field(
+        "compiled", description="boundary fit of a mask: 'compiled' (the left / right edge pixels by a numba kernel, the same "
+        "pixels; the parabolas by OpenCV's QR least squares, the same to round-off); 'numpy' (the reference: Sobel images, "
+        "np.nonzero, np.polyfit's SVD least squares)")
     oracle_noise: float = Field(0.0, ge=0.0, le=1.0, description="oracle: lateral jitter of the mask boundaries [m]")
     oracle_dropout: float = Field(0.0, ge=0.0, le=1.0, description="oracle: probability a frame reports no path")
     error_model: str = Field("", description="error-model: fitted parameters JSON ('' = the shipped perception/error_model_crdld.json, the fit of the shipped CRDLD checkpoint; a bare name = a shipped fit in optnav/perception/, e.g. error_model_crdld_b06af14.json)")

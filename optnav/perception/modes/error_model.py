@@ -116,11 +116,16 @@ def perturbed(res: PerceptionResult, offset: float, heading: float, pivot_x: flo
         x = p[..., 0] - pivot_x
         return np.stack([pivot_x + c * x - s * p[..., 1], s * x + c * p[..., 1] + offset], axis=-1)
 
+    # one pass over every point (goal, centreline, boundary points, the lane's point at the origin):
+    # the same element-wise operations as one call each
+    n, k = res.n_obstacles, len(res.centerline)
+    pts = np.concatenate([np.reshape(res.goal_xy, (1, 2)), res.centerline, res.obstacles[:n], [[0.0, res.lateral_offset]]])
+    moved = move(pts)
     obs = res.obstacles.copy()
-    obs[: res.n_obstacles] = move(obs[: res.n_obstacles])
-    at_origin = move(np.array([0.0, res.lateral_offset]))
+    obs[:n] = moved[1 + k : 1 + k + n]
+    at_origin = moved[-1]
     return PerceptionResult(
-        True, "", move(res.goal_xy), move(res.centerline), obs, res.n_obstacles,
+        True, "", moved[0], moved[1 : 1 + k], obs, res.n_obstacles,
         float(at_origin[1] - at_origin[0] * math.tan(res.heading_error + heading)), res.heading_error + heading,
         res.width, res.timings, res.mask,
     )

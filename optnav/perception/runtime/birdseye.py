@@ -90,6 +90,20 @@ class BirdsEyeView:
         xy, _ = self.camera.unproject(self.to_image(rc))
         return xy
 
+    @functools.cached_property
+    def _G(self) -> np.ndarray:
+        """Bird's-eye pixel → robot-frame ground homography (level chassis): the camera's ground
+        homography inverted after the bird's-eye → image one."""
+        return np.linalg.inv(self.camera.ground_homography()) @ self._H_inv
+
+    def ground_of(self, rc: np.ndarray) -> np.ndarray:
+        """:meth:`to_ground` as one homography (``cv2.perspectiveTransform``): the ray–ground
+        intersection of a level camera is that plane-to-plane map, so the points agree to round-off
+        (≈ 1e-15 m; ``tests/test_perception_compiled.py``). For pixels whose rays meet the ground
+        ahead, as every bird's-eye row does."""
+        pts = np.asarray(rc, dtype=np.float64).reshape(-1, 1, 2)
+        return cv2.perspectiveTransform(pts, self._G).reshape(np.shape(rc))
+
     def from_ground(self, xy: np.ndarray) -> np.ndarray:
         """Robot-frame ground (x, y) → bird's-eye (col, row) (linear by construction)."""
         xy = np.asarray(xy, dtype=float)

@@ -25,7 +25,13 @@ class Boundaries:
     n_right: int
 
     def cols(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return np.polyval(self.left, rows), np.polyval(self.right, rows)
+        return horner2(self.left, rows), horner2(self.right, rows)
+
+
+def horner2(c: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``np.polyval(c, x)`` of a parabola (highest power first), the same Horner steps without its
+    checks: np.polyval's first step 0·x + c₀ is c₀ exactly (finite x), then (c₀x + c₁)x + c₂."""
+    return (c[0] * x + c[1]) * x + c[2]
 
 
 def polyfit2(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -72,12 +78,15 @@ def path_component(mask: np.ndarray) -> np.ndarray:
 
 
 def fit_boundaries(mask: np.ndarray, canny_low: int = 50, canny_high: int = 150, min_edge_pixels: int = 20,
-                   min_overlap: float = 0.15, min_width_ratio: float = 0.0) -> Boundaries:
+                   min_overlap: float = 0.15, min_width_ratio: float = 0.0, compiled: bool = False) -> Boundaries:
     """Fit left/right path boundaries to a (H, W) boolean mask (see module docstring).
 
     ``min_width_ratio``: the path may not narrow below this fraction of its median width
     anywhere (use > 0 in the bird's-eye view, where a real path keeps its width; 0 in a
-    perspective image, where it converges toward the vanishing point).
+    perspective image, where it converges toward the vanishing point). ``compiled``
+    (``perception.fit_backend = "compiled"``): the left / right pixels and the fits by
+    :mod:`optnav.perception.runtime.boundary_kernels` (the same pixels, the same LAPACK fit);
+    False: Sobel images, ``np.nonzero`` and :func:`polyfit2`.
     """
     m = np.asarray(mask)
     if m.ndim != 2:
@@ -90,24 +99,32 @@ def fit_boundaries(mask: np.ndarray, canny_low: int = 50, canny_high: int = 150,
         return _fail("no path: the mask is all path (no boundaries)")
     comp = path_component(m).astype(np.uint8) * 255
     edges = cv2.Canny(comp, canny_low, canny_high)
-    gx = cv2.Sobel(comp, cv2.CV_32F, 1, 0, ksize=3)
-    gy = cv2.Sobel(comp, cv2.CV_32F, 0, 1, ksize=3)
-    side = (edges > 0) & (np.abs(gx) > np.abs(gy))
-    # Canny does not fire on the raster border: drop edge pixels touching it
-    side[:, :2] = side[:, -2:] = False
-    rl, cl = np.nonzero(side & (gx > 0))
-    rr, cr = np.nonzero(side & (gx < 0))
+    if compiled:
+        from optnav.perception.runtime import boundary_kernels as bk
+
+        buf = np.empty((4, H * W), np.int64)
+        nl, nr = bk.side_pixels(comp, edges, buf)
+        rl, cl, rr, cr = buf[0, :nl], buf[1, :nl], buf[2, :nr], buf[3, :nr]
+    else:
+        gx = cv2.Sobel(comp, cv2.CV_32F, 1, 0, ksize=3)
+        gy = cv2.Sobel(comp, cv2.CV_32F, 0, 1, ksize=3)
+        side = (edges > 0) & (np.abs(gx) > np.abs(gy))
+        # Canny does not fire on the raster border: drop edge pixels touching it
+        side[:, :2] = side[:, -2:] = False
+        rl, cl = np.nonzero(side & (gx > 0))
+        rr, cr = np.nonzero(side & (gx < 0))
     if rl.size < min_edge_pixels or rr.size < min_edge_pixels:
         return _fail(f"no path: too few edge pixels (left {rl.size}, right {rr.size}; need {min_edge_pixels})", rl.size, rr.size)
     # OpenCV's Canny marks the pixel left of a horizontal step (outside on the left boundary,
     # inside on the right one): the step itself is half a pixel to the right on both sides
-    pl = polyfit2(rl.astype(float), cl + 0.5)
-    pr = polyfit2(rr.astype(float), cr + 0.5)
+    fit = bk.polyfit2 if compiled else polyfit2
+    pl = fit(rl.astype(float), cl + 0.5)
+    pr = fit(rr.astype(float), cr + 0.5)
     r0, r1 = max(rl.min(), rr.min()), min(rl.max(), rr.max())
     if r1 - r0 < min_overlap * H:
         return _fail(f"no path: left and right boundaries overlap over only {max(r1 - r0, 0)} of {H} rows", rl.size, rr.size)
     rows = np.linspace(r0, r1, 32)
-    width = np.polyval(pr, rows) - np.polyval(pl, rows)
+    width = horner2(pr, rows) - horner2(pl, rows)
     if np.any(width <= 0):
         return _fail("no path: boundaries cross", rl.size, rr.size)
     narrowest = width.min()

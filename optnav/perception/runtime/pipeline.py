@@ -70,14 +70,17 @@ class MaskToPath:
         if m.shape != (self.bev.height, self.bev.width):
             raise ValueError(f"bird's-eye mask of shape {m.shape}: expected ({self.bev.height}, {self.bev.width})")
         t0 = time.perf_counter()
-        b: Boundaries = fit_boundaries(m, cfg.canny_low, cfg.canny_high, cfg.min_edge_pixels, min_width_ratio=0.5)
+        compiled = cfg.fit_backend == "compiled"
+        b: Boundaries = fit_boundaries(m, cfg.canny_low, cfg.canny_high, cfg.min_edge_pixels, min_width_ratio=0.5, compiled=compiled)
         timings["edges_fit_ms"] = (time.perf_counter() - t0) * 1e3
         if not b.ok:
             return no_path(b.reason, cfg.max_obstacles, timings, m)
         t0 = time.perf_counter()
         rows = np.linspace(b.row_range[0], b.row_range[1], N_CENTRE)
         cl, cr = b.cols(rows)
-        both = self.bev.to_ground(np.stack([np.concatenate([cl, cr]), np.concatenate([rows, rows])], axis=-1))  # one pass, point by point
+        px = np.empty((2 * N_CENTRE, 2))
+        px[:N_CENTRE, 0], px[N_CENTRE:, 0], px[:N_CENTRE, 1], px[N_CENTRE:, 1] = cl, cr, rows, rows
+        both = self.bev.ground_of(px) if compiled else self.bev.to_ground(px)  # one pass, point by point
         left, right = both[:N_CENTRE], both[N_CENTRE:]
         if lateral_noise is not None:  # oracle: (σ per point, per-side offsets (2,), unit normals (2, K))
             sigma, side, pts = lateral_noise
@@ -91,10 +94,17 @@ class MaskToPath:
                 cfg.max_obstacles, timings, m,
             )
         centre = 0.5 * (left + right)
-        c = polyfit2(centre[:, 0], centre[:, 1])  # np.polyfit(…, 2), bit for bit
-        offset = float(np.polyval(c, 0.0))
-        heading = float(math.atan(np.polyval(np.polyder(c), 0.0)))
-        goal = np.array([cfg.goal_distance, float(np.polyval(c, cfg.goal_distance))])
+        if compiled:
+            from optnav.perception.runtime.boundary_kernels import polyfit2 as fit
+        else:
+            fit = polyfit2
+        c = fit(centre[:, 0], centre[:, 1])  # np.polyfit(…, 2), bit for bit
+        c0, c1, c2 = (float(a) for a in c)
+        # np.polyval's Horner steps on floats (the same operations): at 0 the value is c₂, the slope c₁
+        offset = (0.0 * c0 + c1) * 0.0 + c2
+        heading = math.atan(2.0 * c0 * 0.0 + c1)
+        g = cfg.goal_distance
+        goal = np.array([g, (c0 * g + c1) * g + c2])
         k = cfg.n_obstacles
         idx = np.linspace(0, N_CENTRE - 1, k).round().astype(int)
         obs = np.full((cfg.max_obstacles, 2), OBSTACLE_PAD)

@@ -113,6 +113,8 @@ class SyntheticCamera:
         # False: frames carry the ground-truth mask only (image None), for a perception that reads the
         # mask alone (oracle, error model); the colour render is skipped. The mask is the same either way.
         self.images = True
+        # True: the per-frame row query compiled (numba); False: the NumPy reference. The same rows.
+        self.compiled = True
 
     # ------------------------------------------------------------------------------------
     def frame(self, truth: TrueState, conditions: Conditions | None = None) -> CameraFrame:
@@ -133,6 +135,11 @@ class SyntheticCamera:
         p0 = np.array([x + reach * math.cos(yaw), y + reach * math.sin(yaw)])
         n = np.array([-math.sin(yaw), math.cos(yaw)])
         lines = self.look.lines
+        if self.compiled:  # the same arithmetic in one compiled loop (optnav.sim2d.camera_kernels)
+            from optnav.sim2d.camera_kernels import centre_rows
+
+            il, ir = centre_rows(lines, float(p0[0]), float(p0[1]), float(n[0]), float(n[1]))
+            return None if il < 0 or ir < 0 else (il, ir)
         d = lines - p0
         j = np.argmin(np.einsum("rmk,rmk->rm", d, d), axis=1)
         q = lines[np.arange(len(j)), j]

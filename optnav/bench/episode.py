@@ -10,11 +10,12 @@ error-model camera; ``paper-hybrid-unet``: paper-hybrid with ``perception.mode =
 * **trial**: the scenario's controller on that recording (seed + 1), once per ``--backends``
   entry: ``numpy`` = the old code, every reference path (``ekf.backend = "numpy"``: the NumPy
   EKF and path projection; ``physics.backend = "python"``: the world's Python force code and
-  ground sampling; the camera's colour render even for a mask perception), ``numba`` = the
-  compiled kernels of both (with pure pursuit's goal compiled and the logged estimate's frame
-  conversion deferred to the episode's end) and the mask-only camera; changes that need no
-  backend switch (the DWA step's goal and obstacles built only on a planning tick, ``polyfit2``,
-  one OpenCV thread) run in both, so the ratio understates them; interleaved in one process under
+  ground sampling; the camera's colour render even for a mask perception; ``dwa.backend = "jax"``;
+  ``perception.fit_backend = "numpy"``), ``numba`` = the compiled kernels of all four (with pure
+  pursuit's goal compiled and the logged estimate's frame conversion deferred to the episode's end)
+  and the mask-only camera; changes that need no backend switch (the DWA step's goal and obstacles
+  built only on a planning tick, ``polyfit2``, one OpenCV thread, the camera's compiled row query,
+  the perception's Horner steps and one-pass perturbation) run in both, so the ratio understates them; interleaved in one process under
   one load so their ratio is the speed-up. Each backend runs the trial twice: plain, for the
   real-time factor (simulated s / loop s, in CPU time — ``process_time``, one process — and
   in wall time), and instrumented, for the per-tick split (world, sensors, camera, estimator +
@@ -133,12 +134,17 @@ def _restore(patches) -> None:
 
 
 PHYSICS_BACKEND = {"numpy": "python", "numba": "numba"}  # the old / new world tick with the old / new EKF
+DWA_BACKEND = {"numpy": "jax", "numba": "numba"}  # the old / new DWA (the JAX planner / the compiled one)
+FIT_BACKEND = {"numpy": "numpy", "numba": "compiled"}  # the old / new mask → path fit
 
 
 def _with_backend(scenario, backend: str):
-    """``scenario`` on the old (``numpy``) or the new (``numba``) code: ``ekf.backend`` and ``physics.backend``."""
+    """``scenario`` on the old (``numpy``) or the new (``numba``) code: ``ekf.backend``, ``physics.backend``,
+    ``dwa.backend`` and ``perception.fit_backend``."""
     return scenario.model_copy(update={"ekf": scenario.ekf.model_copy(update={"backend": backend}),
-                                       "physics": scenario.physics.model_copy(update={"backend": PHYSICS_BACKEND[backend]})})
+                                       "physics": scenario.physics.model_copy(update={"backend": PHYSICS_BACKEND[backend]}),
+                                       "dwa": scenario.dwa.model_copy(update={"backend": DWA_BACKEND[backend]}),
+                                       "perception": scenario.perception.model_copy(update={"fit_backend": FIT_BACKEND[backend]})})
 
 
 def _controller(scenario, backend: str):
@@ -265,10 +271,12 @@ def table(result: dict[str, Any]) -> str:
         lines.append("")
     lines += [f"load average (1 min) {result['load_avg_start']:.1f} → {result['load_avg_end']:.1f} on {result['cpu_count']} cores; "
               f"imports {result['imports']['import_s']:.2f} s (heavy modules loaded: {', '.join(result['imports']['heavy']) or 'none'})", "",
-              "numpy = the old code (ekf.backend = numpy, physics.backend = python, the camera's colour render for every perception; "
+              "numpy = the old code (ekf.backend = numpy, physics.backend = python, dwa.backend = jax, perception.fit_backend = numpy, "
+              "the camera's colour render for every perception; "
               "changes that need no backend switch run in both: the DWA's goal and obstacles only on a planning tick, "
-              "polyfit2, one OpenCV thread), numba = the compiled kernels (the EKF and the path projection in one call, pure pursuit's goal, "
-              "the logged estimate converted once at the end) and the mask-only camera of a mask perception; "
+              "polyfit2, one OpenCV thread, the camera's row query), numba = the compiled kernels (the EKF and the path projection in one "
+              "call, pure pursuit's goal, the logged estimate converted once at the end, the DWA, the mask fit) and the mask-only camera "
+              "of a mask perception; "
               "RTF = simulated s / loop s of a plain run; the split is µs a tick of an instrumented run (wall × its CPU / wall ratio)", "",
               "| scenario | backend | sim s | ticks | CPU s | RTF CPU | RTF wall | µs/tick CPU | estimator µs median (wall; GPS ticks / others) | "
               "world | sensors | camera | estimator | perception | controller rest | logging | runner rest |",

@@ -43,7 +43,7 @@ from scipy.special import ndtr
 
 from optnav.models.camera import CameraConfig
 from optnav.perception.config import DEFAULT_ERROR_MODEL, ERROR_MODEL_KEYS, PerceptionConfig, error_model_path
-from optnav.perception.runtime.pipeline import MaskToPath, PerceptionResult, no_path
+from optnav.perception.runtime.pipeline import mask_255, MaskToPath, PerceptionResult, no_path
 
 DEFAULT_MODEL = DEFAULT_ERROR_MODEL  # the fit of the shipped CRDLD checkpoint
 
@@ -151,7 +151,7 @@ class ErrorModelPerception:
             raise ValueError("error-model perception needs CameraFrame.mask (render the camera with ground truth)")
         offset, heading, blind = self.process_.step(float(frame.t))
         m = np.asarray(frame.mask)
-        bev = self.to_path.bev.warp(m.astype(np.uint8) * 255) > 127
+        bev = self.to_path.bev.warp(mask_255(m)) > 127
         res = self.to_path(bev)
         if not res.ok:
             return res

@@ -12,7 +12,7 @@ import numpy as np
 from optnav.models.camera import CameraConfig
 
 from optnav.perception.config import PerceptionConfig
-from optnav.perception.runtime.pipeline import N_CENTRE, MaskToPath, PerceptionResult, no_path
+from optnav.perception.runtime.pipeline import mask_255, N_CENTRE, MaskToPath, PerceptionResult, no_path
 
 
 class OraclePerception:
@@ -35,7 +35,7 @@ class OraclePerception:
         drop = self.rng.random() < self.cfg.oracle_dropout
         sigma = self.cfg.oracle_noise
         noise = (sigma * 0.5, self.rng.normal(0.0, sigma, 2), self.rng.normal(0.0, 1.0, (2, N_CENTRE)))
-        bev = self.to_path.bev.warp(m.astype(np.uint8) * 255) > 127
+        bev = self.to_path.bev.warp(mask_255(m)) > 127
         if drop:
             return no_path("no path: oracle dropout", self.cfg.max_obstacles, mask=bev)
         return self.to_path(bev, lateral_noise=noise if sigma > 0 else None)

@@ -45,6 +45,13 @@ class PerceptionResult:
     mask: np.ndarray | None = None  # bird's-eye mask used (for plots / debugging)
 
 
+def mask_255(mask: np.ndarray) -> np.ndarray:
+    """A boolean mask as uint8 0 / 255 (what the bird's-eye warp interpolates): ``astype(uint8) * 255``
+    in one pass, the bool bytes read as uint8 (the same values)."""
+    m = np.asarray(mask)
+    return (m.view(np.uint8) if m.dtype == bool else m.astype(np.uint8)) * np.uint8(255)
+
+
 def no_path(reason: str, max_obstacles: int, timings: dict | None = None, mask: np.ndarray | None = None) -> PerceptionResult:
     return PerceptionResult(
         ok=False, reason=reason, goal_xy=np.full(2, np.nan), centerline=np.zeros((0, 2)),

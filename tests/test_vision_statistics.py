@@ -35,8 +35,9 @@ def _assert_close(stats: dict[str, np.ndarray], names: tuple[str, ...]) -> None:
         assert abs(m_new - m_ref) <= max(0.01 * abs(m_ref), spread), (name, m_ref, m_new, spread)
 
 
-@pytest.mark.slow
-def test_hybrid_eight_seed_statistics_do_not_move():
+def hybrid_stats() -> tuple[dict[str, np.ndarray], int]:
+    """paper-hybrid, reduced field, one recording, trial seeds seed+1 … seed+8: per arm an (8, 3) array
+    of (paper's measure [cm], plants touched, route coverage), and the ticks the DWA drove."""
     from optnav.experiments.episode import run_episode
     from optnav.experiments.trials import paper_measure, record
     from optnav.planners.global_path import GlobalPath
@@ -55,13 +56,12 @@ def test_hybrid_eight_seed_statistics_do_not_move():
             rows.append((pm, r.metrics["plants_touched"], r.metrics["route_coverage"]))
             dwa_ticks += int((r.log["mode"] == "dwa").sum())
         stats[name] = np.array(rows, dtype=float)
-    assert dwa_ticks > 1000  # the DWA drove the rows (it is what changed)
-    assert stats["old"][:, 2].min() > 0.8  # the runs drive the route
-    _assert_close(stats, ("paper measure", "plants touched", "completion"))
+    return stats, dwa_ticks
 
 
-@pytest.mark.slow
-def test_vision_eight_seed_statistics_do_not_move():
+def vision_stats() -> dict[str, np.ndarray]:
+    """paper-vision, reduced field, seeds seed … seed+7: per arm an (8, 3) array of (paper's measure over
+    the row [cm], plants touched, row fraction driven)."""
     from optnav.experiments.episode import run_episode
     from optnav.experiments.vision_runs import run_summary
     from optnav.scenario import load_scenario
@@ -72,9 +72,41 @@ def test_vision_eight_seed_statistics_do_not_move():
         s2 = _arm(sc, arm)
         rows = []
         for i in range(8):
-            r = run_episode(s2, seed=sc.seed + i)
-            summary = run_summary(r)
+            summary = run_summary(run_episode(s2, seed=sc.seed + i))
             rows.append((summary["paper_measure_rows_mean_cm"], summary["plants_touched"], summary["row_fraction_driven"]))
         stats[name] = np.array(rows, dtype=float)
+    return stats
+
+
+NAMES = ("paper measure", "plants touched", "completion")
+
+
+@pytest.mark.slow
+def test_hybrid_eight_seed_statistics_do_not_move():
+    stats, dwa_ticks = hybrid_stats()
+    assert dwa_ticks > 1000  # the DWA drove the rows (it is what changed)
+    assert stats["old"][:, 2].min() > 0.8  # the runs drive the route
+    _assert_close(stats, NAMES)
+
+
+@pytest.mark.slow
+def test_vision_eight_seed_statistics_do_not_move():
+    stats = vision_stats()
     assert stats["old"][:, 2].min() > 0.8
-    _assert_close(stats, ("paper measure", "plants touched", "completion"))
+    _assert_close(stats, NAMES)
+
+
+if __name__ == "__main__":  # the means and spreads, as JSON: python tests/test_vision_statistics.py OUT.json
+    import json
+    import sys
+
+    out = {}
+    for kind, stats in (("paper-hybrid", hybrid_stats()[0]), ("paper-vision", vision_stats())):
+        out[kind] = {arm: {n: {"mean": float(a[:, j].mean()), "sem": float(a[:, j].std(ddof=1) / math.sqrt(len(a))),
+                               "runs": a[:, j].tolist()} for j, n in enumerate(NAMES)} for arm, a in stats.items()}
+    text = json.dumps({"command": "python tests/test_vision_statistics.py " + " ".join(sys.argv[1:]), "old": OLD, "new": NEW,
+                       "scenarios": out}, indent=1)
+    if len(sys.argv) > 1:
+        with open(sys.argv[1], "w") as fh:
+            fh.write(text + "\n")
+    print(text)

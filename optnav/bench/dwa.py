@@ -1,4 +1,5 @@
-"""``optnav bench dwa``: planning-step time of the JAX DWA (jit compile reported separately).
+"""``optnav bench dwa``: planning-step time of the DWA, ``--backend numba`` (the compiled kernel, the
+default) or ``jax`` (jit compile reported separately).
 
 Scene: the robot in a row, two boundaries of ``--obstacles`` points in total (0.97 m
 apart, 5 m ahead, a little noise), goal 2 m ahead on the centreline; every repeat draws a
@@ -9,6 +10,7 @@ or ``--footprint circles``; ``--mode field`` adds the host-side distance transfo
 
     optnav bench dwa --samples 2000 --obstacles 200 --json
     optnav bench dwa --samples 20000 --obstacles 200 --json
+    optnav bench dwa --samples 1111 --obstacles 64 --backend jax --json   # the calibrated scenarios' window
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=bounded(int, ge=1, le=100_000), default=200, help="timed planning steps (default 200)")
     parser.add_argument("--seed", type=bounded(int, ge=0, le=2**32 - 1), default=0)
     parser.add_argument("--reference", action="store_true", help="also time one call of the NumPy reference")
+    parser.add_argument("--backend", choices=("numba", "jax"), default="numba", help="dwa.backend: the compiled planner (default) or the JAX one")
 
 
 def row_scene(rng: np.random.Generator, m: int, spacing: float = 0.97, length: float = 5.0) -> np.ndarray:
@@ -55,11 +58,9 @@ def row_scene(rng: np.random.Generator, m: int, spacing: float = 0.97, length: f
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    import jax
-
     from optnav.config import ConfigError
     from optnav.models.vehicle import VehicleParams
-    from optnav.planners.dwa.planner import DWA
+    from optnav.planners.dwa import make_dwa
     from optnav.planners.dwa.config import DWAConfig
 
     vehicle = VehicleParams()
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if pad < args.obstacles:
         raise ConfigError(f"--pad {pad} is smaller than --obstacles {args.obstacles}")
     upd: dict[str, Any] = {"horizon": args.horizon, "obstacle_pad": pad, "footprint": args.footprint,
-                           "obstacle_mode": args.mode}
+                           "obstacle_mode": args.mode, "backend": args.backend}
     if args.clearance_ds is not None:
         upd["clearance_ds"] = args.clearance_ds
     if args.mode == "field":
@@ -79,7 +80,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         cfg.check_size(vehicle.max_speed)  # before the scene is drawn
     except ValueError as exc:
         raise ConfigError(f"--samples {args.samples} / --obstacles {args.obstacles} / --horizon {args.horizon}: {exc}") from None
-    dwa = DWA(cfg, vehicle)
+    dwa = make_dwa(cfg, vehicle)
     rng = np.random.default_rng(args.seed)
 
     def scene() -> tuple[float, float, np.ndarray]:
@@ -94,12 +95,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     times = np.empty(args.repeats)
     n_adm = []
+    c0 = time.process_time()
     for i in range(args.repeats):
         v0, d0, pts = scene()
         t0 = time.perf_counter()
         plan = dwa.plan(v0, d0, (2.0, 0.0), pts)
         times[i] = time.perf_counter() - t0
         n_adm.append(plan.n_admissible)
+    cpu_ms = (time.process_time() - c0) / args.repeats * 1e3  # this process's CPU a plan (scene drawing included)
     med = float(np.median(times))
     k = cfg.n_arc_samples(vehicle.max_speed)
     poses = cfg.steer_samples * k
@@ -113,7 +116,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "clearance_poses": poses,
         "footprint": f"{cfg.footprint} ({'exact point-to-rectangle' if cfg.footprint == 'rectangle' else f'{cfg.footprint_circles} covering circles'})",
         "mode": cfg.obstacle_mode,
+        "backend": cfg.backend,
         "median_ms": med * 1e3,
+        "cpu_ms_per_plan": cpu_ms,
         "p99_ms": float(np.percentile(times, 99)) * 1e3,
         "mean_ms": float(np.mean(times)) * 1e3,
         "min_ms": float(np.min(times)) * 1e3,
@@ -122,7 +127,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "jit_compile_s": compile_s,
         "mean_admissible": float(np.mean(n_adm)),
         "repeats": args.repeats,
-        "device": str(jax.devices()[0]),
+        "device": _device(cfg.backend),
         "cpu_count": os.cpu_count(),
         "load_avg_1min": os.getloadavg()[0],
     }
@@ -137,6 +142,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         reference_evaluate(cfg, vehicle, v0, d0, (2.0, 0.0), pts)
         out["numpy_reference_ms"] = (time.perf_counter() - t0) * 1e3
     return out
+
+
+def _device(backend: str) -> str:
+    """Where the plan runs: JAX's first device, or the CPU for the compiled kernel."""
+    if backend != "jax":
+        return "cpu (numba)"
+    import jax
+
+    return str(jax.devices()[0])
 
 
 if __name__ == "__main__":

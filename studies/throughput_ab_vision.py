@@ -1,7 +1,9 @@
 """A / B of this pass's changes alone on the paper-hybrid trial (one recording; seed + 1): the new defaults
 (dwa.backend = numba, perception.fit_backend = compiled) against the old DWA and fit (jax, numpy), every other
 part the same (the compiled estimator and world, the mask-only camera), alternated, CPU time of the run loop."""
-import json, os, sys, time
+import json
+import os
+import sys
 from optnav.experiments.episode import run_episode
 from optnav.experiments.trials import record
 from optnav.scenario import load_scenario
@@ -14,7 +16,7 @@ scs = {k: load_scenario("paper-hybrid", [*extra, *v]) for k, v in arms.items()}
 for s in scs.values():
     run_episode(s, seed=sc.seed + 1, waypoints=rec.waypoints, max_time=5.0)  # warm-up: JIT caches
 out = {"command": " ".join(["python", *sys.argv]), "load_avg_start": os.getloadavg()[0], "runs": []}
-for rep in range(3):
+for _rep in range(3):
     for k, s in scs.items():
         r = run_episode(s, seed=sc.seed + 1, waypoints=rec.waypoints)
         cpu, sim = r.extras["loop_cpu_s"], float(r.metrics["sim_time_s"])

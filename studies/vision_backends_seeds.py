@@ -3,7 +3,9 @@
 
     python studies/vision_backends_seeds.py OUT.json [N]
 """
-import json, os, sys
+import json
+import os
+import sys
 import numpy as np
 from optnav.experiments.episode import run_episode
 from optnav.experiments.trials import paper_measure, record

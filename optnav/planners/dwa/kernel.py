@@ -214,34 +214,9 @@ def evaluate(v0: float, steer0: float, gx: float, gy: float, obstacles: np.ndarr
         d = d_lo + (d_hi - d_lo) * fd[j]
         k_j = math.tan(d) / prm[P_L]
         drow[j], kap[j] = d, k_j
-        # θ_q/2 = q·(κ ds / 2): its sine and cosine by the angle-addition recurrence from one
-        # sin / cos pair (≤ J round-offs of 1e-16, against two library calls a sample)
-        h1 = 0.5 * k_j * ds
-        s1, c1 = math.sin(h1), math.cos(h1)
-        sh, ch = 0.0, 1.0
-        for q in range(n_s):
-            p = j * n_s + q
-            s_q = ds * q
-            th = k_j * s_q
-            sq2 = 2.0 * sh * ch
-            if th == 0.0:
-                xs[p], ys[p] = s_q, 0.0
-            else:
-                xs[p], ys[p] = s_q * sq2 / th, s_q * sh * sh / (0.5 * th)
-            cs[p], sn[p] = 1.0 - 2.0 * sh * sh, sq2
-            sh, ch = sh * c1 + ch * s1, ch * c1 - sh * s1
+        _arc_samples(k_j, ds, n_s, j * n_s, xs, ys, cs, sn)
     _clearances(xs, ys, cs, sn, mode, prm, cxs, px, py, m, grid, sc[5], sc[6], sc[7], sc[9])
-    clear_s = sc[9]
-    for j in range(n_d):
-        run = math.inf
-        hit = n_s
-        for q in range(n_s):
-            c = clear_s[j * n_s + q]
-            if c <= margin and hit == n_s:
-                hit = q
-            run = min(run, c)
-            pre[j * n_s + q] = run
-        first[j] = hit
+    _prefix_and_first_hit(sc[9], n_d, n_s, margin, pre, first)
     # per candidate, v-major as the JAX planner flattens them
     T, a_dec, cap = prm[P_HORIZON], prm[P_DEC], prm[P_CAP]
     for a in range(n_v):
@@ -264,7 +239,51 @@ def evaluate(v0: float, steer0: float, gx: float, gy: float, obstacles: np.ndarr
             cand[5, i] = 1.0 if v * v <= 2.0 * a_dec * free else 0.0
             cand[6, i] = math.pi - abs(dh)
             cand[7, i] = min(clear, cap)
-    n = n_v * n_d
+    return _total_and_best(cand, prm, n_v * n_d)
+
+
+@njit(cache=True)
+def _arc_samples(k_j: float, ds: float, n_s: int, base: int, xs: np.ndarray, ys: np.ndarray, cs: np.ndarray,
+                 sn: np.ndarray) -> None:
+    """Poses at s_q = q·ds, q < n_s, on curvature k_j into ``xs`` … ``sn`` [base : base + n_s] (x, y, cos θ, sin θ).
+    θ_q/2 = q·(κ ds / 2): its sine and cosine by the angle-addition recurrence from one sin / cos pair
+    (≤ J round-offs of 1e-16, against two library calls a sample)."""
+    h1 = 0.5 * k_j * ds
+    s1, c1 = math.sin(h1), math.cos(h1)
+    sh, ch = 0.0, 1.0
+    for q in range(n_s):
+        p = base + q
+        s_q = ds * q
+        th = k_j * s_q
+        sq2 = 2.0 * sh * ch
+        if th == 0.0:
+            xs[p], ys[p] = s_q, 0.0
+        else:
+            xs[p], ys[p] = s_q * sq2 / th, s_q * sh * sh / (0.5 * th)
+        cs[p], sn[p] = 1.0 - 2.0 * sh * sh, sq2
+        sh, ch = sh * c1 + ch * s1, ch * c1 - sh * s1
+
+
+@njit(cache=True)
+def _prefix_and_first_hit(clear_s: np.ndarray, n_d: int, n_s: int, margin: float, pre: np.ndarray, first: np.ndarray) -> None:
+    """Per curvature j: the running minimum of the clearance over its samples into ``pre``, and the first
+    sample within ``margin`` into ``first[j]`` (n_s: none)."""
+    for j in range(n_d):
+        run = math.inf
+        hit = n_s
+        for q in range(n_s):
+            c = clear_s[j * n_s + q]
+            if c <= margin and hit == n_s:
+                hit = q
+            run = min(run, c)
+            pre[j * n_s + q] = run
+        first[j] = hit
+
+
+@njit(cache=True)
+def _total_and_best(cand: np.ndarray, prm: np.ndarray, n: int) -> int:
+    """The weighted sum of the normalised critics into ``cand[8]`` (−inf where inadmissible), in the
+    planner's order (heading, clearance, velocity); the first best admissible index, −1 if none."""
     total = cand[8]
     total[:] = 0.0
     adm = cand[5]

@@ -75,6 +75,8 @@ from optnav.sim2d.terrain import GRAVITY, Terrain
 from optnav.sim2d.config import WorldConfig
 
 WHEEL, CHASSIS, PLANT = 1, 2, 3
+_W_S = world_tick.K_SIZE + world_tick.T_SIZE  # world_kernels.W_S: the state S, then the tick's outputs
+_W_END = _W_S + world_tick.S_SIZE + 10  # ... to world_kernels.W_G
 _TRUE_STATE = builder(TrueState)
 _SHAPE_STEER_STEP = math.radians(1.0)  # re-turn the front tyre footprints after this much steering
 
@@ -174,6 +176,7 @@ class World:
         self._inv_2l = 0.5 / L
         self._roll = self._pitch = 0.0
         self._cp: Any = None  # chipmunk's lib, body and space (the compiled tick)
+        self._fused: Any = None  # (cpBody view, addresses) for world_kernels.tick, where the struct layout was confirmed
         self._kern: Any = None  # the compiled tick (physics.backend = "numba"); None: the reference, as Python
         self._init_tick(phy.backend == "numba")
         self.reset()
@@ -199,15 +202,26 @@ class World:
 
             from optnav.sim2d import world_kernels as wk
 
-            arrays = [np.array(b, dtype=float) for b in buffers]
+            # one work buffer (optnav.sim2d.world_kernels.W_*): K, T, S, G, MU and the offsets are views of it
+            W = np.zeros(wk.W_SIZE)
+            arrays = []
+            for b, at in zip(buffers, (wk.W_K, wk.W_T, wk.W_S, wk.W_G, wk.W_MU, wk.W_OFF)):
+                view = W[at:at + len(b)]
+                view[:] = b
+                arrays.append(view)
+            W[wk.W_MU0], W[wk.W_DMU] = float(ter.cfg.friction), float(ter.cfg.loose_soil_friction - ter.cfg.friction)
+            W[wk.W_INV2W], W[wk.W_INV2L] = self._inv_2w, self._inv_2l
+            assert (wk.W_S, wk.W_G) == (_W_S, _W_END)
+            self._W = W
             self._tick_fns = (wk.begin_tick, wk.substep, wk.sample, wk.attitude)
             loose = ter.loose.reshape(-1) if ter.loose is not None else np.zeros(1)
             grids = (ter.grid.reshape(-1), loose, np.array(ter._geom, dtype=float))
             self._kern = wk
             try:  # pymunk's cffi layer; the public properties do the same calls
-                from pymunk._chipmunk import lib
+                from pymunk._chipmunk import ffi, lib
 
                 self._cp = (lib, self.body._body, self.space._space)
+                self._fused = _body_view(ffi, lib, self.body, self.space)  # the whole tick in one call, where the layout holds
             except (ImportError, AttributeError):  # pragma: no cover - another pymunk layout
                 self._cp = None
         self._K, self._T, self._S, self._G, self._MU, self._offsets = arrays
@@ -329,6 +343,15 @@ class World:
         if cp is not None and getattr(space, "_bodies_to_check", None):  # pymunk checks a new body's mass on its first step
             cp = None
         S[0], S[1], S[2], S[3], S[4] = self.servo, self._play, self.steer, self.wheel_angle_left, self.wheel_angle_right
+        if cp is not None and self._fused is not None:  # the whole tick, ground and state, in one compiled call
+            B, P = self._fused
+            W = self._W
+            self._kern.tick(W, self._grid, self._loose_grid, self._geom, B, P, motor, steer_cmd, dt, lag)
+            (servo, play, steer, wl, wr, w_rl, w_rr, w_fl, w_fr, x, y, yaw, vx, vy, r, ax, ay, roll, pitch) = W[_W_S:_W_END].tolist()
+            self._store_actuators(servo, play, steer, wl, wr, [w_rl, w_rr, w_fl, w_fr], dt)
+            self._roll, self._pitch = roll, pitch
+            self.state = _TRUE_STATE(self.t, x, y, yaw, vx, vy, r, steer, ax, ay, wl, wr, roll, pitch)
+            return self.state
         if cp is not None:
             lib, bp, sp = cp
             v = lib.cpBodyGetVelocity(bp)
@@ -400,3 +423,35 @@ class World:
         tyre slip: motor_force·u − back_emf·v = crr·m·g."""
         crr = self.cfg.terrain.rolling_resistance if crr is None else crr
         return (self.physics.motor_force * motor - crr * self._m * GRAVITY) / self.physics.motor_back_emf
+
+
+def _body_view(ffi: Any, lib: Any, body: pymunk.Body, space: pymunk.Space) -> Any:
+    """(float64 view of ``body``'s chipmunk struct, int64 addresses of space, ``cpSpaceStep``, body,
+    ``cpBodySetTorque``) for :func:`optnav.sim2d.world_kernels.tick`, or None where a scratch body's
+    struct does not hold its position, velocity, force, angle, angular velocity and torque at
+    :data:`~optnav.sim2d.world_kernels.BODY_FIELDS` (another chipmunk build)."""
+    import numpy as np
+
+    from optnav.sim2d import world_kernels as wk
+
+    def view(b: pymunk.Body) -> Any:
+        return np.frombuffer(ffi.buffer(ffi.cast("char *", b._body), 8 * wk.BODY_WORDS), dtype=np.float64)
+
+    probe = pymunk.Body(2.0, 3.0)
+    values = {"position": (1.25, -2.5), "velocity": (3.75, -4.125), "force": (5.5, -6.0625), "angle": 0.4375,
+              "angular_velocity": -0.8125, "torque": 9.5}
+    for name, v in values.items():
+        setattr(probe, name, v)
+    words = view(probe)
+    for name, v in values.items():
+        at = wk.BODY_FIELDS[name]
+        got = tuple(float(words[i]) for i in at) if isinstance(at, tuple) else float(words[at])
+        if got != v:
+            return None
+    words[wk.B_FX], words[wk.B_FY] = 7.0, -8.0  # and writes land where the getter reads
+    if tuple(probe.force) != (7.0, -8.0):
+        return None
+    addr = lambda p: int(ffi.cast("intptr_t", p))  # noqa: E731
+    P = np.array([addr(space._space), addr(ffi.addressof(lib, "cpSpaceStep")), addr(body._body),
+                  addr(ffi.addressof(lib, "cpBodySetTorque"))], dtype=np.int64)
+    return view(body), P

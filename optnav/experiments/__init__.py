@@ -161,6 +161,8 @@ def run_experiment(scenario: Scenario, out_dir: str | Path, progress: bool = Fal
     folder is locked for the run (``.<name>.lock`` beside it); stale staged folders of killed
     runs into the same folder are deleted under that lock.
     """
+    from optnav.figures.background import drawing
+
     out = Path(out_dir)
     experiment = get_experiment(scenario.experiment.kind)
     kwargs = {"waypoints": waypoints} if waypoints is not None else {}
@@ -171,7 +173,9 @@ def run_experiment(scenario: Scenario, out_dir: str | Path, progress: bool = Fal
         for stale in stale_stages(real):  # under the lock no live run owns them
             shutil.rmtree(stale, ignore_errors=True)
         with staged_dir(real, replace=force) as stage:
-            experiment(scenario, stage, progress, **kwargs)
+            # the figures drawn in a worker beside the simulation, all finished when this closes
+            with drawing(bool(scenario.experiment.plots)):
+                experiment(scenario, stage, progress, **kwargs)
             metrics = finish_metrics(scenario, stage)
             write_json(stage / RUN_MANIFEST, {"files": run_files(stage)})  # last: what --force may replace
             check_out_folder(out, force)  # a file put into --out during the run is not replaced with it

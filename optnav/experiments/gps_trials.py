@@ -86,6 +86,7 @@ def paper_comparison(metrics: dict[str, Any]) -> dict[str, Any]:
 def run(scenario: Scenario, out_dir: Path, progress: bool = False, waypoints=None) -> dict[str, Any]:
     """Record (unless ``waypoints`` is given), run the trials, write metrics and figures."""
     from optnav.figures import trial_figures
+    from optnav.figures.background import draw
 
     out_dir = Path(out_dir)
     kind = scenario.controller.kind if scenario.controller.kind != "reference" else "gps"
@@ -97,7 +98,7 @@ def run(scenario: Scenario, out_dir: Path, progress: bool = False, waypoints=Non
     metrics["recording"] = done.recording
     metrics["paper_comparison"] = paper_comparison(metrics)
     if scenario.experiment.plots:  # sweeps skip the figures (logs are kept)
-        trial_figures(trials.results, done.path, out_dir / "gps", controller_title(metrics), f"{PAPER_LATERAL_CM} cm")
+        draw(trial_figures, trials.results, done.path, out_dir / "gps", controller_title(metrics), f"{PAPER_LATERAL_CM} cm")
     write_json(out_dir / "metrics.json", metrics)
     log.info(f"paper comparison: {metrics['paper_comparison']['text']}")
     return metrics

@@ -96,12 +96,13 @@ def run(scenario: Scenario, out_dir: Path, progress: bool = False, waypoints=Non
     metrics["paper_comparison"] = paper_comparison(metrics)
     if scenario.experiment.plots:  # sweeps skip the figures (logs are kept)
         from optnav.figures import trial_figures
+        from optnav.figures.background import draw
 
         from optnav.perception.config import PERCEPTION_MODES
 
         name = str(metrics.get("controller") or kind)
         who = f"GPS + {PERCEPTION_MODES[scenario.perception.mode].title} + DWA" if name == "hybrid" else name
-        trial_figures(results, done.path, out_dir / "figure13", who,
+        draw(trial_figures, results, done.path, out_dir / "figure13", who,
                       f"{PAPER_CM['overall']} cm; rows {PAPER_CM['rows']}, turns {PAPER_CM['turns']}")
     write_json(out_dir / "metrics.json", metrics)
     log.info(f"paper comparison: {metrics['paper_comparison']['text']}")

@@ -42,6 +42,7 @@ import numpy as np
 from optnav.config import ConfigError
 from optnav.experiments.episode import EpisodeResult, log_units, run_episode
 from optnav.files import write_json, write_log_parquet
+from optnav.figures.background import draw
 from optnav.figures.runs import plot_run
 from optnav.messages import Controller
 from optnav.metrics import lateral_errors, mean_over_trials, rows_turns_means
@@ -82,8 +83,8 @@ def write_episode(result: EpisodeResult, out_dir: Path) -> dict[str, Any]:
     touched = result.extras.get("contacted_plants", [])
     write_json(out_dir / "plants_touched.json", {"plants_touched": [int(i) for i in touched]})
     write_json(out_dir / "scenario.json", scenario.to_json_dict())
-    if scenario.experiment.plots:
-        plot_run(result, out_dir / "trajectory.png")
+    if scenario.experiment.plots:  # beside the run inside optnav.figures.background.drawing, else now
+        draw(plot_run, result, out_dir / "trajectory.png")
     if result.waypoints:
         write_waypoints_csv(out_dir / "waypoints.csv", result.waypoints)
     write_json(out_dir / "metrics.json", result.metrics)  # last: its presence means the run finished

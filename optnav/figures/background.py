@@ -1,0 +1,81 @@
+"""Figures drawn beside the run: one worker process renders them while the caller simulates.
+
+A run's figures (the per-run map, the paper's trial figures) cost about as much CPU as its
+simulation, most of it matplotlib's import, the fonts' first load and the PDF and PNG writers.
+Inside :func:`drawing`, :func:`draw` hands a figure job (a module-level function and its
+arguments, pickled) to a worker process started when the context opens, so that process
+imports matplotlib and draws the recording's map while the caller runs the trials; outside it
+(or with ``enabled = False``) :func:`draw` calls the function at once, as before.
+
+On leaving the context every job has finished: the ones the worker has not started yet are
+taken back and drawn by the caller (two processes draw the last figures side by side), and a
+job's exception is raised there. So a run that writes its ``metrics.json`` and manifest after
+the context (:func:`optnav.experiments.run_experiment`) still leaves every figure in place
+before it finishes, and a figure that fails still fails the run. The files are the same as
+drawn in-process: the same functions on the same (pickled) results.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from concurrent.futures import Future, ProcessPoolExecutor
+from contextlib import contextmanager
+from typing import Any, Callable, Iterator
+
+_state: dict[str, Any] = {"pool": None, "jobs": []}  # the open context's pool and its (future, fn, args, kwargs)
+
+
+def _warm() -> None:
+    """The worker's first job: matplotlib, its Agg and PDF writers and the figure modules, imported
+    while the caller simulates."""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.backends.backend_pdf  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+
+    import optnav.figures.paper  # noqa: F401
+    import optnav.figures.runs  # noqa: F401
+
+
+@contextmanager
+def drawing(enabled: bool = True) -> Iterator[None]:
+    """Within, :func:`draw` sends figure jobs to one worker process (``spawn``: a fresh
+    interpreter, nothing of the caller's state shared); on exit, waits for all of them (see the
+    module doc). Nested or disabled: jobs are drawn in-process."""
+    if not enabled or _state["pool"] is not None:
+        yield
+        return
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+    pool.submit(_warm)
+    _state["pool"], _state["jobs"] = pool, []
+    try:
+        yield
+        finish()
+    finally:
+        _state["pool"] = None
+        for fut, *_ in _state["jobs"]:
+            fut.cancel()
+        _state["jobs"] = []
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def draw(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+    """``fn(*args, **kwargs)`` now, or in the worker inside :func:`drawing` (then a Future)."""
+    pool = _state["pool"]
+    if pool is None:
+        return fn(*args, **kwargs)
+    fut = pool.submit(fn, *args, **kwargs)
+    _state["jobs"].append((fut, fn, args, kwargs))
+    return fut
+
+
+def finish() -> None:
+    """Every job of the open context finished: the not-yet-started ones (newest first) drawn here,
+    then the worker's awaited; the first exception raised."""
+    jobs: list[tuple[Future, Callable, tuple, dict]] = _state["jobs"]
+    for fut, fn, args, kwargs in reversed(jobs):
+        if fut.cancel():  # the worker had not started it: draw it here, beside the worker's
+            fn(*args, **kwargs)
+    for fut, *_ in jobs:
+        if not fut.cancelled():
+            fut.result()
+    jobs.clear()

@@ -113,7 +113,7 @@ def _instrumented(timers: _Timers):
 
     patches = [
         timers.wrap(World, "step", "world"),
-        timers.wrap(SensorSuite, "read", "sensors"),
+        timers.wrap(SensorSuite, "readings", "sensors"),
         timers.wrap(GPSPathTracking, "update", "estimator", keep=True),
         timers.wrap(Perception, "__call__", "perception"),
         timers.wrap(_EpisodeLog, "tick", "logging"),

@@ -297,14 +297,14 @@ class _Simulation:
         self.in_flight: deque[tuple[float, CameraFrame]] = deque()  # (time taken [s], frame)
 
     def observe(self, t: float) -> Observation:
-        r = self.sensors.read(self.truth)
+        gps, imu1, imu2, encoders = self.sensors.readings(self.truth)
         if self.camera is not None and t + 1e-9 >= self.next_cam_t:
             self.in_flight.append((t, self.camera.frame(self.truth)))
             self.next_cam_t += self.cam_period
         frame = None
         while self.in_flight and self.in_flight[0][0] + self.cam_latency <= t + 1e-9:
             frame = self.in_flight.popleft()[1]
-        return _OBSERVATION(t, self.truth, r.get("gps"), r.get("imu1"), r.get("imu2"), r.get("encoders"), frame)
+        return _OBSERVATION(t, self.truth, gps, imu1, imu2, encoders, frame)
 
     def advance(self, motor: float, steer: float, dt: float) -> None:
         self.truth = self.world.step(motor, steer, dt)

@@ -62,6 +62,24 @@ _EPS_T = 1e-9  # [s] tolerance in the sample schedule
 # the readings' positional builders (every field, in order: no per-field object.__setattr__ a tick)
 _IMU_READING, _ENCODER_READING, _GPS_FIX = builder(IMUReading), builder(EncoderReading), builder(GPSFix)
 
+def _point_inverse(geo: Any) -> Any:
+    """``(x, y) [m] -> (lon, lat) [deg]`` of one point: the point path ``Transformer.transform`` itself
+    takes for two floats (pyproj ≥ 3.1: ``_transformer._transform_point``), without that wrapper; else
+    ``geo.to_latlon`` (a GeoReference without pyproj's internals, or another georeference)."""
+    inv = getattr(getattr(geo, "_inv", None), "_transformer", None)
+    point = getattr(inv, "_transform_point", None)
+    if point is None:
+        return lambda x, y: tuple(reversed(geo.to_latlon(x, y)))
+    from pyproj.enums import TransformDirection
+
+    forward = TransformDirection.FORWARD
+
+    def to_lonlat(x: float, y: float) -> Any:
+        return point(inx=x, iny=y, inz=None, intime=None, direction=forward, radians=False, errcheck=False)
+
+    return to_lonlat
+
+
 class _Schedule:
     """Sample times k / rate; due once per call when the next sample time has passed."""
 
@@ -187,6 +205,7 @@ class SensorSuite:
             n = self._wander_draws.next()
             self._wander = [g.correlated_sigma * n[0], g.correlated_sigma * n[1], None]
         self._lever = vehicle.antenna_z > 0.0
+        self._to_lonlat = _point_inverse(geo)
         self._latency = g.latency
         self._history: deque[tuple[float, float, float]] = deque()  # (t, antenna x, y) for the latency
         self.imu1 = _IMU(cfg.imu1, rng_imu1)
@@ -205,23 +224,31 @@ class SensorSuite:
     def read(self, truth: TrueState) -> dict[str, Any]:
         """Readings due at ``truth.t``: {'gps', 'imu1', 'imu2', 'encoders'}, None when not due
         (or, for 'gps', during an outage)."""
+        gps, imu1, imu2, encoders = self.readings(truth)
+        return {"gps": gps, "imu1": imu1, "imu2": imu2, "encoders": encoders}
+
+    def readings(self, truth: TrueState) -> tuple[Any, Any, Any, Any]:
+        """:meth:`read` as the tuple (gps, imu1, imu2, encoders): the runner's every-tick call."""
         t = truth.t
-        out: dict[str, Any] = {"gps": None, "imu1": None, "imu2": None, "encoders": None}
+        te = t + _EPS_T
         if self._latency > 0.0:
             h = self._history
             h.append((t, *self.antenna_position(truth)))
             while len(h) > 2 and h[1][0] <= t - self._latency - _EPS_T:
                 h.popleft()
-        if self._gps_sched.due(t):
-            out["gps"] = self._gps(truth)
-        if self.imu1.schedule.due(t):
-            out["imu1"] = self.imu1.read(truth)
-        if self.imu2 is not None and self.imu2.schedule.due(t):
-            out["imu2"] = self.imu2.read(truth)
-        if self._enc_sched.due(t):
+        # a schedule's due() only when its sample time has come (the same test due() starts with)
+        sched = self._gps_sched
+        gps = self._gps(truth) if te >= sched.next and sched.due(t) else None
+        imu = self.imu1
+        imu1 = imu.read(truth) if te >= imu.schedule.next and imu.schedule.due(t) else None
+        imu = self.imu2
+        imu2 = imu.read(truth) if imu is not None and te >= imu.schedule.next and imu.schedule.due(t) else None
+        sched = self._enc_sched
+        encoders = None
+        if te >= sched.next and sched.due(t):
             k = self._ticks_per_rad
-            out["encoders"] = _ENCODER_READING(t, math.floor(truth.wheel_angle_left * k), math.floor(truth.wheel_angle_right * k))
-        return out
+            encoders = _ENCODER_READING(t, math.floor(truth.wheel_angle_left * k), math.floor(truth.wheel_angle_right * k))
+        return gps, imu1, imu2, encoders
 
     def _gps(self, s: TrueState) -> GPSFix | None:
         g = self.cfg.gps
@@ -273,7 +300,7 @@ class SensorSuite:
         if u3 < g.nan_probability:
             self.gps_nan_fixes += 1
             return GPSFix(t=t, lat=math.nan, lon=math.nan, quality=quality, sigma=sigma)
-        lat, lon = self.geo.to_latlon(x, y)
+        lon, lat = self._to_lonlat(x, y)  # geo.to_latlon's pyproj call for one point
         return _GPS_FIX(t, float(lat), float(lon), quality, sigma)  # GPSFix(t, lat, lon, quality, sigma)
 
     def antenna_position(self, s: TrueState) -> tuple[float, float]:

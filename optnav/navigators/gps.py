@@ -30,19 +30,20 @@ from typing import TYPE_CHECKING, Any, Literal
 from pydantic import Field
 
 from optnav.config import Section
-from optnav.messages import Action, EpisodeContext, Observation
+from optnav.messages import Action, EpisodeContext, Observation, builder
 from optnav.navigators.common import speed_pid
 from optnav.navigators.path_tracking import INFO_KEYS as TRACKING_KEYS
 from optnav.navigators.path_tracking import GPSPathTracking
 from optnav.navigators.waiting import FixWatch, LostFixConfig, SourceWait
 from optnav.planners.global_path import GlobalPath, GlobalPathConfig
 from optnav.planners.pid import PIDConfig
-from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig, PurePursuitOutput
+from optnav.planners.pure_pursuit import PurePursuit, PurePursuitConfig
 
 if TYPE_CHECKING:  # for the annotations only: no import of the scenario layer at run time
     from optnav.scenario import Scenario
 
 INFO_KEYS = TRACKING_KEYS + ("v_target", "lookahead", "alpha", "waiting")
+_ACTION = builder(Action)  # Action(motor, steer, info, events, done, stop_reason, speed), every field: the per-tick one
 
 
 class NavigationConfig(Section):
@@ -114,6 +115,7 @@ class GPSNavigator:
         self.lost_since: float | None = None  # dead-reckoning without a fix since [s]
         self.stopping = ""  # the reason, once the robot brakes to end the run
         self.last_steer = 0.0
+        self._length: tuple[Any, float] = (None, 0.0)  # (the estimate's path, its length [m])
 
     @property
     def path(self) -> GlobalPath | None:
@@ -130,22 +132,26 @@ class GPSNavigator:
             return Action(motor=0.0, steer=0.0, info=info)
         pose, v_est, proj = est.pose, est.speed, est.projection
         if self._pursue is not None:
-            out = self._pursue_fast(pose, proj.s, v_est)
+            out_steer, out_speed, out_alpha, out_lookahead = self._pursue_fast(proj.s, v_est)
         else:
             goal = self.pp.goal_on_path(est.path, proj.s, max(v_est, 0.0))
             out = self.pp.command(pose, goal, self.dt)
+            out_steer, out_speed, out_alpha, out_lookahead = out.steer, out.speed, out.alpha, out.lookahead
         info = est.info  # this tick's own dict: TRACKING_KEYS in order, then the keys below (INFO_KEYS)
-        info["v_target"] = float(out.speed)
-        info["lookahead"] = float(out.lookahead)
-        info["alpha"] = float(out.alpha)
+        info["v_target"] = float(out_speed)
+        info["lookahead"] = float(out_lookahead)
+        info["alpha"] = float(out_alpha)
         info["waiting"] = 0.0
-        if est.remaining <= self.nav.end_tolerance:
-            return Action(motor=0.0, steer=out.steer, info=info, events=est.events, done=True, stop_reason="path end reached")
+        path = est.path
+        if path is not self._length[0]:  # PathEstimate.remaining with the path's length read once
+            self._length = (path, path.length)
+        if float(self._length[1] - proj.s) <= self.nav.end_tolerance:
+            return Action(motor=0.0, steer=out_steer, info=info, events=est.events, done=True, stop_reason="path end reached")
         if not self.wait_for_fix:
-            return Action(motor=self.pid.step(out.speed, v_est, self.dt), steer=out.steer, info=info, events=est.events)
+            return _ACTION(self.pid.step(out_speed, v_est, self.dt), out_steer, info, est.events, False, "", None)
         events = list(est.events)
-        state = self._fix_state(obs.t, float(est.info["est_sigma_m"]), events)
-        steer, v_target = out.steer, float(out.speed)
+        state = self._fix_state(obs.t, float(info["est_sigma_m"]), events)
+        steer, v_target = out_steer, float(out_speed)
         if state in ("hold", "stop"):  # brakes: the speed loop holds 0 m/s, the wheels stay as they are
             steer, v_target = self.last_steer, 0.0
             info["waiting"] = float(state == "hold")
@@ -156,18 +162,23 @@ class GPSNavigator:
             v_target = min(v_target, self.lost.creep_speed)
         info["v_target"] = v_target
         self.last_steer = steer
-        return Action(motor=self.pid.step(v_target, v_est, self.dt), steer=steer, info=info, events=tuple(events))
+        # Action(motor, steer, info, events): every field given, a motor and no speed (optnav.messages.builder)
+        return _ACTION(self.pid.step(v_target, v_est, self.dt), steer, info, tuple(events), False, "", None)
 
-    def _pursue_fast(self, pose, s: float, v_est: float) -> PurePursuitOutput:
-        """:meth:`PurePursuit.goal_on_path` + :meth:`~PurePursuit.command`: the goal in one compiled call
-        (:func:`optnav.planners.pursuit_kernels.pursue_goal`), the law on floats; the same state (the last steer) kept."""
+    def _pursue_fast(self, s: float, v_est: float) -> tuple[float, float, float, float]:
+        """:meth:`PurePursuit.goal_on_path` + :meth:`~PurePursuit.command` → (steer, speed, alpha, lookahead) of
+        :class:`PurePursuitOutput`: the goal in one compiled call (:func:`optnav.planners.pursuit_kernels.pursue_goal`)
+        from the estimate's pose as floats (:attr:`GPSPathTracking.pose_floats`), the law on floats; the same state
+        (the last steer) kept."""
         assert self._pursue is not None
         goal, law, params, plist = self._pursue
         pp = self.pp
-        gx, gy, alpha = goal(self.tracking.columns, params, float(s), max(v_est, 0.0), float(pose[0]), float(pose[1]), float(pose[2]))
+        tr = self.tracking
+        x, y, yaw = tr.pose_floats
+        gx, gy, alpha = goal(tr.columns, params, float(s), max(v_est, 0.0), x, y, yaw)
         steer, v, ld = law(plist, gx, gy, alpha, pp._last_steer, self.dt)
         pp._last_steer = steer
-        return PurePursuitOutput(steer=steer, speed=v, alpha=alpha, lookahead=ld)
+        return steer, v, alpha, ld
 
     def _fix_state(self, t: float, sigma: float, events: list[str]) -> str:
         """This tick's answer to a lost fix: ``"track"`` (a fix fused lately), ``"creep"`` (dead-reckoning
@@ -177,8 +188,10 @@ class GPSNavigator:
         gps_ok = self.fix.ok(t, self.localizer.counters)
         if self.stopping:
             return "stop"
-        back = f"GPS fix back (position std {sigma:.2f} m)" if gps_ok and sigma <= c.max_dead_reckoning_sigma else ""
-        outcome = self.wait.check(t, back, events)
+        outcome = ""  # SourceWait.check's answer while no wait runs; the message only for a running one
+        if self.wait.active:
+            back = f"GPS fix back (position std {sigma:.2f} m)" if gps_ok and sigma <= c.max_dead_reckoning_sigma else ""
+            outcome = self.wait.check(t, back, events)
         if outcome == "wait":
             return "hold"
         if outcome == "give up":

@@ -199,6 +199,7 @@ class GPSPathTracking:
         self._deferred: list[tuple[float, ...]] | None = None
         self._fused: tuple[Any, np.ndarray, int, int] | None = None  # (the compiled tick, the path's arrays, the hint's io slot, its outputs' offset), once placed
         self._speed_ekf = True
+        self.pose_floats: tuple[float, float, float] = (math.nan, math.nan, math.nan)  # the last estimate's pose as floats (EKF frame)
         if self._fast and log_hooks is not None:
             self._deferred = []
             log_hooks.append(self.finish_log)
@@ -276,6 +277,7 @@ class GPSPathTracking:
             "path_heading_err": path_heading_err,
         }
         info.update(gps_counts(loc))
+        self.pose_floats = (float(pose[0]), float(pose[1]), float(pose[2]))
         return PathEstimate(pose=pose, speed=float(speed), path=self.path, projection=proj, info=info, events=events)
 
     def _update_fast(self, obs: Observation, loc: Any, events: tuple[str, ...]) -> PathEstimate:
@@ -346,6 +348,7 @@ class GPSPathTracking:
             "gps_dropped": float(c.gps_dropped_nan + c.gps_dropped_quality),
         }
         proj = _PROJECTION(i, sf, np.array((fx, fy)), lateral, heading)
+        self.pose_floats = (x, y, yaw)
         return _PATH_ESTIMATE(np.array((x, y, yaw)), float(speed), self.path, proj, info, events)
 
     def finish_log(self, log: Any) -> None:

@@ -136,6 +136,7 @@ class _IMU:
         self._deviation = tuple(math.radians(v) for v in (cfg.deviation_b_deg, cfg.deviation_c_deg,
                                                           cfg.deviation_d_deg, cfg.deviation_e_deg))
         self._deviates = any(self._deviation)
+        self._tilt = bool(cfg.tilt_gravity)
         self._draws = _Draws(rng)
         self._gs = cfg.gyro_sigma
         self._as = cfg.accel_sigma
@@ -148,16 +149,22 @@ class _IMU:
     def read(self, s: TrueState) -> IMUReading:
         n0, n1, n2, n3 = self._draws.next()
         ax, ay = s.ax, s.ay
-        if self.cfg.tilt_gravity:  # specific force: gravity leaks in through the chassis tilt
+        if self._tilt:  # specific force: gravity leaks in through the chassis tilt
             ax -= GRAVITY * math.sin(s.pitch)
             ay += GRAVITY * math.sin(s.roll)
-        a0, a1 = self._att_draws.next()[:2] if self._att_draws is not None else (0.0, 0.0)
+        att = self._att_draws
+        if att is not None:
+            a0, a1, _, _ = att.next()
+        else:
+            a0 = a1 = 0.0
+        yaw = s.yaw
+        bx, by = self.accel_bias
         return _IMU_READING(  # IMUReading(t, gyro_z, accel_x, accel_y, heading, roll, pitch)
             s.t,
             s.yaw_rate + self.gyro_bias + self._gs * n0,
-            ax + self.accel_bias[0] + self._as * n1,
-            ay + self.accel_bias[1] + self._as * n2,
-            wrap_angle(s.yaw + self.heading_offset + self._hs * n3 + (self.deviation(s.yaw) if self._deviates else 0.0)),
+            ax + bx + self._as * n1,
+            ay + by + self._as * n2,
+            wrap_angle(yaw + self.heading_offset + self._hs * n3 + (self.deviation(yaw) if self._deviates else 0.0)),
             s.roll + self._att_sigma * a0,
             s.pitch + self._att_sigma * a1,
         )
@@ -321,10 +328,13 @@ class SensorSuite:
         h = self._history
         if t <= h[0][0] or len(h) == 1:
             return h[0][1], h[0][2]
-        for (t0, x0, y0), (t1, x1, y1) in zip(h, list(h)[1:]):
+        t0, x0, y0 = h[0]
+        for k in range(1, len(h)):  # consecutive pairs, oldest first
+            t1, x1, y1 = h[k]
             if t <= t1 + _EPS_T:
                 w = 0.0 if t1 <= t0 else min(1.0, (t - t0) / (t1 - t0))
                 return x0 + w * (x1 - x0), y0 + w * (y1 - y0)
+            t0, x0, y0 = t1, x1, y1
         return h[-1][1], h[-1][2]
 
     def _advance_wander(self, t: float) -> None:

@@ -77,3 +77,22 @@ def scenario_hash(resolved: Mapping[str, Any]) -> str:
         _without(data, key)
     canonical = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
     return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+
+def cache_keyed_on(dispatcher: Any, *modules: Any) -> Any:
+    """A numba ``cache=True`` dispatcher whose on-disk cache is also keyed on the source of ``modules``
+    (those whose jitted functions it calls), returned. Numba keys a cached function on its own file
+    only, so a kernel that calls another file's jitted functions would load a stale machine-code
+    copy after that file was edited; here its index's source stamp is the hash of its own stamp and
+    those files, so an edit to any of them recompiles it. Where numba keeps its cache otherwise
+    (another version), the dispatcher is returned as it is."""
+    try:
+        index = dispatcher._cache._cache_file
+        own = index._source_stamp
+    except AttributeError:  # pragma: no cover - another numba layout
+        return dispatcher
+    h = hashlib.sha256(repr(own).encode())
+    for m in modules:
+        h.update(Path(m.__file__).read_bytes())
+    index._source_stamp = h.hexdigest()
+    return dispatcher

@@ -15,9 +15,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from optnav.estimation import kernels as estimation_kernels
 from optnav.estimation.kernels import fused_fuse
 from optnav.estimation.localizer import IO_CALLER
+from optnav.planners import path_kernels
 from optnav.planners.path_kernels import track
+from optnav.provenance import cache_keyed_on
 
 # the caller's slots of the localiser's io array, from IO_CALLER: in the hint (nearest sample), the search
 # window behind and ahead [m]; out the global estimate x, y [m], yaw [rad], v [m/s], √(P_xx + P_yy) [m],
@@ -26,8 +29,7 @@ T_HINT, T_BEHIND, T_AHEAD = IO_CALLER, IO_CALLER + 1, IO_CALLER + 2
 T_OUT = IO_CALLER + 3
 
 
-@njit(cache=True)
-def tick(state: np.ndarray, const: np.ndarray, io: np.ndarray, cols: np.ndarray) -> None:
+def _tick(state: np.ndarray, const: np.ndarray, io: np.ndarray, cols: np.ndarray) -> None:
     """One tick: the localiser (:data:`optnav.estimation.localizer.FUSED_LAYOUT`), then the global estimate's
     projection on the path ``cols`` (:func:`optnav.planners.path_kernels.columns`) from the hint; into ``io``."""
     fused_fuse(state, const, io)
@@ -46,3 +48,8 @@ def tick(state: np.ndarray, const: np.ndarray, io: np.ndarray, cols: np.ndarray)
     io[o + 8] = fy
     io[o + 9] = lateral
     io[o + 10] = heading
+
+
+# its callees live in estimation.kernels and planners.path_kernels: an edit there recompiles it
+# (numba keys a cache on the function's own file only)
+tick = cache_keyed_on(njit(cache=True)(_tick), estimation_kernels, path_kernels)

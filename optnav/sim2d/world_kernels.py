@@ -31,6 +31,7 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
+from optnav.provenance import cache_keyed_on
 from optnav.sim2d import footprint, world_tick
 from optnav.sim2d.world_tick import (
     K_A, K_NSUB, K_SIZE, K_SLOPES, S_SIZE, T_PVX0, T_PVY0, T_SIZE,
@@ -79,8 +80,7 @@ def _call_c(typingctx, fn, ptr, x):
     return sig, codegen
 
 
-@njit(cache=True)
-def tick(W, grid, loose, geom, B, P, motor, steer_cmd, dt, lag):  # pragma: no cover - compiled
+def _tick(W, grid, loose, geom, B, P, motor, steer_cmd, dt, lag):  # pragma: no cover - compiled
     """One control tick of the world in ``W`` (:data:`W_SIZE`,) with the body struct view ``B``
     (:data:`BODY_WORDS`,) and the addresses ``P``: :meth:`World.step`'s compiled substep path and
     its ground sample, the true state's numbers into ``W[W_OUT:]`` (rear-axle x, y [m], yaw [rad],
@@ -123,3 +123,7 @@ def tick(W, grid, loose, geom, B, P, motor, steer_cmd, dt, lag):  # pragma: no c
     W[W_OUT + 5] = r1
     W[W_OUT + 6] = c1 * axw + s1 * ayw
     W[W_OUT + 7] = -s1 * axw + c1 * ayw
+
+
+# its callees live in world_tick and footprint: an edit there recompiles it (numba keys a cache on one file)
+tick = cache_keyed_on(njit(cache=True)(_tick), world_tick, footprint)

@@ -293,6 +293,8 @@ class World:
         if not self._slopes:  # flat ground: constant G, level chassis
             return
         _, _, sample, attitude = self._tick_fns
+        if self._fused is not None:  # only reset() samples here then: the reference functions (the same numbers),
+            sample, attitude = footprint.sample, footprint.attitude  # no compiled copy loaded for one call an episode
         G = self._G
         sample(self._grid, self._loose_grid, self._geom, self._offsets, x, y, c, s, self._mu0, self._d_mu, self._loose,
                G, self._MU)

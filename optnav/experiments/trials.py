@@ -296,12 +296,13 @@ def record_then_trials(
 ) -> RecordedTrials:
     """Record (unless ``waypoints`` is given), write ``waypoints.csv``, run every arm's trials."""
     from optnav.io import write_waypoints_csv
+    from optnav.navigators.path_tracking import recorded_path
     from optnav.sim2d.field import field_geometry
 
     out_dir = Path(out_dir)
     geo = field_geometry(scenario.field).geo  # every trial's field has this georeference
     if waypoints is not None:  # refuse a bad recording before anything is written
-        path = GlobalPath.from_waypoints(waypoints, geo, scenario.navigation.path)
+        path = recorded_path(waypoints, geo, scenario.navigation.path)
         checked = check_recording(path, scenario, what="waypoints")
     out_dir.mkdir(parents=True, exist_ok=True)
     recording = None
@@ -311,7 +312,7 @@ def record_then_trials(
         waypoints = rec.waypoints
         what = f"recording ({out_dir / 'recording'})"
         check_recording_run(rec, what)
-        path = GlobalPath.from_waypoints(waypoints, geo, scenario.navigation.path, what=what)
+        path = recorded_path(waypoints, geo, scenario.navigation.path, what=what)  # the trials' controllers reuse it
         checked = check_recording(path, scenario, what=what)
     write_json(out_dir / "recording_check.json", {**(path.report.to_json() if path.report else {}), **checked})
     write_waypoints_csv(out_dir / "waypoints.csv", waypoints)

@@ -141,6 +141,23 @@ class PathEstimate:
         return self.path.project(self.body_point(forward, left), hint=int(self.projection.index), window=window)
 
 
+_RECORDED: list[tuple[Any, Any, Any, GlobalPath]] = []  # the last (waypoints, geo, path config, path) built
+
+
+def recorded_path(waypoints: Any, geo: Any, cfg: Any, what: str = "waypoints") -> GlobalPath:
+    """:meth:`GlobalPath.from_waypoints` of ``waypoints`` in ``geo`` with ``cfg`` (``navigation.path``), the
+    last one reused while the same waypoints object comes again with an equal georeference and config: an
+    experiment checks its recording and then each trial's controller builds the same path from it (two
+    smoothing-spline fits and a UTM zone each, about a third of a second). The path is read-only; a refused
+    recording is refused on every call (nothing is kept). ``what`` names it in an error."""
+    for wp, g, c, path in _RECORDED:
+        if wp is waypoints and g == geo and c == cfg:
+            return path
+    path = GlobalPath.from_waypoints(waypoints, geo, cfg, what=what)
+    _RECORDED[:] = [(waypoints, geo, cfg, path)]  # the waypoints held: their id cannot be reused meanwhile
+    return path
+
+
 _PROJECTION = builder(Projection)  # the per-tick constructors (every field, in order; optnav.messages.builder)
 _PATH_ESTIMATE = builder(PathEstimate)
 
@@ -161,7 +178,7 @@ class GPSPathTracking:
         self.vehicle = scenario.vehicle
         self.turns: list = []  # the planned headland turns (headland.enabled), in the field frame
         self.geo = geo
-        self.path_field = GlobalPath.from_waypoints(waypoints, geo, self.nav.path)  # refused here, before the run
+        self.path_field = recorded_path(waypoints, geo, self.nav.path)  # refused here, before the run
         self._planned: tuple[np.ndarray, Any] | None = None  # (lat/lon (N, 2) [deg], path config) of the planned path
         self._speed_share: tuple[np.ndarray, np.ndarray] | None = None  # (share of its length, speed) along it
         self._turn_spans = np.zeros((0, 2))  # each planned turn's (start, end), share of the planned path's length

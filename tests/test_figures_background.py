@@ -42,3 +42,15 @@ def test_a_failing_figure_fails_the_run(tmp_path):
         with background.drawing():
             background.draw(_fail, str(tmp_path / "x"))
     assert background._state["pool"] is None  # closed: the next run starts clean
+
+
+def test_a_daemonic_worker_draws_in_process(tmp_path, monkeypatch):
+    """A sweep or pool worker (daemonic) may start no process: its figures are drawn where it runs."""
+    from types import SimpleNamespace
+
+    monkeypatch.setattr(background.multiprocessing, "current_process", lambda: SimpleNamespace(daemon=True))
+    p = str(tmp_path / "d.txt")
+    with background.drawing():
+        assert background._state["pool"] is None
+        assert background.draw(_write, p, "here") == p
+    assert Path(p).read_text() == f"here {os.getpid()}"

@@ -40,8 +40,9 @@ def _warm() -> None:
 def drawing(enabled: bool = True) -> Iterator[None]:
     """Within, :func:`draw` sends figure jobs to one worker process (``spawn``: a fresh
     interpreter, nothing of the caller's state shared); on exit, waits for all of them (see the
-    module doc). Nested or disabled: jobs are drawn in-process."""
-    if not enabled or _state["pool"] is not None:
+    module doc). Nested, disabled or in a daemonic process (a pool's worker, which may start none): jobs
+    are drawn in-process."""
+    if not enabled or _state["pool"] is not None or multiprocessing.current_process().daemon:  # a pool's worker has no children
         yield
         return
     pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))

@@ -54,3 +54,25 @@ def test_a_daemonic_worker_draws_in_process(tmp_path, monkeypatch):
         assert background._state["pool"] is None
         assert background.draw(_write, p, "here") == p
     assert Path(p).read_text() == f"here {os.getpid()}"
+
+
+def test_a_job_the_worker_cannot_rebuild_is_drawn_here(tmp_path):
+    """A plug-in loaded from a file (no module the worker can import) in a job's arguments: drawn by the caller."""
+    import importlib.util
+    import sys
+
+    src = tmp_path / "bg_plugin_mod.py"
+    src.write_text("class Thing:\n    pass\n")
+    spec = importlib.util.spec_from_file_location("bg_plugin_mod", src)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["bg_plugin_mod"] = mod  # importable here only (the worker's path has no tmp_path)
+    spec.loader.exec_module(mod)
+    p = str(tmp_path / "plugin.txt")
+    with background.drawing():
+        fut = background.draw(_write_with, p, mod.Thing())
+        assert fut.result(timeout=120) == background.NOT_HERE  # the worker could not rebuild it ...
+    assert Path(p).read_text() == f"thing {os.getpid()}"  # ... so the caller drew it
+
+
+def _write_with(path: str, thing: object) -> str:
+    return _write(path, type(thing).__name__.lower())

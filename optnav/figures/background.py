@@ -18,7 +18,9 @@ drawn in-process: the same functions on the same (pickled) results.
 from __future__ import annotations
 
 import multiprocessing
+import pickle
 from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator
 
@@ -59,24 +61,49 @@ def drawing(enabled: bool = True) -> Iterator[None]:
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+NOT_HERE = "optnav.figures.background: the worker cannot rebuild this job"  # _run's answer; the caller draws it
+
+
+def _run(payload: bytes) -> Any:
+    """A job in the worker: its function and arguments unpickled here, or :data:`NOT_HERE` where they
+    need a module the worker cannot import (a plug-in controller loaded from a file) — not an error."""
+    try:
+        fn, args, kwargs = pickle.loads(payload)
+    except Exception:  # noqa: BLE001 - any failure to rebuild the job: the caller draws it instead
+        return NOT_HERE
+    return fn(*args, **kwargs)
+
+
 def draw(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
-    """``fn(*args, **kwargs)`` now, or in the worker inside :func:`drawing` (then a Future)."""
+    """``fn(*args, **kwargs)`` now, or in the worker inside :func:`drawing` (then a Future; its result is
+    :data:`NOT_HERE` for a job the worker could not rebuild, which :func:`finish` draws here)."""
     pool = _state["pool"]
     if pool is None:
         return fn(*args, **kwargs)
-    fut = pool.submit(fn, *args, **kwargs)
+    try:
+        payload = pickle.dumps((fn, args, kwargs), protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception:  # noqa: BLE001 - not picklable here: drawn now
+        return fn(*args, **kwargs)
+    fut = pool.submit(_run, payload)
     _state["jobs"].append((fut, fn, args, kwargs))
     return fut
 
 
 def finish() -> None:
     """Every job of the open context finished: the not-yet-started ones (newest first) drawn here,
-    then the worker's awaited; the first exception raised."""
+    then the worker's awaited, a job it could not rebuild (or all of them, if the worker died) drawn
+    here; a job's own exception raised."""
     jobs: list[tuple[Future, Callable, tuple, dict]] = _state["jobs"]
     for fut, fn, args, kwargs in reversed(jobs):
         if fut.cancel():  # the worker had not started it: draw it here, beside the worker's
             fn(*args, **kwargs)
-    for fut, *_ in jobs:
-        if not fut.cancelled():
-            fut.result()
+    for fut, fn, args, kwargs in jobs:
+        if fut.cancelled():
+            continue
+        try:
+            done = fut.result()
+        except BrokenProcessPool:  # the worker is gone (killed): what it had not drawn is drawn here
+            done = NOT_HERE
+        if isinstance(done, str) and done == NOT_HERE:
+            fn(*args, **kwargs)
     jobs.clear()

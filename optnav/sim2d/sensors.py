@@ -246,10 +246,10 @@ class SensorSuite:
         # a schedule's due() only when its sample time has come (the same test due() starts with)
         sched = self._gps_sched
         gps = self._gps(truth) if te >= sched.next and sched.due(t) else None
-        imu = self.imu1
-        imu1 = imu.read(truth) if te >= imu.schedule.next and imu.schedule.due(t) else None
-        imu = self.imu2
-        imu2 = imu.read(truth) if imu is not None and te >= imu.schedule.next and imu.schedule.due(t) else None
+        i1 = self.imu1
+        imu1 = i1.read(truth) if te >= i1.schedule.next and i1.schedule.due(t) else None
+        i2 = self.imu2
+        imu2 = i2.read(truth) if i2 is not None and te >= i2.schedule.next and i2.schedule.due(t) else None
         sched = self._enc_sched
         encoders = None
         if te >= sched.next and sched.due(t):

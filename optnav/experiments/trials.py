@@ -42,6 +42,7 @@ import numpy as np
 from optnav.config import ConfigError
 from optnav.experiments.episode import EpisodeResult, log_units, run_episode
 from optnav.files import write_json, write_log_parquet
+from optnav.figures.background import draw
 from optnav.figures.runs import plot_run
 from optnav.messages import Controller
 from optnav.metrics import lateral_errors, mean_over_trials, rows_turns_means
@@ -82,8 +83,8 @@ def write_episode(result: EpisodeResult, out_dir: Path) -> dict[str, Any]:
     touched = result.extras.get("contacted_plants", [])
     write_json(out_dir / "plants_touched.json", {"plants_touched": [int(i) for i in touched]})
     write_json(out_dir / "scenario.json", scenario.to_json_dict())
-    if scenario.experiment.plots:
-        plot_run(result, out_dir / "trajectory.png")
+    if scenario.experiment.plots:  # beside the run inside optnav.figures.background.drawing, else now
+        draw(plot_run, result, out_dir / "trajectory.png")
     if result.waypoints:
         write_waypoints_csv(out_dir / "waypoints.csv", result.waypoints)
     write_json(out_dir / "metrics.json", result.metrics)  # last: its presence means the run finished
@@ -295,12 +296,13 @@ def record_then_trials(
 ) -> RecordedTrials:
     """Record (unless ``waypoints`` is given), write ``waypoints.csv``, run every arm's trials."""
     from optnav.io import write_waypoints_csv
+    from optnav.navigators.path_tracking import recorded_path
     from optnav.sim2d.field import field_geometry
 
     out_dir = Path(out_dir)
     geo = field_geometry(scenario.field).geo  # every trial's field has this georeference
     if waypoints is not None:  # refuse a bad recording before anything is written
-        path = GlobalPath.from_waypoints(waypoints, geo, scenario.navigation.path)
+        path = recorded_path(waypoints, geo, scenario.navigation.path)
         checked = check_recording(path, scenario, what="waypoints")
     out_dir.mkdir(parents=True, exist_ok=True)
     recording = None
@@ -310,7 +312,7 @@ def record_then_trials(
         waypoints = rec.waypoints
         what = f"recording ({out_dir / 'recording'})"
         check_recording_run(rec, what)
-        path = GlobalPath.from_waypoints(waypoints, geo, scenario.navigation.path, what=what)
+        path = recorded_path(waypoints, geo, scenario.navigation.path, what=what)  # the trials' controllers reuse it
         checked = check_recording(path, scenario, what=what)
     write_json(out_dir / "recording_check.json", {**(path.report.to_json() if path.report else {}), **checked})
     write_waypoints_csv(out_dir / "waypoints.csv", waypoints)

@@ -18,7 +18,7 @@ from optnav.sim2d.field import generate_field
 from optnav.sim2d.terrain import Terrain
 from optnav.sim2d.world import World, _body_view
 
-# rough ground, gullies, side slopes, loose soil, a linkage with play (as tests/test_world_kernels.py)
+# rough ground, gullies, side slopes, loose soil, a linkage with play (as tests/sim2d/test_world_kernels.py)
 ROUGH = ["terrain.roughness=1.0", "terrain.side_slope_sigma_deg=3.0", "terrain.loose_soil_fraction=0.3",
          "terrain.bumps_per_m2=0.2", "physics.steer_backlash_deg=2.0", "physics.steer_offset_deg=0.7",
          "field.n_plots=1", "field.row_length=12.0", "route.n_paths=2"]

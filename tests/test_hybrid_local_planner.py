@@ -88,7 +88,7 @@ def test_map_row_goal_steers_the_estimate_onto_the_planting_maps_row_whatever_th
     row = np.column_stack([np.linspace(-5.0, 5.0, 101), np.zeros(101)])
     for yaw in (0.0, math.pi):
         y = left if yaw == 0.0 else -left  # the rover's own left, driving east or west
-        nav = SimpleNamespace(memory=seen(0.2), cfg=SimpleNamespace(row_lookahead=1.0, row_goal="map"), row_map=RowMap([row]),
+        nav = SimpleNamespace(memory=seen(0.2), cfg=SimpleNamespace(row_lookahead=1.0, row_goal="map", row_map_beyond=0.0), row_map=RowMap([row]),
                               path_width=0.97, pp=PurePursuit(PurePursuitConfig(), VehicleParams()))
         pose = np.array([0.3, y, yaw])
         v, steer = HybridNavigator._row_pursuit(nav, np.zeros(3), 0.5, pose, 0.0)

@@ -79,6 +79,21 @@ class GPSFusion(Section):
         description="fix age at delivery [s] (the receiver's datasheet latency): each fix is propagated forward by its age "
         "with the local (odometry) filter's motion over that time before it is fused; 0 = off (the paper's set-up)",
     )
+    bias_state: bool = Field(
+        False,
+        description="carry the fixes' slowly wandering error (RTK: residual atmosphere, multipath, base position) as two "
+        "states of the global EKF, a Gauss-Markov error of std bias_sigma and correlation time bias_tau (Groves 2013, "
+        "§14.2.7); the camera's row measurement (hybrid.row_measurement) makes it observable across the rows. Off: "
+        "the paper's EKF, which takes each fix's error as white and so gates out a camera that disagrees with a drifted fix",
+    )
+    bias_sigma: float = Field(0.03, gt=0.0, le=10.0, description="std of that error [m] (RTK datasheets and logs: 1-3 cm wandering over minutes)")
+    bias_tau: float = Field(120.0, gt=0.0, le=1e5, description="its correlation time [s]")
+    bias_float_sigma: float = Field(
+        0.25, ge=0.0, le=50.0,
+        description="with bias_state, while the receiver reports RTK float (quality 5, when fused): the error wanders as a "
+        "Gauss-Markov offset of this std [m] (the float solution's, from the datasheet) and bias_float_tau, so the fixes "
+        "move the error state, not the position, which odometry carries; 0 = as with a fix")
+    bias_float_tau: float = Field(30.0, gt=0.0, le=1e5, description="correlation time of the float solution's offset [s]")
 
 
 class HeadingBiasConfig(Section):
@@ -94,6 +109,12 @@ class HeadingBiasConfig(Section):
     course_max_yaw_rate: float = Field(0.05, gt=0.0, le=10.0, description="course only while |yaw rate| stayed below this since the last one [rad/s]")
     course_sigma_floor_deg: float = Field(0.3, gt=0.0, le=90.0, description="lower bound on one course measurement's std [deg]")
     course_gate: float = Field(5.0, gt=0.0, description="Mahalanobis rejection threshold of a course measurement [σ]")
+    deviation_deg: float = Field(
+        0.0, ge=0.0, le=45.0,
+        description="the compass's heading-dependent deviation (one-cycle hard-iron term, B sin psi + C cos psi) up to this "
+        "amplitude [deg]: b is let wander with the heading, variance (2 dev)^2 / pi per radian turned, so a 180-deg headland "
+        "turn may move it by 2 dev and GPS course and the camera's row heading re-learn it after the turn instead of being "
+        "gated out; 0 = b wanders with time only (random_walk_deg)")
 
 
 class EKFConfig(Section):

@@ -20,6 +20,16 @@ b the compass's constant offset (an unconfigured declination, hard iron), a rand
 course over ground observes ψ alone (:meth:`update_course`): b is observable while the robot
 moves, as in loosely coupled INS/GNSS filters (Groves, *Principles of GNSS, Inertial, and
 Multisensor Integrated Navigation Systems*, 2nd ed. 2013, §14.2 and §16.2: GNSS-aided heading).
+
+Optional GNSS position-error states (``gps_bias_sigma0`` given): two more, g = (g_x, g_y) [m, world
+frame], after b when both are carried: the slowly wandering error of RTK positions (residual
+atmosphere, multipath, the base station's position) that a white-noise fix model cannot carry. GPS
+then observes p + R(ψ) a + g (:meth:`update_position`), the camera's view of a mapped row observes p
+alone (:meth:`update_row`), so g is observable across the rows while the camera sees them, and held
+through the headland turns. g is a random walk of ``gps_bias_q`` [m/√s]: for a first-order
+Gauss–Markov error of std σ and correlation time τ, the increment over dt ≪ τ has variance
+2σ²dt/τ, so q = σ √(2/τ) (Groves 2013, §14.2.7 and §16.3.2: correlated GNSS range and position errors
+as Markov states of a loosely coupled filter).
 """
 
 from __future__ import annotations
@@ -42,7 +52,8 @@ class EKF:
     """The filter; ``t`` is the time of the state [s]."""
 
     def __init__(self, process_noise: ProcessNoiseConfig, x0: Sequence[float], sigma0: Sequence[float], t0: float = 0.0,
-                 heading_bias_sigma0: float | None = None, heading_bias_q: float = 0.0) -> None:
+                 heading_bias_sigma0: float | None = None, heading_bias_q: float = 0.0,
+                 gps_bias_sigma0: float | None = None, gps_bias_q: float = 0.0) -> None:
         q = process_noise
         q2 = [q.x, q.y, math.radians(q.yaw_deg), q.v, q.yaw_rate, q.accel]
         x0, sigma0 = list(x0), list(sigma0)
@@ -51,6 +62,11 @@ class EKF:
         self.has_bias = heading_bias_sigma0 is not None
         if self.has_bias:  # b starts at 0 with the given std [rad]
             x0, sigma0, q2 = x0 + [0.0], sigma0 + [float(heading_bias_sigma0)], q2 + [float(heading_bias_q)]
+        self.gps_bias_index: int | None = None  # index of g_x (g_y the next), when carried
+        if gps_bias_sigma0 is not None:
+            self.gps_bias_index = len(x0)
+            g0, gq = float(gps_bias_sigma0), float(gps_bias_q)
+            x0, sigma0, q2 = x0 + [0.0, 0.0], sigma0 + [g0, g0], q2 + [gq, gq]
         self.n = len(x0)
         self._eye = np.eye(self.n)
         self._diag = np.diag_indices(self.n)
@@ -151,6 +167,10 @@ class EKF:
         H = np.zeros((2, self.n))
         H[0, X] = 1.0
         H[1, Y] = 1.0
+        g = self.gps_bias_index
+        if g is not None:  # the fix carries the GNSS error state
+            h += self.x[g:g + 2]
+            H[0, g] = H[1, g + 1] = 1.0
         H[0, YAW] = -ax * s - ay * c
         H[1, YAW] = ax * c - ay * s
         return self.update(np.asarray(xy, dtype=float) - h, H, np.eye(2) * sigma**2, gate)
@@ -193,8 +213,10 @@ class EKF:
     def reset_position(self, xy: Sequence[float], sigma: float, antenna_x: float = 0.0) -> None:
         """Re-anchor the position to a fix (after a long run of gated-out fixes)."""
         c, s = math.cos(self.x[YAW]), math.sin(self.x[YAW])
-        self.x[X] = float(xy[0]) - antenna_x * c
-        self.x[Y] = float(xy[1]) - antenna_x * s
+        g = self.gps_bias_index
+        gx, gy = (float(self.x[g]), float(self.x[g + 1])) if g is not None else (0.0, 0.0)
+        self.x[X] = float(xy[0]) - antenna_x * c - gx
+        self.x[Y] = float(xy[1]) - antenna_x * s - gy
         self.P[[X, Y], :] = 0.0
         self.P[:, [X, Y]] = 0.0
         self.P[X, X] = self.P[Y, Y] = sigma**2
@@ -209,6 +231,12 @@ class EKF:
     def heading_bias(self) -> float:
         """Estimated compass bias b [rad] (0 without the bias state)."""
         return float(self.x[B]) if self.has_bias else 0.0
+
+    @property
+    def gps_bias(self) -> tuple[float, float]:
+        """Estimated GNSS position error (g_x, g_y) [m, world frame]; (0, 0) without the states."""
+        g = self.gps_bias_index
+        return (float(self.x[g]), float(self.x[g + 1])) if g is not None else (0.0, 0.0)
 
     @property
     def position_sigma(self) -> float:

@@ -42,7 +42,7 @@ from optnav.estimation.ekf import EKF, A, B, V, W, X, Y, YAW
 from optnav.estimation.navsat import NavSatTransform
 from optnav.estimation.odometry import OdometryReading, WheelOdometry
 from optnav.geometry import wrap_angle
-from optnav.messages import EncoderReading, GPSFix, IMUReading
+from optnav.messages import FIX_FLOAT, EncoderReading, GPSFix, IMUReading
 from optnav.models.camera import attitude_matrix
 
 # The fused tick (:meth:`Localizer.fused_begin`, :func:`optnav.estimation.kernels.fused_fuse`,
@@ -160,6 +160,7 @@ class Localizer:
                 self._fuse_odometry(f, odo)
                 for imu, fus in ((imu1, self.cfg.imu1), (imu2, self.cfg.imu2)):
                     self._fuse_imu(f, imu, fus)
+        self._deviation_noise()
         for imu in (imu2, imu1):  # imu1's attitude wins when both have one
             if imu is not None and math.isfinite(imu.roll) and math.isfinite(imu.pitch):
                 self._attitude = (imu.roll, imu.pitch)
@@ -201,7 +202,9 @@ class Localizer:
         hb = c.heading_bias
         self.global_ = EKF(c.process_noise, x0, sig, t0=t,
                            heading_bias_sigma0=math.radians(hb.initial_sigma_deg) if hb.enabled else None,
-                           heading_bias_q=math.radians(hb.random_walk_deg))
+                           heading_bias_q=math.radians(hb.random_walk_deg),
+                           gps_bias_sigma0=c.gps.bias_sigma if c.gps.bias_state else None,
+                           gps_bias_q=c.gps.bias_sigma * math.sqrt(2.0 / c.gps.bias_tau))
 
     # ------------------------------------------------------------------ the compiled path (ekf.backend = "numba")
 
@@ -227,7 +230,7 @@ class Localizer:
         self._z = np.zeros(8)
         self._io = np.zeros(IO_SIZE)  # the fused tick's in/out array (FUSED_LAYOUT)
         self._fused_state: np.ndarray | None = None  # (84,): both filters' x and P (fused_arrays)
-        self._fusable = c.gps.latency_compensation <= 0.0 and not c.heading_bias.enabled
+        self._fusable = c.gps.latency_compensation <= 0.0 and not c.heading_bias.enabled and not c.gps.bias_state
         self._lever_arm = c.gps.lever_arm_compensation and self.antenna_z > 0.0  # antenna_offset's own test
 
     def _predict_and_fuse(self, t: float, odo: OdometryReading | None, imu1: IMUReading | None, imu2: IMUReading | None) -> None:
@@ -320,7 +323,8 @@ class Localizer:
             io[9] = imu2.heading
             io[10] = imu2.accel_x
         if self._lever_arm:  # the attitude tilts the mast (antenna_offset); read by nothing else
-            for imu in (imu2, imu1):  # imu1's attitude wins when both have one
+            self._deviation_noise()
+        for imu in (imu2, imu1):  # imu1's attitude wins when both have one
                 if imu is not None and math.isfinite(imu.roll) and math.isfinite(imu.pitch):
                     self._attitude = (imu.roll, imu.pitch)
         io[2] = present  # the kernel reads only the slots of the readings present
@@ -395,7 +399,7 @@ class Localizer:
 
     def _update_position(self, xy: tuple[float, float], sigma: float, gate: float, ax: float, ay: float) -> bool:
         f = self.global_
-        if not self._fast:
+        if not self._fast or f.gps_bias_index is not None:  # the compiled update has no GNSS error states
             return f.update_position(xy, sigma, ax, gate=gate, antenna_y=ay)[0]
         ok, _ = self._kernels.update_position(f.x, f.P, float(xy[0]), float(xy[1]), float(sigma), float(ax), float(gate), float(ay))
         if ok:
@@ -461,6 +465,7 @@ class Localizer:
             x, y = self._propagate_fix(t, x, y, g.latency_compensation, ax, ay)
         if self.cfg.heading_bias.enabled:
             self._fuse_course(t, x, y, sigma)
+        self._float_bias_noise(t, fix.quality)
         if self._fast:
             ok = self._update_position((x, y), sigma, g.gate, ax, ay)
         else:
@@ -478,6 +483,35 @@ class Localizer:
             self._reject_since = None
 
     # ------------------------------------------------------------------ field-ready options
+
+    _last_fix_t: float | None = None
+    _last_yaw: float | None = None
+
+    def _deviation_noise(self) -> None:
+        """``heading_bias.deviation_deg``: the compass bias b's variance grows by (2 dev)² / π per radian the
+        estimate turned since the last tick (a compass deviation B sin ψ + C cos ψ changes by up to 2 dev over a
+        half turn: Bowditch, *The American Practical Navigator*, ch. 6), so b is re-learned after a turn."""
+        hb = self.cfg.heading_bias
+        if not hb.enabled or hb.deviation_deg <= 0.0:
+            return
+        f = self.global_
+        yaw, last = float(f.x[YAW]), self._last_yaw
+        self._last_yaw = yaw
+        if last is not None:
+            f.P[B, B] += (2.0 * math.radians(hb.deviation_deg)) ** 2 / math.pi * abs(wrap_angle(yaw - last))
+
+    def _float_bias_noise(self, t: float, quality: int) -> None:
+        """With ``gps.bias_state``: while floating, the GNSS error states take the float solution's wander,
+        the Gauss-Markov increment 2σ²Δt/τ of ``bias_float_sigma``, ``bias_float_tau`` since the last fix
+        (the states' own random walk is the RTK fix's)."""
+        g = self.cfg.gps
+        i = self.global_.gps_bias_index
+        last, self._last_fix_t = self._last_fix_t, t
+        if i is None or quality != FIX_FLOAT or last is None or g.bias_float_sigma <= 0.0:
+            return
+        dq = 2.0 * g.bias_float_sigma**2 * max(t - last, 0.0) / g.bias_float_tau
+        self.global_.P[i, i] += dq
+        self.global_.P[i + 1, i + 1] += dq
 
     def antenna_offset(self) -> tuple[float, float]:
         """The antenna's ground-plane offset (x, y) from the rear axle [m, body frame]: (antenna_x, 0),

@@ -38,14 +38,15 @@ class RowMap:
         self._last = np.concatenate(last)
         self.tree = cKDTree(self.points)
 
-    def line_at(self, xy: np.ndarray, max_offset: float) -> tuple[np.ndarray, float] | None:
-        """(point, heading [rad]) of the centreline nearest ``xy`` [m], or None when ``xy`` is beyond its
-        row ends or more than ``max_offset`` [m] from it (between two paths: no safe association)."""
+    def line_at(self, xy: np.ndarray, max_offset: float, beyond: float = 0.0) -> tuple[np.ndarray, float] | None:
+        """(point, heading [rad]) of the centreline nearest ``xy`` [m], or None when ``xy`` is more than ``beyond``
+        [m] past its row ends (the guidance line extended straight into the headland: a rover entering the row
+        sees it ahead) or more than ``max_offset`` [m] from it (between two paths: no safe association)."""
         _, i = self.tree.query(np.asarray(xy, dtype=float)[:2])
         p, h = self.points[i], float(self.yaw[i])
         t = np.array([math.cos(h), math.sin(h)])
         d = np.asarray(xy, dtype=float)[:2] - p
         along, across = float(d @ t), float(-d[0] * t[1] + d[1] * t[0])
-        if (self._first[i] and along < 0.0) or (self._last[i] and along > 0.0) or abs(across) > max_offset:
+        if (self._first[i] and along < -beyond) or (self._last[i] and along > beyond) or abs(across) > max_offset:
             return None
         return p, h

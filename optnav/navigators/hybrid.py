@@ -111,6 +111,10 @@ class HybridConfig(Section):
     row_measurement: bool = Field(False, description="fuse each frame's lane offset and heading into the global EKF against the planned row map (off: the paper, vision only steers)")
     row_measurement_sigma_scale: float = Field(1.0, gt=0.0, le=100.0, description="multiplies the row measurement's std from the error model [-]")
     row_measurement_gate: float = Field(4.0, gt=0.0, le=100.0, description="Mahalanobis rejection threshold of a row measurement [σ]")
+    row_map_beyond: float = Field(
+        0.0, ge=0.0, le=10.0,
+        description="the row map's lines reach this far past the row ends [m], for the row measurement and the 'map' goal: a "
+        "rover coming out of a turn sees the row ahead before its rear axle is in it (0: only between the row ends)")
 
 
 INFO_KEYS = DWA_INFO_KEYS + ("mode", "perc_ok", "perc_age", "gps_age", "vision_gap_m", "vision_gap_deg", "v_target_hybrid",
@@ -190,6 +194,7 @@ class HybridNavigator:
         self.slow_since: float | None = None
         self.blocked_until = -math.inf
         self.pp = PurePursuit(self.gps.pp_cfg, ctx.scenario.vehicle)
+        self.steer_model = 0.0  # the actuator's angle, modelled from the commands (headland.governor) [rad]
         self.field = ctx.field
         self.row_map = None  # built once the navsat datum ties the world frame to the earth ...
         self._row_latlon = None  # ... from the row centrelines' lat/lon, computed here (not in a control step)
@@ -235,7 +240,7 @@ class HybridNavigator:
         if abs(w - self.path_width) > self.cfg.max_width_error:
             return  # a segmenter fooled by weeds is not a view of the row
         pose = loc.pose
-        hit = self.row_map.line_at(pose[:2], 0.35 * self.path_width)
+        hit = self.row_map.line_at(pose[:2], 0.35 * self.path_width, self.cfg.row_map_beyond)
         if hit is None:
             return
         p0, yaw = hit
@@ -252,7 +257,7 @@ class HybridNavigator:
         path's point there bounded to ``goal_corridor`` of the centreline; the speed the pure-pursuit law's."""
         ld = self.cfg.row_lookahead
         if self.cfg.row_goal == "map" and pose is not None and self.row_map is not None:
-            hit = self.row_map.line_at(pose[:2], 0.35 * self.path_width)
+            hit = self.row_map.line_at(pose[:2], 0.35 * self.path_width, self.cfg.row_map_beyond)
             if hit is not None:  # the map row's point ld ahead of the estimate's foot point, in the direction of travel
                 p0, h = hit
                 c, sn = math.cos(h), math.sin(h)
@@ -416,6 +421,21 @@ class HybridNavigator:
         c = self.pp.cfg
         return speed_law(steer, c.speed_gain, c.v_min, min(c.v_max, veh.max_speed)), steer
 
+    def _governor(self, s: float, steer: float) -> float:
+        """``headland.governor``: the speed cap [m/s] on a planned turn from the actuator's modelled angle (first-order
+        lag and rate limit, driven by this tick's command ``steer``) and the plan's angle ``governor_preview`` ahead
+        (:func:`optnav.planners.feedforward.governed_speed`); inf off the planned turns."""
+        from optnav.planners.feedforward import governed_speed
+
+        veh, hl = self.scenario.vehicle, self.headland
+        tau = veh.steer_time_constant
+        step = (steer - self.steer_model) * (1.0 - math.exp(-self.dt / tau)) if tau > 0 else steer - self.steer_model
+        self.steer_model += min(max(step, -self.max_dsteer), self.max_dsteer)
+        if not (math.isfinite(s) and self.gps.tracking.planned_turn_ahead(s, hl.governor_preview)):
+            return math.inf
+        ahead = math.atan(veh.wheelbase * self.gps.tracking.planned_curvature(s + hl.governor_preview))
+        return governed_speed(ahead, self.steer_model, hl.governor_preview, veh.max_steer_rate, tau)
+
     def _aligned_with_path(self, pose: np.ndarray, s: float) -> tuple[bool, float]:
         """Robot heading vs the GPS path heading at ``s`` within ``entry_heading_deg``? (and the gap [deg])."""
         if not math.isfinite(s):
@@ -537,6 +557,8 @@ class HybridNavigator:
         steer = min(max(steer, self.last_steer - self.max_dsteer), self.last_steer + self.max_dsteer)
         self.last_steer = steer
         v_target = min(v_target, self.gps.tracking.planned_speed(s))  # headland.speed_profile: slow where the plan's curvature changes
+        if self.headland.governor:
+            v_target = min(v_target, self._governor(s, steer))
         info["v_target_hybrid"] = v_target
         info["row_fused"] = float(loc.counters.row_fused)
         motor = self.pid.step(v_target, v_est, self.dt)

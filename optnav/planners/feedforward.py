@@ -39,3 +39,20 @@ def feedforward_steer(kappa_ahead: float, lateral: float, heading_err: float, wh
 def read_ahead(speed: float, lag: float, dt: float, preview: float) -> float:
     """How far ahead [m] the plan's curvature is read: |v| (τ + dt + preview)."""
     return abs(speed) * (lag + dt + preview)
+
+
+def governed_speed(steer_ahead: float, steer_now: float, preview: float, max_steer_rate: float, lag: float) -> float:
+    """The steering-rate speed governor [m/s]: the fastest speed at which the wheels, now at ``steer_now`` [rad]
+    (the actuator's modelled angle), reach the plan's angle ``steer_ahead`` = atan(L κ_plan(s + ℓ)) [rad] before
+    the rover has driven the ``preview`` distance ℓ [m] to where the plan needs it.
+
+    From the kinematic bicycle (δ = atan(L κ)): a rate-limited actuator with first-order lag τ turns the wheels
+    by Δδ in at least |Δδ| / δ̇_max + τ, while the rover covers ℓ in ℓ / v, so
+
+        v ≤ ℓ / (|δ_plan(s + ℓ) − δ̂| / δ̇_max + τ)
+
+    On a ramp planned at the actuator's rate for speed v_p the bound is v_p / (m + τ v_p / ℓ), below the plan's
+    speed by the lag, and it falls further as the wheels fall behind (a surge on the ramp, the lock reached
+    late). The plan-time profile (:mod:`optnav.planners.speed_profile`) bounds the speed by the rate alone; this
+    bound acts on the actuator's state, every tick."""
+    return preview / (abs(steer_ahead - steer_now) / max_steer_rate + lag)

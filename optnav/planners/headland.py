@@ -73,6 +73,10 @@ class HeadlandConfig(Section):
     ff_distance: float = Field(0.6, gt=0.05, le=20.0, description="tracker 'feedforward': the feedback's convergence distance d [m] (k_e = 1/d^2, k_theta = 2 zeta/d)")
     ff_damping: float = Field(0.9, gt=0.0, le=5.0, description="tracker 'feedforward': the feedback's damping zeta [-]")
     ff_preview: float = Field(0.0, ge=0.0, le=2.0, description="tracker 'feedforward': read-ahead time beyond the actuator's lag and one control tick [s]")
+    governor: bool = Field(False, description="tracker 'feedforward': cap the speed on the planned turns so that the steering, "
+                           "modelled from its commands (rate limit, lag), reaches the plan's angle governor_preview ahead before the "
+                           "rover gets there (optnav.planners.feedforward.governed_speed); off: the plan-time profile alone")
+    governor_preview: float = Field(0.3, gt=0.01, le=5.0, description="the governor's preview distance [m]")
     settle: bool = Field(False, description="keep the planned turn's tracker until the rover is past the turn's end and the blend after it, before the "
                          "camera's row tracker takes over (settle onto the row line before the first plants)")
 

@@ -22,6 +22,17 @@ version integrated only while |e| < 0.15 m/s (integral separation), so a robot h
 by more than the feed-forward knows never built the effort to get out. The derivative acts
 on the measurement (no kick on set-point steps) through a first-order low-pass with time
 constant ``tau_d``.
+
+**Walking pace** (``low_speed_below`` > 0; off by default, the paper's one gain set): at set-points at or
+below it the loop runs on its own gains ``low_speed_kp``, ``low_speed_ki`` (a gain schedule on the
+set-point: Åström & Hägglund, *Advanced PID Control*, ISA 2006, §9, gain scheduling), and an overspeed
+of more than ``overspeed_margin`` there unwinds the integral with time constant ``overspeed_tau``, held
+neither by the convergence hold nor by anything else. Why: at full lock in loose soil the rover sticks
+(the static resistance exceeds the rolling one), the integral builds the breakaway effort, and once the
+wheels break loose that effort drives it at 2-4x the set-point for seconds — the windup of a plant with
+stiction (Åström & Hägglund 2006, §3.5: windup is any nonlinearity that stops the output acting, here
+the static friction; the remedy, the integral reset when the cause ends). A stiffer proportional term
+gives most of the breakaway effort from the error itself, so it vanishes with the error.
 """
 
 from __future__ import annotations
@@ -45,6 +56,14 @@ class PIDConfig(Section):
         description="the integral holds while the speed error shrinks with a time constant shorter than this [s] "
         "(the other terms are removing it); it integrates an error that persists or grows",
     )
+    low_speed_below: float = Field(
+        0.0, ge=0.0, le=5.0,
+        description="walking pace: set-points at or below this [m/s] use low_speed_kp / low_speed_ki and unwind an "
+        "overspeed's integral; 0 = off (the paper's one gain set)")
+    low_speed_kp: float = Field(2.0, ge=0.0, le=1e3, description="proportional gain at walking pace [1/(m/s)]")
+    low_speed_ki: float = Field(1.5, ge=0.0, le=1e3, description="integral gain at walking pace [1/m]")
+    overspeed_margin: float = Field(0.05, ge=0.0, le=5.0, description="at walking pace: faster than the set-point by more than this [m/s] unwinds the integral")
+    overspeed_tau: float = Field(0.3, gt=0.0, le=100.0, description="time constant of that unwinding [s]")
     u_min: float = Field(-1.0, ge=-1.0, le=0.0)
     u_max: float = Field(1.0, gt=0.0, le=1.0)
     dt: float = Field(0.05, gt=0.0, le=1.0, description="loop period [s] (paper: 50 ms)")
@@ -62,6 +81,7 @@ class PID:
         self._d_filt = 0.0
         self._prev_meas: float | None = None
         self._pending: tuple[float, float] | None = None  # (e, dt) of the last tick, not yet integrated
+        self._ki = self.cfg.ki  # the integral gain in use (walking pace has its own)
 
     def feedforward(self, v_target: float) -> float:
         c = self.cfg
@@ -81,13 +101,21 @@ class PID:
         a = h / (c.tau_d + h) if c.tau_d > 0 else 1.0
         self._d_filt += a * (raw_d - self._d_filt)
 
+        walking = 0.0 < abs(v_target) <= c.low_speed_below
+        kp, ki = (c.low_speed_kp, c.low_speed_ki) if walking else (c.kp, c.ki)
+        if ki != self._ki and ki > 0.0:  # bumpless transfer between the gain sets: the same integral command
+            self.integral *= self._ki / ki
+        self._ki = ki
+        overspeed = walking and (v_meas - v_target) * math.copysign(1.0, v_target) > c.overspeed_margin
+        if overspeed:  # broke loose after sticking: the breakaway effort goes (the integral is in m, ki·I the command)
+            self.integral *= math.exp(-h / c.overspeed_tau)
         if self._pending is not None:
             e_prev, h_prev = self._pending
             # d_filt ≈ −dv/dt since that error: it was shrinking faster than |e|/tau if e·(−v̇) < −e²/tau
             converging = e_prev * self._d_filt < -(e_prev * e_prev) / c.i_converge_tau
-            if not converging:
+            if not converging or overspeed:
                 self.integral += e_prev * h_prev
-        u_unsat = self.feedforward(v_target) + c.kp * e + c.ki * self.integral + c.kd * self._d_filt
+        u_unsat = self.feedforward(v_target) + kp * e + ki * self.integral + c.kd * self._d_filt
         u = min(max(u_unsat, c.u_min), c.u_max)
         saturated_same_way = (u_unsat > c.u_max and e > 0) or (u_unsat < c.u_min and e < 0)
         self._pending = None if saturated_same_way else (e, h)

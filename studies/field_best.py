@@ -53,13 +53,17 @@ from optnav.sweep.table import METRIC_PREFIX  # noqa: E402
 
 BASE, BEST = "paper-hybrid", "field-best"
 GROUPS: dict[str, list[str]] = {
-    "estimation": ["ekf.heading_bias.enabled", "ekf.gps.lever_arm_compensation", "ekf.gps.latency_compensation"],
-    "rows_in_ekf": ["hybrid.row_measurement"],
+    "estimation": ["ekf.heading_bias.enabled", "ekf.heading_bias.deviation_deg", "ekf.gps.lever_arm_compensation",
+                   "ekf.gps.latency_compensation"],
+    "rows_in_ekf": ["hybrid.row_measurement", "hybrid.row_map_beyond", "ekf.gps.bias_state", "ekf.gps.bias_sigma", "ekf.gps.bias_tau",
+                    "ekf.gps.bias_float_sigma", "ekf.gps.bias_float_tau"],
+    "speed_loop": ["pid.low_speed_below", "pid.low_speed_kp", "pid.low_speed_ki", "pid.overspeed_margin", "pid.overspeed_tau"],
     "planned_turns": ["headland.enabled", "headland.speed", "headland.margin", "headland.shape", "headland.radius",
                       "headland.row_end", "headland.entry", "headland.blend", "headland.lookahead", "headland.speed_profile",
                       "headland.max_speed", "headland.accel", "headland.curve_speed", "headland.merge_gap",
-                      "headland.tracker", "headland.ff_distance", "headland.ff_damping", "headland.ff_preview", "headland.settle"],
-    "local_planner": ["hybrid.local_planner", "hybrid.row_goal", "hybrid.row_lookahead", "hybrid.goal_max_gap"],
+                      "headland.tracker", "headland.ff_distance", "headland.ff_damping", "headland.ff_preview", "headland.settle",
+                      "headland.governor", "headland.governor_preview"],
+    "local_planner": ["hybrid.local_planner", "hybrid.row_goal", "hybrid.row_lookahead", "hybrid.goal_max_gap", "hybrid.map_rows_in_gps_mode"],
 }
 METRICS = {
     "overall": "lateral_error_mean_cm", "rows": "lateral_error_rows_mean_cm", "turns": "lateral_error_turns_mean_cm",

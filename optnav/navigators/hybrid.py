@@ -111,6 +111,12 @@ class HybridConfig(Section):
     row_measurement: bool = Field(False, description="fuse each frame's lane offset and heading into the global EKF against the planned row map (off: the paper, vision only steers)")
     row_measurement_sigma_scale: float = Field(1.0, gt=0.0, le=100.0, description="multiplies the row measurement's std from the error model [-]")
     row_measurement_gate: float = Field(4.0, gt=0.0, le=100.0, description="Mahalanobis rejection threshold of a row measurement [σ]")
+    map_rows_in_gps_mode: bool = Field(
+        False,
+        description="row_goal 'map': in the gps mode too (a camera dropout, a seen path not yet confirmed) the rover inside a "
+        "mapped row and aligned with it follows the map's row from the estimate, unless a planned turn lies ahead; "
+        "off: pure pursuit on the GPS path there, whose rows are the recording's (3-9 cm off the rows) and which the "
+        "planned turn's exit blends into")
     row_map_beyond: float = Field(
         0.0, ge=0.0, le=10.0,
         description="the row map's lines reach this far past the row ends [m], for the row measurement and the 'map' goal: a "
@@ -616,6 +622,8 @@ class HybridNavigator:
         if self.mpc is not None and gps_ok and t >= self.blocked_until:
             self._in_row = False
             v_target, steer = self._mpc_command(pose, v_est, info)
+        elif self._on_map_row(pose, s):
+            v_target, steer = self._row_pursuit(np.zeros(3), v_est, pose, s)
         else:
             v_target, steer = self._pursuit(pose, s, v_est)
             if self.headland.enabled and not self.headland.speed_profile and self._turn_ahead(s, self.cfg.turn_lookahead):
@@ -624,6 +632,20 @@ class HybridNavigator:
             # dead-reckoning on the EKF, or after a DWA block: slowly along the recorded path
             v_target = min(v_target, self.cfg.creep_speed)
         return v_target, steer
+
+    def _on_map_row(self, pose: np.ndarray, s: float) -> bool:
+        """``map_rows_in_gps_mode``: inside a mapped row (between its ends), heading along it within
+        ``entry_heading_deg``, and no planned turn starting within ``turn_lookahead`` ahead (a turn's exit blend
+        behind the rover does not count)?"""
+        if not (self.cfg.map_rows_in_gps_mode and self.cfg.row_goal == "map" and self.row_map is not None and math.isfinite(s)):
+            return False
+        hit = self.row_map.line_at(pose[:2], 0.35 * self.path_width)
+        if hit is None:
+            return False
+        if abs(math.cos(hit[1] - float(pose[2]))) < math.cos(math.radians(self.cfg.entry_heading_deg)):
+            return False
+        sp = self.gps.tracking.turn_spans
+        return not (len(sp) and bool(np.any((sp[:, 0] <= s + self.cfg.turn_lookahead) & (sp[:, 1] >= s))))
 
     def _dwa_command(self, t: float, s: float, pose: np.ndarray, pose_local: np.ndarray, v_est: float, info: dict) -> tuple[float, float]:
         """(target speed, steer) from the DWA: toward the GPS goal bounded to the seen row (``dwa``) or the seen

@@ -71,3 +71,10 @@ def test_gain_change_is_bumpless():
     i_cmd = pid.cfg.ki * pid.integral
     pid.step(0.2, 0.3)  # into walking pace: the integral's command carries over
     assert pid.cfg.low_speed_ki * pid.integral == pytest.approx(i_cmd, abs=0.02)
+
+
+def test_walking_pace_brakes_downhill():
+    # downhill (the slope pushes 0.1 m g forward, more than the rolling resistance): the integral must go negative
+    # and brake; draining it toward zero on the overspeed would leave the rover running 0.05 m/s fast
+    v = drive(PIDConfig(low_speed_below=0.25), static=-0.06, rolling=-0.06, firm=-0.06)
+    assert abs(v[-100:].mean() - 0.15) < 0.01

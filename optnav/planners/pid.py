@@ -26,8 +26,8 @@ constant ``tau_d``.
 **Walking pace** (``low_speed_below`` > 0; off by default, the paper's one gain set): at set-points at or
 below it the loop runs on its own gains ``low_speed_kp``, ``low_speed_ki`` (a gain schedule on the
 set-point: Åström & Hägglund, *Advanced PID Control*, ISA 2006, §9, gain scheduling), and an overspeed
-of more than ``overspeed_margin`` there unwinds the integral with time constant ``overspeed_tau``, held
-neither by the convergence hold nor by anything else. Why: at full lock in loose soil the rover sticks
+of more than ``overspeed_margin`` there unwinds a driving integral with time constant ``overspeed_tau``,
+held by no convergence hold (an integral already braking, downhill, integrates on). Why: at full lock in loose soil the rover sticks
 (the static resistance exceeds the rolling one), the integral builds the breakaway effort, and once the
 wheels break loose that effort drives it at 2-4x the set-point for seconds — the windup of a plant with
 stiction (Åström & Hägglund 2006, §3.5: windup is any nonlinearity that stops the output acting, here
@@ -106,8 +106,11 @@ class PID:
         if ki != self._ki and ki > 0.0:  # bumpless transfer between the gain sets: the same integral command
             self.integral *= self._ki / ki
         self._ki = ki
-        overspeed = walking and (v_meas - v_target) * math.copysign(1.0, v_target) > c.overspeed_margin
-        if overspeed:  # broke loose after sticking: the breakaway effort goes (the integral is in m, ki·I the command)
+        sign = math.copysign(1.0, v_target)
+        overspeed = walking and (v_meas - v_target) * sign > c.overspeed_margin
+        if overspeed and self.integral * sign > 0.0:
+            # broke loose after sticking: the breakaway effort goes (the integral is in m, ki·I the command); an
+            # integral already braking (downhill) is left to integrate the overspeed on
             self.integral *= math.exp(-h / c.overspeed_tau)
         if self._pending is not None:
             e_prev, h_prev = self._pending

@@ -1,22 +1,31 @@
 """The tracker comparison with vision in the rows: DWA, pure pursuit and the NMPC as the hybrid's
-local planner (``hybrid.local_planner``), every other part of ``field-best`` the same, on the same
-fields and seeds — does the actuator-aware NMPC now beat pure pursuit in the turns, and by how much?
+local planner (``hybrid.local_planner``), and pure pursuit or the NMPC in the turns
+(``hybrid.turn_tracker``, ``headland.tracker``), every other part of ``field-best`` the same, on the
+same fields and seeds — does the actuator-aware NMPC now beat pure pursuit in the turns, and by how much?
 
     .venv/bin/python studies/compare_local_planners.py [--out docs/results/local-planners] [--seeds N]
-        [--field-set [JSON] [--half holdout|tune|all] [--candidates K]] [--set KEY=VALUE ...] [--workers N]
+        [--field-set [JSON] [--half holdout|tune|all] [--one-per-parent] [--candidates K]] [--set KEY=VALUE ...]
+        [--workers N] [--gps-trackers]
 
-All three planners are driven by the same perception (the U-Net's error model, or the U-Net) and the
-same EKF. With ``dwa`` and ``pure_pursuit`` the turns are GPS pure pursuit on the planned clothoid
-turns (the ``gps`` mode); with ``nmpc`` the NMPC drives the turns too, with the speed profile planned
-through them (capped at ``headland.speed``), the steering actuator's rate limit in its model
-(``vehicle.max_steer_rate``: ``steer_stroke_speed / steer_arm`` with the linear actuator) and its lag
-cancelled by the set-point lead (``mpc.steer_lead``, default ``vehicle.steer_time_constant``).
+All arms are driven by the same perception (the U-Net's error model, or the U-Net) and the same EKF
+(:data:`ARMS`). With ``dwa`` and ``pure_pursuit`` the turns are field-best's GPS tracker on the planned
+clothoid turns (``headland.tracker``: the feed-forward tracker); with ``nmpc`` the NMPC drives the turns
+too. ``pp_turns_pp`` / ``pp_turns_nmpc`` keep pure pursuit on the perceived centreline in the rows
+and put plain pure pursuit / the NMPC in the turns: their pair answers the question with the rows'
+planner held fixed. The NMPC carries the steering actuator's rate limit as its δ̇ bound
+(``vehicle.max_steer_rate``), cancels its lag by the set-point lead (``mpc.steer_lead``), never plans
+to stop before the path's end (``mpc.v_progress``) and takes its reference speed from the planned
+turns' speed profile and the rate cap (``mpc.rate_margin``).
 
-Writes into ``--out``: ``comparison.{json,md}`` — per planner the true track against the route
-overall / rows / turns (mean and 95 % t-interval over fields × seeds), the paper's measure, plants
-run over, trials completed; and the verdict NMPC vs pure pursuit in the turns: the paired difference
-per (field, seed) cell (common random numbers), its interval and the ratio of the means. Stamped with
-the commit and field-best's hash. The sweep itself goes to ``--work``.
+``--gps-trackers`` adds the GPS-only tracker comparison on the same fields (``paper-gps``'s navigator:
+EKF + recorded path; pure pursuit, the NMPC, and the NMPC as it was before the progress floor and the
+rate cap: ``mpc.v_progress = 0``, ``mpc.rate_margin = 0``) — the ~150 cm of the field-set rankings.
+
+Writes into ``--out``: ``comparison.{json,md,csv}`` and ``turns.{png,pdf}`` — per arm the true track
+against the route overall / rows / turns (mean and 95 % t-interval over fields × seeds), the paper's
+measure, plants run over, trials completed (``route_completed``), the NMPC's fallback ticks; and the
+verdicts in the turns: paired differences per (field, seed) cell (common random numbers), their
+interval and the ratio of the means. Stamped with the commit and field-best's hash. The sweeps go to ``--work``.
 """
 
 from __future__ import annotations
@@ -42,7 +51,29 @@ from optnav.sweep.engine import run_sweep  # noqa: E402
 from optnav.sweep.table import METRIC_PREFIX  # noqa: E402
 
 BASE = "field-best"
-PLANNERS = ("dwa", "pure_pursuit", "nmpc")
+# arm → (what it is, its overrides of field-best); the rows' planner / the turns' tracker
+ARMS: dict[str, tuple[str, dict[str, Any]]] = {
+    "dwa": ("DWA / field-best's turn tracker", {"hybrid.local_planner": "dwa"}),
+    "pure_pursuit": ("pure pursuit / field-best's turn tracker (= field-best)", {"hybrid.local_planner": "pure_pursuit"}),
+    "nmpc": ("NMPC / NMPC", {"hybrid.local_planner": "nmpc"}),
+    "pp_turns_pp": ("pure pursuit / pure pursuit", {"hybrid.local_planner": "pure_pursuit", "headland.tracker": "pure_pursuit"}),
+    "pp_turns_nmpc": ("pure pursuit / NMPC", {"hybrid.local_planner": "pure_pursuit", "hybrid.turn_tracker": "nmpc"}),
+}
+PLANNERS = tuple(ARMS)
+# (a, b, what): the paired turn-error difference a − b per (field, seed)
+VERDICTS = (
+    ("pp_turns_nmpc", "pp_turns_pp", "NMPC vs pure pursuit in the turns, pure pursuit in the rows"),
+    ("nmpc", "pure_pursuit", "the NMPC stack vs field-best (its feed-forward turn tracker)"),
+    ("pp_turns_nmpc", "pure_pursuit", "NMPC vs field-best's feed-forward tracker in the turns"),
+)
+GPS_BASE = "paper-gps"
+GPS_ARMS: dict[str, dict[str, Any]] = {
+    "gps_pure_pursuit": {"controller.kind": "gps"},
+    "gps_nmpc": {"controller.kind": "nmpc"},
+    "gps_nmpc_before": {"controller.kind": "nmpc", "mpc.v_progress": 0.0, "mpc.rate_margin": 0.0},
+}
+GPS_VERDICTS = (("gps_nmpc", "gps_pure_pursuit", "GPS only: NMPC vs pure pursuit"),
+                ("gps_nmpc_before", "gps_pure_pursuit", "GPS only: the NMPC before the fix vs pure pursuit"))
 
 
 def build_sweep(seeds: int, extra: dict[str, Any], fields: dict[str, Any] | None) -> SweepConfig:
@@ -50,9 +81,38 @@ def build_sweep(seeds: int, extra: dict[str, Any], fields: dict[str, Any] | None
         "name": "local_planners", "base": BASE, "seeds": seeds,
         "set": {"sim.progress": False, "experiment.trials": 1, "experiment.plots": False,
                 "mpc.corridor": True, "mpc.enforce_time_budget": False, **extra},
-        "variants": {p: {"hybrid.local_planner": p} for p in PLANNERS},
+        "variants": {p: ov for p, (_, ov) in ARMS.items()},
     })
     return across_field_set(sweep, fields) if fields is not None else sweep
+
+
+def build_gps_sweep(seeds: int, extra: dict[str, Any], fields: dict[str, Any] | None) -> SweepConfig:
+    """The GPS-only trackers (``paper-gps``'s recording and EKF) on the same fields, roads and seeds."""
+    sweep = SweepConfig.model_validate({
+        "name": "gps_trackers", "base": GPS_BASE, "seeds": seeds,
+        "set": {"sim.progress": False, "experiment.trials": 1, "experiment.plots": False, "mpc.solver": "fatrop",
+                "mpc.enforce_time_budget": False, **extra},
+        "variants": GPS_ARMS,
+    })
+    return across_field_set(sweep, fields) if fields is not None else sweep
+
+
+def fallback_share(work: Path, table: pd.DataFrame) -> pd.Series:
+    """Per run: the share [%] of the NMPC's ticks that were not its own fresh plan (shifted previous plan or
+    the pure-pursuit fallback: ``mpc_source`` > 0 in the trials' logs), NaN where the NMPC never ran."""
+    out = []
+    for rid in table.get("run_id", pd.Series([None] * len(table))):
+        vals = []
+        for f in sorted((work / "artifacts" / str(rid)).rglob("log.parquet")) if rid is not None else []:
+            try:
+                src = pd.read_parquet(f, columns=["mpc_source"])["mpc_source"].to_numpy(float)
+            except (KeyError, ValueError, OSError):
+                continue
+            src = src[np.isfinite(src)]
+            if len(src):
+                vals.append(100.0 * float(np.mean(src > 0)))
+        out.append(float(np.mean(vals)) if vals else math.nan)
+    return pd.Series(out, index=table.index)
 
 
 def _values(df: pd.DataFrame, metric: str) -> np.ndarray:
@@ -60,11 +120,12 @@ def _values(df: pd.DataFrame, metric: str) -> np.ndarray:
     return pd.to_numeric(df[col], errors="coerce").to_numpy(float) if col in df else np.full(len(df), math.nan)
 
 
-def summarise(table: pd.DataFrame) -> dict[str, Any]:
-    """Per planner: each metric's mean, interval and per-cell values; and the NMPC-vs-pure-pursuit verdict."""
+def summarise(table: pd.DataFrame, arms: tuple[str, ...] = PLANNERS,
+              verdicts: tuple[tuple[str, str, str], ...] = VERDICTS) -> dict[str, Any]:
+    """Per arm: each metric's mean, interval and per-cell values; and each verdict's paired turn difference."""
     table = table.assign(planner=table["variant"].map(base_of), field=table["variant"].map(lambda v: str(v).partition("@")[2] or "scenario"))
     out: dict[str, Any] = {"planners": {}}
-    for p in PLANNERS:
+    for p in arms:
         allp = table[table["planner"] == p]
         df = allp[allp["status"] == "ok"].sort_values(["field", "seed"])
         row: dict[str, Any] = {"cells": [f"{f}/seed {s}" for f, s in zip(df["field"], df["seed"])], "failed": int(len(allp) - len(df))}
@@ -75,57 +136,113 @@ def summarise(table: pd.DataFrame) -> dict[str, Any]:
         runs = np.asarray(row["plants_run_over"]["per_cell"])
         row["share_zero_run_over"] = float(np.mean(runs == 0)) if len(runs) else math.nan
         row["all_completed"] = bool(row["failed"] == 0 and len(df) and all(c >= 1 for c in row["completed"]["per_cell"]))
+        fb = pd.to_numeric(df["nmpc_fallback_pct"], errors="coerce").to_numpy(float) if "nmpc_fallback_pct" in df else np.array([])
+        row["nmpc_fallback_pct"] = float(np.nanmean(fb)) if np.isfinite(fb).any() else math.nan
         out["planners"][p] = row
     ok = table[table["status"] == "ok"]
     pivot = ok.pivot_table(index=["field", "seed"], columns="planner", values=METRIC_PREFIX + METRICS["turns"], aggfunc="first")
-    verdict: dict[str, Any] = {"metric": "true track against the route in the turns [cm]"}
-    if {"nmpc", "pure_pursuit"} <= set(pivot.columns):
-        pair = pivot[["nmpc", "pure_pursuit"]].apply(pd.to_numeric, errors="coerce").dropna()
-        d = (pair["nmpc"] - pair["pure_pursuit"]).to_numpy(float)
-        mean, lo, hi = interval(d)
-        verdict.update({
-            "pairs": int(len(d)), "nmpc_mean": float(pair["nmpc"].mean()) if len(d) else math.nan,
-            "pure_pursuit_mean": float(pair["pure_pursuit"].mean()) if len(d) else math.nan,
-            "difference_mean": mean, "difference_ci95": [lo, hi], "per_pair": [float(x) for x in d],
-        })
-        verdict["ratio"] = verdict["nmpc_mean"] / verdict["pure_pursuit_mean"] if len(d) and verdict["pure_pursuit_mean"] else math.nan
-        verdict["nmpc_beats_pure_pursuit"] = bool(len(d) and mean < 0)
-        verdict["significant"] = bool(len(d) > 1 and math.isfinite(hi) and (hi < 0 or lo > 0))
-    out["turns_verdict"] = verdict
+    out["verdicts"] = []
+    for a, b, what in verdicts:
+        verdict: dict[str, Any] = {"a": a, "b": b, "what": what, "metric": "true track against the route in the turns [cm]"}
+        if {a, b} <= set(pivot.columns):
+            pair = pivot[[a, b]].apply(pd.to_numeric, errors="coerce").dropna()
+            d = (pair[a] - pair[b]).to_numpy(float)
+            mean, lo, hi = interval(d)
+            verdict.update({
+                "pairs": int(len(d)), "a_mean": float(pair[a].mean()) if len(d) else math.nan,
+                "b_mean": float(pair[b].mean()) if len(d) else math.nan, "cells": [f"{f}/seed {s}" for f, s in pair.index],
+                "difference_mean": mean, "difference_ci95": [lo, hi], "per_pair": [float(x) for x in d],
+                "a_wins": int(np.sum(d < 0)),
+            })
+            verdict["ratio"] = verdict["a_mean"] / verdict["b_mean"] if len(d) and verdict["b_mean"] else math.nan
+            verdict["a_beats_b"] = bool(len(d) and mean < 0)
+            verdict["significant"] = bool(len(d) > 1 and math.isfinite(hi) and (hi < 0 or lo > 0))
+        out["verdicts"].append(verdict)
     return out
 
 
-def markdown(summary: dict[str, Any], st: dict[str, str], extra: dict[str, Any], chosen: dict[str, Any] | None) -> str:
-    fmt = lambda v: "n/a" if v is None or not math.isfinite(v) else f"{v:.2f}"  # noqa: E731
-    lines = [f"<!-- generated by studies/compare_local_planners.py; commit {st['commit']}; scenario {BASE} {st['scenario_' + BASE]}; "
-             f"overrides {json.dumps(extra, sort_keys=True)} -->", "",
-             "| hybrid.local_planner | overall [cm] | rows [cm] | turns [cm] | plants run over / trial | trials with none | completed | paper's measure overall / rows / turns [cm] |",
-             "|---|---|---|---|---|---|---|---|"]
+def _fmt(v: Any) -> str:
+    return "n/a" if v is None or not math.isfinite(v) else f"{v:.2f}"
+
+
+def verdict_lines(verdicts: list[dict[str, Any]]) -> list[str]:
+    fmt = _fmt
+    lines = []
+    for v in verdicts:
+        if v.get("pairs"):
+            how = "beats" if v["a_beats_b"] else "does not beat"
+            lines.append(f"- **{v['what']}**: `{v['a']}` {how} `{v['b']}` in the turns: {fmt(v['a_mean'])} vs {fmt(v['b_mean'])} cm "
+                         f"(ratio {fmt(v['ratio'])}); paired difference {fmt(v['difference_mean'])} cm "
+                         f"[{fmt(v['difference_ci95'][0])}, {fmt(v['difference_ci95'][1])}] over {v['pairs']} (field, seed) pairs, "
+                         f"`{v['a']}` lower on {v['a_wins']} of them"
+                         + ("" if v["significant"] else "; the interval includes 0 (not resolved at this size)") + ".")
+        else:
+            lines.append(f"- {v['what']}: no (field, seed) pair where both completed a run: no verdict.")
+    return lines
+
+
+def arm_table(summary: dict[str, Any], label: str, describe: dict[str, str]) -> list[str]:
+    fmt = _fmt
+    lines = [f"| {label} | overall [cm] | rows [cm] | turns [cm] | plants run over / trial | trials with none | completed | NMPC fallback ticks [%] | paper's measure overall / rows / turns [cm] |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for p, r in summary["planners"].items():
         def iv(k: str) -> str:
             m, (lo, hi) = r[k]["mean"], r[k]["ci95"]  # noqa: B023 - called in this iteration
             return f"{fmt(m)} [{fmt(lo)}, {fmt(hi)}]"
 
         done = "all" if r["all_completed"] else f"{int(np.nansum(np.asarray(r['completed']['per_cell']) >= 1))} of {len(r['cells']) + r['failed']}"
-        lines.append(f"| {p} | {iv('overall')} | {iv('rows')} | {iv('turns')} | {iv('plants_run_over')} | "
-                     f"{100 * r['share_zero_run_over']:.0f} % | {done} | "
+        lines.append(f"| `{p}` {describe.get(p, '')} | {iv('overall')} | {iv('rows')} | {iv('turns')} | {iv('plants_run_over')} | "
+                     f"{100 * r['share_zero_run_over']:.0f} % | {done} | {fmt(r.get('nmpc_fallback_pct', math.nan))} | "
                      f"{fmt(r['paper_overall']['mean'])} / {fmt(r['paper_rows']['mean'])} / {fmt(r['paper_turns']['mean'])} |")
-    cells = summary["planners"]["pure_pursuit"]["cells"]
+    return lines
+
+
+def markdown(summary: dict[str, Any], st: dict[str, str], extra: dict[str, Any], chosen: dict[str, Any] | None,
+             gps: dict[str, Any] | None = None, command: str = "") -> str:
+    lines = [f"<!-- generated by studies/compare_local_planners.py; commit {st['commit']}; scenario {BASE} {st['scenario_' + BASE]}; "
+             f"overrides {json.dumps(extra, sort_keys=True)} -->", "",
+             "# The tracker comparison across the field set, with vision in the rows (generated)", "",
+             f"Made by `{command}` at commit `{st['commit']}`.", "",
+             "## The hybrid (field-best): the rows' planner / the turns' tracker", "",
+             "True track against the route, mean [95 % t-interval] over fields × seeds.", "",
+             *arm_table(summary, "arm: rows / turns", {p: f"({d})" for p, (d, _) in ARMS.items()})]
+    cells = summary["planners"][PLANNERS[0]]["cells"]
     reduced = f", with {', '.join(f'{k} = {v}' for k, v in extra.items())}" if extra else ""
-    where = (f"the {chosen['half']} half of the field set {chosen['file']}: candidates {chosen['candidates']}{reduced}" if chosen
+    which = "one per GPS parent of " if chosen and chosen.get("one_per_parent") else ""
+    where = (f"{which}the {chosen['half']} half of the field set {chosen['file']}: candidates {chosen['candidates']}{reduced}" if chosen
              else f"one field: the current calibrated paper-hybrid field{reduced} (no feasible field set yet)")
-    lines += ["", f"Mean [95 % t-interval] over {len(cells)} cells (fields x seeds: {', '.join(cells)}), one trial each; {where}; "
-              f"base {BASE} with only hybrid.local_planner changed (overrides above).", ""]
-    v = summary["turns_verdict"]
-    if "pairs" in v and v["pairs"]:
-        how = "beats" if v["nmpc_beats_pure_pursuit"] else "does not beat"
-        lines.append(f"**In the turns the NMPC {how} pure pursuit**: {fmt(v['nmpc_mean'])} vs {fmt(v['pure_pursuit_mean'])} cm "
-                     f"(ratio {fmt(v['ratio'])}), paired difference NMPC − pure pursuit {fmt(v['difference_mean'])} cm "
-                     f"[{fmt(v['difference_ci95'][0])}, {fmt(v['difference_ci95'][1])}] over {v['pairs']} (field, seed) pairs"
-                     + ("" if v["significant"] else "; the interval includes 0 (not resolved at this size)") + ".")
-    else:
-        lines.append("No (field, seed) pair where both the NMPC and pure pursuit completed a run: no verdict.")
+    lines += ["", f"Over {len(cells)} cells (fields x seeds), one trial each; {where}; "
+              f"base {BASE} with only the arm's keys changed (overrides above).", "",
+              "Paired differences in the turns (arm a − arm b, per field and seed):", "", *verdict_lines(summary["verdicts"])]
+    if gps is not None:
+        lines += ["", f"## GPS only ({GPS_BASE}'s navigator: EKF + recorded path, the recording's turns)", "",
+                  *arm_table(gps, "tracker", {"gps_nmpc_before": "(mpc.v_progress = 0, mpc.rate_margin = 0)"}), "",
+                  "Paired differences in the turns:", "", *verdict_lines(gps["verdicts"])]
+    lines += ["", "Files: `comparison.json` (every per-cell value), `comparison.csv` (one row per run), `turns.png` (turn error per field)."]
     return "\n".join(lines) + "\n"
+
+
+def figure(summary: dict[str, Any], stem: Path) -> None:
+    """Turn error per (field, seed) cell, one marker per arm: the pairs the verdicts are made of."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    cells = summary["planners"][PLANNERS[0]]["cells"]
+    x = {c: i for i, c in enumerate(cells)}
+    for j, (p, r) in enumerate(summary["planners"].items()):
+        xs = [x.get(c, math.nan) + 0.12 * (j - 2) for c in r["cells"]]
+        ax.plot(xs, r["turns"]["per_cell"], "o", label=f"{p} (mean {_fmt(r['turns']['mean'])})")
+    ax.set_xticks(range(len(cells)), [c.replace("candidate_", "c").replace("/seed ", "/s") for c in cells], rotation=60, fontsize=7)
+    ax.set_ylabel("true track vs route, turns [cm]")
+    ax.set_title("Turn error per field and seed (field-best; rows / turns tracker)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    for ext in ("png", "pdf"):
+        fig.savefig(f"{stem}.{ext}", dpi=120)
+    plt.close(fig)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -137,26 +254,53 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override in every cell")
     p.add_argument("--field-set", nargs="?", const="", default=None, metavar="JSON")
     p.add_argument("--half", choices=("holdout", "tune", "all"), default="holdout")
+    p.add_argument("--one-per-parent", action="store_true", help="only the first candidate of each GPS parent")
     p.add_argument("--candidates", type=int, default=None, metavar="K")
+    p.add_argument("--arms", default=",".join(PLANNERS), help=f"comma-separated subset of {', '.join(PLANNERS)}")
+    p.add_argument("--gps-trackers", action="store_true", help="also the GPS-only trackers on the same fields")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
+    command = "python studies/compare_local_planners.py " + " ".join(argv if argv is not None else sys.argv[1:])
     try:
         extra = {}
         for kv in args.set:
             keys, value = parse_override(kv)
             extra[".".join(keys)] = value
-        fields, chosen = field_set_fields(args.field_set, args.half, args.candidates) if args.field_set is not None else (None, None)
-        table, summ = run_sweep(build_sweep(args.seeds, extra, fields), Path(args.work), workers=args.workers,
-                                progress=not args.no_progress, retry_failed=True)
+        arms = tuple(a for a in args.arms.split(",") if a)
+        bad = [a for a in arms if a not in ARMS]
+        if bad:
+            raise ConfigError(f"--arms: unknown arm(s) {', '.join(bad)}; choose from {', '.join(PLANNERS)}")
+        fields, chosen = (field_set_fields(args.field_set, args.half, args.candidates, one_per_parent=args.one_per_parent)
+                          if args.field_set is not None else (None, None))
+        sweep = build_sweep(args.seeds, extra, fields)
+        sweep = sweep.model_copy(update={"variants": {k: v for k, v in sweep.variants.items() if base_of(k) in arms}})
+        work = Path(args.work)
+        table, summ = run_sweep(sweep, work, workers=args.workers, progress=not args.no_progress, retry_failed=True)
         print(summ.line())
-        summary = summarise(table)
+        table = table.assign(nmpc_fallback_pct=fallback_share(work, table))
+        summary = summarise(table, arms, tuple(v for v in VERDICTS if v[0] in arms and v[1] in arms))
+        gps = None
+        frames = [table.assign(section="hybrid")]
+        if args.gps_trackers:
+            gwork = work.parent / (work.name + "_gps")
+            gtable, gsumm = run_sweep(build_gps_sweep(args.seeds, extra, fields), gwork, workers=args.workers,
+                                      progress=not args.no_progress, retry_failed=True)
+            print(gsumm.line())
+            gtable = gtable.assign(nmpc_fallback_pct=fallback_share(gwork, gtable))
+            gps = summarise(gtable, tuple(GPS_ARMS), GPS_VERDICTS)
+            frames.append(gtable.assign(section="gps"))
         st = stamp()
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "comparison.json").write_text(json.dumps({"stamp": st, "overrides": extra, "field_set": chosen, **summary}, indent=2) + "\n")
-        (out / "comparison.md").write_text(markdown(summary, st, extra, chosen))
+        (out / "comparison.json").write_text(json.dumps({"stamp": st, "command": command, "overrides": extra, "field_set": chosen,
+                                                         **summary, "gps_trackers": gps}, indent=2) + "\n")
+        keep = ["section", "variant", "seed", "status", "nmpc_fallback_pct"] + [METRIC_PREFIX + m for m in METRICS.values()]
+        both = pd.concat(frames, ignore_index=True)
+        both[[c for c in keep if c in both]].to_csv(out / "comparison.csv", index=False)
+        (out / "comparison.md").write_text(markdown(summary, st, extra, chosen, gps, command))
+        figure(summary, out / "turns")
         print((out / "comparison.md").read_text())
-        print(f"written: {out}/comparison.{{json,md}}")
+        print(f"written: {out}/comparison.{{json,md,csv}}, {out}/turns.{{png,pdf}}")
     except ConfigError as exc:
         print(f"compare_local_planners: {exc}", file=sys.stderr)
         return 2

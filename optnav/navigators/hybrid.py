@@ -56,6 +56,7 @@ from optnav.messages import Action, EpisodeContext, Observation
 from optnav.navigators.common import DWA_INFO_KEYS, DWAStep, PathMemory, SeenPath, from_frame, make_perception, speed_pid, to_frame
 from optnav.navigators.gps import GPSNavigator
 from optnav.navigators.waiting import FixWatch, SourceWait
+from optnav.navigators.mpc import SOURCE_CODE
 from optnav.planners.pure_pursuit import PurePursuit
 
 if TYPE_CHECKING:  # for the annotations only: no import of the scenario layer at run time
@@ -96,7 +97,11 @@ class HybridConfig(Section):
     )
     local_planner: Literal["dwa", "pure_pursuit", "nmpc"] = Field(
         "dwa", description="what drives the rows from the camera: 'dwa' (the paper), 'pure_pursuit' on the perceived centreline, "
-        "'nmpc' (which then also drives the turns on the GPS path, planning speed through them)")
+        "'nmpc' (which then also drives the turns on the GPS path, planning speed through them, unless turn_tracker says otherwise)")
+    turn_tracker: Literal["auto", "gps", "nmpc"] = Field(
+        "auto", description="what drives the gps mode (the turns, and row entries before the camera takes over): 'gps' the GPS "
+        "navigator's tracker (pure pursuit; headland.tracker on planned turns), 'nmpc' the NMPC on the GPS path, 'auto' the "
+        "NMPC with local_planner 'nmpc', else 'gps'")
     row_lookahead: float = Field(1.0, gt=0.1, le=10.0, description="local_planner 'pure_pursuit': look-ahead on the perceived centreline [m]")
     row_goal: Literal["seen", "gps_bounded", "map"] = Field(
         "seen", description="local_planner 'pure_pursuit': its goal is the perceived centreline's point row_lookahead ahead ('seen'), "
@@ -114,7 +119,7 @@ class HybridConfig(Section):
 
 
 INFO_KEYS = DWA_INFO_KEYS + ("mode", "perc_ok", "perc_age", "gps_age", "vision_gap_m", "vision_gap_deg", "v_target_hybrid",
-                             "row_fused", "mpc_solve_ms", "waiting")
+                             "row_fused", "mpc_solve_ms", "mpc_source", "waiting")
 
 
 def row_measurement_sigma(perception, rate_hz: float) -> tuple[float, float]:
@@ -159,7 +164,8 @@ class HybridNavigator:
         self.headland = scenario.headland
         self.row_sigma = row_measurement_sigma(scenario.perception, scenario.camera.rate_hz) if self.cfg.row_measurement else None
         self.mpc = None
-        if self.cfg.local_planner == "nmpc":
+        self.nmpc_turns = self.cfg.turn_tracker == "nmpc" or (self.cfg.turn_tracker == "auto" and self.cfg.local_planner == "nmpc")
+        if self.cfg.local_planner == "nmpc" or self.nmpc_turns:
             from optnav.navigators.mpc import make_solver
             from optnav.planners.mpc.receding_horizon import RecedingHorizonTracker
 
@@ -205,6 +211,8 @@ class HybridNavigator:
             self.mpc.reset()
             self.steer_est = 0.0
             self.v_set = None
+            self._mpc_tick = -1  # the tick the NMPC last commanded (a gap: its plan is stale, not a warm start)
+        self._tick = 0
 
     # ------------------------------------------------------------------ helpers
 
@@ -281,17 +289,28 @@ class HybridNavigator:
     # ------------------------------------------------------------------ the NMPC local planner
 
     def _mpc_reference(self) -> None:
-        """The NMPC's reference: the GPS path with the speed law's profile through the turns (capped at
-        ``headland.speed`` in planned turns)."""
-        from optnav.navigators.mpc import speed_profile, turn_mask_from_curvature
+        """The NMPC's reference: the GPS path with the speed law's profile, capped where the path turns faster
+        than the steering actuator keeps up with (``mpc.rate_margin``); with planned turns, capped by their
+        speed profile (``headland.speed_profile``) or at ``headland.speed`` inside them. The turns are the
+        planned turns' spans: the planned path's curvature carries the recorded rows' noise (|κ| ~ 0.08 1/m
+        in the rows), which a curvature threshold took for turns on 85 % of the path, driving the rows at
+        the headland's 0.15 m/s too (max_time before the route's end)."""
+        from optnav.navigators.mpc import rate_cap_of, speed_profile, turn_mask_from_curvature
         from optnav.planners.mpc.receding_horizon import PathReference
 
         p, v, m = self.gps.path, self.scenario.vehicle, self.scenario.mpc
         speed = speed_profile(p.s, p.curvature, v.wheelbase, self.gps.pp_cfg, min(m.v_max, v.max_speed),
-                              0.5 * v.max_accel, 0.5 * v.max_decel)
-        is_turn = turn_mask_from_curvature(p.s, p.curvature)
-        if self.headland.enabled:
-            speed = np.where(is_turn, np.minimum(speed, self.headland.speed), speed)
+                              0.5 * v.max_accel, 0.5 * v.max_decel, rate_cap_of(m, v, p.s, p.curvature))
+        tr = self.gps.tracking
+        spans = tr.turn_spans if self.headland.enabled else np.zeros((0, 2))
+        if len(spans):
+            is_turn = np.any((p.s[:, None] >= spans[None, :, 0]) & (p.s[:, None] <= spans[None, :, 1]), axis=1)
+            if tr.speed is not None:
+                speed = np.minimum(speed, np.interp(p.s, *tr.speed))
+            else:
+                speed = np.where(is_turn, np.minimum(speed, self.headland.speed), speed)
+        else:
+            is_turn = turn_mask_from_curvature(p.s, p.curvature)
         self.mpc.reset(PathReference.from_arrays(p.xy, np.unwrap(p.yaw), p.s, p.curvature, speed, None, None, is_turn))
 
     def _vision_reference(self, r: np.ndarray, s: np.ndarray, corr):
@@ -319,22 +338,32 @@ class HybridNavigator:
         return r, corr
 
     def _mpc_command(self, pose: np.ndarray, v_meas: float, info: dict) -> tuple[float, float]:
-        """(target speed, steer) from the NMPC; the steering state is estimated through the servo model."""
-        m, v = self.scenario.mpc, self.scenario.vehicle
+        """(target speed, steer) from the NMPC, from the steering angle estimated through the servo model
+        (:meth:`_servo_estimate`, every tick) and the last speed set-point."""
+        m = self.scenario.mpc
         if self.mpc.ref is None:
             self._mpc_reference()
+        if self._mpc_tick != self._tick - 1:
+            self.mpc.forget_plan()  # another planner drove since its last plan
+        self._mpc_tick = self._tick
         v_state = v_meas
         if self.v_set is not None:
             v_state = max(min(max(self.v_set, v_meas - m.speed_reanchor), v_meas + m.speed_reanchor), m.v_min)
         cmd = self.mpc.command(np.array([pose[0], pose[1], pose[2], v_state, self.steer_est]), self.dt)
-        self.v_set = cmd.speed
+        info["mpc_solve_ms"] = 1e3 * cmd.solve_time
+        info["mpc_source"] = SOURCE_CODE[cmd.source]  # 0 plan, 1 shifted previous plan, 2 pure pursuit fallback
+        return max(cmd.speed, m.v_min) if not cmd.done else cmd.speed, cmd.steer
+
+    def _servo_estimate(self, steer_cmd: float, v_target: float) -> None:
+        """The NMPC's view of the actuators after this tick's command, whoever made it: the steering angle advanced
+        through the servo model (lag + rate limit: δ is not measured) and the speed set-point."""
+        v = self.scenario.vehicle
         tau = v.steer_time_constant
-        target = min(max(cmd.steer, -v.max_steer), v.max_steer)
+        target = min(max(steer_cmd, -v.max_steer), v.max_steer)
         step = (target - self.steer_est) * (1.0 - math.exp(-self.dt / tau)) if tau > 0 else target - self.steer_est
         lim = v.max_steer_rate * self.dt
         self.steer_est += min(max(step, -lim), lim)
-        info["mpc_solve_ms"] = 1e3 * cmd.solve_time
-        return max(cmd.speed, m.v_min) if not cmd.done else cmd.speed, cmd.steer
+        self.v_set = v_target
 
     def _plausible(self) -> tuple[bool, str]:
         """Is the newest seen path as wide as the rows are apart (a segmenter fooled by weeds is not)?"""
@@ -537,6 +566,9 @@ class HybridNavigator:
         steer = min(max(steer, self.last_steer - self.max_dsteer), self.last_steer + self.max_dsteer)
         self.last_steer = steer
         v_target = min(v_target, self.gps.tracking.planned_speed(s))  # headland.speed_profile: slow where the plan's curvature changes
+        if self.mpc is not None:
+            self._servo_estimate(steer, v_target)
+        self._tick += 1
         info["v_target_hybrid"] = v_target
         info["row_fused"] = float(loc.counters.row_fused)
         motor = self.pid.step(v_target, v_est, self.dt)
@@ -591,7 +623,7 @@ class HybridNavigator:
     def _gps_command(self, t: float, s: float, pose: np.ndarray, v_est: float, gps_ok: bool, info: dict) -> tuple[float, float]:
         """(target speed, steer) in the ``gps`` mode: the NMPC (local_planner 'nmpc'), else pure pursuit on
         the GPS path (the headland's speed in a planned turn); at ``creep_speed`` on dead-reckoning or after a DWA block."""
-        if self.mpc is not None and gps_ok and t >= self.blocked_until:
+        if self.nmpc_turns and gps_ok and t >= self.blocked_until:
             self._in_row = False
             v_target, steer = self._mpc_command(pose, v_est, info)
         else:

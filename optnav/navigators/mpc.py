@@ -17,8 +17,10 @@ Per control tick:
    (``"motor"``: feed-forward of the planned speed + ``accel_gain`` × planned acceleration).
 
 The reference speed along a recorded path is the paper's speed law applied to the path's
-curvature (v = k/|atan(κL)|, clipped to [v_min, v_max]), limited forward and backward by the
-vehicle's acceleration and braking so the plan slows down before a turn.
+curvature (v = k/|atan(κL)|, clipped to [v_min, v_max]), capped where the (smoothed) path turns
+faster than ``mpc.rate_margin`` of the steering actuator's rate can follow at that speed
+(:func:`steer_rate_cap`), limited forward and backward by the vehicle's acceleration and braking
+so the plan slows down before a turn.
 """
 
 from __future__ import annotations
@@ -61,13 +63,35 @@ def make_solver(name: str, cfg: MPCConfig, vehicle: Any) -> Any:
     return NMPC(cfg, vehicle, solver=name)
 
 
+def steer_rate_cap(s: np.ndarray, curvature: np.ndarray, wheelbase: float, max_steer_rate: float, margin: float,
+                   smoothing: float, v_floor: float) -> np.ndarray:
+    """The fastest speed [m/s] along a path (s, curvature) at which ``margin`` of the steering rate
+    ``max_steer_rate`` [rad/s] keeps up with the path's curvature rate
+    (:func:`optnav.planners.speed_profile.steering_rate_speed`), on the curvature smoothed over
+    ``smoothing`` [m] (a Gaussian of that σ: a recorded path's curvature carries the operator's and
+    the fixes' noise, which no tracker follows), never below ``v_floor``."""
+    from scipy.ndimage import gaussian_filter1d
+
+    from optnav.planners.speed_profile import steering_rate_speed
+
+    s, k = np.asarray(s, float), np.asarray(curvature, float)
+    if len(s) < 3:
+        return np.full(len(s), np.inf)
+    sigma = smoothing / max(float(np.median(np.diff(s))), 1e-6)
+    ks = gaussian_filter1d(k, sigma, mode="nearest") if sigma > 0 else k
+    return np.maximum(steering_rate_speed(ks, np.gradient(ks, s), wheelbase, max_steer_rate, margin), v_floor)
+
+
 def speed_profile(s: np.ndarray, curvature: np.ndarray, wheelbase: float, pp: PurePursuitConfig,
-                  v_cap: float, accel: float, decel: float) -> np.ndarray:
-    """Reference speed [m/s] along a path: the speed law on atan(κL), then forward/backward
-    passes so |dv/dt| stays within ``accel`` / ``decel`` (v dv/ds = a)."""
+                  v_cap: float, accel: float, decel: float, rate_cap: np.ndarray | None = None) -> np.ndarray:
+    """Reference speed [m/s] along a path: the speed law on atan(κL), capped by ``rate_cap`` (N,)
+    [m/s] where given (:func:`steer_rate_cap`), then forward/backward passes so |dv/dt| stays
+    within ``accel`` / ``decel`` (v dv/ds = a)."""
     steer = np.abs(np.arctan(curvature * wheelbase))
     v_max = min(pp.v_max, v_cap)
     v = np.where(steer < 1e-9, v_max, np.clip(pp.speed_gain / np.maximum(steer, 1e-9), pp.v_min, v_max))
+    if rate_cap is not None:
+        v = np.minimum(v, rate_cap)
     ds = np.diff(s)
     v2 = v**2
     for i in range(len(v) - 2, -1, -1):  # braking before slow sections (one pass at reset only)
@@ -75,6 +99,15 @@ def speed_profile(s: np.ndarray, curvature: np.ndarray, wheelbase: float, pp: Pu
     for i in range(1, len(v)):
         v2[i] = min(v2[i], v2[i - 1] + 2.0 * accel * ds[i - 1])
     return np.sqrt(v2)
+
+
+def rate_cap_of(cfg: MPCConfig, vehicle: Any, s: np.ndarray, curvature: np.ndarray) -> np.ndarray | None:
+    """:func:`steer_rate_cap` with the ``mpc`` section's ``rate_margin`` / ``rate_smoothing`` and the
+    vehicle's steering rate (None with ``rate_margin = 0``: the speed law alone)."""
+    if cfg.rate_margin <= 0.0:
+        return None
+    return steer_rate_cap(s, curvature, vehicle.wheelbase, vehicle.max_steer_rate, cfg.rate_margin, cfg.rate_smoothing,
+                          max(cfg.v_progress, cfg.v_min))
 
 
 def turn_mask_from_curvature(s: np.ndarray, curvature: np.ndarray, dilate: float = 0.5) -> np.ndarray:
@@ -116,7 +149,7 @@ class MPCNavigator:
         v = self.vehicle
         if speed is None:
             speed = speed_profile(s, curvature, v.wheelbase, self.pp_cfg, min(self.cfg.v_max, v.max_speed),
-                                  0.5 * v.max_accel, 0.5 * v.max_decel)
+                                  0.5 * v.max_accel, 0.5 * v.max_decel, rate_cap_of(self.cfg, v, s, curvature))
         if is_turn is None:
             is_turn = turn_mask_from_curvature(s, curvature)
         cl = cr = None

@@ -41,6 +41,13 @@ class MPCConfig(Section):
     # limits (intersected with the vehicle's)
     v_max: float = Field(0.8, gt=0.0, le=30.0, description="speed upper bound [m/s] (≤ vehicle.max_speed)")
     v_min: float = Field(0.0, ge=0.0, le=30.0, description="speed lower bound [m/s]")
+    v_progress: float = Field(
+        0.1, ge=0.0, le=5.0,
+        description="NMPC only: the plan's speed stays at or above min(v_progress, the reference speed) on z₁…z_N, so it "
+        "never plans to stop before the path's end ramp (0: off, the plan may stop wherever that is cheapest) [m/s]")
+    # the reference speed planned under the steering actuator's rate (optnav.navigators.mpc.steer_rate_cap)
+    rate_margin: float = Field(0.8, ge=0.0, le=1.0, description="reference speed ≤ the speed at which this share of the steering rate keeps up with the path's curvature rate (0: off, the speed law alone) [-]")
+    rate_smoothing: float = Field(0.3, ge=0.0, le=10.0, description="σ of the Gaussian that smooths the path's curvature before its rate is taken [m]")
     # corridor: footprint between the row boundaries (linearized half-planes from the reference)
     corridor: bool = Field(False, description="add the corridor constraint where the reference has one (rows)")
     corridor_margin: float = Field(0.02, ge=0.0, le=1.0, description="extra clearance inside the corridor [m]")
@@ -65,4 +72,6 @@ class MPCConfig(Section):
     def _order(self) -> "MPCConfig":
         if self.v_min >= self.v_max:
             raise ValueError(f"mpc.v_min = {self.v_min} must be below mpc.v_max = {self.v_max}")
+        if self.v_progress >= self.v_max:
+            raise ValueError(f"mpc.v_progress = {self.v_progress} must be below mpc.v_max = {self.v_max}")
         return self

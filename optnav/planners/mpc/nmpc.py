@@ -19,7 +19,11 @@ turn tighter than the rover can drive, stopping was cheaper than driving on with
 lateral error, and the plan stopped for good (the calibrated field, README "MPC trackers").
 
 Hard bounds: |δ| ≤ δ_max, |δ̇| ≤ δ̇_max, v_min ≤ v ≤ v_max, −a_brake ≤ a ≤ a_max (on z₁…z_N and
-all u). Optional corridor: the rear and front bumper points' lateral offsets, linearized in the
+all u), and the progress floor v_k ≥ min(``mpc.v_progress``, v_ref,k) (v_ref,k ramps to 0 at the
+path's end), reached from the measured speed at a_max. Without the floor the plan stopped for good
+in the field set's headland turns (slow linear actuators, recorded turns tighter than the lock):
+the time-indexed reference made standing still cheaper than a growing turn error, ~150 cm on
+9 of 10 fields (docs/notes/2026-12-25-tracker-comparison.md). Optional corridor: the rear and front bumper points' lateral offsets, linearized in the
 heading error, stay inside the per-stage corridor limits given at solve time.
 
 Solvers: 'ipopt' (interior point, primal-dual warm start), 'fatrop' (structure-exploiting
@@ -283,8 +287,12 @@ class NMPC:
             ubg[self._icorr] = np.repeat(hi, 2)
             lbg[self._icorr] = np.repeat(lo, 2)
         lbx, ubx = self._lbx, self._ubx
-        if np.any(x0[3:5] > self.bounds.x_hi) or np.any(x0[3:5] < self.bounds.x_lo):
-            lo, hi = self.bounds.state_bounds(x0, n, self.dt)
+        # the progress floor (mpc.v_progress): the plan keeps moving, down to the reference's own
+        # end-of-path ramp — with a time-indexed reference, stopping is otherwise the optimum wherever
+        # the path is tighter than the lock or turns faster than the actuator, and a stop there is for good
+        v_floor = np.minimum(self.cfg.v_progress, ref[1:, 3]) if self.cfg.v_progress > 0.0 else None
+        if v_floor is not None or np.any(x0[3:5] > self.bounds.x_hi) or np.any(x0[3:5] < self.bounds.x_lo):
+            lo, hi = self.bounds.state_bounds(x0, n, self.dt, v_floor)
             lbx, ubx = lbx.copy(), ubx.copy()
             lbx[self._iz[1:, 3:5]], ubx[self._iz[1:, 3:5]] = lo, hi
         t0 = time.perf_counter()
@@ -308,7 +316,8 @@ class NMPC:
         X = w[self._iz[:, :NX]]
         U = w[self._iu]
         if ok:
-            ok = self.bounds.project(X, U, x0, tol=max(1e-3, 20 * self.cfg.osqp_eps) if self.name == "rti" else 1e-3, h=self.dt)
+            ok = self.bounds.project(X, U, x0, tol=max(1e-3, 20 * self.cfg.osqp_eps) if self.name == "rti" else 1e-3, h=self.dt,
+                                     v_floor=v_floor)
             if not ok:
                 status += " (iterate infeasible)"
         if ok and self.name != "rti":

@@ -175,28 +175,34 @@ class PlanBounds:
         self.x_lo = np.array([cfg.v_min, -vehicle.max_steer])  # on (v, δ)
         self.x_hi = np.array([min(cfg.v_max, vehicle.max_speed), vehicle.max_steer])
 
-    def state_bounds(self, x0: np.ndarray, n: int, h: float) -> tuple[np.ndarray, np.ndarray]:
-        """(lo, hi) of (v, δ) on z₁…z_N, each (N, 2): the hard bounds, widened only where the
+    def state_bounds(self, x0: np.ndarray, n: int, h: float, v_floor: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) of (v, δ) on z₁…z_N, each (N, 2): the hard bounds — with ``v_floor`` (N,) [m/s] a
+        per-stage lower speed bound above v_min (the NMPC's progress floor) — widened only where the
         measured x0 is already outside them to what the input limits can recover by stage k
-        (a robot at 1.1 m/s cannot be at 0.8 m/s 0.1 s later) — otherwise the problem is infeasible."""
+        (a robot at 1.1 m/s cannot be at 0.8 m/s 0.1 s later, nor a standing one at 0.1 m/s) —
+        otherwise the problem is infeasible."""
         k = np.arange(1, n + 1)[:, None] * h
         rate_dn = np.array([self.u_lo[0], self.u_lo[1]])  # most negative change per second of (v, δ)
         rate_up = np.array([self.u_hi[0], self.u_hi[1]])
         v_d = x0[3:5]
+        x_lo = np.broadcast_to(self.x_lo, (n, 2)).copy()
+        if v_floor is not None:
+            x_lo[:, 0] = np.maximum(x_lo[:, 0], v_floor)
         hi = np.maximum(self.x_hi, v_d + rate_dn * k)
-        lo = np.minimum(self.x_lo, v_d + rate_up * k)
+        lo = np.minimum(x_lo, v_d + rate_up * k)
         return lo, hi
 
-    def project(self, X: np.ndarray, U: np.ndarray, x0: np.ndarray, tol: float = 1e-3, h: float | None = None) -> bool:
+    def project(self, X: np.ndarray, U: np.ndarray, x0: np.ndarray, tol: float = 1e-3, h: float | None = None,
+                v_floor: np.ndarray | None = None) -> bool:
         """Clip the plan onto the bounds in place (removes solver-tolerance violations) and set
         X[0] = x0; False if it is not finite, starts more than ``tol`` away from x0, or broke a
-        bound by more than ``tol``. With ``h`` the state bounds are :meth:`state_bounds`."""
+        bound by more than ``tol``. With ``h`` the state bounds are :meth:`state_bounds` (``v_floor`` passed on)."""
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
             return False
         if np.max(np.abs(X[0] - x0)) > tol:
             return False
         X[0] = x0
-        x_lo, x_hi = (self.x_lo, self.x_hi) if h is None else self.state_bounds(x0, len(X) - 1, h)
+        x_lo, x_hi = (self.x_lo, self.x_hi) if h is None else self.state_bounds(x0, len(X) - 1, h, v_floor)
         worst = 0.0
         for arr, lo, hi in ((U, self.u_lo, self.u_hi), (X[1:, 3:5], x_lo, x_hi)):
             worst = max(worst, float(np.max(arr - hi)), float(np.max(lo - arr)))
@@ -254,6 +260,13 @@ class RecedingHorizonTracker:
         self._source = "mpc"
         self.stats = TrackerStats()
         self.events = []
+
+    def forget_plan(self) -> None:
+        """Drop the previous plan (no warm start, no replay) and the last input: another controller has
+        driven since it was made. Counters and events are kept."""
+        self._plan = None
+        self._plan_age = 0.0
+        self._u_prev = np.zeros(NU)
 
     # ------------------------------------------------------------------ helpers
     def _event(self, msg: str) -> str:

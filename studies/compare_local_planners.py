@@ -53,18 +53,20 @@ from optnav.sweep.table import METRIC_PREFIX  # noqa: E402
 BASE = "field-best"
 # arm → (what it is, its overrides of field-best); the rows' planner / the turns' tracker
 ARMS: dict[str, tuple[str, dict[str, Any]]] = {
-    "dwa": ("DWA / field-best's turn tracker", {"hybrid.local_planner": "dwa"}),
-    "pure_pursuit": ("pure pursuit / field-best's turn tracker (= field-best)", {"hybrid.local_planner": "pure_pursuit"}),
-    "nmpc": ("NMPC / NMPC", {"hybrid.local_planner": "nmpc"}),
+    "dwa_turns_pp": ("DWA / pure pursuit", {"hybrid.local_planner": "dwa", "headland.tracker": "pure_pursuit"}),
     "pp_turns_pp": ("pure pursuit / pure pursuit", {"hybrid.local_planner": "pure_pursuit", "headland.tracker": "pure_pursuit"}),
+    "nmpc": ("NMPC / NMPC", {"hybrid.local_planner": "nmpc"}),
     "pp_turns_nmpc": ("pure pursuit / NMPC", {"hybrid.local_planner": "pure_pursuit", "hybrid.turn_tracker": "nmpc"}),
+    "field_best": ("pure pursuit / feed-forward (= field-best)", {"hybrid.local_planner": "pure_pursuit"}),
 }
+DEFAULT_ARMS = ("dwa_turns_pp", "pp_turns_pp", "nmpc", "pp_turns_nmpc")
 PLANNERS = tuple(ARMS)
 # (a, b, what): the paired turn-error difference a − b per (field, seed)
 VERDICTS = (
     ("pp_turns_nmpc", "pp_turns_pp", "NMPC vs pure pursuit in the turns, pure pursuit in the rows"),
-    ("nmpc", "pure_pursuit", "the NMPC stack vs field-best (its feed-forward turn tracker)"),
-    ("pp_turns_nmpc", "pure_pursuit", "NMPC vs field-best's feed-forward tracker in the turns"),
+    ("nmpc", "pp_turns_pp", "the NMPC in rows and turns vs pure pursuit in rows and turns"),
+    ("nmpc", "dwa_turns_pp", "the NMPC in rows and turns vs DWA in the rows, pure pursuit in the turns"),
+    ("pp_turns_nmpc", "field_best", "NMPC vs field-best's feed-forward tracker in the turns"),
 )
 GPS_BASE = "paper-gps"
 GPS_ARMS: dict[str, dict[str, Any]] = {
@@ -83,7 +85,14 @@ def build_sweep(seeds: int, extra: dict[str, Any], fields: dict[str, Any] | None
                 "mpc.corridor": True, "mpc.enforce_time_budget": False, **extra},
         "variants": {p: ov for p, (_, ov) in ARMS.items()},
     })
-    return across_field_set(sweep, fields) if fields is not None else sweep
+    return field_major(across_field_set(sweep, fields)) if fields is not None else sweep
+
+
+def field_major(sweep: SweepConfig) -> SweepConfig:
+    """The variants ordered field by field (every arm of a field, then the next field), so a sweep stopped
+    early leaves complete pairs."""
+    names = sorted(sweep.variants, key=lambda v: (str(v).partition("@")[2], list(ARMS).index(base_of(v)) if base_of(v) in ARMS else 0))
+    return sweep.model_copy(update={"variants": {k: sweep.variants[k] for k in names}})
 
 
 def build_gps_sweep(seeds: int, extra: dict[str, Any], fields: dict[str, Any] | None) -> SweepConfig:
@@ -206,7 +215,7 @@ def markdown(summary: dict[str, Any], st: dict[str, str], extra: dict[str, Any],
              "## The hybrid (field-best): the rows' planner / the turns' tracker", "",
              "True track against the route, mean [95 % t-interval] over fields × seeds.", "",
              *arm_table(summary, "arm: rows / turns", {p: f"({d})" for p, (d, _) in ARMS.items()})]
-    cells = summary["planners"][PLANNERS[0]]["cells"]
+    cells = next(iter(summary["planners"].values()))["cells"]
     reduced = f", with {', '.join(f'{k} = {v}' for k, v in extra.items())}" if extra else ""
     which = "one per GPS parent of " if chosen and chosen.get("one_per_parent") else ""
     where = (f"{which}the {chosen['half']} half of the field set {chosen['file']}: candidates {chosen['candidates']}{reduced}" if chosen
@@ -230,10 +239,10 @@ def figure(summary: dict[str, Any], stem: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 4))
-    cells = summary["planners"][PLANNERS[0]]["cells"]
+    cells = next(iter(summary["planners"].values()))["cells"]
     x = {c: i for i, c in enumerate(cells)}
     for j, (p, r) in enumerate(summary["planners"].items()):
-        xs = [x.get(c, math.nan) + 0.12 * (j - 2) for c in r["cells"]]
+        xs = [x.get(c, math.nan) + 0.12 * (j - 1.5) for c in r["cells"]]
         ax.plot(xs, r["turns"]["per_cell"], "o", label=f"{p} (mean {_fmt(r['turns']['mean'])})")
     ax.set_xticks(range(len(cells)), [c.replace("candidate_", "c").replace("/seed ", "/s") for c in cells], rotation=60, fontsize=7)
     ax.set_ylabel("true track vs route, turns [cm]")
@@ -256,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--half", choices=("holdout", "tune", "all"), default="holdout")
     p.add_argument("--one-per-parent", action="store_true", help="only the first candidate of each GPS parent")
     p.add_argument("--candidates", type=int, default=None, metavar="K")
-    p.add_argument("--arms", default=",".join(PLANNERS), help=f"comma-separated subset of {', '.join(PLANNERS)}")
+    p.add_argument("--arms", default=",".join(DEFAULT_ARMS), help=f"comma-separated subset of {', '.join(PLANNERS)}")
     p.add_argument("--gps-trackers", action="store_true", help="also the GPS-only trackers on the same fields")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
@@ -272,16 +281,10 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"--arms: unknown arm(s) {', '.join(bad)}; choose from {', '.join(PLANNERS)}")
         fields, chosen = (field_set_fields(args.field_set, args.half, args.candidates, one_per_parent=args.one_per_parent)
                           if args.field_set is not None else (None, None))
-        sweep = build_sweep(args.seeds, extra, fields)
-        sweep = sweep.model_copy(update={"variants": {k: v for k, v in sweep.variants.items() if base_of(k) in arms}})
         work = Path(args.work)
-        table, summ = run_sweep(sweep, work, workers=args.workers, progress=not args.no_progress, retry_failed=True)
-        print(summ.line())
-        table = table.assign(nmpc_fallback_pct=fallback_share(work, table))
-        summary = summarise(table, arms, tuple(v for v in VERDICTS if v[0] in arms and v[1] in arms))
         gps = None
-        frames = [table.assign(section="hybrid")]
-        if args.gps_trackers:
+        frames = []
+        if args.gps_trackers:  # first: the shorter one, and the diagnosis (the NMPC before and after the fix)
             gwork = work.parent / (work.name + "_gps")
             gtable, gsumm = run_sweep(build_gps_sweep(args.seeds, extra, fields), gwork, workers=args.workers,
                                       progress=not args.no_progress, retry_failed=True)
@@ -289,6 +292,13 @@ def main(argv: list[str] | None = None) -> int:
             gtable = gtable.assign(nmpc_fallback_pct=fallback_share(gwork, gtable))
             gps = summarise(gtable, tuple(GPS_ARMS), GPS_VERDICTS)
             frames.append(gtable.assign(section="gps"))
+        sweep = build_sweep(args.seeds, extra, fields)
+        sweep = sweep.model_copy(update={"variants": {k: v for k, v in sweep.variants.items() if base_of(k) in arms}})
+        table, summ = run_sweep(sweep, work, workers=args.workers, progress=not args.no_progress, retry_failed=True)
+        print(summ.line())
+        table = table.assign(nmpc_fallback_pct=fallback_share(work, table))
+        summary = summarise(table, arms, tuple(v for v in VERDICTS if v[0] in arms and v[1] in arms))
+        frames.insert(0, table.assign(section="hybrid"))
         st = stamp()
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)

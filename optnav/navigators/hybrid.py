@@ -33,9 +33,14 @@ name), each driven by the same perception ground mapping:
 * ``dwa`` (default, the paper): as above;
 * ``pure_pursuit``: pure pursuit on the perceived centreline, goal ``row_lookahead`` ahead on it;
 * ``nmpc``: the NMPC (``mpc`` section; its model carries the steering rate limit and, through
-  the set-point lead, the servo lag) tracks the GPS path with the speed law's profile planned
-  through the turns, in the ``gps`` mode too; in the rows its horizon's reference is moved onto
-  the perceived centreline and its corridor is the perceived boundaries (``mpc.corridor``).
+  the set-point lead, the servo lag; its plan never stops before the path's end, ``mpc.v_progress``)
+  tracks the GPS path with the speed law's profile, capped by the steering rate (``mpc.rate_margin``)
+  and by the planned turns' speed profile, in the ``gps`` mode too; in the rows its horizon's
+  reference is moved onto the perceived centreline and its corridor is the perceived boundaries
+  (``mpc.corridor``).
+
+What drives the ``gps`` mode (the turns) is ``hybrid.turn_tracker``: the GPS navigator's tracker
+(``gps``), the NMPC (``nmpc``), or ``auto`` (the NMPC with ``local_planner = 'nmpc'``).
 
 ``row_measurement``: each frame's lane offset and heading is also fused into the global EKF as a
 row-relative measurement against the planned row map (:mod:`optnav.estimation.row_map`), with

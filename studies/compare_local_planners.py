@@ -307,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
             print(summ.line())
             return tab
 
-        if args.gps_trackers:  # first: the shorter one, and the diagnosis (the NMPC before and after the fix)
+        if args.gps_trackers:  # first: the shorter one, and the diagnosis (the NMPC with and without its progress floor and rate cap)
             gwork = work.parent / (work.name + "_gps")
             gtable = sweep_table(build_gps_sweep(args.seeds, extra, fields), gwork)
             gtable = gtable.assign(nmpc_fallback_pct=fallback_share(gwork, gtable))

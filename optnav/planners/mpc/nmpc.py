@@ -23,7 +23,7 @@ all u), and the progress floor v_k ≥ min(``mpc.v_progress``, v_ref,k) (v_ref,k
 path's end), reached from the measured speed at a_max. Without the floor the plan stopped for good
 in the field set's headland turns (slow linear actuators, recorded turns tighter than the lock):
 the time-indexed reference made standing still cheaper than a growing turn error, ~150 cm on
-9 of 10 fields (docs/notes/2026-12-25-tracker-comparison.md). Optional corridor: the rear and front bumper points' lateral offsets, linearized in the
+9 of 10 fields of the calibrated set. Optional corridor: the rear and front bumper points' lateral offsets, linearized in the
 heading error, stay inside the per-stage corridor limits given at solve time.
 
 Solvers: 'ipopt' (interior point, primal-dual warm start), 'fatrop' (structure-exploiting

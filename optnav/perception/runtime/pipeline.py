@@ -10,6 +10,7 @@ the ground). torch is imported only when a U-Net is used (oracle runs never impo
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import functools
 
 import math
@@ -101,10 +102,10 @@ class MaskToPath:
                 cfg.max_obstacles, timings, m,
             )
         centre = 0.5 * (left + right)
+        fit: Callable[[np.ndarray, np.ndarray], np.ndarray] = polyfit2
         if compiled:
-            from optnav.perception.runtime.boundary_kernels import polyfit2 as fit
-        else:
-            fit = polyfit2
+            from optnav.perception.runtime.boundary_kernels import polyfit2 as compiled_fit
+            fit = compiled_fit
         c = fit(centre[:, 0], centre[:, 1])  # np.polyfit(…, 2), bit for bit
         c0, c1, c2 = (float(a) for a in c)
         # np.polyval's Horner steps on floats (the same operations): at 0 the value is c₂, the slope c₁

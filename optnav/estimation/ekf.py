@@ -66,6 +66,7 @@ class EKF:
         if gps_bias_sigma0 is not None:
             self.gps_bias_index = len(x0)
             g0, gq = float(gps_bias_sigma0), float(gps_bias_q)
+            self._gps_bias_sigma0 = g0
             x0, sigma0, q2 = x0 + [0.0, 0.0], sigma0 + [g0, g0], q2 + [gq, gq]
         self.n = len(x0)
         self._eye = np.eye(self.n)
@@ -211,15 +212,23 @@ class EKF:
         return self.update(nu, H, np.diag([sigma_offset**2, sigma_heading**2]), gate)
 
     def reset_position(self, xy: Sequence[float], sigma: float, antenna_x: float = 0.0) -> None:
-        """Re-anchor the position to a fix (after a long run of gated-out fixes)."""
+        """Re-anchor the position to a fix (after a long run of gated-out fixes). The GNSS error states, when
+        carried, restart at 0 with their prior std: a run of rejected fixes means the filter has lost the fixes'
+        error, and keeping an error state learned before (e.g. an RTK-float offset) would put the re-anchored
+        estimate that far off the returning fixes, to be gated out again."""
         c, s = math.cos(self.x[YAW]), math.sin(self.x[YAW])
+        self.x[X] = float(xy[0]) - antenna_x * c
+        self.x[Y] = float(xy[1]) - antenna_x * s
+        idx = [X, Y]
         g = self.gps_bias_index
-        gx, gy = (float(self.x[g]), float(self.x[g + 1])) if g is not None else (0.0, 0.0)
-        self.x[X] = float(xy[0]) - antenna_x * c - gx
-        self.x[Y] = float(xy[1]) - antenna_x * s - gy
-        self.P[[X, Y], :] = 0.0
-        self.P[:, [X, Y]] = 0.0
+        if g is not None:
+            self.x[g] = self.x[g + 1] = 0.0
+            idx += [g, g + 1]
+        self.P[idx, :] = 0.0
+        self.P[:, idx] = 0.0
         self.P[X, X] = self.P[Y, Y] = sigma**2
+        if g is not None:
+            self.P[g, g] = self.P[g + 1, g + 1] = self._gps_bias_sigma0**2
 
     # ------------------------------------------------------------------ read-out
 

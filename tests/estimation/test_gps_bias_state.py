@@ -54,8 +54,6 @@ def test_the_fix_observes_position_plus_error_state():
     c, s = math.cos(0.3), math.sin(0.3)
     ok, d = f.update_position((1.0 + 0.5 * c + 0.1, 2.0 + 0.5 * s - 0.2), 0.02, antenna_x=0.5)
     assert ok and d == pytest.approx(0.0, abs=1e-9)
-    f.reset_position((5.0, 5.0), 0.02)  # re-anchoring puts the position at fix - g
-    assert (f.x[X], f.x[Y]) == pytest.approx((4.9, 5.2))
 
 
 def _localizer_stub(**gps):
@@ -95,3 +93,17 @@ def test_compass_bias_variance_grows_with_the_heading_turned():
     p1 = loc.global_.P[B, B]
     loc._deviation_noise()  # driving straight: no growth from heading
     assert loc.global_.P[B, B] == p1
+
+
+def test_a_reanchor_puts_the_estimate_on_the_fix_and_restarts_the_error_states():
+    """After a run of gated-out fixes the position re-anchors to the fix itself: an error state that still holds
+    an RTK-float offset (9 cm) must not move the re-anchored estimate off the returning fixes."""
+    f = EKF(ProcessNoiseConfig(), [0.0, 0.0, 0.0, 0.5, 0.0, 0.0], [0.02, 0.02, 0.02, 0.05, 0.05, 0.2],
+            gps_bias_sigma0=0.03, gps_bias_q=0.001)
+    g = f.gps_bias_index
+    f.x[g + 1] = 0.09  # learned while floating
+    f.P[g + 1, Y] = f.P[Y, g + 1] = 1e-4
+    f.reset_position((5.0, 1.0), 0.02)
+    assert (f.x[X], f.x[Y]) == (5.0, 1.0)
+    assert tuple(f.gps_bias) == (0.0, 0.0)
+    assert f.P[g + 1, g + 1] == pytest.approx(0.03**2) and f.P[g + 1, Y] == 0.0

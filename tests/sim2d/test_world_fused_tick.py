@@ -12,29 +12,10 @@ import math
 
 import numpy as np
 
-from optnav.scenario import load_scenario
 from optnav.sim2d import world_kernels as wk
-from optnav.sim2d.field import generate_field
-from optnav.sim2d.terrain import Terrain
-from optnav.sim2d.world import World, _body_view
+from optnav.sim2d.world import _body_view
+from world_backends import ROUGH, backend_worlds
 
-# rough ground, gullies, side slopes, loose soil, a linkage with play (as tests/sim2d/test_world_kernels.py)
-ROUGH = ["terrain.roughness=1.0", "terrain.side_slope_sigma_deg=3.0", "terrain.loose_soil_fraction=0.3",
-         "terrain.bumps_per_m2=0.2", "physics.steer_backlash_deg=2.0", "physics.steer_offset_deg=0.7",
-         "field.n_plots=1", "field.row_length=12.0", "route.n_paths=2"]
-
-
-def _worlds(overrides):
-    sc = load_scenario("default", overrides)
-    fld = generate_field(sc.field, 3)
-    ter = Terrain(sc.terrain, fld.bounds, 5, getattr(fld, "row_direction", (1.0, 0.0)))
-    out = []
-    for backend in ("python", "numba"):
-        s2 = sc.model_copy(update={"physics": sc.physics.model_copy(update={"backend": backend})})
-        w = World(s2, fld, 5, terrain=ter)
-        w.reset(pose=(-1.0, 0.485, 0.02), speed=0.3)
-        out.append(w)
-    return out
 
 
 def _drive(worlds, n=1200):
@@ -47,8 +28,8 @@ def _drive(worlds, n=1200):
 
 
 def test_fused_tick_equals_reference_and_the_substep_path():
-    ref, fused = _worlds(ROUGH)
-    _, substeps = _worlds(ROUGH)
+    ref, fused = backend_worlds(ROUGH)
+    _, substeps = backend_worlds(ROUGH)
     substeps._fused = None  # the fallback: one compiled substep at a time through pymunk's lib
     assert fused._fused is not None and ref._kern is None
     _drive([ref, fused, substeps])
@@ -63,7 +44,7 @@ def test_fused_tick_equals_reference_and_the_substep_path():
 
 def test_fused_tick_moves_the_body():
     """Guard against a kernel that skips chipmunk's step: the rover drives off."""
-    _, fused = _worlds(ROUGH)
+    _, fused = backend_worlds(ROUGH)
     x0 = fused.state.x
     for _ in range(100):
         fused.step(0.8, 0.0, 0.05)

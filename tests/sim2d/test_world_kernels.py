@@ -12,27 +12,8 @@ import math
 
 import pytest
 
-from optnav.scenario import load_scenario
-from optnav.sim2d.field import generate_field
-from optnav.sim2d.terrain import Terrain
-from optnav.sim2d.world import World
+from world_backends import ROUGH, backend_worlds
 
-ROUGH = ["terrain.roughness=1.0", "terrain.side_slope_sigma_deg=3.0", "terrain.loose_soil_fraction=0.3",
-         "terrain.bumps_per_m2=0.2", "physics.steer_backlash_deg=2.0", "physics.steer_offset_deg=0.7",
-         "field.n_plots=1", "field.row_length=12.0", "route.n_paths=2"]
-
-
-def _worlds(overrides):
-    sc = load_scenario("default", overrides)
-    fld = generate_field(sc.field, 3)
-    ter = Terrain(sc.terrain, fld.bounds, 5, getattr(fld, "row_direction", (1.0, 0.0)))
-    out = []
-    for backend in ("python", "numba"):
-        s2 = sc.model_copy(update={"physics": sc.physics.model_copy(update={"backend": backend})})
-        w = World(s2, fld, 5, terrain=ter)
-        w.reset(pose=(-1.0, 0.485, 0.02), speed=0.3)
-        out.append(w)
-    return out
 
 
 BASE = ["field.n_plots=1", "field.row_length=12.0", "route.n_paths=2"]
@@ -44,7 +25,7 @@ LEVEL = BASE + ["terrain.roughness=0.0", "physics.motor_back_emf=0.0", "physics.
 
 @pytest.mark.parametrize("overrides", [ROUGH, BASE, SPIN, LEVEL], ids=["rough", "default", "spin", "level"])
 def test_compiled_world_equals_reference_bit_for_bit(overrides):
-    ref, fast = _worlds(overrides)
+    ref, fast = backend_worlds(overrides)
     assert fast._kern is not None and ref._kern is None
     rolls = 0
     for k in range(1500):
@@ -62,10 +43,10 @@ def test_compiled_world_equals_reference_bit_for_bit(overrides):
 
 def test_compiled_world_feels_the_ground():
     """Guard against a kernel that ignores its inputs: loose soil and slopes change the path."""
-    rough, _ = _worlds(ROUGH)
-    flat, _ = _worlds(["field.n_plots=1", "field.row_length=12.0", "route.n_paths=2", "physics.steer_backlash_deg=2.0", "physics.steer_offset_deg=0.7"])
-    _, rough_fast = _worlds(ROUGH)
-    _, flat_fast = _worlds(["field.n_plots=1", "field.row_length=12.0", "route.n_paths=2", "physics.steer_backlash_deg=2.0", "physics.steer_offset_deg=0.7"])
+    rough, _ = backend_worlds(ROUGH)
+    flat, _ = backend_worlds(["field.n_plots=1", "field.row_length=12.0", "route.n_paths=2", "physics.steer_backlash_deg=2.0", "physics.steer_offset_deg=0.7"])
+    _, rough_fast = backend_worlds(ROUGH)
+    _, flat_fast = backend_worlds(["field.n_plots=1", "field.row_length=12.0", "route.n_paths=2", "physics.steer_backlash_deg=2.0", "physics.steer_offset_deg=0.7"])
     for _ in range(400):
         for w in (rough, flat, rough_fast, flat_fast):
             w.step(0.8, 0.1, 0.05)
